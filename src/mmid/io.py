@@ -1,0 +1,115 @@
+"""Small I/O helpers every stage shares: atomic outputs, deterministic JSON, progress."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import shutil
+import sys
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+log = logging.getLogger(__name__)
+
+
+@contextlib.contextmanager
+def atomic_path(target: str | Path) -> Iterator[Path]:
+    """Yield a temporary sibling of ``target`` and move it into place only on success.
+
+    Works for files and directories: write into the yielded path, and on a clean exit it
+    replaces ``target`` in one rename. On an exception the temporary is removed, so a failed
+    step never leaves a half-written output behind.
+    """
+    target = Path(target)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
+    _remove(tmp)
+    try:
+        yield tmp
+        if target.exists() and target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        os.replace(tmp, target)
+    except BaseException:
+        _remove(tmp)
+        raise
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir() and not p.is_symlink():
+        shutil.rmtree(p)
+    elif p.exists() or p.is_symlink():
+        p.unlink()
+
+
+def _json_default(o: object) -> object:
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON serializable: {type(o).__name__}")
+
+
+def dumps_json(obj: object) -> str:
+    """Deterministic JSON: sorted keys, fixed indentation, trailing newline."""
+    return json.dumps(obj, indent=2, sort_keys=True, default=_json_default,
+                      allow_nan=False) + "\n"
+
+
+def write_json(path: str | Path, obj: object) -> None:
+    """Write ``obj`` as deterministic JSON, atomically."""
+    with atomic_path(path) as tmp:
+        tmp.write_text(dumps_json(obj))
+
+
+def read_json(path: str | Path) -> dict:
+    return json.loads(Path(path).read_text())
+
+
+class Progress:
+    """Progress for long loops: a log line every ``every_s`` seconds, and at the end.
+
+    Logging reaches the rule's log file; a terminal additionally sees the same lines.
+    """
+
+    def __init__(self, what: str, total: int | None = None, every_s: float = 5.0,
+                 logger: logging.Logger | None = None) -> None:
+        self.what, self.total, self.every_s = what, total, every_s
+        self.done = 0
+        self.log = logger or log
+        self.t0 = self.t_last = time.monotonic()
+
+    def update(self, n: int = 1) -> None:
+        self.done += n
+        now = time.monotonic()
+        if now - self.t_last >= self.every_s:
+            self.t_last = now
+            self._emit(now)
+
+    def close(self) -> None:
+        self._emit(time.monotonic(), final=True)
+
+    def _emit(self, now: float, final: bool = False) -> None:
+        el = now - self.t0
+        rate = self.done / el if el > 0 else 0.0
+        of = f"/{self.total}" if self.total else ""
+        state = "done" if final else "..."
+        self.log.info("%s: %d%s in %.1f s (%.0f/s) %s", self.what, self.done, of, el, rate, state)
+
+
+def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
+    """Log to ``log_file`` (a rule's log) and to stderr, the way every workflow script does."""
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_file:
+        Path(log_file).parent.mkdir(parents=True, exist_ok=True)
+        handlers.append(logging.FileHandler(log_file, mode="w"))
+    logging.basicConfig(level=level, handlers=handlers, force=True,
+                        format="%(asctime)s %(levelname)s %(name)s: %(message)s")
