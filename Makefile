@@ -1,0 +1,43 @@
+# Set-up and entry points. `make release` and `make test` do all set-up on a fresh machine.
+PYTHON ?= python3.11
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+CORES  ?= 2
+
+.PHONY: release data test lint bench report clean
+
+$(VENV)/.installed: pyproject.toml requirements.lock
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -r requirements.lock
+	$(BIN)/python -m pip install --quiet --no-deps -e .
+	touch $@
+
+## release: build the whole release (synthetic demo recordings by default), baseline included
+release: $(VENV)/.installed
+	$(BIN)/snakemake --cores $(CORES) release
+
+## data: the release without the baseline
+data: $(VENV)/.installed
+	$(BIN)/snakemake --cores $(CORES) data
+
+## test: the test suite (ruff and snakemake --lint run inside it)
+test: $(VENV)/.installed
+	$(BIN)/python -m pytest -q
+
+## lint: ruff and snakemake --lint alone
+lint: $(VENV)/.installed
+	$(BIN)/ruff check .
+	$(BIN)/snakemake --lint
+
+## report: the QA report of the last build
+report: $(VENV)/.installed
+	$(BIN)/snakemake --report release/report.html release
+
+## bench: the benchmarks (installs the benchmark-only references, e.g. tonic)
+bench: $(VENV)/.installed
+	$(BIN)/python -m pip install --quiet -r requirements-bench.lock
+	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
+
+clean:
+	rm -rf work release data/synthetic .snakemake logs benchmarks/out

@@ -1,0 +1,39 @@
+# Loads and validates the config and the sequence sheet; path helpers shared by every rule file.
+from pathlib import Path
+
+from mmid.config import is_synthetic, load_config, load_sequences
+
+CONFIG = load_config(config)
+SEQ = load_sequences(CONFIG["sequences"], root=workflow.basedir)
+RECS = list(SEQ)
+WORK = CONFIG["work_dir"]
+RELEASE_DIR = CONFIG["release_dir"]
+VERSION = CONFIG["version"]
+CAMERAS = CONFIG["cameras"]
+RELEASE = f"{RELEASE_DIR}/{VERSION}"
+RIG = CONFIG["calibration"]
+
+wildcard_constraints:
+    rec="|".join(RECS) if RECS else "[^/]+",
+    cam="davis|evk4",
+    session="[A-Za-z0-9][A-Za-z0-9_-]*",
+
+
+def bag_input(wildcards):
+    """The raw recording of a row: its bag path, or the synthetic bag directory."""
+    row = SEQ[wildcards.rec]
+    if is_synthetic(row):
+        return f"data/synthetic/{wildcards.rec}/bag"
+    return row["source"]
+
+
+def session_of(rec):
+    """Recordings that share a mounting share one calibration (the row's rig_session)."""
+    return SEQ[rec].get("rig_session", rec)
+
+
+def recs_of_session(session):
+    return [r for r in RECS if session_of(r) == session]
+
+
+SESSIONS = sorted({session_of(r) for r in RECS})
