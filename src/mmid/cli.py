@@ -28,11 +28,29 @@ STAGE_MODULES = (
 )
 
 
+def _config_command(args: argparse.Namespace) -> int:
+    from mmid.config import load_config, load_sequences
+    from mmid.io import dumps_json
+
+    cfg = load_config(args.config)
+    rows = load_sequences(args.sequences or cfg["sequences"])
+    if args.show:
+        print(dumps_json(cfg), end="")
+    else:
+        print(f"{args.config}: valid; {len(rows)} recordings in {args.sequences or cfg['sequences']}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mmid", description=__doc__.splitlines()[0])
     parser.add_argument("--version", action="version", version=f"mmid {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="debug logging")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    cfg = sub.add_parser("config", help="validate config.yaml and the sequence sheet")
+    cfg.add_argument("--config", default="config.yaml", help="config file (default config.yaml)")
+    cfg.add_argument("--sequences", help="sequence sheet (default: the config's)")
+    cfg.add_argument("--show", action="store_true", help="print the resolved config, defaults in")
+    cfg.set_defaults(func=_config_command)
     for name in STAGE_MODULES:
         try:
             module = importlib.import_module(name)
