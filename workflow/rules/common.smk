@@ -4,7 +4,8 @@ from pathlib import Path
 from mmid.config import is_synthetic, load_config, load_sequences
 
 CONFIG = load_config(config)
-SEQ = load_sequences(CONFIG["sequences"], root=workflow.basedir)
+# Raw bag paths are relative to the working directory, like every other path of the workflow.
+SEQ = load_sequences(CONFIG["sequences"], root=".")
 RECS = list(SEQ)
 WORK = CONFIG["work_dir"]
 RELEASE_DIR = CONFIG["release_dir"]
