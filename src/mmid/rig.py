@@ -126,7 +126,7 @@ class CameraModel:
             n = h @ kinv.T
             return n[:, :2] / n[:, 2:3]
         crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 50, 1e-12)
-        out = cv2.undistortPointsIter(pts, self.K, self.D, None, None, crit)
+        out = cv2.undistortPoints(pts, self.K, self.D, None, None, None, crit)
         return out.reshape(-1, 2)
 
     def rays(self) -> np.ndarray:
