@@ -1,0 +1,144 @@
+"""Numba kernels of the reprojection: forward z-buffered depth splatting, backward RGB sampling.
+
+Both kernels loop over pixels once, in float64 arithmetic, and touch no Python object per pixel.
+The z-buffer keeps the smallest depth written to a pixel, so the result does not depend on the
+order in which source pixels are visited.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True, nogil=True)
+def _distort(xn, yn, d):
+    k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
+    r2 = xn * xn + yn * yn
+    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+    yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
+    return xd, yd
+
+
+@njit(cache=True, nogil=True)
+def splat_depth(depth, scale, rays, rot, trans, k, d, r2max, half_x, half_y, out):
+    """Forward-project ``depth * scale`` through ``rays`` into ``out`` (z-buffer, 0 = empty).
+
+    depth: (Hs, Ws) any numeric dtype; rays: (Hs, Ws, 2) normalized undistorted source rays;
+    rot, trans: source -> target; k, d: target intrinsics and plumb_bob distortion; r2max: the
+    largest squared normalized radius the target sees (beyond it polynomial distortion can fold
+    far-away points back into the image). half_x, half_y: half the footprint, in target pixels,
+    of one source pixel at equal depth; the footprint scales with z_src / z_dst.
+    """
+    ht, wt = out.shape
+    hs, ws = depth.shape
+    inf = np.inf
+    for i in range(ht):
+        for j in range(wt):
+            out[i, j] = inf
+    fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    for i in range(hs):
+        for j in range(ws):
+            z = depth[i, j] * scale
+            if not (z > 0.0):
+                continue
+            xs = rays[i, j, 0] * z
+            ys = rays[i, j, 1] * z
+            x = rot[0, 0] * xs + rot[0, 1] * ys + rot[0, 2] * z + trans[0]
+            y = rot[1, 0] * xs + rot[1, 1] * ys + rot[1, 2] * z + trans[1]
+            zc = rot[2, 0] * xs + rot[2, 1] * ys + rot[2, 2] * z + trans[2]
+            if zc <= 1e-6:
+                continue
+            xn = x / zc
+            yn = y / zc
+            if xn * xn + yn * yn > r2max:
+                continue
+            xd, yd = _distort(xn, yn, d)
+            u = fx * xd + skew * yd + cx
+            v = fy * yd + cy
+            ratio = z / zc
+            hx = half_x * ratio
+            hy = half_y * ratio
+            u0 = math.ceil(u - hx)
+            u1 = math.floor(u + hx)
+            if u1 < u0:
+                u0 = math.floor(u + 0.5)
+                u1 = u0
+            v0 = math.ceil(v - hy)
+            v1 = math.floor(v + hy)
+            if v1 < v0:
+                v0 = math.floor(v + 0.5)
+                v1 = v0
+            if u1 < 0 or v1 < 0 or u0 > wt - 1 or v0 > ht - 1:
+                continue
+            u0 = max(u0, 0)
+            v0 = max(v0, 0)
+            u1 = min(u1, wt - 1)
+            v1 = min(v1, ht - 1)
+            for vv in range(v0, v1 + 1):
+                for uu in range(u0, u1 + 1):
+                    if zc < out[vv, uu]:
+                        out[vv, uu] = zc
+    for i in range(ht):
+        for j in range(wt):
+            if out[i, j] == inf:
+                out[i, j] = 0.0
+
+
+@njit(cache=True, nogil=True)
+def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_sy,
+               occ_rel, occ_abs, out):
+    """Backward-sample ``rgb`` (source camera) at the points seen by the target's valid pixels.
+
+    depth_dst: (Ht, Wt) target depth in metres; rays: (Ht, Wt, 2) target rays; rot, trans:
+    target -> source; k, d: source intrinsics. occ: depth seen by the source camera (any size
+    proportional to the RGB image, (0, 0) to skip the test); a point further than that depth
+    by more than occ_rel * depth + occ_abs is hidden from the RGB camera and stays 0.
+    """
+    ht, wt = depth_dst.shape
+    hs, ws = rgb.shape[0], rgb.shape[1]
+    ho, wo = occ.shape
+    fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    for i in range(ht):
+        for j in range(wt):
+            for c in range(3):
+                out[i, j, c] = 0
+            z = depth_dst[i, j]
+            if not (z > 0.0):
+                continue
+            xt = rays[i, j, 0] * z
+            yt = rays[i, j, 1] * z
+            x = rot[0, 0] * xt + rot[0, 1] * yt + rot[0, 2] * z + trans[0]
+            y = rot[1, 0] * xt + rot[1, 1] * yt + rot[1, 2] * z + trans[1]
+            zs = rot[2, 0] * xt + rot[2, 1] * yt + rot[2, 2] * z + trans[2]
+            if zs <= 1e-6:
+                continue
+            xn = x / zs
+            yn = y / zs
+            if xn * xn + yn * yn > r2max:
+                continue
+            xd, yd = _distort(xn, yn, d)
+            u = fx * xd + skew * yd + cx
+            v = fy * yd + cy
+            if not (u >= 0.0 and v >= 0.0 and u <= ws - 1 and v <= hs - 1):
+                continue
+            if ho > 0:
+                uo = math.floor((u + 0.5) * occ_sx)
+                vo = math.floor((v + 0.5) * occ_sy)
+                if uo >= 0 and vo >= 0 and uo < wo and vo < ho:
+                    zo = occ[vo, uo]
+                    if zo > 0.0 and zs > zo * (1.0 + occ_rel) + occ_abs:
+                        continue
+            u0 = min(int(u), ws - 2) if ws > 1 else 0
+            v0 = min(int(v), hs - 2) if hs > 1 else 0
+            au = u - u0
+            av = v - v0
+            u1 = min(u0 + 1, ws - 1)
+            v1 = min(v0 + 1, hs - 1)
+            for c in range(3):
+                val = ((1.0 - au) * (1.0 - av) * rgb[v0, u0, c] + au * (1.0 - av) * rgb[v0, u1, c]
+                       + (1.0 - au) * av * rgb[v1, u0, c] + au * av * rgb[v1, u1, c])
+                out[i, j, c] = min(255, max(0, int(val + 0.5)))
