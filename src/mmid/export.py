@@ -1,0 +1,511 @@
+"""Export: one recording's intermediates into its final, version-independent release folder.
+
+``work/{rec}/export/`` holds everything the release publishes for the recording, with every
+timestamp mapped into the reference clock (the D435i's):
+
+- ``events/{cam}.parquet`` (t, x, y, p) with a millisecond-to-row index, ``imu/{imu}.parquet``,
+  ``frames/{stream}.npy`` + ``.parquet`` + ``.json`` (native streams);
+- ``samples/{cam}.parquet`` (the sample index) and ``samples/{cam}/{i:06d}.npz`` (one small zip
+  per sample holding reprojected depth, reprojected RGB and every representation);
+- ``sync.json``, ``calibration.json``, ``ingest_report.json`` (evidence), ``meta.json``;
+- ``files.json``: size, sha256 and rows or shape of every other file, so release-wide
+  aggregates never have to rehash the data.
+
+The dataset card (``mmid.release``) documents every file's schema.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import io
+import logging
+import os
+import shutil
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mmid.errors import ReleaseError
+from mmid.io import Progress, atomic_path, dumps_json, read_json, write_json
+
+log = logging.getLogger(__name__)
+
+REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
+FRAME_STREAMS = ("d435i_color", "d435i_depth", "davis")
+INDEX_STEP_US = 1000
+# Which clock stamps each stream (names from docs/ARCHITECTURE.md).
+CLOCK_OF = {"d435i_color": "d435i", "d435i_depth": "d435i", "d435i_imu": "d435i",
+            "davis": "davis", "davis_imu": "davis", "evk4": "evk4"}
+IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
+# A fixed zip timestamp (the earliest zip can store) keeps sample files byte-identical.
+_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+
+DEFAULT_OPTIONS: dict = {
+    "representations": list(REPRESENTATIONS),
+    "aligned": ["depth", "rgb"],
+    "frames": list(FRAME_STREAMS),
+    "imu": True,
+    "events": True,
+    "dtypes": {},
+    "compression": "stored",
+    "compress_level": 1,
+    "events_row_group": 1 << 20,
+    "zstd_level": 3,
+}
+
+EVENT_SCHEMA = pa.schema([("t", pa.int64()), ("x", pa.uint16()), ("y", pa.uint16()),
+                          ("p", pa.uint8())])
+TRIGGER_SCHEMA = pa.schema([("t", pa.int64()), ("p", pa.uint8()), ("id", pa.uint8())])
+IMU_SCHEMA = pa.schema([("t", pa.int64())] + [(c, pa.float64()) for c in IMU_COLUMNS])
+FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64())])
+SAMPLE_SCHEMA = pa.schema([("sample", pa.int64()), ("t_ref", pa.int64()),
+                           ("depth_frame", pa.int64()), ("rgb_frame", pa.int64()),
+                           ("valid_fraction", pa.float64()), ("file", pa.string())])
+
+
+# ---------------------------------------------------------------- clocks
+
+def load_clocks(sync_json: Path) -> dict:
+    """Clock maps per clock name (the sync stage's own ClockMap, so export agrees with it)."""
+    from mmid.sync import load_sync
+
+    return load_sync(sync_json)
+
+
+def _clock(clocks: dict, stream: str, source: Path):
+    name = CLOCK_OF.get(stream)
+    if name is None:
+        raise ReleaseError(f"{source}: unknown stream {stream!r} (no clock assigned)")
+    if name not in clocks:
+        raise ReleaseError(f"{source}: stream {stream!r} needs clock {name!r}, "
+                           "which the sync result does not map")
+    return clocks[name]
+
+
+# ---------------------------------------------------------------- pure helpers
+
+def ms_index(t: np.ndarray, t0_us: int, step_us: int = INDEX_STEP_US) -> np.ndarray:
+    """``index[k]`` = first row with ``t >= t0_us + k*step_us``, plus a final end sentinel."""
+    if t.size == 0:
+        return np.zeros(1, dtype=np.int64)
+    k = (int(t[-1]) - t0_us) // step_us + 1
+    edges = t0_us + np.arange(k, dtype=np.int64) * step_us
+    return np.append(np.searchsorted(t, edges, side="left"), t.size).astype(np.int64)
+
+
+def normalize_polarity(p: np.ndarray) -> np.ndarray:
+    """0/1, -1/+1 or bool polarity to the release's uint8 1 = ON, 0 = OFF."""
+    return (np.asarray(p) > 0).astype(np.uint8)
+
+
+def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
+              level: int = 1) -> bytes:
+    """A numpy-readable .npz with fixed member order, dates and attributes (byte-stable)."""
+    method = zipfile.ZIP_DEFLATED if compression == "deflate" else zipfile.ZIP_STORED
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", allowZip64=True) as zf:
+        for name in arrays:
+            member = io.BytesIO()
+            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]),
+                                      allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
+            info.compress_type = method
+            info.create_system = 3
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, member.getvalue(),
+                        compresslevel=level if method == zipfile.ZIP_DEFLATED else None)
+    return buf.getvalue()
+
+
+def sha256_file(path: Path, chunk: int = 1 << 22) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        while block := f.read(chunk):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _files_under(root: Path) -> list[Path]:
+    return sorted(p for p in root.rglob("*") if p.is_file())
+
+
+def raw_digest(path: Path, cache_dir: Path | None = None) -> dict:
+    """Size and sha256 of a raw recording (a file, or a bag directory), cached by stat.
+
+    A directory's sha256 is that of its ``sha256sum``-style listing (``<hex>  <relpath>``
+    lines, sorted). The cache is keyed by path, size, mtime and inode, so touching a bag costs
+    one rehash and gives the same digest; the raw file is only ever opened for reading.
+    """
+    path = Path(path)
+    if not path.exists():
+        raise ReleaseError(f"{path}: raw recording not found")
+    files = [path] if path.is_file() else _files_under(path)
+    sig = [[str(f.relative_to(path)) if f != path else "", f.stat().st_size,
+            f.stat().st_mtime_ns, f.stat().st_ino] for f in files]
+    cache = None
+    if cache_dir is not None:
+        key = hashlib.sha256(str(path.resolve()).encode()).hexdigest()[:24]
+        cache = Path(cache_dir) / f"{key}.json"
+        if cache.exists():
+            doc = read_json(cache)
+            if doc.get("sig") == sig:
+                return {"size": doc["size"], "sha256": doc["sha256"]}
+    size = sum(s[1] for s in sig)
+    if path.is_file():
+        digest = sha256_file(path)
+    else:
+        listing = "".join(f"{sha256_file(f)}  {f.relative_to(path).as_posix()}\n"
+                          for f in files)
+        digest = hashlib.sha256(listing.encode()).hexdigest()
+    if cache is not None:
+        write_json(cache, {"path": str(path), "sig": sig, "size": size, "sha256": digest})
+    return {"size": size, "sha256": digest}
+
+
+def describe_file(path: Path, rel: str) -> dict:
+    """size, sha256 and rows (Parquet) or shape/dtype (.npy) or members (.npz) of one file."""
+    entry: dict = {"size": path.stat().st_size, "sha256": sha256_file(path)}
+    if rel.endswith(".parquet"):
+        entry["rows"] = pq.ParquetFile(path).metadata.num_rows
+    elif rel.endswith(".npy"):
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        entry["shape"], entry["dtype"] = list(arr.shape), str(arr.dtype)
+    elif rel.endswith(".npz"):
+        with np.load(path, allow_pickle=False) as z:
+            entry["members"] = {}
+            for name in z.files:
+                with z.zip.open(f"{name}.npy") as f:
+                    version = np.lib.format.read_magic(f)
+                    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                            else np.lib.format.read_array_header_2_0)
+                    shape, _, dtype = read(f)
+                entry["members"][name] = f"{dtype}{list(shape)}"
+    return entry
+
+
+# ---------------------------------------------------------------- writers
+
+def _parquet_writer(path: Path, schema: pa.Schema, options: dict) -> pq.ParquetWriter:
+    # Fixed writer settings: the same table always gives the same bytes.
+    return pq.ParquetWriter(path, schema, compression="zstd",
+                            compression_level=int(options["zstd_level"]),
+                            use_dictionary=False, write_statistics=True, version="2.6")
+
+
+def _write_table(path: Path, table: pa.Table, options: dict) -> None:
+    with _parquet_writer(path, table.schema, options) as w:
+        w.write_table(table, row_group_size=int(options["events_row_group"]))
+
+
+def export_events(src: Path, dst: Path, clock, options: dict) -> dict:
+    """Stream one camera's events into the reference clock; returns its json description."""
+    meta_src = src.with_suffix(".json")
+    info = read_json(meta_src) if meta_src.exists() else {}
+    pf = pq.ParquetFile(src)
+    missing = {"t", "x", "y", "p"} - set(pf.schema_arrow.names)
+    if missing:
+        raise ReleaseError(f"{src}: event columns missing: {sorted(missing)}")
+    total = pf.metadata.num_rows
+    prog = Progress(f"export {src.name}", total)
+    index_parts: list[np.ndarray] = []
+    t0 = None
+    next_edge = 0
+    last_t = None
+    rows = 0
+    t_first = t_last = 0
+    with _parquet_writer(dst, EVENT_SCHEMA, options) as w:
+        for batch in pf.iter_batches(batch_size=int(options["events_row_group"]),
+                                     columns=["t", "x", "y", "p"]):
+            t = clock.to_ref(batch.column("t").to_numpy())
+            n = t.size
+            if n == 0:
+                continue
+            bad = np.flatnonzero(np.diff(t) < 0)
+            if bad.size or (last_t is not None and t[0] < last_t):
+                row = rows + (int(bad[0]) + 1 if bad.size else 0)
+                raise ReleaseError(f"{src}: events not sorted by time at row {row}")
+            if t0 is None:
+                t0 = (int(t[0]) // INDEX_STEP_US) * INDEX_STEP_US
+                t_first = int(t[0])
+            # Index edges that fall at or before this batch's last event are resolved here.
+            k_hi = (int(t[-1]) - t0) // INDEX_STEP_US + 1
+            edges = t0 + np.arange(next_edge, k_hi, dtype=np.int64) * INDEX_STEP_US
+            index_parts.append(rows + np.searchsorted(t, edges, side="left"))
+            next_edge = k_hi
+            last_t = t_last = int(t[-1])
+            table = pa.table({
+                "t": pa.array(t, pa.int64()),
+                "x": pa.array(batch.column("x").to_numpy().astype(np.uint16), pa.uint16()),
+                "y": pa.array(batch.column("y").to_numpy().astype(np.uint16), pa.uint16()),
+                "p": pa.array(normalize_polarity(batch.column("p").to_numpy(
+                    zero_copy_only=False)), pa.uint8()),
+            }, schema=EVENT_SCHEMA)
+            w.write_table(table, row_group_size=int(options["events_row_group"]))
+            rows += n
+            prog.update(n)
+    prog.close()
+    index_parts.append(np.array([rows], dtype=np.int64))
+    index = np.concatenate(index_parts).astype(np.int64)
+    with open(dst.with_suffix(".index.npy"), "wb") as f:
+        np.lib.format.write_array(f, index, allow_pickle=False)
+    return {"width": info.get("width"), "height": info.get("height"), "count": rows,
+            "t0_us": t_first, "t1_us": t_last, "index_t0_us": t0 if t0 is not None else 0,
+            "index_step_us": INDEX_STEP_US, "time_base": "reference clock (d435i), microseconds",
+            "polarity": "uint8, 1 = ON, 0 = OFF"}
+
+
+def export_triggers(src: Path, dst: Path, clock, options: dict) -> int:
+    table = pq.read_table(src)
+    t = clock.to_ref(table.column("t").to_numpy())
+    out = pa.table({"t": pa.array(t, pa.int64()),
+                    "p": pa.array(normalize_polarity(table.column("p").to_numpy(
+                        zero_copy_only=False)), pa.uint8()),
+                    "id": pa.array(table.column("id").to_numpy().astype(np.uint8), pa.uint8())},
+                   schema=TRIGGER_SCHEMA)
+    _write_table(dst, out, options)
+    return out.num_rows
+
+
+def export_imu(src: Path, dst: Path, clock, options: dict) -> int:
+    table = pq.read_table(src)
+    missing = {"t", *IMU_COLUMNS} - set(table.column_names)
+    if missing:
+        raise ReleaseError(f"{src}: IMU columns missing: {sorted(missing)}")
+    cols = {"t": pa.array(clock.to_ref(table.column("t").to_numpy()), pa.int64())}
+    for c in IMU_COLUMNS:
+        cols[c] = pa.array(table.column(c).to_numpy().astype(np.float64), pa.float64())
+    _write_table(dst, pa.table(cols, schema=IMU_SCHEMA), options)
+    return table.num_rows
+
+
+def _link_or_copy(src: Path, dst: Path) -> None:
+    try:
+        os.link(src, dst)
+    except OSError:
+        shutil.copyfile(src, dst)
+
+
+def export_frames(ingest_dir: Path, stream: str, out: Path, clock, options: dict) -> dict:
+    """Frames as recorded (linked), their timestamps in the reference clock, intrinsics."""
+    npy = ingest_dir / "frames" / f"{stream}.npy"
+    index = ingest_dir / "frames" / f"{stream}.parquet"
+    for p in (npy, index):
+        if not p.exists():
+            raise ReleaseError(f"{p}: frame stream {stream!r} is configured but missing")
+    frames = np.load(npy, mmap_mode="r", allow_pickle=False)
+    table = pq.read_table(index)
+    if table.num_rows != frames.shape[0]:
+        raise ReleaseError(f"{index}: {table.num_rows} rows but {npy.name} holds "
+                           f"{frames.shape[0]} frames")
+    t = clock.to_ref(table.column("t").to_numpy())
+    idx = table.column("index").to_numpy().astype(np.int64)
+    _write_table(out / f"{stream}.parquet",
+                 pa.table({"index": pa.array(idx), "t": pa.array(t)}, schema=FRAME_SCHEMA),
+                 options)
+    _link_or_copy(npy, out / f"{stream}.npy")
+    info_path = ingest_dir / "camera_info" / f"{stream}.json"
+    info = read_json(info_path) if info_path.exists() else {}
+    desc = {"stream": stream, "count": int(frames.shape[0]), "shape": list(frames.shape[1:]),
+            "dtype": str(frames.dtype), "camera_info": info,
+            "time_base": "reference clock (d435i), microseconds (header stamp)"}
+    (out / f"{stream}.json").write_text(dumps_json(desc))
+    return desc
+
+
+def _cast(name: str, arr: np.ndarray, dtypes: dict, source: Path) -> np.ndarray:
+    want = dtypes.get(name)
+    if want is None or np.dtype(want) == arr.dtype:
+        return arr
+    if arr.dtype.kind != "f":
+        raise ReleaseError(f"{source}: cannot export {name!r} ({arr.dtype}) as {want}; "
+                           "only floating-point arrays may change dtype")
+    return arr.astype(want)
+
+
+def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict,
+                   options: dict) -> dict:
+    """One .npz per sample with the aligned and rendered arrays; the index as Parquet."""
+    samples_pq = aligned / "samples.parquet"
+    if not samples_pq.exists():
+        raise ReleaseError(f"{samples_pq}: aligned samples missing for camera {cam!r}")
+    table = pq.read_table(samples_pq)
+    n = table.num_rows
+    sources: dict[str, Path] = {}
+    for name in options["aligned"]:
+        sources[name] = aligned / f"{name}.npy"
+    for name in options["representations"]:
+        sources[name] = render / f"{name}.npy"
+    arrays = {}
+    for name, path in sources.items():
+        if not path.exists():
+            raise ReleaseError(f"{path}: {name!r} is configured for export but missing")
+        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        if arr.shape[0] != n:
+            raise ReleaseError(f"{path}: {arr.shape[0]} samples but {samples_pq} lists {n}")
+        arrays[name] = arr
+    sample_dir = out / cam
+    sample_dir.mkdir(parents=True)
+    files = []
+    prog = Progress(f"export samples {cam}", n)
+    for i in range(n):
+        rel = f"samples/{cam}/{i:06d}.npz"
+        member = {name: _cast(name, np.asarray(arr[i]), options["dtypes"], sources[name])
+                  for name, arr in arrays.items()}
+        (sample_dir / f"{i:06d}.npz").write_bytes(
+            npz_bytes(member, options["compression"], int(options["compress_level"])))
+        files.append(rel)
+        prog.update()
+    prog.close()
+    col = {c: table.column(c).to_numpy() for c in
+           ("sample", "t_ref", "depth_frame", "rgb_frame", "valid_fraction")}
+    index = pa.table({
+        "sample": pa.array(col["sample"].astype(np.int64)),
+        "t_ref": pa.array(col["t_ref"].astype(np.int64)),
+        "depth_frame": pa.array(col["depth_frame"].astype(np.int64)),
+        "rgb_frame": pa.array(col["rgb_frame"].astype(np.int64)),
+        "valid_fraction": pa.array(col["valid_fraction"].astype(np.float64)),
+        "file": pa.array(files, pa.string()),
+    }, schema=SAMPLE_SCHEMA)
+    _write_table(out / f"{cam}.parquet", index, options)
+    render_meta = render / "meta.json"
+    members = {name: {"dtype": str(_cast(name, np.asarray(arr[:0]), options["dtypes"],
+                                         sources[name]).dtype),
+                      "shape": list(arr.shape[1:])} for name, arr in arrays.items()}
+    desc = {"camera": cam, "count": n, "members": members,
+            "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
+                             if k in calib},
+            "T_cam_ref": calib.get("T_cam_ref"),
+            "render": read_json(render_meta) if render_meta.exists() else {},
+            "time_base": "t_ref: window end, reference clock (d435i), microseconds"}
+    (out / f"{cam}.json").write_text(dumps_json(desc))
+    return desc
+
+
+def _options(options: dict) -> dict:
+    opts = {**DEFAULT_OPTIONS, **(options or {})}
+    unknown = set(opts["representations"]) - set(REPRESENTATIONS)
+    if unknown:
+        raise ReleaseError(f"export.representations: unknown {sorted(unknown)}")
+    return opts
+
+
+# ---------------------------------------------------------------- entry point
+
+def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
+                     calib_json: Path, aligned_dir: Path, render_dir: Path, bag: Path,
+                     out_dir: Path, options: dict, cameras: list[str]) -> dict:
+    """Write ``out_dir`` (the recording's release folder) from its intermediates.
+
+    ``aligned_dir``/``render_dir`` hold one sub-folder per camera. Returns the recording's
+    metadata (also written as ``meta.json``). The folder appears in one rename on success.
+    """
+    ingest_dir, sync_json, calib_json = Path(ingest_dir), Path(sync_json), Path(calib_json)
+    aligned_dir, render_dir, bag, out_dir = (Path(aligned_dir), Path(render_dir), Path(bag),
+                                             Path(out_dir))
+    opts = _options(options)
+    clocks = load_clocks(sync_json)
+    sync_doc = read_json(sync_json)
+    calib_doc = read_json(calib_json)
+    raw = raw_digest(bag, opts.get("digest_cache"))
+    with atomic_path(out_dir) as tmp:
+        tmp.mkdir(parents=True)
+        counts: dict = {"events": {}, "imu": {}, "frames": {}, "samples": {}, "triggers": {}}
+        if opts["events"]:
+            (tmp / "events").mkdir()
+            for cam in cameras:
+                src = ingest_dir / "events" / f"{cam}.parquet"
+                if not src.exists():
+                    raise ReleaseError(f"{src}: events of camera {cam!r} missing ({rec_id})")
+                desc = export_events(src, tmp / "events" / f"{cam}.parquet",
+                                     _clock(clocks, cam, sync_json), opts)
+                (tmp / "events" / f"{cam}.json").write_text(dumps_json(desc))
+                counts["events"][cam] = desc["count"]
+                trig = ingest_dir / "events" / f"{cam}_trigger.parquet"
+                if trig.exists():
+                    counts["triggers"][cam] = export_triggers(
+                        trig, tmp / "events" / f"{cam}_trigger.parquet",
+                        _clock(clocks, cam, sync_json), opts)
+        if opts["imu"]:
+            imu_files = sorted((ingest_dir / "imu").glob("*.parquet"))
+            if imu_files:
+                (tmp / "imu").mkdir()
+            for src in imu_files:
+                counts["imu"][src.stem] = export_imu(
+                    src, tmp / "imu" / src.name, _clock(clocks, src.stem, src), opts)
+        if opts["frames"]:
+            (tmp / "frames").mkdir()
+            for stream in opts["frames"]:
+                desc = export_frames(ingest_dir, stream, tmp / "frames",
+                                     _clock(clocks, stream, sync_json), opts)
+                counts["frames"][stream] = desc["count"]
+        (tmp / "samples").mkdir()
+        for cam in cameras:
+            cam_calib = (calib_doc.get("cameras") or calib_doc).get(cam)
+            if cam_calib is None:
+                raise ReleaseError(f"{calib_json}: no calibration for camera {cam!r}")
+            desc = export_samples(cam, aligned_dir / cam, render_dir / cam, tmp / "samples",
+                                  cam_calib, opts)
+            counts["samples"][cam] = desc["count"]
+        (tmp / "sync.json").write_text(dumps_json(sync_doc))
+        (tmp / "calibration.json").write_text(dumps_json(calib_doc))
+        report = ingest_dir / "report.json"
+        if report.exists():
+            (tmp / "ingest_report.json").write_text(dumps_json(read_json(report)))
+        meta = recording_meta(rec_id, row, sync_doc, raw, bag, counts, opts, cameras)
+        (tmp / "meta.json").write_text(dumps_json(meta))
+        files = {p.relative_to(tmp).as_posix(): describe_file(p, p.relative_to(tmp).as_posix())
+                 for p in _files_under(tmp)}
+        (tmp / "files.json").write_text(dumps_json(files))
+    log.info("exported %s: %d files into %s", rec_id, len(files) + 1, out_dir)
+    return meta
+
+
+def recording_meta(rec_id: str, row: dict, sync_doc: dict, raw: dict, bag: Path,
+                   counts: dict, opts: dict, cameras: list[str]) -> dict:
+    """The recording's metadata: sheet row (no release-wide values), clocks, raw digest."""
+    clocks = {}
+    for name, c in (sync_doc.get("clocks") or {}).items():
+        clocks[name] = {"offset_us": c.get("offset_us"), "drift": c.get("drift"),
+                        "method": c.get("method"), "override": bool(c.get("override", False))}
+    overrides = {k: v for k, v in row.items() if k.endswith("_offset_us") and v not in (None, "")}
+    return {
+        "id": rec_id,
+        "row": {k: v for k, v in sorted(row.items()) if k != "split"},
+        "environment": row.get("environment"),
+        "lighting": row.get("lighting"),
+        "session": row.get("rig_session") or rec_id,
+        "cameras": list(cameras),
+        "raw": {"name": bag.name, "size": raw["size"], "sha256": raw["sha256"]},
+        "clocks": clocks,
+        "clock_mapping": "t_ref = offset_us + (1 + drift) * t_sensor; "
+                         "t_sensor = (t_ref - offset_us) / (1 + drift)",
+        "overrides": overrides,
+        "counts": counts,
+        "export_options": {k: v for k, v in sorted(opts.items()) if k != "digest_cache"},
+    }
+
+
+# ---------------------------------------------------------------- command line
+
+def add_cli(subparsers) -> None:
+    p = subparsers.add_parser("export", help="export one recording's release folder")
+    p.add_argument("rec")
+    p.add_argument("--work", default="work", type=Path)
+    p.add_argument("--bag", required=True, type=Path)
+    p.add_argument("--session", default=None)
+    p.add_argument("--cameras", nargs="+", default=["davis", "evk4"])
+    p.add_argument("--out", type=Path, default=None)
+    p.set_defaults(func=_cli)
+
+
+def _cli(args: argparse.Namespace) -> int:
+    w = args.work / args.rec
+    session = args.session or args.rec
+    export_recording(args.rec, {"id": args.rec}, w / "ingest", w / "sync.json",
+                     args.work / "calib" / session / "calibration.json", w / "aligned",
+                     w / "render", args.bag, args.out or w / "export", {}, args.cameras)
+    return 0

@@ -1,0 +1,169 @@
+"""mmid.export on small hand-written intermediates (docs/ARCHITECTURE.md layout)."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_export_fixtures import CLOCKS, make_intermediates
+
+from mmid.errors import ReleaseError
+from mmid.export import (
+    describe_file,
+    export_recording,
+    ms_index,
+    normalize_polarity,
+    npz_bytes,
+    raw_digest,
+)
+from mmid.io import read_json
+
+
+def _to_ref(t, clock):
+    off, drift = CLOCKS[clock]
+    return np.rint(off + (1 + drift) * t.astype(np.float64)).astype(np.int64)
+
+
+def test_export_layout_clock_polarity_and_index(tmp_path):
+    kw = make_intermediates(tmp_path, "rec_a", seed=1, polarity_pm1=True)
+    meta = export_recording(**kw)
+    out = kw["out_dir"]
+    src = pq.read_table(kw["ingest_dir"] / "events" / "davis.parquet")
+    ev = pq.read_table(out / "events" / "davis.parquet")
+    np.testing.assert_array_equal(ev.column("t").to_numpy(),
+                                  _to_ref(src.column("t").to_numpy(), "davis"))
+    np.testing.assert_array_equal(ev.column("p").to_numpy(),
+                                  (src.column("p").to_numpy() > 0).astype(np.uint8))
+    assert str(ev.schema.field("p").type) == "uint8"
+    assert pq.ParquetFile(out / "events" / "davis.parquet").metadata.row_group(0) \
+        .column(0).compression == "ZSTD"
+    info = read_json(out / "events" / "davis.json")
+    idx = np.load(out / "events" / "davis.index.npy")
+    t = ev.column("t").to_numpy()
+    k = np.arange(idx.size - 1)
+    # index[k] is the first row at or after each millisecond edge (brute force).
+    want = [int(np.argmax(t >= info["index_t0_us"] + 1000 * kk)) for kk in k]
+    np.testing.assert_array_equal(idx[:-1], want)
+    assert idx[-1] == t.size == info["count"]
+    np.testing.assert_array_equal(idx, ms_index(t, info["index_t0_us"]))
+
+    imu = pq.read_table(out / "imu" / "davis_imu.parquet")
+    src_imu = pq.read_table(kw["ingest_dir"] / "imu" / "davis_imu.parquet")
+    np.testing.assert_array_equal(imu.column("t").to_numpy(),
+                                  _to_ref(src_imu.column("t").to_numpy(), "davis"))
+    assert "t_record" not in imu.column_names
+    fr = pq.read_table(out / "frames" / "d435i_depth.parquet")
+    np.testing.assert_array_equal(
+        fr.column("t").to_numpy(),
+        pq.read_table(kw["ingest_dir"] / "frames" / "d435i_depth.parquet").column("t").to_numpy())
+    assert read_json(out / "frames" / "davis.json")["camera_info"]["frame_id"] == "davis"
+
+    # samples: every member equals its source, the index lists the files
+    index = pq.read_table(out / "samples" / "evk4.parquet")
+    assert index.column("file").to_pylist() == [f"samples/evk4/{i:06d}.npz" for i in range(3)]
+    with np.load(out / "samples" / "evk4" / "000002.npz") as z:
+        assert sorted(z.files) == sorted(["depth", "rgb", "acc", "sae", "behi", "tencode",
+                                          "eros", "voxel"])
+        np.testing.assert_array_equal(
+            z["voxel"], np.load(kw["render_dir"] / "evk4" / "voxel.npy")[2])
+        np.testing.assert_array_equal(
+            z["depth"], np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])
+
+    bag_sha = hashlib.sha256(kw["bag"].read_bytes()).hexdigest()
+    assert meta["raw"] == {"name": "rec_a.bag", "size": 4096, "sha256": bag_sha}
+    assert meta["clocks"]["davis"]["offset_us"] == CLOCKS["davis"][0]
+    assert "split" not in meta["row"]
+    files = read_json(out / "files.json")
+    on_disk = sorted(p.relative_to(out).as_posix() for p in out.rglob("*") if p.is_file())
+    assert sorted(files) == [f for f in on_disk if f != "files.json"]
+    for rel, entry in files.items():
+        assert entry["sha256"] == hashlib.sha256((out / rel).read_bytes()).hexdigest(), rel
+    assert files["events/evk4.parquet"]["rows"] == 4000
+    assert files["samples/davis/000000.npz"]["members"]["voxel"] == "float32[5, 16, 20]"
+
+
+def test_export_is_byte_reproducible(tmp_path):
+    kw = make_intermediates(tmp_path, "rec_b", seed=2)
+    export_recording(**kw)
+    first = read_json(kw["out_dir"] / "files.json")
+    first_bytes = (kw["out_dir"] / "files.json").read_bytes()
+    kw2 = dict(kw, out_dir=tmp_path / "again" / "export")
+    export_recording(**kw2)
+    assert (kw2["out_dir"] / "files.json").read_bytes() == first_bytes
+    assert read_json(kw2["out_dir"] / "meta.json") == read_json(kw["out_dir"] / "meta.json")
+    assert first  # non-empty listing
+
+
+def test_export_options_select_and_cast(tmp_path):
+    kw = make_intermediates(tmp_path, "rec_c", seed=3, cameras=("davis",))
+    kw["options"] = {"representations": ["acc", "sae"], "aligned": ["depth"],
+                     "dtypes": {"sae": "float16"}, "compression": "deflate", "frames": []}
+    export_recording(**kw)
+    out = kw["out_dir"]
+    with np.load(out / "samples" / "davis" / "000001.npz") as z:
+        assert sorted(z.files) == ["acc", "depth", "sae"]
+        assert z["sae"].dtype == np.float16
+    assert not (out / "frames").exists() or not any((out / "frames").iterdir())
+    assert read_json(out / "samples" / "davis.json")["members"]["sae"]["dtype"] == "float16"
+
+
+def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
+    kw = make_intermediates(tmp_path, "rec_d", seed=4)
+    os.remove(kw["render_dir"] / "evk4" / "eros.npy")
+    with pytest.raises(ReleaseError, match=r"evk4/eros\.npy"):
+        export_recording(**kw)
+    assert not kw["out_dir"].exists()
+    assert not list(kw["out_dir"].parent.glob(".export.tmp*"))
+
+    kw = make_intermediates(tmp_path / "b", "rec_e", seed=5)
+    np.save(kw["aligned_dir"] / "davis" / "depth.npy", np.zeros((2, 16, 20), np.float32))
+    with pytest.raises(ReleaseError, match=r"davis/depth\.npy: 2 samples"):
+        export_recording(**kw)
+
+    kw = make_intermediates(tmp_path / "c", "rec_f", seed=6)
+    kw["options"] = {"dtypes": {"acc": "float16"}}
+    with pytest.raises(ReleaseError, match="only floating-point"):
+        export_recording(**kw)
+
+
+def test_npz_bytes_deterministic_and_loadable(tmp_path):
+    arrays = {"a": np.arange(12, dtype=np.float32).reshape(3, 4), "b": np.ones(5, np.uint8)}
+    for comp in ("stored", "deflate"):
+        b1, b2 = npz_bytes(arrays, comp), npz_bytes(arrays, comp)
+        assert b1 == b2
+        p = tmp_path / f"{comp}.npz"
+        p.write_bytes(b1)
+        with np.load(p) as z:
+            np.testing.assert_array_equal(z["a"], arrays["a"])
+        assert describe_file(p, p.name)["members"] == {"a": "float32[3, 4]", "b": "uint8[5]"}
+
+
+def test_polarity_conventions():
+    for p in (np.array([0, 1, 1]), np.array([-1, 1, 1]), np.array([False, True, True])):
+        np.testing.assert_array_equal(normalize_polarity(p), [0, 1, 1])
+
+
+def test_raw_digest_file_dir_and_touch(tmp_path):
+    f = tmp_path / "x.bag"
+    f.write_bytes(b"abc" * 1000)
+    cache = tmp_path / "cache"
+    d1 = raw_digest(f, cache)
+    assert d1 == {"size": 3000, "sha256": hashlib.sha256(b"abc" * 1000).hexdigest()}
+    os.utime(f, ns=(1, 10**18))  # touched, unchanged: same digest
+    assert raw_digest(f, cache) == d1
+    f.write_bytes(b"abd" * 1000)  # changed content: the stat signature misses the cache
+    os.utime(f, ns=(1, 10**18 + 5))
+    assert raw_digest(f, cache)["sha256"] != d1["sha256"]
+    bag = tmp_path / "bagdir"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("m")
+    (bag / "b_0.db3").write_bytes(b"db")
+    listing = (f"{hashlib.sha256(b'db').hexdigest()}  b_0.db3\n"
+               f"{hashlib.sha256(b'm').hexdigest()}  metadata.yaml\n")
+    assert raw_digest(bag) == {"size": 3,
+                               "sha256": hashlib.sha256(listing.encode()).hexdigest()}
+    with pytest.raises(ReleaseError, match="not found"):
+        raw_digest(tmp_path / "nope.bag")
