@@ -1,0 +1,186 @@
+"""Release samples into tensors: one input modality and the depth, at the model's resolution.
+
+The baseline reads a release through a *provider*: a callable
+``provider(split, camera, modality)`` that yields ``(recording, input, depth)`` per sample,
+with ``input`` as released (see :data:`MODALITIES`) and ``depth`` float32 metres (0 invalid).
+:func:`release_provider` is the one adapter onto a release folder; tests pass their own.
+
+Scaling to the generators' [-1, 1] (tanh) range:
+
+- depth: ``2 * clip(d, 0, d_max) / d_max - 1``; invalid pixels become -1 (distance 0).
+- SAE: per sample, the pixels with an event (non-zero) are mapped from [min, max] of their
+  timestamps to [0, 1], pixels without one stay 0; then to [-1, 1]. The SAE holds absolute times, which grow along a recording, so only a
+  per-sample range makes two windows comparable.
+- the voxel grid: divided by the largest absolute value over the train split (zero stays zero).
+- every other modality: [lo, hi] over the train split to [-1, 1] (for uint8 images usually
+  [0, 255]; for acc [-1, 1]; for a 0/1 BEHI [0, 1]).
+
+Resizing to the model's resolution: inputs by area averaging, depth by nearest neighbour
+(averaging would blend invalid pixels into valid ones).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from mmid.errors import ReleaseError
+
+# modality -> (expected ndim of one released sample, channel layout)
+MODALITIES: dict[str, str] = {
+    "rgb": "hwc",      # (H, W, 3) uint8, RGB reprojected into the event camera
+    "acc": "hw",       # (H, W) int8 in {-1, 0, 1}
+    "behi": "hw",      # (H, W) uint8
+    "sae": "hw",       # (H, W) float32 timestamps
+    "tencode": "hwc",  # (H, W, 3) uint8
+    "eros": "hw",      # (H, W) uint8
+    "voxel": "chw",    # (B, H, W) float32
+}
+
+Provider = Callable[[str, str, str], Iterable[tuple[str, np.ndarray, np.ndarray]]]
+
+
+def release_provider(release_dir: Path) -> Provider:
+    """The adapter onto a release folder, through the release's own Python API."""
+    from mmid.dataset import open_release
+
+    release = open_release(release_dir)
+
+    def provider(split: str, camera: str, modality: str) -> Iterator[tuple]:
+        for sample in release.samples(split, camera, modalities=[modality, "depth"]):
+            yield str(sample["recording"]), sample[modality], sample["depth"]
+
+    return provider
+
+
+def to_chw(modality: str, x: np.ndarray, where: str) -> np.ndarray:
+    """A released sample as float32 (C, H, W)."""
+    layout = MODALITIES[modality]
+    x = np.asarray(x)
+    ok = {"hw": x.ndim == 2, "hwc": x.ndim == 3 and x.shape[-1] == 3, "chw": x.ndim == 3}
+    if not ok[layout]:
+        raise ReleaseError(f"{where}: {modality} has shape {x.shape}, expected layout {layout}")
+    x = x.astype(np.float32)
+    if not np.all(np.isfinite(x)):
+        raise ReleaseError(f"{where}: {modality} holds NaN or infinite values")
+    if layout == "hw":
+        return x[None]
+    if layout == "hwc":
+        return np.ascontiguousarray(x.transpose(2, 0, 1))
+    return x
+
+
+def resize_chw(x: np.ndarray, width: int, height: int) -> np.ndarray:
+    if x.shape[1:] == (height, width):
+        return x
+    return np.stack([cv2.resize(c, (width, height), interpolation=cv2.INTER_AREA) for c in x])
+
+
+def resize_depth(d: np.ndarray, width: int, height: int) -> np.ndarray:
+    d = np.nan_to_num(np.asarray(d, dtype=np.float32), nan=0.0, posinf=0.0, neginf=0.0)
+    if d.shape == (height, width):
+        return d
+    return cv2.resize(d, (width, height), interpolation=cv2.INTER_NEAREST)
+
+
+def sae_unit(x: np.ndarray) -> np.ndarray:
+    """Per-sample SAE scaling to [0, 1] over the pixels that saw an event (others stay 0)."""
+    hit = x != 0
+    if not hit.any():
+        return np.zeros_like(x)
+    lo, hi = float(x[hit].min()), float(x[hit].max())
+    out = np.zeros_like(x)
+    out[hit] = (x[hit] - lo) / (hi - lo) if hi > lo else 1.0
+    return out
+
+
+@dataclass(frozen=True)
+class Scaling:
+    """How one modality maps to [-1, 1]: ``2 * (x - lo) / (hi - lo) - 1``, clipped."""
+
+    kind: str  # "range", "sae" or "symmetric"
+    lo: float
+    hi: float
+
+    def apply(self, x: np.ndarray) -> np.ndarray:
+        if self.kind == "sae":
+            return 2.0 * sae_unit(x) - 1.0
+        if self.hi <= self.lo:
+            return np.zeros_like(x)
+        return np.clip(2.0 * (x - self.lo) / (self.hi - self.lo) - 1.0, -1.0, 1.0)
+
+    def as_dict(self) -> dict:
+        return {"kind": self.kind, "lo": self.lo, "hi": self.hi}
+
+
+def fit_scaling(modality: str, inputs: list[np.ndarray]) -> Scaling:
+    """The scaling of one modality, from its train-split samples (float32 (C, H, W) each)."""
+    if modality == "sae":
+        return Scaling("sae", 0.0, 1.0)
+    lo = min(float(x.min()) for x in inputs)
+    hi = max(float(x.max()) for x in inputs)
+    if modality == "voxel":
+        m = max(abs(lo), abs(hi))
+        return Scaling("symmetric", -m, m)
+    return Scaling("range", lo, hi)
+
+
+@dataclass
+class Split:
+    """One split of one modality and camera, at the model's resolution."""
+
+    recordings: list[str]      # per sample
+    inputs: list[np.ndarray]   # per sample, float32 (C, H, W) as released (resized)
+    depth: np.ndarray          # (N, H, W) float32 metres, 0 invalid
+
+    def __len__(self) -> int:
+        return len(self.recordings)
+
+    @property
+    def channels(self) -> int:
+        return self.inputs[0].shape[0]
+
+
+def load_split(provider: Provider, split: str, camera: str, modality: str, width: int,
+               height: int) -> Split:
+    """Every sample of a split, resized; checks shapes and channel counts as it goes."""
+    recs: list[str] = []
+    inputs: list[np.ndarray] = []
+    depths: list[np.ndarray] = []
+    for rec, x, d in provider(split, camera, modality):
+        where = f"split {split}, camera {camera}, recording {rec}, sample {len(recs)}"
+        x = to_chw(modality, x, where)
+        d = np.asarray(d)
+        if d.ndim != 2:
+            raise ReleaseError(f"{where}: depth has shape {d.shape}, expected (H, W)")
+        if inputs and x.shape[0] != inputs[0].shape[0]:
+            raise ReleaseError(f"{where}: {modality} has {x.shape[0]} channels, earlier "
+                               f"samples {inputs[0].shape[0]}")
+        recs.append(rec)
+        inputs.append(resize_chw(x, width, height))
+        depths.append(resize_depth(d, width, height))
+    depth = np.stack(depths) if depths else np.zeros((0, height, width), np.float32)
+    return Split(recs, inputs, depth)
+
+
+def input_tensor(split: Split, scaling: Scaling) -> torch.Tensor:
+    """(N, C, H, W) float32 in [-1, 1]."""
+    return torch.from_numpy(np.stack([scaling.apply(x) for x in split.inputs])
+                            .astype(np.float32))
+
+
+def depth_tensor(depth_m: np.ndarray, d_max: float) -> torch.Tensor:
+    """(N, 1, H, W) float32 in [-1, 1] from metres."""
+    n = np.clip(depth_m, 0.0, d_max) / d_max
+    return torch.from_numpy((2.0 * n - 1.0).astype(np.float32)[:, None])
+
+
+def depth_from_output(y: torch.Tensor, d_max: float) -> np.ndarray:
+    """Generator output (N, 1, H, W) in [-1, 1] back to metres (N, H, W)."""
+    return ((y[:, 0].detach().cpu().numpy().astype(np.float64) + 1.0) * 0.5 * d_max) \
+        .astype(np.float32)
