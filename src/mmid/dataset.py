@@ -1,0 +1,121 @@
+"""Load a released mmid dataset with numpy and pyarrow alone.
+
+    rel = open_release("release/0.1.0")
+    for s in rel.samples("train", "davis", modalities=["depth", "acc"]):
+        s["depth"]  # (H, W) float32 metres, 0 = invalid
+
+Every timestamp is int64 microseconds in the reference (D435i) clock.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from mmid.errors import ReleaseError
+
+SPLITS = ("train", "val", "test")
+
+
+@dataclass(frozen=True)
+class Release:
+    """An opened release folder: its splits and recordings."""
+
+    root: Path
+    splits: dict[str, list[str]]
+
+    @property
+    def recordings(self) -> list[str]:
+        return sorted(r for recs in self.splits.values() for r in recs)
+
+    def recording_dir(self, rec: str) -> Path:
+        d = self.root / "recordings" / rec
+        if not d.is_dir():
+            raise ReleaseError(f"{d}: no such recording in the release")
+        return d
+
+    def meta(self, rec: str) -> dict:
+        return json.loads((self.recording_dir(rec) / "meta.json").read_text())
+
+    def sample_index(self, rec: str, camera: str) -> dict[str, np.ndarray]:
+        """The recording's ``samples/{camera}.parquet`` as numpy columns."""
+        p = self.recording_dir(rec) / "samples" / f"{camera}.parquet"
+        if not p.exists():
+            raise ReleaseError(f"{p}: camera {camera!r} has no samples in {rec}")
+        t = pq.read_table(p)
+        return {c: t.column(c).to_numpy(zero_copy_only=False) for c in t.column_names}
+
+    def sample(self, rec: str, camera: str, i: int,
+               modalities: list[str] | None = None) -> dict[str, np.ndarray]:
+        """Sample ``i`` of a recording: the chosen arrays (all by default), read alone."""
+        path = self.recording_dir(rec) / "samples" / camera / f"{int(i):06d}.npz"
+        if not path.exists():
+            raise ReleaseError(f"{path}: no sample {i} for camera {camera!r} in {rec}")
+        with np.load(path, allow_pickle=False) as z:
+            names = z.files if modalities is None else list(modalities)
+            missing = [m for m in names if m not in z.files]
+            if missing:
+                raise ReleaseError(f"{path}: no member(s) {missing}; it has {z.files}")
+            return {m: z[m] for m in names}
+
+    def samples(self, split: str, camera: str,
+                modalities: list[str] | None = None) -> Iterator[dict]:
+        """Every sample of a split in recording, then sample order.
+
+        Each item holds the chosen arrays plus ``rec``, ``index`` and ``t_ref``.
+        """
+        if split not in self.splits:
+            raise ReleaseError(f"{self.root}: no split {split!r} (have {sorted(self.splits)})")
+        for rec in self.splits[split]:
+            idx = self.sample_index(rec, camera)
+            for i, t in zip(idx["sample"], idx["t_ref"], strict=True):
+                item: dict = self.sample(rec, camera, int(i), modalities)
+                item.update(rec=rec, index=int(i), t_ref=int(t))
+                yield item
+
+    def events(self, rec: str, camera: str, t0_us: int, t1_us: int) -> dict[str, np.ndarray]:
+        """Events with ``t0_us <= t < t1_us`` (reference clock), read through the ms index."""
+        d = self.recording_dir(rec) / "events"
+        info = json.loads((d / f"{camera}.json").read_text())
+        index = np.load(d / f"{camera}.index.npy", mmap_mode="r")
+        step, base = int(info["index_step_us"]), int(info["index_t0_us"])
+        k0 = int(np.clip((t0_us - base) // step, 0, index.size - 1))
+        k1 = int(np.clip(-(-(t1_us - base) // step), 0, index.size - 1))
+        r0, r1 = int(index[k0]), int(index[k1])
+        pf = pq.ParquetFile(d / f"{camera}.parquet")
+        table = _read_rows(pf, r0, r1)
+        cols = {c: table.column(c).to_numpy() for c in ("t", "x", "y", "p")}
+        keep = (cols["t"] >= t0_us) & (cols["t"] < t1_us)
+        return {c: v[keep] for c, v in cols.items()}
+
+
+def _read_rows(pf: pq.ParquetFile, r0: int, r1: int):
+    """Rows ``[r0, r1)`` of a Parquet file, reading only the row groups that hold them."""
+    groups, starts, pos = [], [], 0
+    for g in range(pf.metadata.num_row_groups):
+        n = pf.metadata.row_group(g).num_rows
+        if pos < r1 and pos + n > r0:
+            groups.append(g)
+            starts.append(pos)
+        pos += n
+    if not groups:
+        return pf.schema_arrow.empty_table()
+    table = pf.read_row_groups(groups)
+    return table.slice(r0 - starts[0], r1 - r0)
+
+
+def open_release(path: str | Path) -> Release:
+    """Open a release folder (the one holding ``splits/`` and ``recordings/``)."""
+    root = Path(path)
+    splits = {}
+    for s in SPLITS:
+        p = root / "splits" / f"{s}.txt"
+        if not p.exists():
+            raise ReleaseError(f"{p}: missing; is {root} a release folder?")
+        splits[s] = p.read_text().split()
+    return Release(root, splits)

@@ -1,0 +1,59 @@
+"""mmid.dataset: open a built release and read samples and events with numpy/pyarrow."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_export_fixtures import make_intermediates
+
+from mmid.dataset import open_release
+from mmid.errors import ReleaseError
+from mmid.export import export_recording
+from mmid.release import build_release
+
+
+@pytest.fixture(scope="module")
+def release(tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds")
+    rows = {}
+    for i, rec in enumerate(("ra", "rb")):
+        kw = make_intermediates(root, rec, seed=10 + i)
+        kw["out_dir"] = root / "release" / "recordings" / rec
+        export_recording(**kw)
+        rows[rec] = dict(kw["row"], split="train" if rec == "ra" else "test")
+    build_release("1", rows, root / "release" / "recordings", root / "release", {}, {})
+    return root
+
+
+def test_samples_of_a_split(release):
+    rel = open_release(release / "release")
+    assert rel.splits["train"] == ["ra"] and rel.splits["test"] == ["rb"]
+    items = list(rel.samples("train", "davis", modalities=["depth", "acc"]))
+    assert [it["index"] for it in items] == [0, 1, 2]
+    src = np.load(release / "work" / "ra" / "aligned" / "davis" / "depth.npy")
+    np.testing.assert_array_equal(items[1]["depth"], src[1])
+    assert set(items[0]) == {"depth", "acc", "rec", "index", "t_ref"}
+    full = rel.sample("rb", "evk4", 2)
+    assert full["voxel"].shape == (5, 18, 24) and full["tencode"].shape == (18, 24, 3)
+    with pytest.raises(ReleaseError, match="no member"):
+        rel.sample("rb", "evk4", 0, modalities=["nope"])
+    with pytest.raises(ReleaseError, match="no split"):
+        next(rel.samples("holdout", "davis"))
+
+
+def test_events_window_matches_brute_force(release):
+    rel = open_release(release / "release")
+    t = pq.read_table(release / "release" / "recordings" / "ra" / "events" / "evk4.parquet")
+    tt = t.column("t").to_numpy()
+    t0, t1 = int(tt[100]) + 17, int(tt[3000]) - 3
+    ev = rel.events("ra", "evk4", t0, t1)
+    keep = (tt >= t0) & (tt < t1)
+    np.testing.assert_array_equal(ev["t"], tt[keep])
+    np.testing.assert_array_equal(ev["x"], t.column("x").to_numpy()[keep])
+    assert rel.events("ra", "evk4", 0, 10)["t"].size == 0
+
+
+def test_open_release_rejects_a_non_release(tmp_path):
+    with pytest.raises(ReleaseError, match="release folder"):
+        open_release(tmp_path)
