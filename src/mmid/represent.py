@@ -1,0 +1,511 @@
+"""Event representations: pure functions from event arrays (x, y, t, p) to dense arrays.
+
+Every function takes the events of one sensor as four equal-length 1-D arrays, ``t`` sorted
+(non-decreasing, integer microseconds), ``x``/``y`` pixel coordinates inside the sensor and
+``p`` the polarity as 0/1, -1/+1 or bool (ON = 1 / +1 / True). Inputs are never modified.
+Coordinates outside the sensor, times that go back, or polarities other than those raise
+:class:`EventError` naming the offending event's position.
+
+Windows are half-open, ``[t_start, t_end)``; events outside are ignored. The conventions,
+exactly as computed:
+
+- ``accumulated_polarity``: int8, ``sign(sum(+1 for ON, -1 for OFF))`` per pixel, in {-1,0,1}.
+- ``sae``: float32, ``(t - t_start) / (t_end - t_start)`` of the latest event at the pixel,
+  in [0, 1); empty pixels are 0 (so an event exactly at ``t_start`` reads like an empty pixel).
+- ``behi``: uint8, 1 where any event fell in the window, else 0.
+- ``tencode``: uint8 ``(H, W, 3)`` in RGB order. ON gives (0, G, 255), OFF (255, G, 0), with
+  ``G = 255 (t_max - t) / (t_max - t_min)``, ``t_min = t_start``, ``t_max = t_end``, rounded
+  half up in exact integer arithmetic, so G is in [0, 255] and the oldest events are
+  brightest; empty pixels are (0, 0, 0), which no event produces (R or B is 255).
+- "Latest event" (SAE, Tencode): the largest ``t``; among events with the same pixel and the
+  same ``t``, the one that comes last in the arrays.
+- ``voxel_grid``: float32 ``(B, H, W)``, identical to ``events_to_voxel_grid`` of the
+  E2VID/E2Depth code: ``t* = (B - 1)(t - t0) / dT`` with ``t0`` and ``t0 + dT`` the first and
+  last event of the window (``dT = 1`` when it is 0), each event adds ``p (1 - frac(t*))`` to
+  bin ``floor(t*)`` and ``p frac(t*)`` to the next bin (dropped past the last bin), ``p`` in
+  -1/+1, accumulated in the same order as that code (all left shares, then all right shares,
+  each float64 sum rounded to float32). An empty window gives zeros (E2VID fails there).
+  ``normalize_voxel_grid`` is the separate, optional normalization.
+- EROS (:class:`ErosSurface`, :func:`eros`): as in the authors' implementation
+  (robotology/event-driven, ``EROS::update``): each event multiplies the ``k x k`` square
+  centred on it (clipped at the sensor border, the event's own pixel included) by
+  ``d = p ** (1 / k)`` and then sets its own pixel to 255. ``k`` is the side of the square
+  (odd; the half-width is ``k // 2``); the dataset paper calls it a "radius" but uses the same
+  ``k`` in ``d = p^(1/k)``, as the code does. State is float64 from 0 (the authors keep 8-bit
+  state; the issue asks for float64) and the frame is the state rounded half to even to
+  uint8. A value that decays to 0.5 or below is set to 0: it rounds to 0 and only decays
+  further, so no frame changes (the state differs from a plain float64 loop only there).
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+
+from mmid.errors import BagError, ConfigError
+
+REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
+
+# Bits of the window kernel's ``flags``: which outputs to compute.
+_ACC, _SAE, _BEHI, _TENC, _VOX = 1, 2, 4, 8, 16
+_T_MIN = np.iinfo(np.int64).min
+
+
+class EventError(BagError):
+    """Events that break the contract: outside the sensor, out of time order, bad polarity."""
+
+
+# ---------------------------------------------------------------------------------------------
+# Input checking
+
+
+def _check_coord(a: np.ndarray, size: int, name: str) -> np.ndarray:
+    a = np.asarray(a)
+    if a.dtype == np.uint16:
+        return np.ascontiguousarray(a)
+    if a.dtype.kind not in "iu":
+        raise EventError(f"{name} must be an integer array, got dtype {a.dtype}")
+    bad = np.flatnonzero((a < 0) | (a >= size))
+    if bad.size:
+        i = int(bad[0])
+        raise EventError(f"event {i}: {name}={int(a[i])} is outside the sensor "
+                         f"({name} must be in [0, {size - 1}])")
+    return a.astype(np.uint16)
+
+
+def _check_polarity(p: np.ndarray) -> np.ndarray:
+    p = np.asarray(p)
+    if p.dtype == np.bool_:
+        return np.ascontiguousarray(p).view(np.uint8)
+    if p.dtype == np.uint8:
+        return np.ascontiguousarray(p)  # values above 1 are caught by the check kernel
+    if p.dtype.kind not in "iu":
+        raise EventError(f"polarity must be 0/1, -1/+1 or bool, got dtype {p.dtype}")
+    bad = np.flatnonzero((p < -1) | (p > 1))
+    if bad.size:
+        i = int(bad[0])
+        raise EventError(f"event {i}: polarity {int(p[i])} is not 0/1, -1/+1 or bool")
+    return (p > 0).view(np.uint8)
+
+
+def canonical_events(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+                     width: int, height: int) -> tuple[np.ndarray, ...]:
+    """Check events and return them as contiguous (uint16, uint16, int64, uint8 0/1) arrays.
+
+    Arrays already in those dtypes are passed through without a copy (never written to).
+    """
+    if not (0 < width <= 65535 and 0 < height <= 65535):
+        raise ConfigError(f"sensor size {width}x{height} is not in 1..65535")
+    arrays = [np.asarray(a) for a in (x, y, t, p)]
+    if any(a.ndim != 1 for a in arrays) or len({a.size for a in arrays}) != 1:
+        raise EventError("x, y, t, p must be 1-D arrays of one length, got shapes "
+                         + ", ".join(str(a.shape) for a in arrays))
+    xs = _check_coord(arrays[0], width, "x")
+    ys = _check_coord(arrays[1], height, "y")
+    if arrays[2].dtype.kind not in "iu":
+        raise EventError(f"t must be integer microseconds, got dtype {arrays[2].dtype}")
+    ts = np.ascontiguousarray(arrays[2], dtype=np.int64)
+    ps = _check_polarity(arrays[3])
+    check_events(xs, ys, ts, ps, width, height)
+    return xs, ys, ts, ps
+
+
+@numba.njit(cache=True, nogil=True)
+def _check_kernel(x, y, t, p, width, height, t_prev):  # pragma: no cover - compiled
+    prev = t_prev
+    for i in range(t.size):
+        if x[i] >= width:
+            return 1, i
+        if y[i] >= height:
+            return 2, i
+        if t[i] < prev:
+            return 3, i
+        prev = t[i]
+        if p[i] > 1:
+            return 4, i
+    return 0, -1
+
+
+def check_events(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, width: int,
+                 height: int, t_prev: int = _T_MIN, where: str = "event", offset: int = 0) -> None:
+    """Raise :class:`EventError` for the first bad event of canonical arrays.
+
+    ``where`` and ``offset`` shape the message (``"events/evk4.parquet row"``, the global row
+    of element 0); ``t_prev`` is the time of the event before element 0, so chunked checks
+    also catch a step back across a chunk boundary.
+    """
+    code, i = _check_kernel(x, y, t, p, width, height, t_prev)
+    if code == 0:
+        return
+    at = f"{where} {offset + i}"
+    if code == 1:
+        raise EventError(f"{at}: x={int(x[i])} is outside the {width}x{height} sensor")
+    if code == 2:
+        raise EventError(f"{at}: y={int(y[i])} is outside the {width}x{height} sensor")
+    if code == 3:
+        before = int(t[i - 1]) if i > 0 else int(t_prev)
+        raise EventError(f"{at}: t={int(t[i])} goes back in time (previous event t={before})")
+    raise EventError(f"{at}: polarity {int(p[i])} is not 0/1, -1/+1 or bool")
+
+
+def _check_window(t_start: int, t_end: int) -> None:
+    if not t_end > t_start:
+        raise ConfigError(f"window [{t_start}, {t_end}) is empty: t_end must exceed t_start")
+
+
+# ---------------------------------------------------------------------------------------------
+# The window kernel: every windowed representation from one pass over the window's events
+
+
+@numba.njit(cache=True, nogil=True)
+def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
+                   acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
+    """Fill the requested outputs from the events of one window (already cut to it).
+
+    ``last`` (int64, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found.
+    """
+    n = t.size
+    height, width = last.shape
+    do_acc = (flags & 1) != 0
+    need_last = (flags & (2 | 4 | 8)) != 0
+    for i in range(n):
+        xi = x[i]
+        yi = y[i]
+        if need_last:
+            last[yi, xi] = i  # time-sorted input: the final write is the latest event
+        if do_acc:
+            count[yi, xi] += 1 if p[i] != 0 else -1
+    if (flags & 16) != 0:
+        bins = vox.shape[0]
+        vox[:] = 0.0
+        if n > 0:
+            t0 = t[0]
+            span = t[n - 1] - t0
+            denom = float(span) if span != 0 else 1.0
+            scale = float(bins - 1)
+            # E2VID adds every left share before any right share, and float32 sums depend on
+            # order. Bin b gets left shares only from the events with floor(t*) = b and right
+            # shares only from those with floor(t*) = b - 1; in sorted input both are
+            # contiguous runs, so bin by bin "lefts of run b, then rights of run b - 1" is
+            # E2VID's order while touching one bin plane at a time.
+            i = 0
+            prev_a = 0
+            prev_b = 0
+            for b in range(bins):
+                a = i
+                while i < n:
+                    ts = scale * float(t[i] - t0) / denom
+                    if int(ts) != b:
+                        break
+                    pol = 1.0 if p[i] != 0 else -1.0
+                    vox[b, y[i], x[i]] += pol * (1.0 - (ts - b))
+                    i += 1
+                for j in range(prev_a, prev_b):
+                    ts = scale * float(t[j] - t0) / denom
+                    pol = 1.0 if p[j] != 0 else -1.0
+                    vox[b, y[j], x[j]] += pol * (ts - (b - 1))
+                prev_a = a
+                prev_b = i
+    span_w = t_end - t_start
+    do_sae = (flags & 2) != 0
+    do_behi = (flags & 4) != 0
+    do_tenc = (flags & 8) != 0
+    for r in range(height):
+        for c in range(width):
+            if do_acc:
+                s = count[r, c]
+                acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
+                count[r, c] = 0
+            if not need_last:
+                continue
+            j = last[r, c]
+            if j < 0:
+                if do_sae:
+                    sae[r, c] = 0.0
+                if do_behi:
+                    behi[r, c] = 0
+                if do_tenc:
+                    tenc[r, c, 0] = 0
+                    tenc[r, c, 1] = 0
+                    tenc[r, c, 2] = 0
+                continue
+            last[r, c] = -1
+            tj = t[j]
+            if do_sae:
+                sae[r, c] = float(tj - t_start) / float(span_w)
+            if do_behi:
+                behi[r, c] = 1
+            if do_tenc:
+                g = (510 * (t_end - tj) + span_w) // (2 * span_w)
+                tenc[r, c, 1] = g
+                if p[j] != 0:
+                    tenc[r, c, 0] = 0
+                    tenc[r, c, 2] = 255
+                else:
+                    tenc[r, c, 0] = 255
+                    tenc[r, c, 2] = 0
+
+
+class WindowScratch:
+    """Per-pixel scratch and output buffers of one sensor, reused from window to window."""
+
+    def __init__(self, width: int, height: int, reprs: tuple[str, ...] | list[str],
+                 bins: int = 5) -> None:
+        if bins < 1:
+            raise ConfigError(f"voxel grid needs at least 1 bin, got {bins}")
+        self.width, self.height, self.bins = width, height, bins
+        self.flags = 0
+        shape = (height, width)
+        self.last = np.full(shape, -1, dtype=np.int64)
+        self.count = np.zeros(shape, dtype=np.int32)
+
+        def buf(name: str, bit: int, dims: tuple[int, ...], dtype: type) -> np.ndarray:
+            if name in reprs:
+                self.flags |= bit
+                return np.zeros(dims, dtype=dtype)
+            return np.zeros((0,) * len(dims), dtype=dtype)
+
+        self.acc = buf("acc", _ACC, shape, np.int8)
+        self.sae = buf("sae", _SAE, shape, np.float32)
+        self.behi = buf("behi", _BEHI, shape, np.uint8)
+        self.tencode = buf("tencode", _TENC, (height, width, 3), np.uint8)
+        self.voxel = buf("voxel", _VOX, (bins, height, width), np.float32)
+
+    def render(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+               t_start: int, t_end: int) -> None:
+        """Fill the buffers from canonical, checked events of exactly one window."""
+        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), self.flags,
+                       self.last, self.count, self.acc, self.sae, self.behi, self.tencode,
+                       self.voxel)
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        names = {"acc": _ACC, "sae": _SAE, "behi": _BEHI, "tencode": _TENC, "voxel": _VOX}
+        return {n: getattr(self, n) for n, bit in names.items() if self.flags & bit}
+
+
+def window_slice(t: np.ndarray, t_start: int, t_end: int) -> slice:
+    """The positions of sorted ``t`` inside the half-open window ``[t_start, t_end)``."""
+    a = int(np.searchsorted(t, t_start, side="left"))
+    b = int(np.searchsorted(t, t_end, side="left"))
+    return slice(a, max(a, b))
+
+
+def _one(name: str, x, y, t, p, width, height, t_start, t_end, bins=5) -> np.ndarray:
+    _check_window(t_start, t_end)
+    xs, ys, ts, ps = canonical_events(x, y, t, p, width, height)
+    w = window_slice(ts, t_start, t_end)
+    scratch = WindowScratch(width, height, (name,), bins)
+    scratch.render(xs[w], ys[w], ts[w], ps[w], t_start, t_end)
+    return getattr(scratch, name)
+
+
+# ---------------------------------------------------------------------------------------------
+# The public pure functions
+
+
+def accumulated_polarity(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+                         width: int, height: int, t_start: int, t_end: int) -> np.ndarray:
+    """Sign of the per-pixel sum of +1 (ON) / -1 (OFF) over ``[t_start, t_end)``: int8 (H, W)."""
+    return _one("acc", x, y, t, p, width, height, t_start, t_end)
+
+
+def sae(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+        width: int, height: int, t_start: int, t_end: int) -> np.ndarray:
+    """Surface of active events, ``(t_latest - t_start) / (t_end - t_start)``: float32 (H, W).
+
+    Values lie in [0, 1); pixels without an event are 0.
+    """
+    return _one("sae", x, y, t, p, width, height, t_start, t_end)
+
+
+def behi(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+         width: int, height: int, t_start: int, t_end: int) -> np.ndarray:
+    """Binary event history image: 1 where any event fell in the window, else 0; uint8 (H, W)."""
+    return _one("behi", x, y, t, p, width, height, t_start, t_end)
+
+
+def tencode(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+            width: int, height: int, t_start: int, t_end: int) -> np.ndarray:
+    """Tencode, uint8 (H, W, 3) RGB: ON (0, G, 255), OFF (255, G, 0), empty (0, 0, 0).
+
+    ``G = round_half_up(255 (t_end - t) / (t_end - t_start))`` of the latest event.
+    """
+    return _one("tencode", x, y, t, p, width, height, t_start, t_end)
+
+
+def voxel_grid(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+               width: int, height: int, t_start: int, t_end: int, bins: int = 5) -> np.ndarray:
+    """E2VID/E2Depth voxel grid of the window's events: float32 (bins, H, W), not normalized."""
+    return _one("voxel", x, y, t, p, width, height, t_start, t_end, bins)
+
+
+def normalize_voxel_grid(grid: np.ndarray) -> np.ndarray:
+    """E2VID's normalization as a separate step: non-zero entries to mean 0 and std 1.
+
+    Mean and standard deviation are taken over the non-zero entries only, the standard
+    deviation with Bessel's correction as ``torch.Tensor.std`` does in E2VID; zeros stay 0.
+    Computed in float64 and rounded to float32. With fewer than two non-zero entries, or
+    all of them equal, the entries are only centred (E2VID would divide by 0 or NaN).
+    Returns a new array.
+    """
+    out = np.array(grid, dtype=np.float32, copy=True)
+    nz = out != 0
+    n = int(nz.sum())
+    if n == 0:
+        return out
+    vals = out[nz].astype(np.float64)
+    mean = vals.mean()
+    std = vals.std(ddof=1) if n > 1 else 0.0
+    out[nz] = (vals - mean) / std if std > 0 else vals - mean
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# EROS
+#
+# The surface is kept as a per-pixel count n of decays since the pixel was last set to 255:
+# its float64 value is table[n], where table[0] = 255 and table[n] = table[n - 1] * d is the
+# very product a float64 surface would hold after n multiplications, so values are bitwise
+# those of a float64 surface. A count is small (one byte at the defaults), which keeps the
+# whole surface in cache; that is where EROS's speed comes from.
+
+_EROS_MAX_STEPS = 1 << 24
+
+
+def eros_decay(k: int, p: float) -> float:
+    """``d = p ** (1 / k)``, after checking ``k`` (odd, >= 1) and ``p`` (0 < p < 1)."""
+    if not (isinstance(k, int | np.integer) and k >= 1 and k % 2 == 1):
+        raise ConfigError(f"EROS k={k!r} must be an odd integer >= 1 (the side of the square; "
+                          "the authors' code silently uses k+1 for even k)")
+    if not 0.0 < float(p) < 1.0:
+        raise ConfigError(f"EROS p={p!r} must lie strictly between 0 and 1")
+    return float(p) ** (1.0 / int(k))
+
+
+def eros_table(decay: float) -> np.ndarray:
+    """Surface values after n decays: 255, 255 d, (255 d) d, ... down to the first value that
+    is <= 0.5, which is replaced by 0 (the last entry)."""
+    values = [255.0]
+    while values[-1] > 0.5:
+        if len(values) > _EROS_MAX_STEPS:
+            raise ConfigError(f"EROS decay {decay!r} is too close to 1: more than "
+                              f"{_EROS_MAX_STEPS} events to fade a pixel")
+        values.append(values[-1] * decay)
+    values[-1] = 0.0
+    return np.array(values, dtype=np.float64)
+
+
+@numba.njit(cache=True, nogil=True)
+def _eros_kernel(steps, x, y, half, nmax):  # pragma: no cover - compiled
+    height, width = steps.shape
+    one = steps.dtype.type(1)
+    for i in range(x.size):
+        xi = np.int64(x[i])
+        yi = np.int64(y[i])
+        if half == 3 and 3 <= yi < height - 3 and 3 <= xi < width - 3:
+            # The default k = 7 away from the border: fixed bounds let the compiler unroll.
+            for dr in range(7):
+                row = steps[yi - 3 + dr]
+                for dc in range(7):
+                    s = row[xi - 3 + dc]
+                    row[xi - 3 + dc] = s + one * (s < nmax)
+        else:
+            r0 = max(yi - half, 0)
+            r1 = min(yi + half + 1, height)
+            c0 = max(xi - half, 0)
+            c1 = min(xi + half + 1, width)
+            for r in range(r0, r1):
+                row = steps[r]
+                for c in range(c0, c1):
+                    s = row[c]
+                    row[c] = s + one * (s < nmax)
+        steps[yi, xi] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _eros_frame_kernel(steps, lut, out):  # pragma: no cover - compiled
+    height, width = steps.shape
+    for r in range(height):
+        for c in range(width):
+            out[r, c] = lut[steps[r, c]]
+
+
+class ErosSurface:
+    """The EROS surface of one sensor, kept across windows for a whole recording.
+
+    ``update(x, y)`` applies events in the order given; ``frame()`` is the surface now, uint8;
+    ``state`` is the float64 surface. Values that decay to 0.5 or below are set to 0: they
+    round to 0 and only decay further, so no frame changes.
+    """
+
+    def __init__(self, width: int, height: int, k: int = 7, p: float = 0.3) -> None:
+        if not (0 < width <= 65535 and 0 < height <= 65535):
+            raise ConfigError(f"sensor size {width}x{height} is not in 1..65535")
+        self.width, self.height, self.k, self.p = width, height, int(k), float(p)
+        self.decay = eros_decay(k, p)
+        self.table = eros_table(self.decay)
+        self.nmax = self.table.size - 1
+        self.lut = np.rint(self.table).astype(np.uint8)  # rint: half to even, as cvRound
+        dtype = np.uint8 if self.nmax <= 0xFF else np.uint16 if self.nmax <= 0xFFFF else np.uint32
+        self.steps = np.full((height, width), self.nmax, dtype=dtype)
+
+    @property
+    def state(self) -> np.ndarray:
+        """The float64 surface (a new array)."""
+        return self.table[self.steps]
+
+    @state.setter
+    def state(self, value: np.ndarray) -> None:
+        value = np.asarray(value, dtype=np.float64)
+        if value.shape != (self.height, self.width):
+            raise ConfigError(f"EROS state has shape {value.shape}, expected "
+                              f"{(self.height, self.width)}")
+        # The table decreases; look each value up and insist on an exact match.
+        rev = self.table[::-1]
+        flat = value.ravel()
+        pos = np.clip(np.searchsorted(rev, flat), 0, rev.size - 1)
+        bad = np.flatnonzero(rev[pos] != flat)
+        if bad.size:
+            r, c = divmod(int(bad[0]), self.width)
+            raise ConfigError(f"EROS state at (x={c}, y={r}) = {value[r, c]!r} is not a value "
+                              f"an EROS surface with k={self.k}, p={self.p} can hold")
+        self.steps[...] = (self.table.size - 1 - pos).reshape(value.shape)
+
+    def update(self, x: np.ndarray, y: np.ndarray) -> None:
+        """Apply events at (x, y), in order. Out-of-sensor coordinates raise EventError."""
+        xs = _check_coord(x, self.width, "x")
+        ys = _check_coord(y, self.height, "y")
+        if xs.ndim != 1 or xs.shape != ys.shape:
+            raise EventError(f"x and y must be 1-D arrays of one length, got {xs.shape}, "
+                             f"{ys.shape}")
+        bad = np.flatnonzero((xs >= self.width) | (ys >= self.height))
+        if bad.size:
+            i = int(bad[0])
+            raise EventError(f"event {i}: ({int(xs[i])}, {int(ys[i])}) is outside the "
+                             f"{self.width}x{self.height} sensor")
+        self.update_checked(xs, ys)
+
+    def update_checked(self, x: np.ndarray, y: np.ndarray) -> None:
+        """``update`` for uint16 arrays already known to lie inside the sensor."""
+        _eros_kernel(self.steps, x, y, self.k // 2, self.steps.dtype.type(self.nmax))
+
+    def frame(self, out: np.ndarray | None = None) -> np.ndarray:
+        """The surface rounded half to even to uint8 (H, W)."""
+        if out is None:
+            out = np.empty((self.height, self.width), dtype=np.uint8)
+        _eros_frame_kernel(self.steps, self.lut, out)
+        return out
+
+
+def eros(x: np.ndarray, y: np.ndarray, width: int, height: int, k: int = 7, p: float = 0.3,
+         state: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Functional EROS: apply the events to ``state`` (zeros if None, never modified).
+
+    Returns ``(frame, new_state)``: the uint8 surface and the float64 state after the events,
+    so consecutive calls chain exactly like one :class:`ErosSurface`.
+    """
+    surface = ErosSurface(width, height, k, p)
+    if state is not None:
+        surface.state = state
+    surface.update(x, y)
+    return surface.frame(), surface.state
