@@ -1,0 +1,135 @@
+"""Opening recordings read-only: ROS 1 ``.bag``, rosbag2 directories, bare ``.db3``/``.mcap``.
+
+rosbags' AnyReader does the container work (ROS 1 chunks, sqlite3, mcap) and hands out raw
+serialized messages; the project's typestore supplies the event-camera types that bags
+without embedded definitions (real ROS 2 bags) lack. Reader errors are re-raised as
+BagError naming the file and, while iterating, the last good position.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+from rosbags.highlevel import AnyReader
+
+from mmid.errors import BagError
+from mmid.rosmsgs import typestore
+
+log = logging.getLogger(__name__)
+
+# The RealSense SDK writes its own ROS 1 layout; its /file_version topic marks it.
+REALSENSE_SDK_MARKER = "/file_version"
+
+
+def resolve_bag(path: Path) -> Path:
+    """The path rosbags should open for ``path``.
+
+    Accepts a ROS 1 ``.bag`` file, a rosbag2 directory (with ``metadata.yaml``), a bare
+    ``.db3`` or ``.mcap`` file, or a directory holding exactly one ``.bag`` (or, without
+    metadata, exactly one ``.db3``/``.mcap``).
+    """
+    path = Path(path)
+    if not path.exists():
+        raise BagError(f"{path}: no such file or directory")
+    if path.is_file():
+        if path.suffix not in (".bag", ".db3", ".mcap"):
+            raise BagError(f"{path}: unknown recording format {path.suffix!r} "
+                           "(expected .bag, .db3, .mcap or a rosbag2 directory)")
+        return path
+    if (path / "metadata.yaml").is_file():
+        return path
+    for pattern in ("*.bag", "*.mcap", "*.db3"):
+        found = sorted(path.glob(pattern))
+        if len(found) == 1:
+            return found[0]
+        if len(found) > 1:
+            raise BagError(f"{path}: holds {len(found)} {pattern} files and no metadata.yaml; "
+                           "name the one to read")
+    raise BagError(f"{path}: no .bag, .db3, .mcap or metadata.yaml inside")
+
+
+def bag_format(path: Path) -> str:
+    """'ros1', 'rosbag2' (a directory), 'db3' or 'mcap'."""
+    if path.is_dir():
+        return "rosbag2"
+    return {".bag": "ros1", ".db3": "db3", ".mcap": "mcap"}[path.suffix]
+
+
+@dataclass(frozen=True)
+class Topic:
+    name: str
+    msgtype: str
+    count: int
+
+
+class Bag:
+    """An open recording: its topics and a raw message stream."""
+
+    def __init__(self, path: Path, reader: AnyReader) -> None:
+        self.path = path
+        self.reader = reader
+        self.ros2 = reader.is2
+        self.format = bag_format(path)
+        topics: dict[str, Topic] = {}
+        for c in reader.connections:
+            prev = topics.get(c.topic)
+            if prev is not None and prev.msgtype != c.msgtype:
+                raise BagError(f"{path}: topic {c.topic} carries two types, {prev.msgtype} "
+                               f"and {c.msgtype}")
+            topics[c.topic] = Topic(c.topic, c.msgtype, (prev.count if prev else 0) + c.msgcount)
+        self.topics = dict(sorted(topics.items()))
+
+    @property
+    def is_realsense_sdk(self) -> bool:
+        return REALSENSE_SDK_MARKER in self.topics and any(
+            t.startswith("/device_0/") for t in self.topics)
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        """(topic, record time ns, raw bytes) in record-time order, for ``topics``."""
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        if not conns:
+            return
+        n = 0
+        last = None
+        it = self.reader.messages(connections=conns)
+        while True:
+            try:
+                item = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # rosbags raises several kinds for damaged storage
+                where = (f"after message {n} (record time {last} ns)" if n
+                         else "before the first message")
+                raise BagError(f"{self.path}: damaged or truncated recording, reading failed "
+                               f"{where}: {type(exc).__name__}: {exc}") from exc
+            conn, t, raw = item
+            n += 1
+            last = t
+            yield conn.topic, t, raw
+
+    def deserialize(self, raw: bytes, msgtype: str) -> object:
+        return self.reader.deserialize(raw, msgtype)
+
+
+@contextlib.contextmanager
+def open_bag(path: Path) -> Iterator[Bag]:
+    """Open a recording read-only (rosbags opens every storage read-only)."""
+    real = resolve_bag(path)
+    ros2 = real.suffix != ".bag"
+    try:
+        reader = AnyReader([real], default_typestore=typestore(ros2))
+        reader.open()
+    except BagError:
+        raise
+    except Exception as exc:
+        raise BagError(f"{real}: cannot open as a {bag_format(real)} recording "
+                       f"(damaged, truncated or not a bag): {type(exc).__name__}: {exc}") from exc
+    try:
+        yield Bag(real, reader)
+    finally:
+        with contextlib.suppress(Exception):
+            reader.close()

@@ -1,0 +1,449 @@
+"""Event message decoders: raw serialized bytes to numpy columns, never a Python object per event.
+
+Two message families carry events:
+
+- ``dvs_msgs/EventArray`` and ``prophesee_event_msgs/EventArray``: a header, ``height``,
+  ``width`` and an array of ``Event {uint16 x, uint16 y, time ts, bool polarity}``. In ROS 1
+  an event is 13 packed bytes; in CDR (ROS 2) the fields are aligned relative to the payload
+  start, so the first event takes 14 bytes and every following one 16 (x@0 y@2 sec@6 nsec@10
+  p@14). Both are read through numpy structured views. ``t`` is the per-event ``ts``.
+- ``event_camera_msgs/EventPacket`` (older name ``event_array_msgs/EventArray``): a header,
+  geometry, ``seq``, ``time_base``, ``encoding`` and a byte payload, decoded by encoding:
+  ``evt3`` (Prophesee EVT 3.0, compiled loop, decoder state carried across messages),
+  ``mono`` (64-bit words: dt ns in bits 0-31, x 32-47, y 48-62, polarity 63; sensor time =
+  ``time_base`` + dt, in ns) and ``libcaer_cmp`` (libcaer_driver's 16-bit word format; time =
+  ``time_base`` ns + the packet's 24-bit µs offset).
+
+The batch decoders take many messages' payloads at once, so the per-message Python work is
+a header parse and a list append; the arithmetic runs once per batch.
+"""
+
+from __future__ import annotations
+
+import struct
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+# ---------------------------------------------------------------------------------------------
+# Header parsing (a few fields per message, in Python)
+
+
+class DecodeError(ValueError):
+    """A message's bytes do not match its type; the caller adds file, topic and position."""
+
+
+@dataclass(frozen=True)
+class EventArrayHeader:
+    stamp_us: int
+    frame_id: str
+    height: int
+    width: int
+    count: int
+    offset: int  # byte offset of the first event in the raw message
+
+
+@dataclass(frozen=True)
+class PacketHeader:
+    stamp_us: int
+    frame_id: str
+    height: int
+    width: int
+    seq: int
+    time_base: int
+    encoding: str
+    is_bigendian: bool
+    offset: int  # byte offset of the payload
+    size: int  # payload bytes
+
+
+class _Cursor:
+    """Reads ROS 1 (packed) or CDR (aligned, little-endian) fields from a raw message."""
+
+    def __init__(self, raw: bytes | memoryview, cdr: bool) -> None:
+        self.raw, self.cdr = raw, cdr
+        if cdr:
+            if len(raw) < 4:
+                raise DecodeError(f"{len(raw)} bytes, shorter than the CDR header")
+            if raw[1] != 1:
+                raise DecodeError(f"CDR encapsulation {raw[1]} is not little-endian CDR")
+        self.pos = 4 if cdr else 0
+
+    def _take(self, fmt: str, size: int) -> int:
+        if self.cdr:
+            # CDR aligns every primitive to its size, relative to the end of the 4-byte header
+            self.pos += -(self.pos - 4) % size
+        end = self.pos + size
+        if end > len(self.raw):
+            raise DecodeError(f"message ends at byte {len(self.raw)}, needed {end}")
+        (value,) = struct.unpack_from(fmt, self.raw, self.pos)
+        self.pos = end
+        return value
+
+    def u8(self) -> int:
+        return self._take("<B", 1)
+
+    def u32(self) -> int:
+        return self._take("<I", 4)
+
+    def i32(self) -> int:
+        return self._take("<i", 4)
+
+    def u64(self) -> int:
+        return self._take("<Q", 8)
+
+    def string(self) -> str:
+        n = self.u32()
+        end = self.pos + n
+        if end > len(self.raw):
+            raise DecodeError(f"string of {n} bytes runs past the message end ({len(self.raw)})")
+        s = bytes(self.raw[self.pos:end])
+        self.pos = end
+        if self.cdr:
+            s = s.rstrip(b"\0")  # CDR strings carry their terminating NUL
+        return s.decode("utf-8", errors="replace")
+
+    def header(self) -> tuple[int, str]:
+        """std_msgs/Header -> (stamp in µs, frame_id)."""
+        if not self.cdr:
+            self.u32()  # seq
+            sec = self.u32()
+        else:
+            sec = self.i32()
+        nsec = self.u32()
+        return sec * 1_000_000 + nsec // 1000, self.string()
+
+
+def parse_event_array(raw: bytes | memoryview, cdr: bool) -> EventArrayHeader:
+    """Header of a dvs_msgs / prophesee_event_msgs EventArray, checking the payload size."""
+    c = _Cursor(raw, cdr)
+    stamp_us, frame_id = c.header()
+    height, width, count = c.u32(), c.u32(), c.u32()
+    offset = c.pos
+    need = _event_array_bytes(count, cdr)
+    if offset + need > len(raw):
+        raise DecodeError(f"{count} events need {need} bytes after byte {offset}, "
+                          f"the message has {len(raw) - offset}")
+    return EventArrayHeader(stamp_us, frame_id, height, width, count, offset)
+
+
+def _event_array_bytes(count: int, cdr: bool) -> int:
+    if count == 0:
+        return 0
+    return 16 * count - 3 if cdr else 13 * count
+
+
+def parse_packet(raw: bytes | memoryview, cdr: bool) -> PacketHeader:
+    """Header of an event_camera_msgs/EventPacket (or event_array_msgs/EventArray)."""
+    c = _Cursor(raw, cdr)
+    stamp_us, frame_id = c.header()
+    height, width = c.u32(), c.u32()
+    seq, time_base = c.u64(), c.u64()
+    encoding = c.string()
+    big = bool(c.u8())
+    size = c.u32()
+    offset = c.pos
+    if offset + size > len(raw):
+        raise DecodeError(f"payload of {size} bytes at byte {offset} runs past the message "
+                          f"end ({len(raw)})")
+    return PacketHeader(stamp_us, frame_id, height, width, seq, time_base, encoding, big,
+                        offset, size)
+
+
+# ---------------------------------------------------------------------------------------------
+# EventArray batches (numpy views)
+
+_ROS1_EVENT = np.dtype({"names": ["x", "y", "sec", "nsec", "p"],
+                        "formats": ["<u2", "<u2", "<u4", "<u4", "u1"],
+                        "offsets": [0, 2, 4, 8, 12], "itemsize": 13})
+_CDR_EVENT = np.dtype({"names": ["x", "y", "sec", "nsec", "p"],
+                       "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
+                       "offsets": [0, 2, 6, 10, 14], "itemsize": 16})
+
+
+def event_array_segments(raw: bytes | memoryview, h: EventArrayHeader, cdr: bool) -> list:
+    """The bytes of one message's events, laid out as ``_ROS1_EVENT`` or ``_CDR_EVENT`` rows."""
+    if h.count == 0:
+        return []
+    mv = memoryview(raw)
+    o = h.offset
+    if not cdr:
+        return [mv[o:o + 13 * h.count]]
+    # the first CDR event is packed 4-aligned (x y sec nsec p); re-lay it as the 16-byte rows
+    first = bytes(mv[o:o + 4]) + b"\0\0" + bytes(mv[o + 4:o + 13]) + b"\0"
+    if h.count == 1:
+        return [first]
+    return [first, mv[o + 14:o + 14 + 16 * (h.count - 1) - 1], b"\0"]
+
+
+def decode_event_array_batch(segments: list, cdr: bool) -> dict[str, np.ndarray]:
+    """Columns ``t x y p`` of the events whose bytes ``segments`` hold, in order."""
+    buf = b"".join(segments)
+    rows = np.frombuffer(buf, dtype=_CDR_EVENT if cdr else _ROS1_EVENT)
+    t = rows["sec"].astype(np.int64) * 1_000_000 + (rows["nsec"] // 1000).astype(np.int64)
+    return {"t": t, "x": rows["x"].copy(), "y": rows["y"].copy(),
+            "p": (rows["p"] != 0).astype(np.uint8)}
+
+
+# ---------------------------------------------------------------------------------------------
+# mono packets
+
+def decode_mono_batch(payloads: list, time_bases: list[int]) -> dict[str, np.ndarray]:
+    """Columns of ``mono`` payloads; ``t`` = (time_base + dt) ns, floored to µs."""
+    counts = np.array([len(b) // 8 for b in payloads], dtype=np.int64)
+    words = np.frombuffer(b"".join(bytes(b[:8 * n]) for b, n in zip(payloads, counts, strict=True)),
+                          dtype="<u8")
+    base = np.repeat(np.asarray(time_bases, dtype=np.int64), counts)
+    dt = (words & np.uint64(0xFFFFFFFF)).astype(np.int64)
+    return {"t": (base + dt) // 1000,
+            "x": ((words >> np.uint64(32)) & np.uint64(0xFFFF)).astype(np.uint16),
+            "y": ((words >> np.uint64(48)) & np.uint64(0x7FFF)).astype(np.uint16),
+            "p": (words >> np.uint64(63)).astype(np.uint8)}
+
+
+# ---------------------------------------------------------------------------------------------
+# evt3 (Prophesee EVT 3.0)
+
+EVT3_ADDR_Y, EVT3_ADDR_X, EVT3_VECT_BASE_X, EVT3_VECT_12, EVT3_VECT_8 = 0x0, 0x2, 0x3, 0x4, 0x5
+EVT3_TIME_LOW, EVT3_CONTINUED_4, EVT3_TIME_HIGH, EVT3_PADDING = 0x6, 0x7, 0x8, 0x9
+EVT3_EXT_TRIGGER, EVT3_OTHERS, EVT3_CONTINUED_12 = 0xA, 0xE, 0xF
+
+# state slots carried across messages
+_S_HIGH, _S_LOW, _S_Y, _S_BASE_X, _S_POL, _S_HAS_HIGH, _S_HAS_TIME, _S_HAS_Y, _S_HAS_BASE = range(9)
+# counters
+C_ORPHAN, C_UNKNOWN, C_WRAPS, C_HIGH_BACK, C_OTHERS = range(5)
+EVT3_COUNTERS = ("orphan_events", "unknown_words", "counter_wraps", "time_high_backwards",
+                 "other_words")
+# the 24-bit counter goes back a little without a wrap now and then; a wrap is a big drop
+_WRAP_MIN_DROP = 1 << 11
+
+
+@numba.njit(cache=True, nogil=True)
+def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid):  # pragma: no cover
+    n = 0
+    nt = 0
+    cap = t.shape[0]
+    tcap = tt.shape[0]
+    high = state[_S_HIGH]
+    low = state[_S_LOW]
+    ey = state[_S_Y]
+    bx = state[_S_BASE_X]
+    pol = state[_S_POL]
+    has_high = state[_S_HAS_HIGH]
+    has_time = state[_S_HAS_TIME]
+    has_y = state[_S_HAS_Y]
+    has_base = state[_S_HAS_BASE]
+    i = start
+    nw = words.shape[0]
+    while i < nw:
+        if n + 12 > cap or nt + 1 > tcap:
+            break
+        w = np.int64(words[i])
+        code = w >> 12
+        if code == 0x0:  # ADDR_Y
+            ey = w & 0x7FF
+            has_y = 1
+        elif code == 0x2:  # ADDR_X: one CD event
+            if has_time == 1 and has_y == 1:
+                t[n] = high | low
+                x[n] = w & 0x7FF
+                y[n] = ey
+                p[n] = (w >> 11) & 1
+                n += 1
+            else:
+                counters[0] += 1
+        elif code == 0x3:  # VECT_BASE_X
+            bx = w & 0x7FF
+            pol = (w >> 11) & 1
+            has_base = 1
+        elif code == 0x4 or code == 0x5:  # VECT_12 / VECT_8
+            nbits = 12 if code == 0x4 else 8
+            valid = w & ((1 << nbits) - 1)
+            if has_time == 1 and has_y == 1 and has_base == 1:
+                tv = high | low
+                for b in range(nbits):
+                    if (valid >> b) & 1:
+                        t[n] = tv
+                        x[n] = bx + b
+                        y[n] = ey
+                        p[n] = pol
+                        n += 1
+            else:
+                for b in range(nbits):
+                    counters[0] += (valid >> b) & 1
+            bx += nbits
+        elif code == 0x6:  # TIME_LOW
+            low = w & 0xFFF
+            if has_high == 1:
+                has_time = 1
+        elif code == 0x8:  # TIME_HIGH
+            th = w & 0xFFF
+            last = (high >> 12) & 0xFFF
+            if has_high == 1 and th < last:
+                if last - th >= _WRAP_MIN_DROP:
+                    high += 1 << 24
+                    counters[2] += 1
+                else:
+                    counters[3] += 1
+            high = (high & ~np.int64((1 << 24) - 1)) | (th << 12)
+            has_high = 1
+        elif code == 0xA:  # EXT_TRIGGER
+            if has_time == 1:
+                tt[nt] = high | low
+                tp[nt] = w & 1
+                tid[nt] = (w >> 8) & 0xF
+                nt += 1
+            else:
+                counters[0] += 1
+        elif code == 0xE or code == 0x7 or code == 0xF or code == 0x9:
+            counters[4] += 1  # OTHERS / CONTINUED / padding: no events
+        else:
+            counters[1] += 1
+        i += 1
+    state[_S_HIGH] = high
+    state[_S_LOW] = low
+    state[_S_Y] = ey
+    state[_S_BASE_X] = bx
+    state[_S_POL] = pol
+    state[_S_HAS_HIGH] = has_high
+    state[_S_HAS_TIME] = has_time
+    state[_S_HAS_Y] = has_y
+    state[_S_HAS_BASE] = has_base
+    return i, n, nt
+
+
+class Evt3Decoder:
+    """Stateful EVT 3.0 decoder: feed payloads in message order, get columns back.
+
+    ``t`` is the sensor's 24-bit µs counter, unwrapped (a drop of the high 12 bits by at least
+    2048 counts is a wrap, +2^24 µs; smaller drops are counted, not unwrapped) and offset by a
+    whole number of wraps, ``anchor_us``, chosen by the caller (see ``anchor_to``).
+    Events before the stream has a full time (a TIME_HIGH then a TIME_LOW), a row (ADDR_Y)
+    or a vector base are orphans: counted and not emitted.
+    """
+
+    def __init__(self) -> None:
+        self.state = np.zeros(9, dtype=np.int64)
+        self.counters = np.zeros(len(EVT3_COUNTERS), dtype=np.int64)
+        self.anchor_us: int | None = None
+        self.trailing_bytes = 0
+
+    def decode(self, payloads: list) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+        """Decode payloads (in message order) -> (CD columns, trigger columns), counter time."""
+        parts = []
+        for b in payloads:
+            if len(b) % 2:
+                self.trailing_bytes += 1
+                parts.append(bytes(b[:-1]))
+            else:
+                parts.append(b)
+        words = np.frombuffer(b"".join(parts), dtype="<u2")
+        cds, trigs = [], []
+        start = 0
+        cap = max(1024, 2 * len(words))
+        while True:
+            t = np.empty(cap, np.int64)
+            x = np.empty(cap, np.uint16)
+            y = np.empty(cap, np.uint16)
+            p = np.empty(cap, np.uint8)
+            tcap = max(64, len(words) // 4)
+            tt = np.empty(tcap, np.int64)
+            tp = np.empty(tcap, np.uint8)
+            tid = np.empty(tcap, np.uint8)
+            start, n, nt = _evt3_kernel(words, start, self.state, self.counters,
+                                        t, x, y, p, tt, tp, tid)
+            cds.append({"t": t[:n], "x": x[:n], "y": y[:n], "p": p[:n]})
+            trigs.append({"t": tt[:nt], "p": tp[:nt], "id": tid[:nt]})
+            if start >= len(words):
+                break
+            cap *= 2  # vectors packed denser than two events a word: a bigger buffer
+        return _concat(cds), _concat(trigs)
+
+    def anchor_to(self, first_t_counter: int, stamp_us: int) -> int:
+        """Fix ``anchor_us``: the whole number of 2^24 µs wraps putting the first decoded time
+        nearest the first message's header stamp (so t reads in the clock the header uses)."""
+        if self.anchor_us is None:
+            k = round((stamp_us - first_t_counter) / (1 << 24))
+            self.anchor_us = int(k) << 24
+        return self.anchor_us
+
+
+# ---------------------------------------------------------------------------------------------
+# libcaer_cmp (libcaer_driver, DAVIS)
+
+@numba.njit(cache=True, nogil=True)
+def _caer_kernel(words, msg_start, time_base, state, t, x, y, p):  # pragma: no cover
+    # state: ex, polarity, base_y (carried across packets, like the driver's decoder)
+    n = 0
+    ex = state[0]
+    pol = state[1]
+    by = state[2]
+    unknown = 0
+    for m in range(msg_start.shape[0] - 1):
+        high = np.int64(0)
+        low = np.int64(0)
+        base = time_base[m]
+        for i in range(msg_start[m], msg_start[m + 1]):
+            w = np.int64(words[i])
+            code = w >> 12
+            if code == 0:  # TIME_HIGH
+                high = (w & 0xFFF) << 12
+            elif code == 1:  # TIME_LOW
+                low = w & 0xFFF
+            elif code == 2:  # ADDR_X
+                ex = w & 0x7FF
+            elif code == 3:  # ADDR_Y: one event
+                t[n] = (base + (high | low) * 1000) // 1000
+                x[n] = ex
+                y[n] = w & 0x7FF
+                p[n] = (w >> 11) & 1
+                n += 1
+            elif code == 4:  # VECT_BASE_Y
+                by = w & 0x7FF
+                pol = (w >> 11) & 1
+            elif code == 5:  # VECT_8 along y
+                tv = (base + (high | low) * 1000) // 1000
+                for b in range(8):
+                    if (w >> b) & 1:
+                        t[n] = tv
+                        x[n] = ex
+                        y[n] = by + b
+                        p[n] = pol
+                        n += 1
+                by += 8
+            else:
+                unknown += 1
+    state[0] = ex
+    state[1] = pol
+    state[2] = by
+    return n, unknown
+
+
+class CaerCmpDecoder:
+    """libcaer_cmp packets: per packet, time = time_base (ns) + ((high << 12) | low) µs."""
+
+    def __init__(self) -> None:
+        self.state = np.zeros(3, dtype=np.int64)
+        self.unknown_words = 0
+
+    def decode(self, payloads: list, time_bases: list[int]) -> dict[str, np.ndarray]:
+        lens = np.array([len(b) // 2 for b in payloads], dtype=np.int64)
+        words = np.frombuffer(b"".join(bytes(b[:2 * k]) for b, k in zip(payloads, lens, strict=True)),
+                              dtype="<u2")
+        starts = np.concatenate([[0], np.cumsum(lens)]).astype(np.int64)
+        cap = 8 * len(words) + 1
+        t = np.empty(cap, np.int64)
+        x = np.empty(cap, np.uint16)
+        y = np.empty(cap, np.uint16)
+        p = np.empty(cap, np.uint8)
+        n, unknown = _caer_kernel(words, starts, np.asarray(time_bases, dtype=np.int64),
+                                  self.state, t, x, y, p)
+        self.unknown_words += int(unknown)
+        return {"t": t[:n].copy(), "x": x[:n].copy(), "y": y[:n].copy(), "p": p[:n].copy()}
+
+
+def _concat(parts: list[dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    if len(parts) == 1:
+        return {k: v.copy() for k, v in parts[0].items()}
+    return {k: np.concatenate([d[k] for d in parts]) for k in parts[0]}

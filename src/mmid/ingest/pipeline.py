@@ -1,0 +1,663 @@
+"""The ingest run: one pass over a bag's messages, each routed to its stream's handler.
+
+Handlers stream: events are decoded in batches of consecutive messages and handed to the
+sorting Parquet writer, frames go straight into a memmapped ``.npy`` sized from the topic's
+message count, IMU samples are sorted and written in chunks. Every repair is counted by a
+``Repairs`` record that ends up in report.json.
+"""
+
+from __future__ import annotations
+
+import collections
+import concurrent.futures as cf
+import logging
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mmid.errors import BagError
+from mmid.ingest import decoders as dec
+from mmid.ingest.bagio import Bag, open_bag
+from mmid.ingest.report import Repairs, rate_hz
+from mmid.ingest.store import (
+    EVENT_SCHEMA,
+    FRAME_SCHEMA,
+    IMU_SCHEMA,
+    TRIGGER_SCHEMA,
+    SortedWriter,
+    parquet_options,
+    save_npy,
+    shrink_npy,
+)
+from mmid.ingest.streams import Plan, plan_streams
+from mmid.io import Progress, atomic_path, write_json
+from mmid.rosmsgs import EVENT_ARRAY_TYPES
+
+log = logging.getLogger(__name__)
+
+DUPLICATE_MEMORY = 16  # recent messages per topic a duplicate is looked for among
+
+
+def default_options(options: dict | None = None) -> dict:
+    """``options`` (a config["ingest"] section, possibly partial) with schema defaults filled."""
+    from mmid.config import config_schema, validate
+
+    schema = config_schema()["properties"]["ingest"]
+    return validate(dict(options or {}), schema, "ingest options")
+
+
+def _stamp_us(header: object) -> int:
+    st = header.stamp  # type: ignore[attr-defined]
+    return int(st.sec) * 1_000_000 + int(st.nanosec) // 1000
+
+
+# ---------------------------------------------------------------------------------------------
+# events
+
+
+class EventHandler:
+    """One event camera: batches raw messages, decodes them, filters, sorts and writes."""
+
+    def __init__(self, name: str, topic: str, msgtype: str, bag: Bag, out: Path, opts: dict,
+                 executor: cf.Executor, repairs: Repairs) -> None:
+        self.name, self.topic, self.msgtype, self.bag = name, topic, msgtype, bag
+        self.cdr = bag.ros2
+        self.opts, self.repairs = opts, repairs
+        self.policies = opts["policies"]
+        self.is_array = msgtype in EVENT_ARRAY_TYPES
+        size = opts["sensor_size"].get(name)
+        self.size_fixed = size is not None
+        self.width, self.height = (int(size[0]), int(size[1])) if size else (0, 0)
+        self.encoding: str | None = None
+        self.batch: list = []  # segments (arrays) or payloads (packets)
+        self.batch_bases: list[int] = []
+        self.batch_msgs: list[tuple[int, int, int]] = []  # (message index, record ns, events)
+        self.batch_events = 0
+        self.messages = 0
+        self.empty_messages = 0
+        self.first_stamp_us: int | None = None
+        self.evt3: dec.Evt3Decoder | None = None
+        self.caer: dec.CaerCmpDecoder | None = None
+        common = {"window_us": opts["sort_window_us"], "row_group_rows": opts["row_group_rows"],
+                  "late_policy": self.policies["late_events"], "executor": executor}
+        self.writer = SortedWriter(out / "events" / f"{name}.parquet", EVENT_SCHEMA,
+                                   what=f"{name} events", index_step_us=opts["index_step_us"],
+                                   **common)
+        self.triggers: SortedWriter | None = None
+        self._trigger_common = common
+        self.out = out
+
+    def where(self, i: int) -> str:
+        return f"{self.bag.path}: topic {self.topic}: message {i}"
+
+    def feed(self, raw: bytes, t_rec: int, i: int) -> None:
+        self.messages += 1
+        try:
+            if self.is_array:
+                h = dec.parse_event_array(raw, self.cdr)
+                count = h.count
+                if count:
+                    self.batch.extend(dec.event_array_segments(raw, h, self.cdr))
+            else:
+                h = dec.parse_packet(raw, self.cdr)
+                self._check_encoding(h, i)
+                count = h.size  # payload bytes stand in for events when batching
+                if count:
+                    self.batch.append(memoryview(raw)[h.offset:h.offset + h.size])
+                    self.batch_bases.append(h.time_base)
+        except dec.DecodeError as exc:
+            raise BagError(f"{self.where(i)} (record time {t_rec} ns): not a valid "
+                           f"{self.msgtype}: {exc}") from None
+        self._geometry(h.width, h.height, i)
+        if self.first_stamp_us is None:
+            self.first_stamp_us = h.stamp_us
+        if count == 0:
+            self.empty_messages += 1
+            return
+        self.batch_msgs.append((i, t_rec, count))
+        self.batch_events += count
+        limit = self.opts["decode_batch_events"] * (1 if self.is_array else 2)
+        if self.batch_events >= limit:
+            self.flush()
+
+    def _check_encoding(self, h: dec.PacketHeader, i: int) -> None:
+        if self.encoding is None:
+            if h.encoding not in ("evt3", "mono", "libcaer_cmp"):
+                raise BagError(f"{self.where(i)}: event encoding {h.encoding!r} is not supported "
+                               "(supported: evt3, mono, libcaer_cmp)")
+            if h.is_bigendian:
+                raise BagError(f"{self.where(i)}: big-endian {h.encoding} payloads are not "
+                               "supported")
+            self.encoding = h.encoding
+            if h.encoding == "evt3":
+                self.evt3 = dec.Evt3Decoder()
+            elif h.encoding == "libcaer_cmp":
+                self.caer = dec.CaerCmpDecoder()
+        elif h.encoding != self.encoding:
+            raise BagError(f"{self.where(i)}: encoding changes from {self.encoding!r} to "
+                           f"{h.encoding!r} within the topic")
+
+    def _geometry(self, width: int, height: int, i: int) -> None:
+        if self.size_fixed or width == 0 or height == 0:
+            return
+        if self.width == 0:
+            self.width, self.height = int(width), int(height)
+        elif (width, height) != (self.width, self.height):
+            raise BagError(f"{self.where(i)}: sensor size changes from {self.width}x"
+                           f"{self.height} to {width}x{height}")
+
+    def _batch_where(self) -> str:
+        (i0, r0, _), (i1, r1, _) = self.batch_msgs[0], self.batch_msgs[-1]
+        return (f"{self.bag.path}: topic {self.topic}: messages {i0}..{i1} "
+                f"(record time {r0}..{r1} ns)")
+
+    def _row_where(self, row: int) -> str:
+        """The message holding decoded row ``row`` of the batch (exact for event arrays)."""
+        if not self.is_array:
+            return self._batch_where()
+        acc = 0
+        for i, t_rec, n in self.batch_msgs:
+            if row < acc + n:
+                return f"{self.where(i)} (record time {t_rec} ns), event {row - acc}"
+            acc += n
+        return self._batch_where()
+
+    def flush(self) -> None:
+        if not self.batch_msgs:
+            return
+        trig = None
+        if self.is_array:
+            cols = dec.decode_event_array_batch(self.batch, self.cdr)
+        elif self.encoding == "mono":
+            cols = dec.decode_mono_batch(self.batch, self.batch_bases)
+        elif self.encoding == "libcaer_cmp":
+            cols = self.caer.decode(self.batch, self.batch_bases)
+        else:
+            before = self.evt3.counters.copy()
+            cols, trig = self.evt3.decode(self.batch)
+            self._evt3_checks(before)
+            if len(cols["t"]) or len(trig["t"]):
+                first = cols["t"][0] if len(cols["t"]) else trig["t"][0]
+                if self.opts["evt3_time_anchor"] == "header":
+                    anchor = self.evt3.anchor_to(int(first), int(self.first_stamp_us))
+                else:
+                    anchor = 0
+                cols["t"] += anchor
+                trig["t"] += anchor
+        cols = self._inside_sensor(cols)
+        self.writer.add(cols, self._batch_where() if not self.is_array else self._row_where(0))
+        if trig is not None and len(trig["t"]):
+            if self.triggers is None:
+                self.triggers = SortedWriter(self.out / "events" / f"{self.name}_trigger.parquet",
+                                             TRIGGER_SCHEMA, what=f"{self.name} triggers",
+                                             **self._trigger_common)
+            self.triggers.add(trig, self._batch_where())
+        self.batch, self.batch_bases, self.batch_msgs, self.batch_events = [], [], [], 0
+
+    def _evt3_checks(self, before: np.ndarray) -> None:
+        delta = self.evt3.counters - before
+        orphans = int(delta[dec.C_ORPHAN])
+        if orphans and self.policies["evt3_orphans"] == "error":
+            raise BagError(f"{self._batch_where()}: {orphans} evt3 events before the stream "
+                           "has a time base, row or vector base (starts mid-packet)")
+        unknown = int(delta[dec.C_UNKNOWN])
+        if unknown and self.policies["evt3_unknown_words"] == "error":
+            raise BagError(f"{self._batch_where()}: {unknown} evt3 words with undefined codes")
+        for k, name in enumerate(dec.EVT3_COUNTERS):
+            if delta[k]:
+                self.repairs.first(self.name, self.topic, f"evt3_{name}", self._batch_where())
+
+    def _inside_sensor(self, cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+        if self.width == 0:
+            return cols  # no geometry known yet: judged at the end from the data
+        bad = (cols["x"] >= self.width) | (cols["y"] >= self.height)
+        if not bad.any():
+            return cols
+        nbad = int(bad.sum())
+        row = int(np.flatnonzero(bad)[0])
+        where = self._row_where(row)
+        if self.policies["out_of_sensor"] == "error":
+            raise BagError(f"{where}: event at x={int(cols['x'][row])} y={int(cols['y'][row])} "
+                           f"outside the {self.width}x{self.height} sensor ({nbad} in the batch)")
+        self.repairs.add(self.name, self.topic, "out_of_sensor", self.policies["out_of_sensor"],
+                         nbad, where)
+        keep = ~bad
+        return {k: v[keep] for k, v in cols.items()}
+
+    def close(self) -> dict:
+        self.flush()
+        stats = self.writer.close()
+        if self.width == 0 and stats["count"]:
+            raise BagError(f"{self.bag.path}: topic {self.topic}: messages carry no sensor "
+                           f"size; set ingest.sensor_size.{self.name}")
+        w = self.writer
+        if w.late:
+            self.repairs.add(self.name, self.topic, "late_events", self.policies["late_events"],
+                             w.late, w.late_first)
+        meta = {"width": self.width, "height": self.height, "count": stats["count"],
+                "t0_us": stats["t0_us"], "t1_us": stats["t1_us"],
+                "index_step_us": self.opts["index_step_us"], "topic": self.topic,
+                "msgtype": self.msgtype, "encoding": self.encoding or "event_array"}
+        write_json(self.out / "events" / f"{self.name}.json", meta)
+        save_npy(self.out / "events" / f"{self.name}.index.npy", w.index())
+        info = {"kind": "events", "topic": self.topic, "msgtype": self.msgtype,
+                "encoding": meta["encoding"], "messages": self.messages,
+                "empty_messages": self.empty_messages, "width": self.width,
+                "height": self.height, "count": stats["count"], "t0_us": stats["t0_us"],
+                "t1_us": stats["t1_us"], "reordered": stats["reordered"],
+                "rate_ev_per_s": rate_hz(stats["count"], stats["t0_us"], stats["t1_us"])}
+        if self.evt3 is not None:
+            c = self.evt3.counters
+            info["evt3"] = {name: int(c[k]) for k, name in enumerate(dec.EVT3_COUNTERS)}
+            info["evt3"]["trailing_odd_bytes"] = self.evt3.trailing_bytes
+            info["evt3"]["anchor_us"] = self.evt3.anchor_us
+            info["evt3"]["time_anchor"] = self.opts["evt3_time_anchor"]
+            orphans = int(c[dec.C_ORPHAN])
+            if orphans:
+                self.repairs.add(self.name, self.topic, "evt3_orphans", "drop", orphans,
+                                 self.repairs.first_of(self.name, "evt3_orphan_events"))
+            unknown = int(c[dec.C_UNKNOWN])
+            if unknown:
+                self.repairs.add(self.name, self.topic, "evt3_unknown_words", "skip", unknown,
+                                 self.repairs.first_of(self.name, "evt3_unknown_words"))
+        if self.caer is not None and self.caer.unknown_words:
+            self.repairs.add(self.name, self.topic, "libcaer_unknown_words", "skip",
+                             self.caer.unknown_words, None)
+        if self.triggers is not None:
+            ts = self.triggers.close()
+            info["triggers"] = {"count": ts["count"], "t0_us": ts["t0_us"], "t1_us": ts["t1_us"]}
+            if ts["late_dropped"]:
+                self.repairs.add(self.name + "_trigger", self.topic, "late_events",
+                                 self.policies["late_events"], ts["late_dropped"],
+                                 ts["late_first_position"])
+        return info
+
+
+# ---------------------------------------------------------------------------------------------
+# frames
+
+def decode_image(msg: object, msgtype: str) -> np.ndarray:
+    """An Image / CompressedImage message as an array: RGB (H,W,3), grey (H,W) or uint16 (H,W)."""
+    if msgtype.endswith("CompressedImage"):
+        data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+        fmt = msg.format  # type: ignore[attr-defined]
+        if "compressedDepth" in fmt:
+            data = data[12:]  # compressed_depth_image_transport's config header
+        img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise ValueError(f"cannot decode compressed image (format {fmt!r})")
+        if img.ndim == 3 and img.shape[2] == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        elif img.ndim == 3 and img.shape[2] == 4:
+            img = cv2.cvtColor(img, cv2.COLOR_BGRA2RGB)
+        return img
+    enc = msg.encoding  # type: ignore[attr-defined]
+    h, w, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
+    data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
+    layouts = {"rgb8": (np.uint8, 3), "bgr8": (np.uint8, 3), "rgba8": (np.uint8, 4),
+               "bgra8": (np.uint8, 4), "mono8": (np.uint8, 1), "8UC1": (np.uint8, 1),
+               "16UC1": (np.uint16, 1), "mono16": (np.uint16, 1)}
+    if enc not in layouts:
+        raise ValueError(f"image encoding {enc!r} is not supported ({', '.join(layouts)})")
+    dtype, ch = layouts[enc]
+    item = np.dtype(dtype).itemsize
+    if step < w * ch * item or len(data) < step * h:
+        raise ValueError(f"{len(data)} bytes with step {step} cannot hold {w}x{h} {enc}")
+    rows = data[:step * h].reshape(h, step)[:, :w * ch * item]
+    dt = np.dtype(dtype).newbyteorder(">" if msg.is_bigendian else "<")  # type: ignore[attr-defined]
+    img = np.ascontiguousarray(rows).view(dt).reshape(h, w, ch).astype(dtype)
+    if enc == "bgr8":
+        img = img[:, :, ::-1]
+    elif enc == "rgba8":
+        img = img[:, :, :3]
+    elif enc == "bgra8":
+        img = img[:, :, 2::-1]
+    return np.ascontiguousarray(img[:, :, 0] if ch == 1 else img)
+
+
+class FrameHandler:
+    def __init__(self, name: str, topic: str, msgtype: str, count: int, bag: Bag, out: Path,
+                 opts: dict, repairs: Repairs) -> None:
+        self.name, self.topic, self.msgtype, self.capacity = name, topic, msgtype, count
+        self.bag, self.out, self.opts, self.repairs = bag, out, opts, repairs
+        self.path = out / "frames" / f"{name}.npy"
+        self.array: np.ndarray | None = None
+        self.t: list[int] = []
+        self.t_rec: list[int] = []
+
+    def feed(self, raw: bytes, t_rec: int, i: int) -> None:
+        where = f"{self.bag.path}: topic {self.topic}: message {i} (record time {t_rec} ns)"
+        try:
+            msg = self.bag.deserialize(raw, self.msgtype)
+            img = decode_image(msg, self.msgtype)
+        except Exception as exc:
+            raise BagError(f"{where}: cannot read the image: {exc}") from None
+        n = len(self.t)
+        if self.array is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.array = np.lib.format.open_memmap(self.path, mode="w+", dtype=img.dtype,
+                                                   shape=(self.capacity, *img.shape))
+        elif img.shape != self.array.shape[1:] or img.dtype != self.array.dtype:
+            raise BagError(f"{where}: frame {img.shape} {img.dtype} differs from the first "
+                           f"frame's {self.array.shape[1:]} {self.array.dtype}")
+        if n >= self.capacity:
+            raise BagError(f"{where}: more frames than the {self.capacity} the index lists")
+        self.array[n] = img
+        self.t.append(_stamp_us(msg.header))  # type: ignore[attr-defined]
+        self.t_rec.append(t_rec // 1000)
+
+    def close(self) -> dict:
+        n = len(self.t)
+        if self.array is not None:
+            self.array.flush()
+            shape = list(self.array.shape[1:])
+            dtype = str(self.array.dtype)
+            del self.array
+            shrink_npy(self.path, n)
+        else:
+            shape, dtype = [], None
+        t = np.asarray(self.t, dtype=np.int64)
+        back = int((np.diff(t) < 0).sum()) if n > 1 else 0
+        if back:
+            pol = self.opts["policies"]["frame_stamps_backwards"]
+            first = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
+            where = f"{self.bag.path}: topic {self.topic}: frame {first}"
+            if pol == "error":
+                raise BagError(f"{where}: header stamp goes back in time ({back} frames)")
+            self.repairs.add(self.name, self.topic, "frame_stamps_backwards", pol, back, where)
+        order = np.argsort(t, kind="stable")
+        table = pa.table({"index": order.astype(np.int64), "t": t[order],
+                          "t_record": np.asarray(self.t_rec, dtype=np.int64)[order]},
+                         schema=FRAME_SCHEMA)
+        if n:
+            pq.write_table(table, self.out / "frames" / f"{self.name}.parquet",
+                           **parquet_options(FRAME_SCHEMA))
+        return {"kind": "frames", "topic": self.topic, "msgtype": self.msgtype, "count": n,
+                "shape": shape, "dtype": dtype,
+                "t0_us": int(t.min()) if n else None, "t1_us": int(t.max()) if n else None,
+                "rate_hz": rate_hz(n, int(t.min()) if n else None, int(t.max()) if n else None)}
+
+
+# ---------------------------------------------------------------------------------------------
+# IMU
+
+IMU_FLUSH = 4096
+
+
+def _imu_row(msg: object, t_rec: int) -> tuple:
+    a, g = msg.linear_acceleration, msg.angular_velocity  # type: ignore[attr-defined]
+    return (_stamp_us(msg.header), t_rec // 1000,  # type: ignore[attr-defined]
+            g.x, g.y, g.z, a.x, a.y, a.z)
+
+
+def _imu_cols(rows: list[tuple]) -> dict[str, np.ndarray]:
+    arr = np.array(rows, dtype=np.float64) if rows else np.zeros((0, 8))
+    ints = np.array([r[:2] for r in rows], dtype=np.int64).reshape(-1, 2)
+    cols = {"t": ints[:, 0], "t_record": ints[:, 1]}
+    for k, c in enumerate(("gx", "gy", "gz", "ax", "ay", "az")):
+        cols[c] = np.ascontiguousarray(arr[:, 2 + k])
+    return cols
+
+
+class ImuHandler:
+    """A unified sensor_msgs/Imu topic, sorted and written in chunks."""
+
+    def __init__(self, name: str, topic: str, msgtype: str, bag: Bag, out: Path, opts: dict,
+                 executor: cf.Executor, repairs: Repairs) -> None:
+        self.name, self.topic, self.msgtype, self.bag = name, topic, msgtype, bag
+        self.repairs, self.opts = repairs, opts
+        self.rows: list[tuple] = []
+        self.first_i = 0
+        self.writer = SortedWriter(out / "imu" / f"{name}.parquet", IMU_SCHEMA,
+                                   window_us=opts["sort_window_us"],
+                                   row_group_rows=opts["row_group_rows"],
+                                   late_policy=opts["policies"]["late_events"],
+                                   what=f"{name} IMU samples", executor=executor)
+
+    def feed(self, raw: bytes, t_rec: int, i: int) -> None:
+        if not self.rows:
+            self.first_i = i
+        self.rows.append(_imu_row(self.bag.deserialize(raw, self.msgtype), t_rec))
+        if len(self.rows) >= IMU_FLUSH:
+            self.flush(i)
+
+    def flush(self, i: int | None = None) -> None:
+        if self.rows:
+            self.writer.add(_imu_cols(self.rows), f"{self.bag.path}: topic {self.topic}: "
+                                                  f"messages {self.first_i}..{i}")
+            self.rows = []
+
+    def close(self) -> dict:
+        self.flush()
+        s = self.writer.close()
+        if s["late_dropped"]:
+            self.repairs.add(self.name, self.topic, "late_samples",
+                             self.opts["policies"]["late_events"], s["late_dropped"],
+                             s["late_first_position"])
+        return {"kind": "imu", "topic": self.topic, "count": s["count"], "t0_us": s["t0_us"],
+                "t1_us": s["t1_us"], "reordered": s["reordered"],
+                "rate_hz": rate_hz(s["count"], s["t0_us"], s["t1_us"])}
+
+
+class SplitImuHandler:
+    """Separate gyro and accel topics: accel linearly interpolated onto the gyro times.
+
+    Both streams are held in memory until the end (a few hundred Hz: ~10 MB an hour).
+    """
+
+    def __init__(self, name: str, topics: dict[str, str], bag: Bag, out: Path, opts: dict,
+                 repairs: Repairs) -> None:
+        self.name, self.topics, self.bag, self.out = name, topics, bag, out
+        self.opts, self.repairs = opts, repairs
+        self.rows: dict[str, list[tuple]] = {"gyro": [], "accel": []}
+        self.role = {t: r for r, t in topics.items()}
+
+    def feed(self, topic: str, raw: bytes, t_rec: int) -> None:
+        msg = self.bag.deserialize(raw, "sensor_msgs/msg/Imu")
+        self.rows[self.role[topic]].append(_imu_row(msg, t_rec))
+
+    def close(self) -> dict:
+        g = _imu_cols(self.rows["gyro"])
+        a = _imu_cols(self.rows["accel"])
+        for cols in (g, a):
+            order = np.argsort(cols["t"], kind="stable")
+            for k in cols:
+                cols[k] = cols[k][order]
+        where = f"{self.bag.path}: topics {self.topics['gyro']} + {self.topics['accel']}"
+        if len(a["t"]) == 0 or len(g["t"]) == 0:
+            raise BagError(f"{where}: cannot merge split IMU, gyro has {len(g['t'])} and accel "
+                           f"{len(a['t'])} samples")
+        inside = (g["t"] >= a["t"][0]) & (g["t"] <= a["t"][-1])
+        outside = int((~inside).sum())
+        if outside:
+            pol = self.opts["policies"]["imu_merge_outside"]
+            if pol == "error":
+                raise BagError(f"{where}: {outside} gyro samples outside the accel time span")
+            self.repairs.add(self.name, self.topics["gyro"], "imu_merge_outside_accel", pol,
+                             outside, where)
+            g = {k: v[inside] for k, v in g.items()}
+        tg = g["t"].astype(np.float64)
+        ta = a["t"].astype(np.float64)
+        for c in ("ax", "ay", "az"):
+            g[c] = np.interp(tg, ta, a[c])
+        table = pa.table(g, schema=IMU_SCHEMA)
+        pq.write_table(table, self.out / "imu" / f"{self.name}.parquet",
+                       **parquet_options(IMU_SCHEMA))
+        n = len(g["t"])
+        t0 = int(g["t"][0]) if n else None
+        t1 = int(g["t"][-1]) if n else None
+        return {"kind": "imu", "topics": dict(self.topics), "count": n, "t0_us": t0,
+                "t1_us": t1, "accel_samples": len(a["t"]), "rate_hz": rate_hz(n, t0, t1),
+                "merge": "accel linearly interpolated onto gyro times"}
+
+
+# ---------------------------------------------------------------------------------------------
+# camera_info and depth units
+
+def camera_info_json(msg: object) -> dict:
+    m = msg
+    return {"width": int(m.width), "height": int(m.height),  # type: ignore[attr-defined]
+            "K": np.asarray(m.K, dtype=np.float64).reshape(3, 3).tolist(),  # type: ignore[attr-defined]
+            "D": [float(v) for v in m.D],  # type: ignore[attr-defined]
+            "distortion_model": str(m.distortion_model),  # type: ignore[attr-defined]
+            "frame_id": str(m.header.frame_id)}  # type: ignore[attr-defined]
+
+
+# ---------------------------------------------------------------------------------------------
+# the run
+
+def run_ingest(bag: Path, out_dir: Path, options: dict) -> dict:
+    """Ingest one recording into ``out_dir`` (docs/ARCHITECTURE.md, "ingest"); returns the report.
+
+    ``options`` is the validated ``config["ingest"]`` section (missing keys get the schema's
+    defaults). The directory is built in a temporary sibling and renamed into place, so a
+    failed run leaves nothing behind.
+    """
+    opts = default_options(options)
+    out_dir = Path(out_dir)
+    with open_bag(Path(bag)) as b, atomic_path(out_dir) as tmp:
+        tmp.mkdir(parents=True)
+        report = _ingest(b, tmp, opts)
+        write_json(tmp / "report.json", report)
+    return report
+
+
+def _ingest(b: Bag, out: Path, opts: dict) -> dict:
+    topics = {t: info.msgtype for t, info in b.topics.items()}
+    plan = plan_streams(topics, opts["topics"], str(b.path))
+    _check_required(b, plan, opts)
+    repairs = Repairs()
+    executor = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="parquet")
+    handlers: dict[str, object] = {}
+    split: dict[str, SplitImuHandler] = {}
+    infos: dict[str, object] = {}
+    depth_units: dict[str, float] = {}
+    try:
+        for name, topic in plan.events.items():
+            handlers[topic] = EventHandler(name, topic, topics[topic], b, out, opts, executor,
+                                           repairs)
+        for name, topic in plan.frames.items():
+            handlers[topic] = FrameHandler(name, topic, topics[topic], b.topics[topic].count,
+                                           b, out, opts, repairs)
+        for name, topic in plan.imu.items():
+            handlers[topic] = ImuHandler(name, topic, topics[topic], b, out, opts, executor,
+                                         repairs)
+        for name, pair in plan.imu_split.items():
+            h = SplitImuHandler(name, pair, b, out, opts, repairs)
+            (out / "imu").mkdir(parents=True, exist_ok=True)
+            for t in pair.values():
+                split[t] = h
+        info_topics = {t: n for n, t in plan.camera_info.items()}
+        unit_topics = {t: n for n, t in plan.depth_units.items()}
+        wanted = set(handlers) | set(split) | set(info_topics) | set(unit_topics)
+        per_topic = _read(b, wanted, handlers, split, info_topics, unit_topics, infos,
+                          depth_units, opts, repairs)
+        streams: dict[str, dict] = {"events": {}, "frames": {}, "imu": {}, "camera_info": {}}
+        for h in handlers.values():
+            info = h.close()  # type: ignore[attr-defined]
+            streams[info["kind"]][h.name] = info  # type: ignore[attr-defined]
+        for h in dict.fromkeys(split.values()):
+            streams["imu"][h.name] = h.close()
+    finally:
+        executor.shutdown(wait=True)
+    _check_empty(b, plan, streams, opts, repairs)
+    for name, info in infos.items():
+        if name in plan.depth_units or name == "d435i_depth":
+            info["depth_scale_m"] = depth_units.get(name, opts["depth_scale_m"])
+        write_json(out / "camera_info" / f"{name}.json", info)
+        streams["camera_info"][name] = {"topic": plan.camera_info[name],
+                                        "width": info["width"], "height": info["height"]}
+    from mmid.ingest.report import build_report
+
+    return build_report(b, plan, per_topic, streams, repairs, opts)
+
+
+def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: dict,
+          unit_topics: dict, infos: dict, depth_units: dict, opts: dict,
+          repairs: Repairs) -> dict:
+    per_topic = {t: {"messages": 0, "duplicates": 0, "t_record_first_ns": None,
+                     "t_record_last_ns": None} for t in wanted}
+    recent: dict[str, collections.deque] = {t: collections.deque(maxlen=DUPLICATE_MEMORY)
+                                             for t in wanted}
+    total = sum(b.topics[t].count for t in wanted)
+    progress = Progress(f"ingest {b.path.name}", total=total, logger=log)
+    dup_policy = opts["policies"]["duplicates"]
+    for topic, t_rec, raw in b.messages(wanted):
+        pt = per_topic[topic]
+        i = pt["messages"]
+        pt["messages"] = i + 1
+        if pt["t_record_first_ns"] is None:
+            pt["t_record_first_ns"] = t_rec
+        pt["t_record_last_ns"] = t_rec
+        progress.update()
+        if _is_duplicate(recent[topic], raw):
+            where = f"{b.path}: topic {topic}: message {i} (record time {t_rec} ns)"
+            if dup_policy == "error":
+                raise BagError(f"{where}: duplicate of a recent message on the topic")
+            pt["duplicates"] += 1
+            name = _stream_of(topic, handlers, split, info_topics, unit_topics)
+            repairs.add(name, topic, "duplicate_messages", dup_policy, 1, where)
+            continue
+        h = handlers.get(topic)
+        if h is not None:
+            h.feed(raw, t_rec, i)
+        elif topic in split:
+            split[topic].feed(topic, raw, t_rec)
+        elif topic in info_topics:
+            name = info_topics[topic]
+            if name not in infos:
+                infos[name] = camera_info_json(b.deserialize(raw, b.topics[topic].msgtype))
+        elif topic in unit_topics:
+            msg = b.deserialize(raw, b.topics[topic].msgtype)
+            depth_units.setdefault(unit_topics[topic], float(f"{float(msg.data):.7g}"))
+    progress.close()
+    return per_topic
+
+
+def _stream_of(topic: str, handlers: dict, split: dict, info_topics: dict,
+               unit_topics: dict) -> str:
+    if topic in handlers:
+        return handlers[topic].name
+    if topic in split:
+        return split[topic].name
+    return info_topics.get(topic) or unit_topics.get(topic) or topic
+
+
+def _is_duplicate(recent: collections.deque, raw: bytes) -> bool:
+    # a cheap key (size and the first/last bytes), the full bytes compared only on a key match
+    key = (len(raw), bytes(raw[:64]), bytes(raw[-64:]))
+    for k, r in recent:
+        if k == key and r == raw:
+            return True
+    recent.append((key, raw))
+    return False
+
+
+def _check_required(b: Bag, plan: Plan, opts: dict) -> None:
+    have = set(plan.events) | set(plan.frames) | set(plan.imu) | set(plan.imu_split)
+    for stream in opts["required_streams"]:
+        if stream in have:
+            continue
+        tried = []
+        for kind in ("events", "frames", "imu", "imu_split"):
+            for cand in (opts["topics"].get(kind) or {}).get(stream, []) or []:
+                tried.append(" + ".join(cand.values()) if isinstance(cand, dict) else cand)
+        raise BagError(f"{b.path}: required stream {stream!r} missing: none of its topics "
+                       f"({', '.join(tried) or 'none configured'}) is in the bag")
+
+
+def _check_empty(b: Bag, plan: Plan, streams: dict, opts: dict, repairs: Repairs) -> None:
+    for kind in ("events", "frames", "imu"):
+        for name, info in streams[kind].items():
+            if info["count"]:
+                continue
+            topic = info.get("topic") or info.get("topics")
+            what = "no events" if kind == "events" else "no samples"
+            msg = f"{b.path}: topic {topic}: stream {name!r} is empty ({what})"
+            if name in opts["required_streams"] or opts["policies"]["empty_topic"] == "error":
+                raise BagError(msg)
+            repairs.add(name, str(topic), "empty_topic", "warn", 1, msg)
+            log.warning(msg)

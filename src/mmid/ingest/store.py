@@ -1,0 +1,212 @@
+"""Writers of the ingest outputs: time-sorted zstd Parquet with a time index, memmapped frames.
+
+``SortedWriter`` takes nearly sorted rows in arrival order and writes them sorted by ``t``
+with a bounded reorder window: rows are held until the newest time seen is ``window_us``
+past them, then released in stable order (ties keep arrival order). A row that arrives
+older than rows already released is *late*: dropped and counted, or an error, by policy.
+Memory is bounded by the window and the row-group size, not by the recording's length.
+Parquet compression runs on a shared writer thread (pyarrow releases the GIL), so decoding
+and compression overlap; at most one row group per writer is in flight.
+"""
+
+from __future__ import annotations
+
+import ast
+import concurrent.futures as cf
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mmid.errors import BagError
+
+EVENT_SCHEMA = pa.schema([("t", pa.int64()), ("x", pa.uint16()), ("y", pa.uint16()),
+                          ("p", pa.uint8())])
+TRIGGER_SCHEMA = pa.schema([("t", pa.int64()), ("p", pa.uint8()), ("id", pa.uint8())])
+IMU_SCHEMA = pa.schema([("t", pa.int64()), ("t_record", pa.int64())]
+                       + [(c, pa.float64()) for c in ("gx", "gy", "gz", "ax", "ay", "az")])
+FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record", pa.int64())])
+
+
+def parquet_options(schema: pa.Schema) -> dict:
+    """Writer settings: zstd, no dictionaries (unique times), delta-coded time columns."""
+    enc = {f.name: "DELTA_BINARY_PACKED" for f in schema if f.name in ("t", "t_record")}
+    return {"compression": "zstd", "compression_level": 1, "use_dictionary": False,
+            "column_encoding": enc, "write_statistics": ["t"]}
+
+
+class SortedWriter:
+    """Sort-and-write one table (events, triggers or IMU), optionally with a time index."""
+
+    def __init__(self, path: Path, schema: pa.Schema, *, window_us: int, row_group_rows: int,
+                 late_policy: str, what: str, executor: cf.Executor,
+                 index_step_us: int | None = None) -> None:
+        self.path, self.schema, self.what = path, schema, what
+        self.window_us, self.rg_rows, self.late_policy = window_us, row_group_rows, late_policy
+        self.index_step_us = index_step_us
+        self.executor = executor
+        self.names = schema.names
+        self.pending: list[dict[str, np.ndarray]] = []
+        self.pending_rows = 0
+        self.max_t: int | None = None
+        self.released_t: int | None = None  # newest time already released
+        self.out: list[dict[str, np.ndarray]] = []  # released, not yet written
+        self.out_rows = 0
+        self.count = 0
+        self.late = 0
+        self.late_first: str | None = None
+        self.reordered = 0  # rows that arrived before an older row (sorted in the window)
+        self.t0: int | None = None
+        self.t1: int | None = None
+        self.index_parts: list[np.ndarray] = []
+        self.next_k = 0
+        self.writer: pq.ParquetWriter | None = None
+        self.future: cf.Future | None = None
+        path.parent.mkdir(parents=True, exist_ok=True)
+
+    # -- input
+    def add(self, cols: dict[str, np.ndarray], position: str) -> None:
+        """Append rows in arrival order; ``position`` names where they came from (errors)."""
+        t = cols["t"]
+        if len(t) == 0:
+            return
+        if self.released_t is not None:
+            late = t < self.released_t
+            if late.any():
+                nlate = int(late.sum())
+                if self.late_policy == "error":
+                    raise BagError(f"{position}: {nlate} {self.what} go back in time "
+                                   f"beyond the {self.window_us} µs reorder window (to "
+                                   f"{int(t[late].min())} µs, already written up to "
+                                   f"{self.released_t} µs)")
+                self.late += nlate
+                self.late_first = self.late_first or position
+                keep = ~late
+                cols = {k: v[keep] for k, v in cols.items()}
+                t = cols["t"]
+                if len(t) == 0:
+                    return
+        tmax = int(t.max())
+        if self.max_t is not None and int(t.min()) < self.max_t:
+            self.reordered += int((t < self.max_t).sum())
+        self.max_t = tmax if self.max_t is None else max(self.max_t, tmax)
+        self.pending.append(cols)
+        self.pending_rows += len(t)
+        if self.pending_rows >= self.rg_rows:
+            self._release(final=False)
+
+    def _release(self, final: bool) -> None:
+        if not self.pending:
+            return
+        cols = (self.pending[0] if len(self.pending) == 1 else
+                {k: np.concatenate([c[k] for c in self.pending]) for k in self.names})
+        t = cols["t"]
+        if len(t) > 1 and bool((t[1:] < t[:-1]).any()):
+            order = np.argsort(t, kind="stable")
+            cols = {k: v[order] for k, v in cols.items()}
+            t = cols["t"]
+        if final:
+            cut = len(t)
+        else:
+            cut = int(np.searchsorted(t, self.max_t - self.window_us, side="left"))
+        done = {k: v[:cut] for k, v in cols.items()}
+        rest = {k: v[cut:] for k, v in cols.items()}
+        self.pending = [rest] if len(rest["t"]) else []
+        self.pending_rows = len(rest["t"])
+        if cut:
+            self.released_t = int(done["t"][-1])
+            self._emit(done)
+
+    def _emit(self, cols: dict[str, np.ndarray]) -> None:
+        t = cols["t"]
+        if self.t0 is None:
+            self.t0 = int(t[0])
+        self.t1 = int(t[-1])
+        if self.index_step_us:
+            kmax = (int(t[-1]) - self.t0) // self.index_step_us
+            if kmax >= self.next_k:
+                ks = np.arange(self.next_k, kmax + 1, dtype=np.int64)
+                bounds = self.t0 + ks * self.index_step_us
+                self.index_parts.append(self.count + np.searchsorted(t, bounds, side="left"))
+                self.next_k = kmax + 1
+        self.count += len(t)
+        self.out.append(cols)
+        self.out_rows += len(t)
+        while self.out_rows >= self.rg_rows:
+            self._write_group(self.rg_rows)
+
+    def _write_group(self, nrows: int) -> None:
+        merged = {k: np.concatenate([c[k] for c in self.out]) for k in self.names}
+        table = pa.table({k: v[:nrows] for k, v in merged.items()}, schema=self.schema)
+        rest = {k: v[nrows:] for k, v in merged.items()}
+        self.out = [rest] if len(rest["t"]) else []
+        self.out_rows = len(rest["t"])
+        self._submit(table)
+
+    def _submit(self, table: pa.Table) -> None:
+        if self.future is not None:
+            self.future.result()  # at most one group in flight; re-raises a write error
+        if self.writer is None:
+            self.writer = pq.ParquetWriter(self.path, self.schema, **parquet_options(self.schema))
+        self.future = self.executor.submit(self.writer.write_table, table,
+                                           row_group_size=len(table))
+
+    # -- end
+    def close(self) -> dict:
+        """Flush everything; write the index if asked. Returns counts and the time span."""
+        self._release(final=True)
+        if self.out_rows:
+            self._write_group(self.out_rows)
+        if self.future is not None:
+            self.future.result()
+        if self.writer is None:  # no rows at all: still an (empty) table
+            pq.write_table(self.schema.empty_table(), self.path, **parquet_options(self.schema))
+        else:
+            self.writer.close()
+        stats = {"count": self.count, "t0_us": self.t0, "t1_us": self.t1,
+                 "late_dropped": self.late, "late_first_position": self.late_first,
+                 "reordered": self.reordered}
+        return stats
+
+    def index(self) -> np.ndarray:
+        """``index[k]`` = first row with ``t >= t0 + k*step``; the last entry is ``count``."""
+        parts = [*self.index_parts, np.array([self.count], dtype=np.int64)]
+        return np.concatenate(parts).astype(np.int64)
+
+
+def save_npy(path: Path, array: np.ndarray) -> None:
+    with open(path, "wb") as f:
+        np.lib.format.write_array(f, np.ascontiguousarray(array), allow_pickle=False)
+
+
+def shrink_npy(path: Path, n: int) -> None:
+    """Cut a C-ordered ``.npy`` on disk to its first ``n`` rows (header rewritten in place).
+
+    Frames are memmapped for the connection's message count; dropped duplicates leave rows
+    unused at the end, which this removes without copying the rest.
+    """
+    with open(path, "r+b") as f:
+        version = np.lib.format.read_magic(f)
+        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                else np.lib.format.read_array_header_2_0)
+        shape, fortran, dtype = read(f)
+        data_start = f.tell()
+        assert not fortran
+        if shape[0] == n:
+            return
+        new_shape = (n, *shape[1:])
+        f.seek(0)
+        head = f.read(data_start)
+        hlen_size = 2 if version == (1, 0) else 4
+        prefix = head[:8 + hlen_size]
+        old = ast.literal_eval(head[8 + hlen_size:].decode("latin1").strip())
+        old["shape"] = new_shape
+        text = repr(old).encode("latin1")
+        room = data_start - len(prefix) - 1  # the header ends with a newline
+        if len(text) > room:
+            raise BagError(f"{path}: cannot rewrite the .npy header for {n} rows")
+        f.seek(len(prefix))
+        f.write(text + b" " * (room - len(text)) + b"\n")
+        row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        f.truncate(data_start + n * row)

@@ -1,0 +1,129 @@
+"""Topics to sensor streams: driver defaults, per-recording overrides, and the resolved plan.
+
+A stream is one of four kinds: ``events`` (an event camera), ``frames`` (an image stream),
+``imu`` and ``camera_info``. The config lists, per stream, candidate topics in order of
+preference (the drivers' defaults); the first candidate present in the bag is used. An IMU
+may instead come as separate gyro and accel topics (``imu_split``), merged by interpolating
+accel onto the gyro times. The defaults (the drivers' topics) live in the config schema,
+workflow/schemas/config/ingest.schema.yaml. Event topics in the bag that no stream claims become camera streams
+named after their topic, so a bag with no mapping configured still gets all its events out.
+"""
+
+from __future__ import annotations
+
+import copy
+import re
+from dataclasses import dataclass, field
+
+from mmid.errors import BagError
+from mmid.rosmsgs import EVENT_ARRAY_TYPES, EVENT_PACKET_TYPES
+
+KINDS = ("events", "frames", "imu", "imu_split", "camera_info", "depth_units")
+
+EVENT_TYPES = EVENT_ARRAY_TYPES + EVENT_PACKET_TYPES
+IMAGE_TYPES = ("sensor_msgs/msg/Image", "sensor_msgs/msg/CompressedImage")
+IMU_TYPES = ("sensor_msgs/msg/Imu",)
+INFO_TYPES = ("sensor_msgs/msg/CameraInfo",)
+FLOAT_TYPES = ("std_msgs/msg/Float32", "std_msgs/msg/Float64")
+ACCEPTED = {"events": EVENT_TYPES, "frames": IMAGE_TYPES, "imu": IMU_TYPES,
+            "imu_split": IMU_TYPES, "camera_info": INFO_TYPES, "depth_units": FLOAT_TYPES}
+
+
+@dataclass
+class Plan:
+    """Which topic feeds which stream, for one bag."""
+
+    events: dict[str, str] = field(default_factory=dict)
+    frames: dict[str, str] = field(default_factory=dict)
+    imu: dict[str, str] = field(default_factory=dict)
+    imu_split: dict[str, dict[str, str]] = field(default_factory=dict)
+    camera_info: dict[str, str] = field(default_factory=dict)
+    depth_units: dict[str, str] = field(default_factory=dict)
+    auto_events: list[str] = field(default_factory=list)  # streams named after their topic
+
+    def topic_streams(self) -> dict[str, tuple[str, str, str]]:
+        """topic -> (kind, stream, role) for every mapped topic."""
+        out: dict[str, tuple[str, str, str]] = {}
+        for kind in ("events", "frames", "imu", "camera_info", "depth_units"):
+            for stream, topic in getattr(self, kind).items():
+                out[topic] = (kind, stream, "")
+        for stream, pair in self.imu_split.items():
+            for role, topic in pair.items():
+                out[topic] = ("imu_split", stream, role)
+        return out
+
+    def as_dict(self) -> dict:
+        return {k: dict(getattr(self, k)) for k in KINDS} | {"auto_events": list(self.auto_events)}
+
+
+def merge_topics(base: dict, overrides: dict | None) -> dict:
+    """``base`` topic mapping with ``overrides`` (same shape) replacing per stream.
+
+    A stream given a topic string or list in ``overrides`` uses only those candidates; a
+    stream mapped to ``null`` or ``[]`` is switched off.
+    """
+    out = copy.deepcopy(base)
+    for kind, streams in (overrides or {}).items():
+        if kind not in KINDS:
+            raise BagError(f"topic override: unknown stream kind {kind!r} (one of {KINDS})")
+        for stream, topics in (streams or {}).items():
+            if topics is None:
+                topics = []
+            elif isinstance(topics, str | dict):
+                topics = [topics]
+            out.setdefault(kind, {})[stream] = list(topics)
+    return out
+
+
+def topic_stream_name(topic: str) -> str:
+    """A stream name for an unmapped event topic: '/event_camera/events' -> 'event_camera_events'."""
+    name = re.sub(r"[^A-Za-z0-9]+", "_", topic).strip("_")
+    return name or "events"
+
+
+def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
+    """Resolve ``mapping`` (kind -> stream -> candidate topics) against a bag's topics.
+
+    ``topics`` is topic -> message type. A topic the config names explicitly for a stream must
+    carry a type that stream can read, else the bag is refused (unknown type).
+    """
+    plan = Plan()
+    claimed: set[str] = set()
+    for kind in KINDS:
+        for stream, candidates in (mapping.get(kind) or {}).items():
+            for cand in candidates or []:
+                if kind == "imu_split":
+                    if not isinstance(cand, dict) or set(cand) != {"gyro", "accel"}:
+                        raise BagError(f"imu_split for {stream}: each candidate needs exactly "
+                                       f"'gyro' and 'accel' topics, got {cand!r}")
+                    if all(t in topics for t in cand.values()) and stream not in plan.imu:
+                        for role, t in cand.items():
+                            _check_type(bag, t, topics[t], kind, stream + "." + role)
+                        plan.imu_split[stream] = dict(cand)
+                        claimed.update(cand.values())
+                        break
+                    continue
+                if cand in topics:
+                    _check_type(bag, cand, topics[cand], kind, stream)
+                    getattr(plan, kind)[stream] = cand
+                    claimed.add(cand)
+                    break
+    # a unified IMU topic wins over split topics for the same stream
+    for stream in list(plan.imu_split):
+        if stream in plan.imu:
+            for t in plan.imu_split.pop(stream).values():
+                claimed.discard(t)
+    for topic, msgtype in sorted(topics.items()):
+        if topic not in claimed and msgtype in EVENT_TYPES:
+            name = topic_stream_name(topic)
+            while name in plan.events:
+                name += "_"
+            plan.events[name] = topic
+            plan.auto_events.append(name)
+    return plan
+
+
+def _check_type(bag: str, topic: str, msgtype: str, kind: str, stream: str) -> None:
+    if msgtype not in ACCEPTED[kind]:
+        raise BagError(f"{bag}: topic {topic}: type {msgtype} cannot feed {kind} stream "
+                       f"{stream!r} (accepted: {', '.join(ACCEPTED[kind])})")
