@@ -37,6 +37,7 @@ from mmid.baseline.data import (
     fit_scaling,
     input_tensor,
     load_split,
+    release_cameras,
     release_provider,
 )
 from mmid.baseline.figures import loss_curves, qualitative_grid
@@ -217,6 +218,11 @@ def run_baseline(release_dir: Path, out_dir: Path, options: dict) -> dict:
     release_dir = Path(release_dir)
     if not release_dir.is_dir():
         raise ReleaseError(f"{release_dir}: no release folder")
+    options = dict(options or {})
+    if not options.get("cameras"):
+        options["cameras"] = release_cameras(release_dir)
+        if not options["cameras"]:
+            raise ReleaseError(f"{release_dir}: no event camera has samples in every recording")
     return run_baseline_on(release_provider(release_dir), Path(out_dir), options,
                            data=f"release {release_dir.name}")
 

@@ -5,15 +5,13 @@ The baseline reads a release through a *provider*: a callable
 with ``input`` as released (see :data:`MODALITIES`) and ``depth`` float32 metres (0 invalid).
 :func:`release_provider` is the one adapter onto a release folder; tests pass their own.
 
-Scaling to the generators' [-1, 1] (tanh) range:
+Scaling to the generators' [-1, 1] (tanh) range, from the release's documented value ranges:
 
 - depth: ``2 * clip(d, 0, d_max) / d_max - 1``; invalid pixels become -1 (distance 0).
-- SAE: per sample, the pixels with an event (non-zero) are mapped from [min, max] of their
-  timestamps to [0, 1], pixels without one stay 0; then to [-1, 1]. The SAE holds absolute times, which grow along a recording, so only a
-  per-sample range makes two windows comparable.
-- the voxel grid: divided by the largest absolute value over the train split (zero stays zero).
-- every other modality: [lo, hi] over the train split to [-1, 1] (for uint8 images usually
-  [0, 255]; for acc [-1, 1]; for a 0/1 BEHI [0, 1]).
+- rgb, Tencode, EROS (uint8): [0, 255]; acc: [-1, 1]; BEHI: [0, 1]; SAE: [0, 1] (the release's
+  SAE is already the window-relative time of the latest event, 0 where none);
+- the voxel grid, whose range depends on the event counts: divided by the largest absolute
+  value over the train split (zero stays zero).
 
 Resizing to the model's resolution: inputs by area averaging, depth by nearest neighbour
 (averaging would blend invalid pixels into valid ones).
@@ -29,6 +27,7 @@ import cv2
 import numpy as np
 import torch
 
+from mmid.dataset import open_release
 from mmid.errors import ReleaseError
 
 # modality -> (expected ndim of one released sample, channel layout)
@@ -47,15 +46,22 @@ Provider = Callable[[str, str, str], Iterable[tuple[str, np.ndarray, np.ndarray]
 
 def release_provider(release_dir: Path) -> Provider:
     """The adapter onto a release folder, through the release's own Python API."""
-    from mmid.dataset import open_release
-
     release = open_release(release_dir)
 
     def provider(split: str, camera: str, modality: str) -> Iterator[tuple]:
         for sample in release.samples(split, camera, modalities=[modality, "depth"]):
-            yield str(sample["recording"]), sample[modality], sample["depth"]
+            yield str(sample["rec"]), sample[modality], sample["depth"]
 
     return provider
+
+
+def release_cameras(release_dir: Path) -> list[str]:
+    """The event cameras that have samples in every recording of the release."""
+    release = open_release(release_dir)
+    recs = release.recordings
+    return [c for c in ("davis", "evk4")
+            if recs and all((release.root / "recordings" / r / "samples" / f"{c}.parquet")
+                            .exists() for r in recs)]
 
 
 def to_chw(modality: str, x: np.ndarray, where: str) -> np.ndarray:
@@ -88,28 +94,20 @@ def resize_depth(d: np.ndarray, width: int, height: int) -> np.ndarray:
     return cv2.resize(d, (width, height), interpolation=cv2.INTER_NEAREST)
 
 
-def sae_unit(x: np.ndarray) -> np.ndarray:
-    """Per-sample SAE scaling to [0, 1] over the pixels that saw an event (others stay 0)."""
-    hit = x != 0
-    if not hit.any():
-        return np.zeros_like(x)
-    lo, hi = float(x[hit].min()), float(x[hit].max())
-    out = np.zeros_like(x)
-    out[hit] = (x[hit] - lo) / (hi - lo) if hi > lo else 1.0
-    return out
+# Value ranges of the released modalities (the dataset card's); the voxel grid has none.
+FIXED_RANGE = {"rgb": (0.0, 255.0), "tencode": (0.0, 255.0), "eros": (0.0, 255.0),
+               "acc": (-1.0, 1.0), "behi": (0.0, 1.0), "sae": (0.0, 1.0)}
 
 
 @dataclass(frozen=True)
 class Scaling:
     """How one modality maps to [-1, 1]: ``2 * (x - lo) / (hi - lo) - 1``, clipped."""
 
-    kind: str  # "range", "sae" or "symmetric"
+    kind: str  # "fixed" (the release's range) or "train" (from the train split)
     lo: float
     hi: float
 
     def apply(self, x: np.ndarray) -> np.ndarray:
-        if self.kind == "sae":
-            return 2.0 * sae_unit(x) - 1.0
         if self.hi <= self.lo:
             return np.zeros_like(x)
         return np.clip(2.0 * (x - self.lo) / (self.hi - self.lo) - 1.0, -1.0, 1.0)
@@ -120,14 +118,10 @@ class Scaling:
 
 def fit_scaling(modality: str, inputs: list[np.ndarray]) -> Scaling:
     """The scaling of one modality, from its train-split samples (float32 (C, H, W) each)."""
-    if modality == "sae":
-        return Scaling("sae", 0.0, 1.0)
-    lo = min(float(x.min()) for x in inputs)
-    hi = max(float(x.max()) for x in inputs)
-    if modality == "voxel":
-        m = max(abs(lo), abs(hi))
-        return Scaling("symmetric", -m, m)
-    return Scaling("range", lo, hi)
+    if modality in FIXED_RANGE:
+        return Scaling("fixed", *FIXED_RANGE[modality])
+    m = max(float(np.abs(x).max()) for x in inputs)
+    return Scaling("train", -m, m)
 
 
 @dataclass

@@ -99,6 +99,8 @@ def depth_metrics(pred_m: np.ndarray, gt_m: np.ndarray, d_max: float, min_depth:
     if pred_m.shape != gt_m.shape or pred_m.ndim != 2:
         raise ValueError(f"prediction {pred_m.shape} and ground truth {gt_m.shape} must be "
                          "equal 2-D shapes")
+    pred_m = pred_m.astype(np.float64)
+    gt_m = gt_m.astype(np.float64)
     out = dict.fromkeys(metric_names(cutoffs), math.nan)
     mask = valid_mask(gt_m)
     if mask.any():
@@ -115,9 +117,8 @@ def depth_metrics(pred_m: np.ndarray, gt_m: np.ndarray, d_max: float, min_depth:
 
     sel = mask & (gt_m >= min_depth) & (gt_m <= d_max)
     if sel.any():
-        g = gt_m[sel].astype(np.float64)
-        p = np.clip(np.nan_to_num(pred_m[sel].astype(np.float64), nan=min_depth),
-                    min_depth, d_max)
+        g = gt_m[sel]
+        p = np.clip(np.nan_to_num(pred_m[sel], nan=min_depth), min_depth, d_max)
         diff = p - g
         ratio = np.maximum(p / g, g / p)
         for k, name in enumerate(DELTA_METRICS, start=1):
