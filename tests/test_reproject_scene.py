@@ -133,3 +133,87 @@ def test_scene_texture_is_rich():
     grey = rgb.mean(axis=2)
     assert grey.std() > 0.05
     assert np.abs(np.diff(grey, axis=1)).mean() > 0.01
+
+
+# --- a tiny ingest directory of the scene (the layout of docs/ARCHITECTURE.md) -----------
+
+SIZES = {"d435i_color": 480, "d435i_depth": 320, "davis": 346, "evk4": 320}
+OFFSETS_US = {"davis": -123_456, "evk4": 250_000}
+
+
+def truth_pose(name: str, perturb: dict[str, np.ndarray] | None) -> np.ndarray:
+    """T_rig_sensor of the scene's true rig: the nominal one with an optional perturbation."""
+    t = RIG.T_rig_sensor(name)
+    if perturb and name in perturb:
+        t = t @ perturb[name]
+    return t
+
+
+def write_ingest(root, n: int = 3, perturb: dict[str, np.ndarray] | None = None,
+                 seed: int = 0) -> tuple:
+    """Write ``root/ingest`` and ``root/sync.json`` for ``n`` depth frames at 30 Hz.
+
+    The rig moves between frames; the DAVIS APS frame is taken at each depth time, and EVK4
+    events come from the log-intensity change across a 10 ms window around it. Returns
+    (ingest_dir, sync_json, rig poses T_world_rig per frame).
+    """
+    import json
+    from pathlib import Path
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    root = Path(root)
+    ing = root / "ingest"
+    for sub in ("frames", "events", "camera_info"):
+        (ing / sub).mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    from mmid.rig import rotation_from_rpy_deg
+
+    t_ref = 1_000_000 + np.arange(n, dtype=np.int64) * 33_333
+    poses = [make_transform(rotation_from_rpy_deg(rng.uniform(-8, 8, 3)),
+                            rng.uniform(-0.25, 0.25, 3)) for _ in range(n)]
+    cams = {k: camera(k, w) for k, w in SIZES.items()}
+    depth, rgb, aps, ev = [], [], [], []
+    for k in range(n):
+        tw = poses[k]
+        d, _ = render(cams["d435i_depth"], tw @ truth_pose("d435i_depth", perturb))
+        depth.append(np.rint(d * 1000).astype(np.uint16))
+        _, c = render(cams["d435i_color"], tw @ truth_pose("d435i_color", perturb))
+        rgb.append((c * 255 + 0.5).astype(np.uint8))
+        _, g = render(cams["davis"], tw @ truth_pose("davis", perturb))
+        aps.append((g.mean(axis=2) * 255 + 0.5).astype(np.uint8))
+        dt = make_transform(rotation_from_rpy_deg([0.0, 0.12, 0.04]), [0.002, 0.0, 0.0])
+        te = truth_pose("evk4", perturb)
+        _, g0 = render(cams["evk4"], tw @ invert_transform(dt) @ te)
+        _, g1 = render(cams["evk4"], tw @ dt @ te)
+        cnt = np.floor(np.abs(np.log(g1.mean(2)) - np.log(g0.mean(2))) / 0.1).astype(np.int64)
+        y, x = np.nonzero(cnt)
+        reps = cnt[y, x]
+        xs, ys = np.repeat(x, reps), np.repeat(y, reps)
+        t_evk4 = t_ref[k] - OFFSETS_US["evk4"]
+        ts = t_evk4 - 5000 + rng.integers(0, 10_000, xs.size)
+        ev.append((ts, xs, ys))
+    for name, arr, t in (("d435i_depth", depth, t_ref), ("d435i_color", rgb, t_ref),
+                         ("davis", aps, t_ref - OFFSETS_US["davis"])):
+        np.save(ing / "frames" / f"{name}.npy", np.stack(arr))
+        pq.write_table(pa.table({"index": np.arange(n, dtype=np.int64), "t": t,
+                                 "t_record": t + 5000}), ing / "frames" / f"{name}.parquet")
+    ts = np.concatenate([e[0] for e in ev])
+    order = np.argsort(ts, kind="stable")
+    pq.write_table(pa.table({"t": ts[order].astype(np.int64),
+                             "x": np.concatenate([e[1] for e in ev])[order].astype(np.uint16),
+                             "y": np.concatenate([e[2] for e in ev])[order].astype(np.uint16),
+                             "p": np.ones(ts.size, np.uint8)}),
+                   ing / "events" / "evk4.parquet", row_group_size=20_000)
+    w, h = cams["evk4"].width, cams["evk4"].height
+    (ing / "events" / "evk4.json").write_text(json.dumps(
+        {"width": w, "height": h, "count": int(ts.size), "t0_us": int(ts.min()),
+         "t1_us": int(ts.max())}))
+    (ing / "camera_info" / "d435i_depth.json").write_text(json.dumps(
+        {**cams["d435i_depth"].to_dict(), "frame_id": "depth", "depth_scale_m": 0.001}))
+    sync_json = root / "sync.json"
+    sync_json.write_text(json.dumps({"reference": "d435i", "clocks": {
+        "d435i": {"offset_us": 0, "drift": 0.0, "method": "reference"},
+        **{c: {"offset_us": o, "drift": 0.0, "method": "test"} for c, o in OFFSETS_US.items()}}}))
+    return ing, sync_json, poses

@@ -1,0 +1,887 @@
+"""Extrinsic calibration of the event cameras against the D435i, refined from the rig's prior.
+
+The prior is the physical mounting in ``calibration/rig.yaml``. Refinement is a visual alignment
+on several synchronized frame pairs, in two stages:
+
+1. Coarse, per pair (homography): the D435i RGB frame is reprojected with its depth into the
+   event camera at the prior pose (an undistorted pinhole view with the camera's K), so what
+   is left between this *predicted* view and the observed one is mostly the rotation error,
+   for which the two views are related by H = K R K^-1 whatever the depth. DAVIS: SIFT, ratio
+   test, USAC_MAGSAC homography between predicted grey and the APS frame; EVK4: ECC homography
+   between predicted log-intensity edges and an event-count image of a short window around
+   the RGB time. Each H becomes a rotation (projected onto SO(3)); the median over pairs
+   starts stage 2.
+2. Fine, joint over all pairs (depth-aware): the depth-lifted 3D points of the predicted view
+   are moved by a correction (rotation, and translation under a Gaussian prior) and
+   projected into the observed image; robust Gauss-Newton maximises the photometric
+   agreement (per-pair affine gain) coarse to fine over blur levels. Near indoor structure
+   makes translation visible, which a pure homography cannot absorb.
+
+A correction larger than the configured bound, or one that does not improve the edge-alignment
+score, is refused: the prior is kept and ``flag`` says why (with a warning in the log).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow.parquet as pq
+
+from mmid.errors import CalibrationError, ConfigError, MmidError
+from mmid.io import Progress, atomic_path, read_json, write_json
+from mmid.reproject import DepthReprojector, RgbReprojector
+from mmid.rig import (
+    CameraModel,
+    invert_transform,
+    load_rig,
+    make_transform,
+    rotation_angle_deg,
+)
+
+log = logging.getLogger(__name__)
+
+DEFAULTS: dict = {
+    "intrinsics": "rig",
+    "pairs": 8,
+    "estimate": "pose",
+    "max_rotation_deg": 3.0,
+    "max_translation_m": 0.03,
+    "translation_prior_m": 0.01,
+    "min_improvement": 0.005,
+    "min_pairs": 2,
+    "event_window_us": 10000,
+    "max_frame_dt_us": 20000,
+    "min_events": 2000,
+    "blur_px": [3.0, 1.5, 0.8],
+    "max_points": 20000,
+    "iterations": 15,
+}
+
+EVENT_CAMERAS = ("davis", "evk4")
+
+
+# --- geometry ----------------------------------------------------------------------------
+
+
+def project_to_so3(m: np.ndarray) -> np.ndarray:
+    """The rotation nearest to ``m`` (Frobenius norm)."""
+    u, _, vt = np.linalg.svd(np.asarray(m, dtype=np.float64))
+    r = u @ vt
+    if np.linalg.det(r) < 0:
+        u[:, -1] *= -1
+        r = u @ vt
+    return r
+
+
+def homography_to_rotation(h: np.ndarray, k1: np.ndarray, k2: np.ndarray) -> np.ndarray:
+    """Rotation R with H ~ K2 R K1^-1 (H maps camera-1 pixels to camera-2 pixels).
+
+    Exact for a pure rotation about the camera centre (or structure at infinity); the scale of
+    H is removed and the result projected onto SO(3).
+    """
+    m = np.linalg.inv(k2) @ np.asarray(h, dtype=np.float64) @ k1
+    d = np.linalg.det(m)
+    if not np.isfinite(d) or abs(d) < 1e-12:
+        raise CalibrationError("degenerate homography: it has no rotation part")
+    m = m / np.cbrt(d)
+    return project_to_so3(m)
+
+
+def rotation_vector(r: np.ndarray) -> np.ndarray:
+    v, _ = cv2.Rodrigues(np.asarray(r, dtype=np.float64))
+    return v.ravel()
+
+
+def rotation_from_vector(v: np.ndarray) -> np.ndarray:
+    r, _ = cv2.Rodrigues(np.asarray(v, dtype=np.float64).reshape(3, 1))
+    return r
+
+
+def pinhole(cam: CameraModel) -> CameraModel:
+    """The camera without its distortion: the image plane every alignment works in."""
+    return CameraModel(cam.width, cam.height, cam.K.copy(), np.zeros(5))
+
+
+def undistort_image(img: np.ndarray, cam: CameraModel) -> tuple[np.ndarray, np.ndarray]:
+    """Resample ``img`` (seen by ``cam``) into ``pinhole(cam)``; returns image and valid mask."""
+    pin = pinhole(cam)
+    if not cam.has_distortion:
+        return img.astype(np.float32), np.ones(img.shape[:2], bool)
+    rays = pin.rays().reshape(-1, 3)
+    uv, _ = cam.project(rays)
+    mx = uv[:, 0].reshape(cam.height, cam.width).astype(np.float32)
+    my = uv[:, 1].reshape(cam.height, cam.width).astype(np.float32)
+    out = cv2.remap(img.astype(np.float32), mx, my, cv2.INTER_LINEAR,
+                    borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    valid = (mx >= 0) & (my >= 0) & (mx <= cam.width - 1) & (my <= cam.height - 1)
+    return out, valid
+
+
+# --- images ------------------------------------------------------------------------------
+
+
+def event_image(x: np.ndarray, y: np.ndarray, width: int, height: int) -> np.ndarray:
+    """Events per pixel (both polarities), float32 (height, width)."""
+    x = np.asarray(x, dtype=np.int64)
+    y = np.asarray(y, dtype=np.int64)
+    ok = (x >= 0) & (y >= 0) & (x < width) & (y < height)
+    counts = np.bincount(y[ok] * width + x[ok], minlength=width * height)
+    return counts.reshape(height, width).astype(np.float32)
+
+
+def grey(rgb: np.ndarray) -> np.ndarray:
+    rgb = np.asarray(rgb, dtype=np.float32)
+    return rgb[..., 0] * 0.299 + rgb[..., 1] * 0.587 + rgb[..., 2] * 0.114
+
+
+def masked_blur(img: np.ndarray, mask: np.ndarray, sigma: float) -> np.ndarray:
+    """Gaussian blur that ignores masked-out pixels (normalized convolution)."""
+    if sigma <= 0:
+        return np.where(mask, img, 0).astype(np.float32)
+    m = mask.astype(np.float32)
+    num = cv2.GaussianBlur(np.where(mask, img, 0).astype(np.float32), (0, 0), sigma)
+    den = cv2.GaussianBlur(m, (0, 0), sigma)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        out = np.where(den > 1e-3, num / den, 0)
+    return out.astype(np.float32)
+
+
+def log_edges(grey_img: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Gradient magnitude of log intensity: where an event camera fires when things move."""
+    lg = np.log(np.maximum(grey_img.astype(np.float32), 1.0) / 255.0)
+    lg = masked_blur(lg, mask, 0.7)
+    gx = cv2.Sobel(lg, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gy = cv2.Sobel(lg, cv2.CV_32F, 0, 1, ksize=3) / 8
+    return np.sqrt(gx * gx + gy * gy)
+
+
+def observed_feature(kind: str, img: np.ndarray) -> np.ndarray:
+    """The signal compared with the prediction: APS grey, or compressed event counts."""
+    if kind == "grey":
+        return img.astype(np.float32)
+    return np.sqrt(img.astype(np.float32))
+
+
+def depth_edges(depth: np.ndarray, rel: float = 0.05) -> np.ndarray:
+    """Pixels next to a depth discontinuity (relative jump above ``rel``) or a hole."""
+    d = depth.astype(np.float64)
+    e = np.zeros(d.shape, bool)
+    for axis in (0, 1):
+        a = np.take(d, range(d.shape[axis] - 1), axis=axis)
+        b = np.take(d, range(1, d.shape[axis]), axis=axis)
+        valid = (a > 0) & (b > 0)
+        jump = valid & (np.abs(a - b) > rel * np.minimum(a, b))
+        sl_a = [slice(None)] * 2
+        sl_b = [slice(None)] * 2
+        sl_a[axis] = slice(0, -1)
+        sl_b[axis] = slice(1, None)
+        # mark the nearer side: the silhouette of the foreground
+        e[tuple(sl_a)] |= jump & (a < b)
+        e[tuple(sl_b)] |= jump & (b < a)
+    return e
+
+
+# --- one frame pair ----------------------------------------------------------------------
+
+
+@dataclass
+class Pair:
+    """One synchronized frame pair of a recording, in the D435i's and the camera's images."""
+
+    depth_m: np.ndarray  # d435i_depth, float32 metres
+    rgb: np.ndarray  # d435i_color, uint8 (H, W, 3)
+    observed: np.ndarray  # camera image as recorded (distorted): APS grey or event counts
+    kind: str  # "grey" or "events"
+    where: str = ""  # recording and sample, for messages
+
+
+@dataclass
+class Geometry:
+    """The cameras involved and the fixed D435i transforms (ref = d435i_color)."""
+
+    depth_cam: CameraModel
+    color_cam: CameraModel
+    cam: CameraModel
+    T_ref_depth: np.ndarray  # noqa: N815
+    T_ref_color: np.ndarray = field(default_factory=lambda: np.eye(4))  # noqa: N815
+
+
+@dataclass
+class Prepared:
+    """A pair rendered at the prior: predicted pinhole view and its 3D points."""
+
+    depth: np.ndarray  # predicted depth in pinhole(cam)
+    pred: np.ndarray  # predicted feature image (pinhole), float32
+    pred_valid: np.ndarray
+    pred_grey: np.ndarray  # uint8, for feature matching
+    obs: np.ndarray  # observed feature image (pinhole)
+    obs_valid: np.ndarray
+    obs_grey: np.ndarray  # uint8, for feature matching / figures
+    kind: str
+    where: str
+
+
+def prepare_pair(pair: Pair, geo: Geometry, T_cam_ref: np.ndarray) -> Prepared:  # noqa: N803
+    """Render the pair's predicted view at ``T_cam_ref`` and undistort its observation."""
+    pin = pinhole(geo.cam)
+    T_cam_depth = T_cam_ref @ geo.T_ref_depth  # noqa: N806
+    depth = DepthReprojector(geo.depth_cam, pin, T_cam_depth)(pair.depth_m)
+    occ_cam = geo.color_cam.scaled(geo.depth_cam.width,
+                                   round(geo.color_cam.height * geo.depth_cam.width
+                                         / geo.color_cam.width))
+    occ = DepthReprojector(geo.depth_cam, occ_cam,
+                           invert_transform(geo.T_ref_color) @ geo.T_ref_depth)(pair.depth_m)
+    T_color_cam = invert_transform(geo.T_ref_color) @ invert_transform(T_cam_ref)  # noqa: N806
+    rgb = RgbReprojector(geo.color_cam, pin, T_color_cam)(pair.rgb, depth, occ)
+    g = grey(rgb)
+    valid = (depth > 0) & rgb.any(axis=2)
+    valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    obs_img, obs_valid = undistort_image(pair.observed, geo.cam)
+    obs_valid = cv2.erode(obs_valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    if pair.kind == "grey":
+        pred = g
+        obs_grey = np.clip(obs_img, 0, 255).astype(np.uint8)
+    else:
+        pred = log_edges(g, valid)
+        o = observed_feature("events", obs_img)
+        top = float(np.percentile(o[obs_valid], 99.5)) if obs_valid.any() else 1.0
+        obs_grey = np.clip(o * 255 / max(top, 1e-6), 0, 255).astype(np.uint8)
+    obs = observed_feature(pair.kind, obs_img) if pair.kind == "events" else obs_img
+    return Prepared(depth, pred.astype(np.float32), valid,
+                    np.clip(g, 0, 255).astype(np.uint8), obs.astype(np.float32), obs_valid,
+                    obs_grey, pair.kind, pair.where)
+
+
+def coarse_rotation(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
+    """Rotation correction of one pair from a homography (pred -> obs), or None and why."""
+    if p.kind == "grey":
+        return _rotation_from_features(p, k)
+    return _rotation_from_ecc(p, k)
+
+
+def _rotation_from_features(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
+    sift = cv2.SIFT_create(nfeatures=2000)
+    k1, d1 = sift.detectAndCompute(p.pred_grey, p.pred_valid.astype(np.uint8) * 255)
+    k2, d2 = sift.detectAndCompute(p.obs_grey, p.obs_valid.astype(np.uint8) * 255)
+    if d1 is None or d2 is None or len(k1) < 8 or len(k2) < 8:
+        return None, "too few SIFT keypoints"
+    matches = cv2.BFMatcher(cv2.NORM_L2).knnMatch(d1, d2, k=2)
+    good = [m[0] for m in matches if len(m) == 2 and m[0].distance < 0.8 * m[1].distance]
+    if len(good) < 12:
+        return None, f"{len(good)} SIFT matches pass the ratio test"
+    a = np.float64([k1[m.queryIdx].pt for m in good])
+    b = np.float64([k2[m.trainIdx].pt for m in good])
+    h, inl = cv2.findHomography(a, b, cv2.USAC_MAGSAC, 2.0, maxIters=5000, confidence=0.999)
+    if h is None or int(inl.sum()) < 10:
+        return None, "no homography (USAC_MAGSAC)"
+    return homography_to_rotation(h, k, k), f"{int(inl.sum())}/{len(good)} inliers"
+
+
+def _rotation_from_ecc(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
+    # template = observation, input = prediction: the warp maps observed pixels to predicted.
+    tpl = masked_blur(p.obs, p.obs_valid, 1.5)
+    inp = masked_blur(p.pred, p.pred_valid, 1.5)
+    mask = (p.pred_valid & p.obs_valid).astype(np.uint8)
+    crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6)
+    w = np.eye(3, dtype=np.float32)
+    try:
+        # coarse at half resolution for a wider basin, then full resolution
+        s = np.diag([0.5, 0.5, 1.0]).astype(np.float32)
+        small = (tpl.shape[1] // 2, tpl.shape[0] // 2)
+        _, w2 = cv2.findTransformECC(cv2.resize(tpl, small), cv2.resize(inp, small), w.copy(),
+                                     cv2.MOTION_HOMOGRAPHY, crit,
+                                     cv2.resize(mask, small, interpolation=cv2.INTER_NEAREST), 5)
+        w = np.linalg.inv(s) @ w2 @ s
+        cc, w = cv2.findTransformECC(tpl, inp, w.astype(np.float32), cv2.MOTION_HOMOGRAPHY,
+                                     crit, mask, 5)
+    except cv2.error as exc:
+        return None, f"ECC did not converge ({str(exc).strip().splitlines()[-1][:80]})"
+    r_obs_to_pred = homography_to_rotation(w, k, k)
+    return r_obs_to_pred.T, f"ECC correlation {cc:.3f}"
+
+
+# --- fine alignment ----------------------------------------------------------------------
+
+
+def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    h, w = img.shape
+    u0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
+    v0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
+    a = u - u0
+    b = v - v0
+    return ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u0 + 1]
+            + (1 - a) * b * img[v0 + 1, u0] + a * b * img[v0 + 1, u0 + 1])
+
+
+def _project(k: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    z = p[:, 2]
+    return k[0, 0] * p[:, 0] / z + k[0, 2], k[1, 1] * p[:, 1] / z + k[1, 2]
+
+
+@dataclass
+class _Samples:
+    points: np.ndarray  # (N, 3) predicted-view points, prior camera frame
+    a: np.ndarray  # predicted feature at the level's blur
+    obs: np.ndarray  # observed feature at the level's blur
+    gx: np.ndarray
+    gy: np.ndarray
+    obs_valid: np.ndarray
+
+
+def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> _Samples:
+    pred = masked_blur(p.pred, p.pred_valid, sigma)
+    obs = masked_blur(p.obs, p.obs_valid, sigma)
+    sel = p.pred_valid & ~depth_edges(p.depth)
+    sel = cv2.erode(sel.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
+    iv, iu = np.nonzero(sel)
+    if iv.size > max_points:
+        # keep the most informative pixels: strong predicted gradients
+        gmag = np.hypot(cv2.Sobel(pred, cv2.CV_32F, 1, 0), cv2.Sobel(pred, cv2.CV_32F, 0, 1))
+        order = np.argsort(-gmag[iv, iu], kind="stable")[:max_points]
+        iv, iu = iv[order], iu[order]
+    rays = pin.rays()[iv, iu]
+    pts = rays * p.depth[iv, iu, None].astype(np.float64)
+    a = pred[iv, iu].astype(np.float64)
+    gx = cv2.Sobel(obs, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
+    return _Samples(pts, a, obs, gx, gy, p.obs_valid)
+
+
+def _normalize(x: np.ndarray) -> np.ndarray:
+    s = x.std()
+    return (x - x.mean()) / (s if s > 0 else 1.0)
+
+
+def alignment_score(prepared: list[Prepared], pin: CameraModel, rot: np.ndarray,
+                    trans: np.ndarray, sigma: float, max_points: int = 20000) -> float:
+    """Mean over pairs of the correlation between prediction and observation after (R, t)."""
+    scores = []
+    for p in prepared:
+        s = _level_samples(p, pin, sigma, max_points)
+        q = s.points @ rot.T + trans
+        u, v = _project(pin.K, q)
+        inside = _inside(s, u, v, q)
+        if inside.sum() < 50:
+            continue
+        b = _bilinear(s.obs, u[inside], v[inside])
+        scores.append(float(np.mean(_normalize(s.a[inside]) * _normalize(b))))
+    return float(np.mean(scores)) if scores else float("nan")
+
+
+def _inside(s: _Samples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+    h, w = s.obs.shape
+    ok = (q[:, 2] > 1e-3) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
+    ui = np.clip(np.rint(u).astype(np.int64), 0, w - 1)
+    vi = np.clip(np.rint(v).astype(np.int64), 0, h - 1)
+    return ok & s.obs_valid[vi, ui]
+
+
+def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
+                options: dict) -> tuple[np.ndarray, np.ndarray, list[dict]]:
+    """Joint robust Gauss-Newton over all pairs for the correction (R, t) of the prior.
+
+    The correction acts on points of the prior camera frame: p_true = R p_prior + t.
+    """
+    estimate_t = options["estimate"] == "pose"
+    rot, trans = rot0.copy(), np.zeros(3)
+    npar = 6 if estimate_t else 3
+    levels = []
+    scale = pin.K[0, 0] / 255.0  # blur levels are given for a DAVIS346-like focal length
+    for sigma0 in options["blur_px"]:
+        sigma = float(sigma0) * max(scale, 0.5)
+        samples = [_level_samples(p, pin, sigma, int(options["max_points"])) for p in prepared]
+        it = 0
+        for it in range(int(options["iterations"])):  # noqa: B007 - reported below
+            hess = np.zeros((npar + 2 * len(samples),) * 2)
+            grad = np.zeros(npar + 2 * len(samples))
+            sq, n_all = 0.0, 0
+            for j, s in enumerate(samples):
+                q = s.points @ rot.T + trans
+                u, v = _project(pin.K, q)
+                ok = _inside(s, u, v, q)
+                if ok.sum() < 50:
+                    continue
+                q, u, v = q[ok], u[ok], v[ok]
+                b = _bilinear(s.obs, u, v)
+                a = s.a[ok]
+                mu_a, sd_a = a.mean(), a.std() or 1.0
+                mu_b, sd_b = b.mean(), b.std() or 1.0
+                an = (a - mu_a) / sd_a
+                bn = (b - mu_b) / sd_b
+                gxs = _bilinear(s.gx, u, v) / sd_b
+                gys = _bilinear(s.gy, u, v) / sd_b
+                # d(u, v)/d(rotation, translation) for a left perturbation of the points
+                x, y, z = q[:, 0], q[:, 1], q[:, 2]
+                fx, fy = pin.K[0, 0], pin.K[1, 1]
+                du = np.stack([-fx * x * y / z**2, fx * (1 + x**2 / z**2), -fx * y / z,
+                               fx / z, np.zeros_like(z), -fx * x / z**2], 1)
+                dv = np.stack([-fy * (1 + y**2 / z**2), fy * x * y / z**2, fy * x / z,
+                               np.zeros_like(z), fy / z, -fy * y / z**2], 1)
+                jg = gxs[:, None] * du[:, :npar] + gys[:, None] * dv[:, :npar]
+                # residual: gain * an + bias - bn, the gain at its least-squares value (the
+                # correlation); Jacobian wrt (xi, gain, bias) so the step projects them out
+                gain = float(np.clip(np.mean(an * bn), 0.05, 1.0))
+                r = gain * an - bn
+                mad = np.median(np.abs(r)) * 1.4826 + 1e-9
+                c = 1.345 * mad
+                wgt = np.minimum(1.0, c / np.maximum(np.abs(r), 1e-12))
+                jac = np.zeros((r.size, npar + 2 * len(samples)))
+                jac[:, :npar] = -jg
+                jac[:, npar + 2 * j] = an
+                jac[:, npar + 2 * j + 1] = 1.0
+                hess += jac.T @ (jac * wgt[:, None])
+                grad += jac.T @ (wgt * r)
+                sq += float(np.sum(wgt * r * r))
+                n_all += r.size
+            if n_all == 0:
+                raise CalibrationError("no predicted pixel lands in the observed images")
+            s2 = sq / n_all
+            if estimate_t:
+                prior = s2 / float(options["translation_prior_m"]) ** 2
+                hess[3:6, 3:6] += np.eye(3) * prior
+                grad[3:6] += prior * trans
+            hess[np.diag_indices_from(hess)] += 1e-9
+            step = -np.linalg.solve(hess, grad)
+            dr = rotation_from_vector(step[:3])
+            rot = dr @ rot
+            trans = dr @ trans + (step[3:6] if estimate_t else 0.0)
+            if np.linalg.norm(step[:3]) < 1e-7 and (not estimate_t
+                                                    or np.linalg.norm(step[3:6]) < 1e-7):
+                break
+        levels.append({"blur_px": sigma, "iterations": it + 1,
+                       "rotation_deg": rotation_angle_deg(rot),
+                       "translation_m": float(np.linalg.norm(trans))})
+    return rot, trans, levels
+
+
+def _robust_rotation_mean(rots: list[np.ndarray], tol_deg: float = 0.5) -> tuple[np.ndarray, list[bool]]:
+    vecs = np.array([rotation_vector(r) for r in rots])
+    med = np.median(vecs, axis=0)
+    keep = [rotation_angle_deg(rotation_from_vector(v).T @ rotation_from_vector(med)) <= tol_deg
+            for v in vecs]
+    if not any(keep):
+        return rotation_from_vector(med), keep
+    # chordal mean of the inliers
+    m = sum(rotation_from_vector(v) for v, k in zip(vecs, keep, strict=True) if k)
+    return project_to_so3(m), keep
+
+
+# --- before/after figures ----------------------------------------------------------------
+
+
+def edge_distance_px(prepared: list[Prepared], geo: Geometry, pairs: list[Pair],
+                     T_cam_ref: np.ndarray, cap_px: float = 5.0) -> float:  # noqa: N803
+    """Mean distance (px, each capped at ``cap_px``) from reprojected depth edges to the
+    nearest observed edge: the depth-edge reprojection error measurable without ground truth
+    (silhouettes usually show as image edges, so it is a proxy, not the truth's figure).
+    """
+    pin = pinhole(geo.cam)
+    dists = []
+    for p, pair in zip(prepared, pairs, strict=True):
+        depth = DepthReprojector(geo.depth_cam, pin, T_cam_ref @ geo.T_ref_depth)(pair.depth_m)
+        e = depth_edges(depth) & p.obs_valid
+        obs_edges = _observed_edges(p)
+        if not e.any() or not obs_edges.any():
+            continue
+        dt = cv2.distanceTransform((~obs_edges).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+        dists.append(np.minimum(dt[e], cap_px))
+    if not dists:
+        return float("nan")
+    return float(np.mean(np.concatenate(dists)))
+
+
+def _observed_edges(p: Prepared) -> np.ndarray:
+    img = cv2.GaussianBlur(p.obs_grey, (0, 0), 1.0)
+    e = cv2.Canny(img, 30, 90) > 0
+    return e & p.obs_valid
+
+
+# --- the whole estimate for one camera ---------------------------------------------------
+
+
+def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # noqa: N803
+                     options: dict, name: str = "camera") -> dict:
+    """Refine ``T_cam_ref`` from the prior on ``pairs``; the prior is kept (and flagged) when
+    there is too little evidence or the result is refused. Returns the calibration entry
+    (without intrinsics) plus ``_prepared`` for the figures.
+    """
+    opts = {**DEFAULTS, **options}
+    pin = pinhole(geo.cam)
+    prepared = [prepare_pair(p, geo, T_prior) for p in pairs]
+    entry: dict = {"T_cam_ref_prior": T_prior.tolist(), "refined": False, "flag": None,
+                   "pairs": [], "method": "homography (coarse) + depth-aware photometric "
+                   f"alignment ({opts['estimate']})"}
+    coarse = []
+    for p in prepared:
+        r, why = coarse_rotation(p, pin.K)
+        entry["pairs"].append({"where": p.where, "coarse": why,
+                               "coarse_rotation_deg": None if r is None
+                               else rotation_angle_deg(r)})
+        if r is not None:
+            coarse.append(r)
+    sigma_fine = float(opts["blur_px"][-1]) * max(pin.K[0, 0] / 255.0, 0.5)
+    before = {"edge_alignment": alignment_score(prepared, pin, np.eye(3), np.zeros(3),
+                                                sigma_fine),
+              "edge_distance_px": edge_distance_px(prepared, geo, pairs, T_prior)}
+    entry["before"] = before
+    result_T = T_prior  # noqa: N806
+    if len(pairs) < int(opts["min_pairs"]):
+        entry["flag"] = (f"only {len(pairs)} usable frame pairs "
+                         f"(min_pairs {opts['min_pairs']}): prior kept")
+    else:
+        if coarse:
+            rot0, keep = _robust_rotation_mean(coarse)
+            entry["coarse_pairs_agreeing"] = int(sum(keep))
+        else:
+            rot0 = np.eye(3)
+            entry["coarse_pairs_agreeing"] = 0
+        entry["coarse_rotation_deg"] = rotation_angle_deg(rot0)
+        rot, trans, levels = refine_fine(prepared, pin, rot0, opts)
+        entry["levels"] = levels
+        corr = make_transform(rot, trans)
+        cand = corr @ T_prior
+        after = {"edge_alignment": alignment_score(prepared, pin, rot, trans, sigma_fine),
+                 "edge_distance_px": edge_distance_px(prepared, geo, pairs, cand)}
+        entry["candidate"] = after
+        entry["correction_rotation_deg"] = rotation_angle_deg(rot)
+        entry["correction_translation_m"] = float(np.linalg.norm(trans))
+        if rotation_angle_deg(rot) > float(opts["max_rotation_deg"]):
+            entry["flag"] = (f"refinement rotates {rotation_angle_deg(rot):.2f} deg from the "
+                             f"prior, beyond max_rotation_deg {opts['max_rotation_deg']}")
+        elif np.linalg.norm(trans) > float(opts["max_translation_m"]):
+            entry["flag"] = (f"refinement moves {np.linalg.norm(trans) * 1000:.1f} mm from "
+                             f"the prior, beyond max_translation_m {opts['max_translation_m']}")
+        elif not (after["edge_alignment"] >= before["edge_alignment"]
+                  + float(opts["min_improvement"])):
+            entry["flag"] = (f"refinement does not improve the edge alignment "
+                             f"({before['edge_alignment']:.4f} -> {after['edge_alignment']:.4f},"
+                             f" min_improvement {opts['min_improvement']})")
+        else:
+            result_T = cand  # noqa: N806
+            entry["refined"] = True
+    if entry["flag"]:
+        log.warning("%s: %s", name, entry["flag"])
+        entry["after"] = before
+    else:
+        entry["after"] = entry["candidate"]
+        log.info("%s: refined by %.3f deg, %.1f mm; edge alignment %.4f -> %.4f, edge distance "
+                 "%.2f -> %.2f px", name, entry["correction_rotation_deg"],
+                 1000 * entry["correction_translation_m"], before["edge_alignment"],
+                 entry["after"]["edge_alignment"], before["edge_distance_px"],
+                 entry["after"]["edge_distance_px"])
+    entry["T_cam_ref"] = np.asarray(result_T).tolist()
+    entry["_prepared"] = prepared
+    return entry
+
+
+# --- I/O: the frame pairs of a session ---------------------------------------------------
+
+
+def read_event_window(path: Path, t0: int, t1: int) -> tuple[np.ndarray, np.ndarray]:
+    """x, y of the events with ``t0 <= t < t1`` of a time-sorted events parquet.
+
+    Only the row groups whose ``t`` statistics overlap the window are read.
+    """
+    try:
+        f = pq.ParquetFile(path)
+    except (OSError, ValueError) as exc:
+        raise MmidError(f"{path}: cannot read the events: {exc}") from exc
+    md = f.metadata
+    t_col = f.schema_arrow.get_field_index("t")
+    groups = []
+    for g in range(md.num_row_groups):
+        st = md.row_group(g).column(t_col).statistics
+        if st is None or not st.has_min_max or (st.max >= t0 and st.min < t1):
+            groups.append(g)
+    if not groups:
+        return np.zeros(0, np.uint16), np.zeros(0, np.uint16)
+    tab = f.read_row_groups(groups, columns=["t", "x", "y"])
+    t = tab.column("t").to_numpy()
+    lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
+    return tab.column("x").to_numpy()[lo:hi], tab.column("y").to_numpy()[lo:hi]
+
+
+def _frame_table(ingest_dir: Path, stream: str) -> tuple[np.ndarray, np.ndarray]:
+    path = ingest_dir / "frames" / f"{stream}.parquet"
+    try:
+        tab = pq.read_table(path, columns=["index", "t"])
+    except (OSError, ValueError, KeyError) as exc:
+        raise MmidError(f"{path}: cannot read the {stream} frame index: {exc}") from exc
+    return tab.column("index").to_numpy().astype(np.int64), tab.column("t").to_numpy()
+
+
+def _gyro_norm_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
+    """D435i gyro rate norm (rad/s) at reference times, or None without an IMU stream."""
+    path = ingest_dir / "imu" / "d435i_imu.parquet"
+    if not path.exists():
+        return None
+    tab = pq.read_table(path, columns=["t", "gx", "gy", "gz"])
+    t = tab.column("t").to_numpy().astype(np.float64)
+    if t.size < 2:
+        return None
+    g = np.sqrt(sum(tab.column(c).to_numpy() ** 2 for c in ("gx", "gy", "gz")))
+    return np.interp(t_ref.astype(np.float64), t, g)
+
+
+def _event_counts(ingest_dir: Path, cam: str, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
+    """Events in each window [t0, t1): from the time index where there is one (to its step),
+    else from the ``t`` column."""
+    info_path = ingest_dir / "events" / f"{cam}.json"
+    index_path = ingest_dir / "events" / f"{cam}.index.npy"
+    info = read_json(info_path) if info_path.exists() else {}
+    if index_path.exists() and info.get("index_step_us"):
+        index = np.load(index_path)
+        step = int(info["index_step_us"])
+        base = int(info.get("index_t0_us", info.get("t0_us", 0)))
+
+        def row(t: np.ndarray) -> np.ndarray:
+            k = np.clip((t - base) // step, 0, index.size - 1)
+            return index[k]
+
+        return row(t1) - row(t0)
+    tt = pq.read_table(ingest_dir / "events" / f"{cam}.parquet", columns=["t"]).column("t")
+    tt = tt.to_numpy()
+    return np.searchsorted(tt, t1) - np.searchsorted(tt, t0)
+
+
+def _camera_size(ingest_dir: Path, cam: str) -> tuple[int, int] | None:
+    info = ingest_dir / "events" / f"{cam}.json"
+    if info.exists():
+        d = read_json(info)
+        return int(d["width"]), int(d["height"])
+    frames = ingest_dir / "frames" / f"{cam}.npy"
+    if frames.exists():
+        a = np.load(frames, mmap_mode="r")
+        return int(a.shape[2]), int(a.shape[1])
+    return None
+
+
+def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
+                 options: dict) -> list[Pair]:
+    """Up to ``n_pairs`` frame pairs of one recording for camera ``cam``, spread over time.
+
+    The recording is cut into ``n_pairs`` spans and each gives the sample where misalignment
+    from motion is least likely: the smallest gyro rate times the time gap to the camera's
+    frame (DAVIS), or the smallest gyro rate among windows with enough events (EVK4).
+    """
+    from mmid import sync
+
+    clocks = sync.load_sync(sync_json)
+    samples = sync.sample_times(ingest_dir, clocks, [cam])
+    have_rgb = np.flatnonzero(np.asarray(samples["rgb_frame"]) >= 0)
+    if have_rgb.size == 0:
+        return []
+    color_index, color_t = _frame_table(ingest_dir, "d435i_color")
+    color_ref = clocks.get("d435i", sync.ClockMap.identity()).to_ref(color_t)
+    pos_of = {int(i): k for k, i in enumerate(color_index)}
+    rgb_rows = np.asarray(samples["rgb_frame"])[have_rgb]
+    t_rgb = np.array([color_ref[pos_of[int(i)]] for i in rgb_rows], dtype=np.int64)
+    gyro = _gyro_norm_at(ingest_dir, t_rgb)
+    cost = np.ones(t_rgb.size) if gyro is None else gyro + 1e-3
+    half = int(options["event_window_us"]) // 2
+    if cam == "davis":
+        d_index, d_t = _frame_table(ingest_dir, "davis")
+        d_ref = clocks[cam].to_ref(d_t)
+        pos = sync.nearest_frames(t_rgb, d_ref, float(options["max_frame_dt_us"]))
+        ok = pos >= 0
+        gap = np.where(ok, np.abs(d_ref[np.maximum(pos, 0)] - t_rgb), 0)
+        cost = cost * (gap + 1000.0)
+        extra = np.where(ok, d_index[np.maximum(pos, 0)], -1)
+    else:
+        t_cam = clocks[cam].to_sensor(t_rgb)
+        counts = _event_counts(ingest_dir, cam, t_cam - half, t_cam + half)
+        ok = counts >= int(options["min_events"])
+        extra = t_cam
+    spans = np.array_split(np.arange(t_rgb.size), max(1, n_pairs))
+    chosen = []
+    for span in spans:
+        span = span[ok[span]]
+        if span.size:
+            chosen.append(int(span[np.argmin(cost[span], kind="stable")]))
+    size = _camera_size(ingest_dir, cam)
+    depth = np.load(ingest_dir / "frames" / "d435i_depth.npy", mmap_mode="r")
+    rgb = np.load(ingest_dir / "frames" / "d435i_color.npy", mmap_mode="r")
+    scale = _depth_scale_of(ingest_dir)
+    out = []
+    if cam == "davis":
+        aps = np.load(ingest_dir / "frames" / "davis.npy", mmap_mode="r")
+    for c in chosen:
+        s = int(have_rgb[c])
+        where = f"{ingest_dir}: sample {s}"
+        d = np.asarray(depth[int(samples["depth_frame"][s])], dtype=np.float32) * scale
+        col = np.asarray(rgb[int(rgb_rows[c])])
+        if cam == "davis":
+            obs = np.asarray(aps[int(extra[c])], dtype=np.float32)
+            kind = "grey"
+        else:
+            x, y = read_event_window(ingest_dir / "events" / f"{cam}.parquet",
+                                     int(extra[c]) - half, int(extra[c]) + half)
+            obs = event_image(x, y, *size)
+            kind = "events"
+        out.append(Pair(d, col, obs, kind, where))
+    return out
+
+
+def _depth_scale_of(ingest_dir: Path) -> float:
+    info = ingest_dir / "camera_info" / "d435i_depth.json"
+    if info.exists():
+        s = read_json(info).get("depth_scale_m")
+        if s:
+            return float(s)
+    return 0.001
+
+
+def _intrinsics(rig_cam: CameraModel, ingest_dirs: list[Path], stream: str,
+                size: tuple[int, int] | None, source: str) -> tuple[CameraModel, str]:
+    """The camera model of a stream: camera_info where asked and present, else the rig's,
+    rescaled to the stream's resolution."""
+    if source == "camera_info":
+        info = ingest_dirs[0] / "camera_info" / f"{stream}.json"
+        if info.exists():
+            d = read_json(info)
+            if np.any(np.asarray(d.get("K", [0]), dtype=np.float64) != 0):
+                return CameraModel.from_dict(d), f"camera_info ({info})"
+    if size is None:
+        return rig_cam, "rig"
+    return rig_cam.scaled(*size), "rig" if size == (rig_cam.width, rig_cam.height) else \
+        f"rig scaled to {size[0]}x{size[1]}"
+
+
+def _frames_size(ingest_dir: Path, stream: str) -> tuple[int, int] | None:
+    path = ingest_dir / "frames" / f"{stream}.npy"
+    if not path.exists():
+        return None
+    a = np.load(path, mmap_mode="r")
+    return int(a.shape[2]), int(a.shape[1])
+
+
+def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: list[Pair],
+                    T_after: np.ndarray) -> None:  # noqa: N803
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
+    pin = pinhole(geo.cam)
+    prepared = entry.get("_prepared") or []
+    titles = (("before (prior)", np.asarray(entry["T_cam_ref_prior"]), "before"),
+              ("after" if entry["refined"] else "after (refused: prior kept)", T_after, "after"))
+    for ax, (title, t, key) in zip(axes, titles, strict=True):
+        if prepared:
+            p, pair = prepared[0], pairs[0]
+            ax.imshow(p.obs_grey, cmap="gray", vmin=0, vmax=255)
+            d = DepthReprojector(geo.depth_cam, pin, t @ geo.T_ref_depth)(pair.depth_m)
+            ev, eu = np.nonzero(depth_edges(d))
+            ax.scatter(eu, ev, s=0.3, c="#ff3030", marker=".", linewidths=0)
+        fig_vals = entry.get(key) or {}
+        ax.set_title(f"{cam} {title}\nedge alignment {fig_vals.get('edge_alignment', float('nan')):.3f}"
+                     f", edge distance {fig_vals.get('edge_distance_px', float('nan')):.2f} px",
+                     fontsize=9)
+        ax.set_axis_off()
+    if entry.get("flag"):
+        fig.suptitle(entry["flag"], fontsize=8, color="#b00000")
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", metadata={"Software": None})
+    plt.close(fig)
+
+
+def run_calibrate(ingest_dirs: list[Path], sync_jsons: list[Path], rig_path: Path,
+                  out_json: Path, figure_dir: Path, options: dict,
+                  cameras: list[str]) -> dict:
+    """Calibrate one rig session (recordings sharing a mounting) and write calibration.json
+    and ``figure_dir/overlay_{cam}.png``. Returns the written document.
+    """
+    ingest_dirs = [Path(p) for p in ingest_dirs]
+    sync_jsons = [Path(p) for p in sync_jsons]
+    if len(ingest_dirs) != len(sync_jsons) or not ingest_dirs:
+        raise ConfigError("calibrate needs one sync.json per ingest directory (got "
+                          f"{len(ingest_dirs)} ingest dirs, {len(sync_jsons)} sync files)")
+    opts = {**DEFAULTS, **(options or {})}
+    unknown = sorted(set(opts) - set(DEFAULTS))
+    if unknown:
+        raise ConfigError(f"calibrate options: unknown key(s) {', '.join(unknown)}")
+    rig = load_rig(rig_path)
+    first = ingest_dirs[0]
+    src = opts["intrinsics"]
+    color_cam, color_src = _intrinsics(rig.cameras["d435i_color"], ingest_dirs, "d435i_color",
+                                       _frames_size(first, "d435i_color"), src)
+    depth_cam, depth_src = _intrinsics(rig.cameras["d435i_depth"], ingest_dirs, "d435i_depth",
+                                       _frames_size(first, "d435i_depth"), src)
+    T_ref_depth = rig.T_a_b("d435i_color", "d435i_depth")  # noqa: N806
+    doc: dict = {"rig": rig.name, "reference": "d435i_color",
+                 "recordings": [p.parent.name for p in ingest_dirs],
+                 "options": {k: opts[k] for k in sorted(opts)}, "cameras": {}}
+    doc["cameras"]["d435i_color"] = {**color_cam.to_dict(), "T_cam_ref": np.eye(4).tolist(),
+                                     "T_cam_ref_prior": np.eye(4).tolist(), "refined": False,
+                                     "flag": "reference frame", "intrinsics_source": color_src}
+    T_depth_ref = invert_transform(T_ref_depth)  # noqa: N806
+    doc["cameras"]["d435i_depth"] = {**depth_cam.to_dict(), "T_cam_ref": T_depth_ref.tolist(),
+                                     "T_cam_ref_prior": T_depth_ref.tolist(), "refined": False,
+                                     "flag": "factory calibrated, from the rig",
+                                     "intrinsics_source": depth_src,
+                                     "depth_scale_m": _depth_scale_of(first)}
+    figures = {}
+    prog = Progress("calibrate cameras", total=len(cameras), logger=log)
+    for cam in cameras:
+        if cam not in EVENT_CAMERAS:
+            raise ConfigError(f"calibrate: unknown camera {cam!r}")
+        model, model_src = _intrinsics(rig.cameras[cam], ingest_dirs, cam,
+                                       _camera_size(first, cam), src)
+        per_rec = -(-int(opts["pairs"]) // len(ingest_dirs))
+        pairs: list[Pair] = []
+        for ing, sj in zip(ingest_dirs, sync_jsons, strict=True):
+            pairs += select_pairs(ing, sj, cam, per_rec, opts)
+        T_prior = rig.T_a_b(cam, "d435i_color")  # noqa: N806
+        geo = Geometry(depth_cam, color_cam, model, T_ref_depth)
+        log.info("%s: %d frame pairs from %d recording(s)", cam, len(pairs), len(ingest_dirs))
+        if pairs:
+            entry = calibrate_camera(pairs, geo, T_prior, opts, cam)
+        else:
+            entry = {"T_cam_ref_prior": T_prior.tolist(), "T_cam_ref": T_prior.tolist(),
+                     "refined": False, "pairs": [],
+                     "flag": "no usable frame pairs (no RGB frame with a matching "
+                             f"{'APS frame' if cam == 'davis' else 'event window'}): prior kept",
+                     "before": None, "after": None}
+            log.warning("%s: %s", cam, entry["flag"])
+        figure = Path(figure_dir) / f"overlay_{cam}.png"
+        _overlay_figure(figure, cam, entry, geo, pairs, np.asarray(entry["T_cam_ref"]))
+        entry.pop("_prepared", None)
+        entry["figure"] = figure.name
+        entry["intrinsics_source"] = model_src
+        doc["cameras"][cam] = {**model.to_dict(), **entry}
+        figures[cam] = str(figure)
+        prog.update()
+    prog.close()
+    write_json(out_json, doc)
+    return doc
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("calibrate", help="refine the event cameras' extrinsics")
+    p.add_argument("--ingest", type=Path, nargs="+", required=True,
+                   help="ingest directories of the rig session's recordings")
+    p.add_argument("--sync", type=Path, nargs="+", required=True,
+                   help="their sync.json files, in the same order")
+    p.add_argument("--rig", type=Path, default=Path("calibration/rig.yaml"))
+    p.add_argument("--out", type=Path, required=True, help="calibration.json to write")
+    p.add_argument("--figures", type=Path, help="figure directory (default: next to --out)")
+    p.add_argument("--cameras", nargs="+", default=list(EVENT_CAMERAS))
+    p.add_argument("--options", type=Path, help="JSON file with the calibrate options")
+
+    def _run(args: argparse.Namespace) -> int:
+        options = read_json(args.options) if args.options else {}
+        doc = run_calibrate(args.ingest, args.sync, args.rig, args.out,
+                            args.figures or args.out.parent, options, args.cameras)
+        flagged = [c for c in args.cameras if doc["cameras"][c]["flag"]]
+        for c in flagged:
+            print(f"{c}: prior kept: {doc['cameras'][c]['flag']}")
+        return 0
+
+    p.set_defaults(func=_run)

@@ -1,0 +1,167 @@
+"""Reprojection of depth and RGB into the event cameras, against the analytic scene's truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_reproject_scene import boundary_mask, camera, pose, render, write_ingest
+
+from mmid import _zbuffer
+from mmid.reproject import (
+    DepthReprojector,
+    reproject_depth,
+    reproject_depth_numpy,
+    reproject_rgb,
+    run_reproject,
+)
+from mmid.rig import invert_transform, make_transform, rotation_from_rpy_deg
+
+WORLD = make_transform(rotation_from_rpy_deg([3.0, 5.0, 2.0]), [0.1, 0.05, 0.2])
+
+
+def _visible_from(src, depth_src, dst, depth_dst, t_dst_src):
+    """Target pixels whose true 3D point the source camera sees (inside it, not occluded)."""
+    p = dst.rays().reshape(-1, 3) * depth_dst.reshape(-1, 1)
+    q = (invert_transform(t_dst_src) @ np.c_[p, np.ones(len(p))].T).T[:, :3]
+    uv, _ = src.project(q)
+    inside = ((uv[:, 0] >= -0.5) & (uv[:, 0] <= src.width - 0.5)
+              & (uv[:, 1] >= -0.5) & (uv[:, 1] <= src.height - 0.5))
+    iu = np.clip(np.floor(uv[:, 0] + 0.5).astype(int), 0, src.width - 1)
+    iv = np.clip(np.floor(uv[:, 1] + 0.5).astype(int), 0, src.height - 1)
+    seen = inside & (np.abs(depth_src[iv, iu] - q[:, 2]) < 0.02 * q[:, 2])
+    return seen.reshape(depth_dst.shape)
+
+
+@pytest.mark.parametrize(("name", "width"), [("davis", None), ("evk4", 640)])
+def test_depth_matches_truth_rendered_in_the_event_camera(name, width):
+    src, dst = camera("d435i_depth", 320), camera(name, width)
+    depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
+    truth, _ = render(dst, WORLD @ pose(name))
+    t = invert_transform(pose(name)) @ pose("d435i_depth")
+    out = reproject_depth(depth_src.astype(np.float32), src, dst, t)
+    assert out.dtype == np.float32 and out.shape == (dst.height, dst.width)
+    both = (out > 0) & (truth > 0)
+    rel = np.abs(out[both] - truth[both]) / truth[both]
+    assert np.median(rel) <= 0.01
+    # truth-valid pixels away from occlusion boundaries (and inside what the source sees)
+    away = ~boundary_mask(truth) & _visible_from(src, depth_src, dst, truth, t)
+    assert away.mean() > 0.5
+    assert (out[away] > 0).mean() >= 0.95
+    # the box occludes the wall: the nearest surface must win, so large errors stay rare
+    assert (rel > 0.05).mean() < 0.01
+
+
+def test_disoccluded_pixels_stay_invalid():
+    """Where the target sees background hidden from the source, nothing is filled in."""
+    src, dst = camera("d435i_depth", 320), camera("evk4", 640)
+    depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
+    truth, _ = render(dst, WORLD @ pose("evk4"))
+    t = invert_transform(pose("evk4")) @ pose("d435i_depth")
+    out = reproject_depth(depth_src, src, dst, t)
+    hidden = ~_visible_from(src, depth_src, dst, truth, t) & ~boundary_mask(truth, radius=3)
+    assert hidden.sum() > 200  # the 10 cm baseline leaves a shadow beside the box
+    assert (out[hidden] > 0).mean() < 0.05
+
+
+def test_zbuffer_does_not_depend_on_write_order():
+    src, dst = camera("d435i_depth", 160), camera("evk4", 320)
+    depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
+    rp = DepthReprojector(src, dst, invert_transform(pose("evk4")) @ pose("d435i_depth"))
+    rays = rp._rays.reshape(1, -1, 2)
+    flat = depth_src.reshape(1, -1).astype(np.float32)
+    perm = np.random.default_rng(1).permutation(flat.shape[1])
+    outs = []
+    for order in (np.arange(flat.shape[1]), perm, perm[::-1]):
+        o = np.empty((dst.height, dst.width), np.float32)
+        _zbuffer.splat_depth(np.ascontiguousarray(flat[:, order]), 1.0,
+                             np.ascontiguousarray(rays[:, order]), rp._rot, rp._trans, dst.K,
+                             dst.D, rp._r2max, rp._half_x, rp._half_y, o)
+        outs.append(o)
+    np.testing.assert_array_equal(outs[0], outs[1])
+    np.testing.assert_array_equal(outs[0], outs[2])
+
+
+def test_numba_kernel_agrees_with_numpy_reference_without_splatting():
+    src, dst = camera("d435i_depth", 640), camera("davis")  # 0.8 target px per source px
+    depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
+    t = invert_transform(pose("davis")) @ pose("d435i_depth")
+    a = reproject_depth(depth_src, src, dst, t, splat_margin=0.0)
+    b = reproject_depth_numpy(depth_src, src, dst, t)
+    assert (a > 0).mean() > 0.8
+    assert np.mean(np.isclose(a, b, rtol=1e-5, atol=0)) > 0.999
+
+
+def test_rgb_is_pixel_aligned_and_hidden_points_stay_black():
+    dcam, ccam, dst = camera("d435i_depth", 320), camera("d435i_color", 480), camera("evk4", 640)
+    depth_src, _ = render(dcam, WORLD @ pose("d435i_depth"))
+    _, rgb = render(ccam, WORLD @ pose("d435i_color"))
+    rgb8 = (rgb * 255 + 0.5).astype(np.uint8)
+    truth_d, truth_rgb = render(dst, WORLD @ pose("evk4"))
+    truth8 = (truth_rgb * 255 + 0.5).astype(np.uint8)
+    t_ref_depth = pose("d435i_depth")
+    dd = reproject_depth(depth_src, dcam, dst, invert_transform(pose("evk4")) @ t_ref_depth)
+    occ_cam = ccam.scaled(320, 180)
+    occ = reproject_depth(depth_src, dcam, occ_cam, t_ref_depth)
+    out = reproject_rgb(rgb8, ccam, dd, dst, pose("evk4"), depth_src=occ)
+    assert out.dtype == np.uint8 and out.shape == (dst.height, dst.width, 3)
+    valid = out.any(axis=2)
+    assert not valid[dd == 0].any()
+    away = valid & ~boundary_mask(truth_d)
+    err = np.abs(out.astype(int) - truth8)[away]
+    assert err.mean() < 3.0
+    # points the colour camera cannot see (beside the box) are left black, not painted with
+    # the box: count painted pixels of the wrong colour over all pixels that have depth
+    region = (dd > 0) & ~boundary_mask(truth_d, radius=1)
+    plain = reproject_rgb(rgb8, ccam, dd, dst, pose("evk4"))
+
+    def wrong(img):
+        bad = img.any(axis=2) & (np.abs(img.astype(int) - truth8).max(axis=2) > 40)
+        return bad[region].mean()
+
+    assert wrong(out) < 0.005  # what is left lies on texture seams (room corners)
+    assert wrong(out) < 0.5 * wrong(plain)
+
+
+def test_run_reproject_writes_the_aligned_layout(tmp_path):
+    ing, sync_json, poses = write_ingest(tmp_path / "rec", n=2)
+    calib = tmp_path / "calibration.json"
+    from test_reproject_scene import RIG, SIZES
+
+    from mmid.io import write_json
+
+    cams = {}
+    for name in ("d435i_color", "d435i_depth", "davis", "evk4"):
+        m = camera(name, SIZES[name])
+        cams[name] = {**m.to_dict(), "T_cam_ref": invert_transform(RIG.T_rig_sensor(name))}
+    write_json(calib, {"cameras": cams})
+    out, fig = tmp_path / "aligned", tmp_path / "qa" / "valid_density.png"
+    summary = run_reproject(ing, sync_json, calib, out, fig, {}, ["davis", "evk4"])
+    assert summary["frames"] == 2 and fig.stat().st_size > 1000
+    for name in ("davis", "evk4"):
+        m = camera(name, SIZES[name])
+        depth = np.load(out / name / "depth.npy")
+        rgb = np.load(out / name / "rgb.npy")
+        assert depth.shape == (2, m.height, m.width) and depth.dtype == np.float32
+        assert rgb.shape == (2, m.height, m.width, 3) and rgb.dtype == np.uint8
+        s = pq.read_table(out / name / "samples.parquet").to_pydict()
+        assert list(s) == ["sample", "t_ref", "t_cam", "depth_frame", "rgb_frame",
+                           "valid_fraction"]
+        assert s["sample"] == [0, 1] and s["rgb_frame"] == [0, 1]
+        offset = {"davis": -123_456, "evk4": 250_000}[name]
+        assert [a - b for a, b in zip(s["t_ref"], s["t_cam"], strict=True)] == [offset] * 2
+        np.testing.assert_allclose(s["valid_fraction"], (depth > 0).mean(axis=(1, 2)))
+        truth, _ = render(m, poses[1] @ pose(name))
+        both = (depth[1] > 0) & (truth > 0)
+        assert np.median(np.abs(depth[1][both] - truth[both]) / truth[both]) <= 0.01
+    before = {p.name: p.read_bytes() for p in (out / "evk4").iterdir()}
+    run_reproject(ing, sync_json, calib, out, fig, {}, ["davis", "evk4"])
+    assert before == {p.name: p.read_bytes() for p in (out / "evk4").iterdir()}
+    assert not list(tmp_path.glob(".aligned.tmp*"))
+
+
+def test_cli_registers_reproject():
+    from mmid.cli import build_parser
+
+    args = build_parser().parse_args(["reproject", "i", "s.json", "c.json", "o"])
+    assert callable(args.func)
