@@ -1,0 +1,201 @@
+"""Helpers for the ingest tests: tiny bags built with rosbags writers, an evt3 encoder and an
+independent, slow evt3 reference decoder (a plain per-word loop after Prophesee's EVT 3.0
+description), plus tests of the helpers themselves."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from rosbags.rosbag1 import Writer as Writer1
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Writer2
+
+from mmid.rosmsgs import typestore
+
+REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"
+
+
+# ---------------------------------------------------------------------------------------------
+# message builders
+
+def store(ros2: bool):
+    return typestore(ros2)
+
+
+def header(ts, stamp_us: int, frame_id: str = "cam", seq: int = 0):
+    T = ts.types["builtin_interfaces/msg/Time"]
+    H = ts.types["std_msgs/msg/Header"]
+    stamp = T(sec=stamp_us // 1_000_000, nanosec=(stamp_us % 1_000_000) * 1000)
+    if "seq" in H.__dataclass_fields__:
+        return H(seq=seq, stamp=stamp, frame_id=frame_id)
+    return H(stamp=stamp, frame_id=frame_id)
+
+
+def event_array(ts, pkg: str, t_us, x, y, p, width=346, height=260, stamp_us=None):
+    T = ts.types["builtin_interfaces/msg/Time"]
+    Ev = ts.types[f"{pkg}/msg/Event"]
+    EA = ts.types[f"{pkg}/msg/EventArray"]
+    evs = [Ev(x=int(a), y=int(b), ts=T(sec=int(t) // 1_000_000, nanosec=(int(t) % 1_000_000) * 1000),
+              polarity=bool(c)) for t, a, b, c in zip(t_us, x, y, p, strict=True)]
+    stamp = int(t_us[0]) if stamp_us is None and len(t_us) else (stamp_us or 0)
+    return EA(header=header(ts, stamp), height=height, width=width, events=evs)
+
+
+def packet(ts, payload: bytes, encoding: str, stamp_us: int, width=1280, height=720,
+           time_base=0, seq=0, msgtype="event_camera_msgs/msg/EventPacket"):
+    P = ts.types[msgtype]
+    return P(header=header(ts, stamp_us), height=height, width=width, seq=seq,
+             time_base=time_base, encoding=encoding, is_bigendian=False,
+             events=np.frombuffer(payload, dtype=np.uint8).copy())
+
+
+def image(ts, img: np.ndarray, encoding: str, stamp_us: int):
+    Img = ts.types["sensor_msgs/msg/Image"]
+    h, w = img.shape[:2]
+    return Img(header=header(ts, stamp_us), height=h, width=w, encoding=encoding,
+               is_bigendian=0, step=img.strides[0],
+               data=np.frombuffer(np.ascontiguousarray(img).tobytes(), dtype=np.uint8).copy())
+
+
+def imu(ts, stamp_us: int, g=(0.0, 0.0, 0.0), a=(0.0, 0.0, 9.81)):
+    V = ts.types["geometry_msgs/msg/Vector3"]
+    Q = ts.types["geometry_msgs/msg/Quaternion"]
+    Imu = ts.types["sensor_msgs/msg/Imu"]
+    z9 = np.zeros(9)
+    return Imu(header=header(ts, stamp_us), orientation=Q(x=0.0, y=0.0, z=0.0, w=1.0),
+               orientation_covariance=z9, angular_velocity=V(x=g[0], y=g[1], z=g[2]),
+               angular_velocity_covariance=z9, linear_acceleration=V(x=a[0], y=a[1], z=a[2]),
+               linear_acceleration_covariance=z9)
+
+
+def camera_info(ts, width: int, height: int, stamp_us: int = 0):
+    CI = ts.types["sensor_msgs/msg/CameraInfo"]
+    R = ts.types["sensor_msgs/msg/RegionOfInterest"]
+    K = np.array([300.0, 0, width / 2, 0, 300.0, height / 2, 0, 0, 1])
+    return CI(header=header(ts, stamp_us), height=height, width=width,
+              distortion_model="plumb_bob", D=np.array([-0.1, 0.01, 0.0, 0.0, 0.0]), K=K,
+              R=np.eye(3).ravel(), P=np.zeros(12), binning_x=0, binning_y=0,
+              roi=R(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+
+
+def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]]) -> Path:
+    """messages: (topic, msgtype, record time ns, message object | raw bytes). fmt ros1/mcap/db3."""
+    ros2 = fmt != "ros1"
+    ts = store(ros2)
+    if fmt == "ros1":
+        w = Writer1(path)
+    else:
+        plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
+        w = Writer2(path, version=9, storage_plugin=plugin)
+    conns = {}
+    with w:
+        for topic, msgtype, _, _ in messages:
+            if topic not in conns:
+                conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
+        for topic, msgtype, t_ns, msg in messages:
+            if isinstance(msg, bytes | bytearray | memoryview):
+                raw = bytes(msg)
+            elif ros2:
+                raw = ts.serialize_cdr(msg, msgtype)
+            else:
+                raw = ts.serialize_ros1(msg, msgtype)
+            w.write(conns[topic], t_ns, raw)
+    return path
+
+
+# ---------------------------------------------------------------------------------------------
+# evt3: an encoder for tests and the slow reference decoder
+
+def evt3_encode(t_us, x, y, p, triggers=()) -> bytes:
+    """EVT 3.0 words for time-sorted CD events (``triggers``: (t, edge, id) tuples merged in).
+
+    Time goes in as the 24-bit counter (``t mod 2^24``), as a sensor writes it.
+    """
+    items = [(int(t), 0, int(a), int(b), int(c)) for t, a, b, c in zip(t_us, x, y, p, strict=True)]
+    items += [(int(t), 1, int(e), int(i), 0) for t, e, i in triggers]
+    items.sort(key=lambda r: (r[0], r[1]))
+    words: list[int] = []
+    high = low = yy = None
+    for t, kind, a, b, c in items:
+        tc = t % (1 << 24)
+        if high != tc >> 12:
+            high = tc >> 12
+            words.append(0x8000 | high)
+            low = None
+        if low != (tc & 0xFFF):
+            low = tc & 0xFFF
+            words.append(0x6000 | low)
+        if kind == 1:
+            words.append(0xA000 | (b << 8) | (a & 1))
+            continue
+        if yy != b:
+            yy = b
+            words.append(0x0000 | b)
+        words.append(0x2000 | (c << 11) | a)
+    return np.asarray(words, dtype="<u2").tobytes()
+
+
+def evt3_reference(words, state=None):
+    """Plain-Python EVT 3.0 decoder. Returns (cd list of (t,x,y,p), triggers (t,edge,id), state).
+
+    Time is the 24-bit counter with wraps unwrapped (a drop of the high part by at least half
+    its range), starting from 0; no event is emitted before TIME_HIGH then TIME_LOW.
+    """
+    s = dict(state or {"high": None, "low": None, "loops": 0, "y": None, "bx": None, "pol": 0,
+                       "valid": False})
+    cd, trig = [], []
+    for w in (int(v) for v in words):
+        code, v = w >> 12, w & 0xFFF
+        if code == 0x8:
+            if s["high"] is not None and v < s["high"] and s["high"] - v >= 2048:
+                s["loops"] += 1
+            s["high"] = v
+        elif code == 0x6:
+            s["low"] = v
+            if s["high"] is not None:
+                s["valid"] = True
+        else:
+            t = ((s["loops"] << 24) + (s["high"] << 12) + s["low"]) if s["valid"] else None
+            if code == 0x0:
+                s["y"] = v & 0x7FF
+            elif code == 0x2:
+                if t is not None and s["y"] is not None:
+                    cd.append((t, v & 0x7FF, s["y"], (v >> 11) & 1))
+            elif code == 0x3:
+                s["bx"], s["pol"] = v & 0x7FF, (v >> 11) & 1
+            elif code in (0x4, 0x5):
+                n = 12 if code == 0x4 else 8
+                if t is not None and s["y"] is not None and s["bx"] is not None:
+                    for b in range(n):
+                        if (v >> b) & 1:
+                            cd.append((t, s["bx"] + b, s["y"], s["pol"]))
+                if s["bx"] is not None:
+                    s["bx"] += n
+            elif code == 0xA and t is not None:
+                trig.append((t, v & 1, (v >> 8) & 0xF))
+    return cd, trig, s
+
+
+# ---------------------------------------------------------------------------------------------
+# tests of the helpers
+
+def test_reference_decoder_inverts_the_encoder():
+    rng = np.random.default_rng(1)
+    t = np.sort(rng.integers(0, 3 * (1 << 24), 500))  # two counter wraps
+    x, y, p = rng.integers(0, 1280, 500), rng.integers(0, 720, 500), rng.integers(0, 2, 500)
+    cd, trig, _ = evt3_reference(np.frombuffer(evt3_encode(t, x, y, p, [(t[10], 1, 3)]), "<u2"))
+    assert [c[0] for c in cd] == list(t)
+    assert [c[1] for c in cd] == list(x) and [c[3] for c in cd] == list(p)
+    assert trig == [(int(t[10]), 1, 3)]
+
+
+def test_write_bag_round_trips(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    ts = store(False)
+    msg = event_array(ts, "dvs_msgs", [5, 6], [1, 2], [3, 4], [0, 1])
+    bag = write_bag(tmp_path / "a.bag", "ros1", [("/dvs/events", "dvs_msgs/msg/EventArray", 1, msg)])
+    with AnyReader([bag]) as r:
+        (m,) = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
+    assert [e.x for e in m.events] == [1, 2]
