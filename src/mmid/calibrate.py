@@ -702,7 +702,7 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
     for span in spans:
         span = span[ok[span]]
         if span.size:
-            chosen.append(int(span[np.argmin(cost[span], kind="stable")]))
+            chosen.append(int(span[np.argmin(cost[span])]))  # first of equal costs
     size = _camera_size(ingest_dir, cam)
     depth = np.load(ingest_dir / "frames" / "d435i_depth.npy", mmap_mode="r")
     rgb = np.load(ingest_dir / "frames" / "d435i_color.npy", mmap_mode="r")

@@ -1,0 +1,167 @@
+"""Extrinsic refinement on the analytic scene: accuracy, refusal, the written calibration."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+from test_reproject_scene import RIG, SIZES, camera, pose, render, write_ingest
+
+from mmid.calibrate import (
+    Geometry,
+    Pair,
+    calibrate_camera,
+    depth_edges,
+    grey,
+    homography_to_rotation,
+    rotation_from_vector,
+    run_calibrate,
+)
+from mmid.reproject import reproject_depth
+from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
+
+PERTURB = {
+    "davis": make_transform(rotation_from_rpy_deg([1.3, -1.1, 0.9]), [0.004, -0.003, 0.003]),
+    "evk4": make_transform(rotation_from_rpy_deg([-0.9, 1.2, -1.0]), [-0.003, 0.004, -0.002]),
+}
+
+
+def _pairs(name: str, n: int, seed: int) -> tuple[list[Pair], list[np.ndarray]]:
+    rng = np.random.default_rng(seed)
+    dcam, ccam, cam = camera("d435i_depth", 320), camera("d435i_color", 480), camera(
+        name, SIZES[name])
+    t_true = RIG.T_rig_sensor(name) @ PERTURB[name]
+    pairs, depths = [], []
+    for k in range(n):
+        tw = make_transform(rotation_from_rpy_deg(rng.uniform(-8, 8, 3)),
+                            rng.uniform(-0.25, 0.25, 3))
+        d, _ = render(dcam, tw @ pose("d435i_depth"))
+        _, rgb = render(ccam, tw @ pose("d435i_color"))
+        if name == "davis":
+            _, g = render(cam, tw @ t_true)
+            obs, kind = grey(g * 255), "grey"
+        else:
+            dt = make_transform(rotation_from_rpy_deg([0.0, 0.12, 0.04]), [0.002, 0.0, 0.0])
+            _, g0 = render(cam, tw @ invert_transform(dt) @ t_true)
+            _, g1 = render(cam, tw @ dt @ t_true)
+            obs, kind = np.floor(np.abs(np.log(grey(g1)) - np.log(grey(g0))) / 0.1), "events"
+        pairs.append(Pair(d.astype(np.float32), (rgb * 255 + 0.5).astype(np.uint8),
+                          obs.astype(np.float32), kind, f"pair {k}"))
+        depths.append(d)
+    return pairs, depths
+
+
+def depth_edge_error_px(name: str, depths: list[np.ndarray], t_est: np.ndarray,
+                        t_true: np.ndarray) -> float:
+    """Mean pixel distance between depth-edge points projected with the estimate and truth."""
+    dcam, cam = camera("d435i_depth", 320), camera(name, SIZES[name])
+    errs = []
+    for d in depths:
+        iv, iu = np.nonzero(depth_edges(d))
+        p = dcam.rays()[iv, iu] * d[iv, iu, None]
+        p_ref = p @ pose("d435i_depth")[:3, :3].T + pose("d435i_depth")[:3, 3]
+        a, _ = cam.project(p_ref @ t_est[:3, :3].T + t_est[:3, 3])
+        b, _ = cam.project(p_ref @ t_true[:3, :3].T + t_true[:3, 3])
+        inside = (b[:, 0] >= 0) & (b[:, 0] < cam.width) & (b[:, 1] >= 0) & (b[:, 1] < cam.height)
+        errs.append(np.linalg.norm(a - b, axis=1)[inside])
+    return float(np.mean(np.concatenate(errs)))
+
+
+def _geometry(name: str) -> Geometry:
+    return Geometry(camera("d435i_depth", 320), camera("d435i_color", 480),
+                    camera(name, SIZES[name]), pose("d435i_depth"))
+
+
+def test_homography_to_rotation_inverts_k2_r_k1inv():
+    r = rotation_from_vector([0.02, -0.03, 0.01])
+    k1 = np.array([[255.0, 0, 172.5], [0, 255.0, 129.5], [0, 0, 1]])
+    k2 = np.array([[250.0, 0, 159.5], [0, 251.0, 89.5], [0, 0, 1]])
+    h = -3.7 * k2 @ r @ np.linalg.inv(k1)
+    np.testing.assert_allclose(homography_to_rotation(h, k1, k2), r, atol=1e-12)
+    noisy = h + 1e-4 * np.random.default_rng(0).standard_normal((3, 3)) * np.abs(h)
+    rn = homography_to_rotation(noisy, k1, k2)
+    np.testing.assert_allclose(rn @ rn.T, np.eye(3), atol=1e-12)
+    assert np.linalg.det(rn) == pytest.approx(1.0)
+
+
+@pytest.mark.parametrize(("name", "max_edge_px"), [("davis", 0.5), ("evk4", 1.0)])
+def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
+    pairs, depths = _pairs(name, 3, seed=11)
+    prior = invert_transform(RIG.T_rig_sensor(name))
+    truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
+    assert rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T) > 1.5
+    entry = calibrate_camera(pairs, _geometry(name), prior, {}, name)
+    assert entry["refined"] and entry["flag"] is None
+    est = np.asarray(entry["T_cam_ref"])
+    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
+    assert depth_edge_error_px(name, depths, est, truth) <= max_edge_px
+    assert depth_edge_error_px(name, depths, prior, truth) > 3 * max_edge_px
+    assert entry["after"]["edge_alignment"] > entry["before"]["edge_alignment"]
+    assert entry["after"]["edge_distance_px"] < entry["before"]["edge_distance_px"]
+
+
+def test_a_correction_beyond_the_bound_is_refused_and_flagged(caplog):
+    pairs, _ = _pairs("davis", 2, seed=3)
+    prior = invert_transform(RIG.T_rig_sensor("davis"))
+    with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
+        entry = calibrate_camera(pairs, _geometry("davis"), prior, {"max_rotation_deg": 0.5},
+                                 "davis")
+    assert not entry["refined"]
+    assert "max_rotation_deg" in entry["flag"]
+    np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
+    assert entry["after"] == entry["before"]
+    assert any("max_rotation_deg" in r.getMessage() for r in caplog.records)
+
+
+def test_unrelated_images_do_not_improve_the_score_and_keep_the_prior(caplog):
+    pairs, _ = _pairs("davis", 2, seed=5)
+    rng = np.random.default_rng(0)
+    for p in pairs:  # the camera saw something else entirely
+        p.observed = rng.uniform(0, 255, p.observed.shape).astype(np.float32)
+    prior = invert_transform(RIG.T_rig_sensor("davis"))
+    with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
+        entry = calibrate_camera(pairs, _geometry("davis"), prior, {}, "davis")
+    assert not entry["refined"] and entry["flag"]
+    np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
+    assert caplog.records
+
+
+def test_run_calibrate_writes_calibration_and_figures(tmp_path):
+    ing, sync_json, poses = write_ingest(tmp_path / "rec", n=3, perturb=PERTURB, seed=2)
+    out = tmp_path / "calib" / "calibration.json"
+    doc = run_calibrate([ing], [sync_json], "calibration/rig.yaml", out, out.parent,
+                        {"pairs": 3}, ["davis", "evk4"])
+    from mmid.io import read_json
+
+    assert read_json(out) == read_json(out)  # valid JSON
+    assert set(doc["cameras"]) == {"d435i_color", "d435i_depth", "davis", "evk4"}
+    depth = doc["cameras"]["d435i_depth"]
+    assert (depth["width"], depth["height"]) == (320, 180)
+    np.testing.assert_allclose(depth["T_cam_ref"], invert_transform(pose("d435i_depth")))
+    for name in ("davis", "evk4"):
+        c = doc["cameras"][name]
+        m = camera(name, SIZES[name])
+        assert (c["width"], c["height"]) == (m.width, m.height)
+        np.testing.assert_allclose(c["K"], m.K)
+        assert c["refined"] and c["flag"] is None, c["flag"]
+        assert len(c["pairs"]) == 3
+        truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
+        est = np.asarray(c["T_cam_ref"])
+        assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
+        assert (out.parent / f"overlay_{name}.png").stat().st_size > 5000
+        # reprojecting with the refined extrinsics puts depth where the truth has it
+        d, _ = render(camera("d435i_depth", 320), poses[0] @ pose("d435i_depth"))
+        t_cam_depth = est @ pose("d435i_depth")
+        got = reproject_depth(d, camera("d435i_depth", 320), m, t_cam_depth)
+        want, _ = render(m, poses[0] @ RIG.T_rig_sensor(name) @ PERTURB[name])
+        both = (got > 0) & (want > 0)
+        assert np.median(np.abs(got[both] - want[both]) / want[both]) < 0.01
+
+
+def test_cli_registers_calibrate():
+    from mmid.cli import build_parser
+
+    args = build_parser().parse_args(["calibrate", "--ingest", "a", "--sync", "a.json",
+                                      "--out", "c.json"])
+    assert callable(args.func)
