@@ -1,0 +1,82 @@
+"""Synthetic recordings of the rig with ground truth (``mmid synth``).
+
+``make_arrays(spec, rig)`` synthesises a recording in memory (every stream plus its truth);
+``run_synth(spec, rig_path, bag_dir, truth_npz, truth_json)`` writes it as a bag recorded by
+the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside it. The pieces
+are pure and usable alone: ``trajectory.make_trajectory`` (pose, angular velocity and
+acceleration as functions of time), ``imu.simulate_imu``, ``clocks.Clock``/``draw_clocks``,
+``events.step_events`` (the contrast-threshold model) and ``scene.render`` (ray casting).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+from pathlib import Path
+
+import yaml
+
+from mmid.errors import ConfigError
+from mmid.rig import load_rig
+from mmid.synth.recording import SynthRecording, make_arrays
+from mmid.synth.spec import BAG_FORMATS, ENVIRONMENTS, LIGHTINGS, resolve_spec
+from mmid.synth.truth import write_truth
+from mmid.synth.writer import topics_for, write_bag
+
+__all__ = ["SynthRecording", "add_cli", "make_arrays", "resolve_spec", "run_synth"]
+
+log = logging.getLogger(__name__)
+
+
+def run_synth(spec: dict, rig_path: Path, bag_dir: Path, truth_npz: Path, truth_json: Path) -> None:
+    """Synthesise one recording and write its bag into ``bag_dir`` and its truth files.
+
+    ``spec`` is config["synth"] merged with the sequence row (id, seed, environment, lighting,
+    bag_format). ROS 1 writes ``bag_dir/<id>.bag``; ROS 2 makes ``bag_dir`` the rosbag2
+    directory. Each output is written aside and moved into place.
+    """
+    rig = load_rig(rig_path)
+    rec = make_arrays(spec, rig)
+    path, counts = write_bag(rec, Path(bag_dir))
+    write_truth(rec, rig, topics_for(rec.spec), counts, Path(truth_npz), Path(truth_json))
+    log.info("synth %s: wrote %s (%s) with %s", rec.spec["id"], path, rec.spec["bag_format"],
+             {c: int(e.t.size) for c, e in rec.events.items()})
+
+
+def _config_section(path: Path | None) -> dict:
+    if path is None:
+        return {}
+    try:
+        doc = yaml.safe_load(Path(path).read_text()) or {}
+    except (OSError, yaml.YAMLError) as exc:
+        raise ConfigError(f"{path}: cannot read the configuration: {exc}") from exc
+    section = doc.get("synth") or {}
+    if not isinstance(section, dict):
+        raise ConfigError(f"{path}: key 'synth' must be a mapping")
+    return section
+
+
+def _cli(args: argparse.Namespace) -> int:
+    spec = dict(_config_section(args.config))
+    spec.update({"id": args.id, "seed": args.seed, "environment": args.environment,
+                 "lighting": args.lighting, "bag_format": args.format})
+    if args.duration is not None:
+        spec["duration_s"] = args.duration
+    out = Path(args.out_dir)
+    run_synth(spec, Path(args.rig), out / "bag", out / "truth.npz", out / "truth.json")
+    return 0
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("synth", help="synthesise a recording of the rig with ground truth",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("--id", required=True, help="recording id (names the ROS 1 bag file)")
+    p.add_argument("--seed", type=int, required=True)
+    p.add_argument("--environment", choices=ENVIRONMENTS, default="corridor")
+    p.add_argument("--lighting", choices=LIGHTINGS, default="bright")
+    p.add_argument("--format", choices=BAG_FORMATS, default="ros1")
+    p.add_argument("--config", type=Path, help="config.yaml whose 'synth' section to use")
+    p.add_argument("--rig", default="calibration/rig.yaml", help="rig description")
+    p.add_argument("--duration", type=float, help="override duration_s")
+    p.add_argument("out_dir", help="writes OUT_DIR/bag/, OUT_DIR/truth.npz, OUT_DIR/truth.json")
+    p.set_defaults(func=_cli)

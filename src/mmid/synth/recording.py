@@ -1,0 +1,294 @@
+"""A whole synthetic recording of the rig in memory: every stream plus its ground truth."""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import ndimage
+
+from mmid.io import Progress
+from mmid.rig import CameraModel, Rig, invert_transform, make_transform
+from mmid.synth import events as ev
+from mmid.synth.clocks import Clock, draw_clocks
+from mmid.synth.imu import ImuSamples, simulate_imu
+from mmid.synth.scene import Scene, make_scene, render, shade_rgb
+from mmid.synth.spec import resolve_spec
+from mmid.synth.trajectory import Trajectory, make_trajectory
+
+log = logging.getLogger(__name__)
+
+CAMERAS = ("d435i_color", "d435i_depth", "davis", "evk4")
+EVENT_CAMERAS = ("davis", "evk4")
+PERTURBED = ("davis", "evk4")
+
+
+@dataclass
+class EventStream:
+    """Events as the sensor stamps them: ``t`` int64 µs in the camera's own clock."""
+
+    t: np.ndarray
+    x: np.ndarray
+    y: np.ndarray
+    p: np.ndarray
+    width: int
+    height: int
+
+
+@dataclass
+class FrameStream:
+    """Frames with header stamps in the sensor's clock and true times in the reference clock."""
+
+    t: np.ndarray  # int64 µs, sensor clock (= reference for the D435i)
+    t_ref: np.ndarray  # float64 µs, reference clock
+    images: np.ndarray
+
+
+@dataclass
+class ImuStream:
+    t: np.ndarray  # int64 µs, sensor clock
+    samples: ImuSamples
+
+
+@dataclass
+class SynthRecording:
+    """Everything ``make_arrays`` synthesises; ``run_synth`` writes it as a bag plus truth."""
+
+    spec: dict
+    clocks: dict[str, Clock]
+    cameras: dict[str, CameraModel]  # as rendered (scaled)
+    T_rig_sensor: dict[str, np.ndarray]  # true poses, rig = d435i_color
+    perturbation: dict[str, dict]
+    trajectory: Trajectory
+    scene: Scene
+    frames: dict[str, FrameStream] = field(default_factory=dict)
+    imu: dict[str, ImuStream] = field(default_factory=dict)
+    events: dict[str, EventStream] = field(default_factory=dict)
+    truth_depth: dict[str, np.ndarray] = field(default_factory=dict)  # (N, H, W) float32 m
+
+    @property
+    def t0_us(self) -> int:
+        return int(self.spec["t0_us"])
+
+    @property
+    def t1_us(self) -> int:
+        return int(self.spec["t0_us"] + round(self.spec["duration_s"] * 1e6))
+
+    def T_cam_ref(self, cam: str) -> np.ndarray:  # noqa: N802 - the transform's name
+        return invert_transform(self.T_rig_sensor[cam])
+
+
+def _random_rotation(rng: np.random.Generator, max_deg: float) -> tuple[np.ndarray, float]:
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    ang = np.deg2rad(max_deg * rng.uniform(0.25, 1.0))
+    k = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
+    r = np.eye(3) + np.sin(ang) * k + (1 - np.cos(ang)) * (k @ k)
+    return r, float(np.rad2deg(ang))
+
+
+def true_extrinsics(rng: np.random.Generator, rig: Rig, pert_spec: dict
+                    ) -> tuple[dict[str, np.ndarray], dict[str, dict]]:
+    """Rig poses with a small unknown perturbation of the event cameras (their IMU moves along)."""
+    poses = {name: rig.T_rig_sensor(name) for name in rig.poses}
+    info: dict[str, dict] = {}
+    for cam in PERTURBED:
+        r, ang = _random_rotation(rng, float(pert_spec["max_rotation_deg"]))
+        d = rng.normal(size=3)
+        t = d / np.linalg.norm(d) * float(pert_spec["max_translation_m"]) * rng.uniform(0.25, 1.0)
+        pert = make_transform(r, t)
+        nominal = poses[cam]
+        poses[cam] = nominal @ pert
+        info[cam] = {"rotation_deg": ang, "translation_m": float(np.linalg.norm(t)),
+                     "T_nominal_true": pert}
+    if "davis_imu" in poses:
+        poses["davis_imu"] = poses["davis"] @ rig.T_a_b("davis", "davis_imu")
+    return poses, info
+
+
+def scaled_cameras(rig: Rig, scale: dict) -> dict[str, CameraModel]:
+    out = {}
+    for cam in CAMERAS:
+        m = rig.cameras[cam]
+        s = float(scale.get(cam, 1.0))
+        out[cam] = m.scaled(max(2, round(m.width * s)), max(2, round(m.height * s)))
+    return out
+
+
+def _rays(cam: CameraModel) -> np.ndarray:
+    return np.ascontiguousarray(cam.rays().reshape(-1, 3))
+
+
+def _tau(t_ref: np.ndarray | float, t0: float) -> np.ndarray:
+    return (np.asarray(t_ref, dtype=np.float64) - t0) * 1e-6
+
+
+def _to_uint8(x: np.ndarray, rng: np.random.Generator, noise: float) -> np.ndarray:
+    v = 255.0 * np.clip(x, 0, 1) ** (1 / 2.2) + rng.normal(0, noise, x.shape)
+    return np.clip(np.rint(v), 0, 255).astype(np.uint8)
+
+
+def _exposure_gain(illumination: float) -> float:
+    """Auto exposure that cannot fully make up for dim light (gain capped)."""
+    return min(0.9 / illumination, 3.0)
+
+
+def _depth_mm(rng: np.random.Generator, z: np.ndarray, depth_spec: dict, min_m: float,
+              max_m: float, scale_m: float) -> np.ndarray:
+    """D435i-like raw depth: noise growing with z^2, out of range, edge dropouts, random holes."""
+    noisy = z * (1 + rng.normal(0, 1, z.shape) * float(depth_spec["noise_rel"]) * z)
+    bad = (z < min_m) | (z > max_m) | (z <= 0)
+    # Stereo matching fails along depth discontinuities: drop a band around every jump.
+    jump = float(depth_spec["edge_jump_m"])
+    edge = np.zeros(z.shape, dtype=bool)
+    edge[:, 1:] |= np.abs(np.diff(z, axis=1)) > jump
+    edge[1:, :] |= np.abs(np.diff(z, axis=0)) > jump
+    r = int(depth_spec["edge_dropout_px"])
+    if r > 0 and edge.any():
+        edge = ndimage.binary_dilation(edge, iterations=r)
+        edge &= rng.random(z.shape) < 0.8
+    # Random holes: blobs from thresholded smooth noise, hole_fraction of the image.
+    frac = float(depth_spec["hole_fraction"])
+    holes = np.zeros(z.shape, dtype=bool)
+    if frac > 0:
+        blob = ndimage.gaussian_filter(rng.standard_normal(z.shape), 2.0)
+        holes = blob > np.quantile(blob, 1 - frac)
+    mm = np.rint(noisy / scale_m)
+    mm[bad | edge | holes] = 0
+    return np.clip(mm, 0, 65535).astype(np.uint16)
+
+
+def _sensor_grid(clock: Clock, t0_ref: float, t1_ref: float, rate_hz: float, phase: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Sample times regular in the sensor's own clock: (stamps int64 µs, true ref times)."""
+    s0 = float(clock.to_sensor(t0_ref)) + phase
+    s1 = float(clock.to_sensor(t1_ref))
+    period = 1e6 / rate_hz
+    n = int(np.floor((s1 - s0) / period)) + 1
+    stamps = np.rint(s0 + period * np.arange(n)).astype(np.int64)
+    return stamps, clock.to_ref(stamps)
+
+
+def simulate_events(rng: np.random.Generator, scene: Scene, traj: Trajectory, cam: CameraModel,
+                    t_rig_cam: np.ndarray, clock: Clock, t0: float, t1: float, spec: dict,
+                    light: dict, name: str) -> EventStream:
+    """Render the camera at the render rate and run the contrast-threshold model over it."""
+    rays = _rays(cam)
+    focal = float(cam.K[0, 0])
+    evs = spec["events"]
+    step = 1e6 / float(spec["render_rate_hz"])
+    n_steps = int(np.ceil((t1 - t0) / step))
+    times = t0 + step * np.arange(n_steps + 1)
+    times[-1] = t1
+    sigma = float(light["log_noise_sigma"])
+    refractory = float(evs["refractory_us"])
+
+    def frame(t: float) -> np.ndarray:
+        _, grey, _ = render(scene, traj.sensor_pose(_tau(t, t0), t_rig_cam), rays, focal)
+        li = ev.log_intensity(grey)
+        return li + rng.normal(0, sigma, li.shape) if sigma > 0 else li
+
+    l_prev = frame(times[0])
+    state = ev.init_state(rng, l_prev, float(evs["contrast_threshold"]),
+                          float(evs["threshold_sigma"]))
+    ts, idx, pol = [], [], []
+    prog = Progress(f"synth events {name}", total=n_steps, logger=log)
+    for k in range(n_steps):
+        l_next = frame(times[k + 1])
+        t, i, p = ev.step_events(l_prev, l_next, state.ref, state.t_last, state.c_on,
+                                 state.c_off, times[k], times[k + 1], refractory)
+        ts.append(t)
+        idx.append(i)
+        pol.append(p)
+        l_prev = l_next
+        prog.update()
+    prog.close()
+    bt, bi, bp = ev.background_events(rng, rays.shape[0], float(light["background_rate_hz"]), t0, t1)
+    t_all = np.concatenate(ts + [bt])
+    i_all = np.concatenate(idx + [bi])
+    p_all = np.concatenate(pol + [bp])
+    order = np.argsort(t_all, kind="stable")
+    stamps = clock.to_sensor_us(t_all[order])
+    i_all = i_all[order]
+    return EventStream(stamps, (i_all % cam.width).astype(np.uint16),
+                       (i_all // cam.width).astype(np.uint16), p_all[order].astype(np.uint8),
+                       cam.width, cam.height)
+
+
+def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
+    """Synthesise a recording in memory from ``spec`` (config["synth"] + the row's fields).
+
+    Deterministic from ``spec["seed"]``: each part draws from its own child generator, so
+    changing, say, the render rate leaves the clocks and the extrinsics as they were.
+    """
+    spec = resolve_spec(spec)
+    seeds = np.random.SeedSequence(spec["seed"]).spawn(12)
+    rngs = [np.random.default_rng(s) for s in seeds]
+    light = spec["lighting_presets"][spec["lighting"]]
+    clocks = draw_clocks(rngs[0], spec["clocks"])
+    poses, pert = true_extrinsics(rngs[1], rig, spec["perturbation"])
+    cams = scaled_cameras(rig, spec["scale"])
+    traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]), spec["trajectory"])
+    scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),
+                       float(spec["events"]["texture_contrast"]))
+    rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene)
+    t0, t1 = float(rec.t0_us), float(rec.t1_us)
+    rates = spec["rates"]
+    ref = clocks["d435i"]
+
+    # D435i: colour and depth share their (reference-clock) frame times; one random phase.
+    stamps, t_ref = _sensor_grid(ref, t0, t1, float(rates["d435i_frames_hz"]),
+                                 rngs[4].uniform(0, 1e6 / float(rates["d435i_frames_hz"])))
+    gain = _exposure_gain(scene.illumination)
+    noise = float(light["image_noise_sigma"])
+    color, depth = cams["d435i_color"], cams["d435i_depth"]
+    rays_c, rays_d = _rays(color), _rays(depth)
+    ev_rays = {c: _rays(cams[c]) for c in EVENT_CAMERAS}
+    rgb = np.empty((len(stamps), color.height, color.width, 3), dtype=np.uint8)
+    dmm = np.empty((len(stamps), depth.height, depth.width), dtype=np.uint16)
+    truth = {c: np.empty((len(stamps), cams[c].height, cams[c].width), dtype=np.float32)
+             for c in EVENT_CAMERAS}
+    dx = rig.extras.get("d435i_depth", {})
+    prog = Progress("synth d435i frames", total=len(stamps), logger=log)
+    for k, tr in enumerate(t_ref):
+        tau = _tau(tr, t0)
+        _, g, sid = render(scene, traj.sensor_pose(tau, poses["d435i_color"]), rays_c, color.K[0, 0])
+        rgb[k] = _to_uint8(gain * shade_rgb(scene, g, sid), rngs[5], noise * 0.5).reshape(
+            color.height, color.width, 3)
+        z, _, _ = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d, depth.K[0, 0])
+        dmm[k] = _depth_mm(rngs[6], z.reshape(depth.height, depth.width), spec["depth"],
+                           float(dx.get("min_range_m", 0.2)), float(dx.get("max_range_m", 8.0)),
+                           float(dx.get("depth_scale_m", 0.001)))
+        for c in EVENT_CAMERAS:
+            zc, _, _ = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c], cams[c].K[0, 0])
+            truth[c][k] = zc.reshape(cams[c].height, cams[c].width)
+        prog.update()
+    prog.close()
+    rec.frames["d435i_color"] = FrameStream(stamps, t_ref, rgb)
+    rec.frames["d435i_depth"] = FrameStream(stamps.copy(), t_ref.copy(), dmm)
+    rec.truth_depth = truth
+
+    # DAVIS APS frames, regular in the DAVIS clock.
+    davis = cams["davis"]
+    stamps, t_ref = _sensor_grid(clocks["davis"], t0, t1, float(rates["davis_frames_hz"]),
+                                 rngs[4].uniform(0, 1e6 / float(rates["davis_frames_hz"])))
+    aps = np.empty((len(stamps), davis.height, davis.width), dtype=np.uint8)
+    for k, tr in enumerate(t_ref):
+        _, g, _ = render(scene, traj.sensor_pose(_tau(tr, t0), poses["davis"]), ev_rays["davis"],
+                         davis.K[0, 0])
+        aps[k] = _to_uint8(gain * g, rngs[7], noise).reshape(davis.height, davis.width)
+    rec.frames["davis"] = FrameStream(stamps, t_ref, aps)
+
+    # IMUs: the D435i's in the reference clock, the DAVIS's regular in its own clock.
+    stamps, t_ref = _sensor_grid(ref, t0, t1, float(rates["d435i_imu_hz"]), 0.0)
+    rec.imu["d435i_imu"] = ImuStream(stamps, simulate_imu(
+        rngs[8], traj, t_ref, t0, poses["d435i_imu"], float(rates["d435i_imu_hz"]), spec["imu"]))
+    stamps, t_ref = _sensor_grid(clocks["davis"], t0, t1, float(rates["davis_imu_hz"]), 0.0)
+    rec.imu["davis_imu"] = ImuStream(stamps, simulate_imu(
+        rngs[9], traj, t_ref, t0, poses["davis_imu"], float(rates["davis_imu_hz"]), spec["imu"]))
+
+    for k, c in enumerate(EVENT_CAMERAS):
+        rec.events[c] = simulate_events(rngs[10 + k], scene, traj, cams[c], poses[c], clocks[c],
+                                        t0, t1, spec, light, c)
+    return rec

@@ -1,0 +1,99 @@
+"""The synthetic recording's settings: defaults, merging with a sequence row, checks.
+
+The defaults here are the single source the schema (workflow/schemas/config/synth.schema.yaml)
+mirrors; a test keeps the two equal.
+"""
+
+from __future__ import annotations
+
+import copy
+
+from mmid.errors import ConfigError
+
+ENVIRONMENTS = ("corridor", "classroom", "office")
+LIGHTINGS = ("bright", "dim")
+BAG_FORMATS = ("ros1", "mcap", "db3")
+EVK4_DRIVERS = ("auto", "prophesee", "metavision_evt3")
+
+# Demo scales: D435i RGB 480x270, depth 320x180, DAVIS 346x260 (full), EVK4 320x180.
+DEFAULTS: dict = {
+    "duration_s": 5.0,
+    "t0_us": 100_000_000,
+    "render_rate_hz": 400.0,
+    "scale": {"d435i_color": 0.25, "d435i_depth": 0.25, "davis": 1.0, "evk4": 0.25},
+    "rates": {"d435i_frames_hz": 30.0, "d435i_imu_hz": 200.0, "davis_frames_hz": 20.0,
+              "davis_imu_hz": 1000.0},
+    "trajectory": {"speed_mps": 0.4, "yaw_rate_peak": 1.5, "pitch_rate_peak": 0.6},
+    "events": {"contrast_threshold": 0.3, "threshold_sigma": 0.03, "refractory_us": 100,
+               "texture_contrast": 0.7},
+    "lighting_presets": {
+        "bright": {"illumination": 1.0, "log_noise_sigma": 0.005, "background_rate_hz": 0.05,
+                   "image_noise_sigma": 1.5},
+        "dim": {"illumination": 0.15, "log_noise_sigma": 0.02, "background_rate_hz": 0.5,
+                "image_noise_sigma": 5.0},
+    },
+    "imu": {"gyro_noise_density": 0.004, "gyro_bias_max": 0.01,
+            "accel_noise_density": 0.03, "accel_bias_max": 0.1},
+    "depth": {"hole_fraction": 0.01, "edge_dropout_px": 2, "edge_jump_m": 0.15,
+              "noise_rel": 0.001},
+    "clocks": {"davis_offset_us": None, "davis_drift_ppm": None,
+               "evk4_offset_us": None, "evk4_drift_ppm": None,
+               "max_offset_us": 500_000, "max_drift_ppm": 100.0,
+               "host_offset_us": 1_700_000_000_000_000},
+    "latency_us": {"d435i_image": 12_000, "d435i_imu": 1_500, "davis": 2_500, "evk4": 1_500,
+                   "jitter": 800},
+    "perturbation": {"max_rotation_deg": 2.0, "max_translation_m": 0.01},
+    "packets": {"davis_us": 1000, "prophesee_us": 100, "evt3_us": 1000},
+    "evk4_driver": "auto",
+}
+
+ROW_FIELDS = ("id", "seed", "environment", "lighting", "bag_format")
+
+
+def _merge(base: dict, over: dict, where: str) -> dict:
+    out = copy.deepcopy(base)
+    for key, value in over.items():
+        if key not in base:
+            raise ConfigError(f"synth spec: unknown key {where}{key!r}")
+        if isinstance(base[key], dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"synth spec: {where}{key!r} must be a mapping")
+            out[key] = _merge(base[key], value, f"{where}{key}.")
+        else:
+            out[key] = value
+    return out
+
+
+def resolve_spec(spec: dict) -> dict:
+    """Fill defaults into ``spec`` (config["synth"] merged with the row) and check the row fields.
+
+    Unknown keys and values outside the documented sets raise ConfigError naming the key.
+    """
+    spec = dict(spec)
+    row = {k: spec.pop(k) for k in ROW_FIELDS if k in spec}
+    for k in ("sequence", "notes", "bag", "rig_session", "split"):
+        spec.pop(k, None)  # other sheet columns travel with the row; synth has no use for them
+    out = _merge(DEFAULTS, spec, "")
+    out["id"] = str(row.get("id", "synthetic"))
+    try:
+        out["seed"] = int(row.get("seed", 0))
+    except (TypeError, ValueError) as exc:
+        raise ConfigError(f"synth spec {out['id']!r}: seed {row.get('seed')!r} is no integer") from exc
+    for key, allowed, default in (("environment", ENVIRONMENTS, "corridor"),
+                                  ("lighting", LIGHTINGS, "bright"),
+                                  ("bag_format", BAG_FORMATS, "ros1")):
+        value = row.get(key) or default
+        if value not in allowed:
+            raise ConfigError(f"synth spec {out['id']!r}: {key} {value!r} not in {list(allowed)}")
+        out[key] = value
+    if out["evk4_driver"] not in EVK4_DRIVERS:
+        raise ConfigError(f"synth spec {out['id']!r}: evk4_driver {out['evk4_driver']!r} "
+                          f"not in {list(EVK4_DRIVERS)}")
+    if out["evk4_driver"] == "auto":
+        out["evk4_driver"] = "prophesee" if out["bag_format"] == "ros1" else "metavision_evt3"
+    if not out["duration_s"] > 0 or not out["render_rate_hz"] > 0:
+        raise ConfigError(f"synth spec {out['id']!r}: duration_s and render_rate_hz must be > 0")
+    for name, s in out["scale"].items():
+        if not 0 < float(s) <= 1:
+            raise ConfigError(f"synth spec {out['id']!r}: scale.{name} = {s} not in (0, 1]")
+    return out

@@ -1,0 +1,103 @@
+"""The ground truth beside each synthetic bag: ``truth.npz`` (arrays) and ``truth.json``.
+
+Tests and QA read it; the pipeline never does. Layout (all times int64 µs unless noted):
+
+truth.json: ``id``, ``seed``, ``spec`` (resolved), ``bag_format``, ``evk4_driver``,
+``topics`` (stream -> topic, type, frame_id), ``clocks`` (``d435i``/``davis``/``evk4``:
+``offset_us``, ``drift`` with ``t_ref = offset_us + (1 + drift) * t_sensor``; ``host``:
+``offset_us`` of the bag record time over the reference), ``T_cam_ref`` and ``T_rig_sensor``
+(true, 4x4, ref = rig = ``d435i_color``), ``T_rig_sensor_nominal`` (rig.yaml), ``perturbation``
+(per event camera: rotation in degrees, translation in metres, ``T_nominal_true``),
+``intrinsics`` (per camera as rendered, after scaling: width, height, K, D), ``imu_bias``,
+``counts`` (events per camera, frames, IMU samples, messages per stream), ``t0_us``, ``t1_us``.
+
+truth.npz: ``depth_t_ref`` (N,) the D435i depth header stamps (= reference clock);
+``depth_{davis,evk4}`` (N, H, W) float32 metres rendered directly in the event camera at each
+depth time (0 = no surface); ``traj_t_ref`` (M,) float64, ``traj_T_w_rig`` (M, 4, 4),
+``traj_omega_rig`` (M, 3) rad/s body frame; ``{stream}_t`` header stamps (sensor clock) and
+``{stream}_t_ref`` (float64 true times) for ``d435i_color``, ``d435i_depth``, ``davis``,
+``d435i_imu``, ``davis_imu``; ``T_cam_ref_{cam}`` for every camera.
+"""
+
+from __future__ import annotations
+
+import io
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+from mmid.io import atomic_path, dumps_json
+from mmid.rig import Rig
+from mmid.synth.recording import CAMERAS, SynthRecording
+
+TRAJ_RATE_HZ = 200.0
+
+
+def truth_arrays(rec: SynthRecording) -> dict[str, np.ndarray]:
+    out: dict[str, np.ndarray] = {}
+    out["depth_t_ref"] = rec.frames["d435i_depth"].t.astype(np.int64)
+    for cam, depth in rec.truth_depth.items():
+        out[f"depth_{cam}"] = depth.astype(np.float32)
+    n = int(np.floor((rec.t1_us - rec.t0_us) * 1e-6 * TRAJ_RATE_HZ)) + 1
+    t = rec.t0_us + np.arange(n) * (1e6 / TRAJ_RATE_HZ)
+    tau = (t - rec.t0_us) * 1e-6
+    out["traj_t_ref"] = t
+    out["traj_T_w_rig"] = rec.trajectory.pose(tau)
+    out["traj_omega_rig"] = rec.trajectory.angular_velocity(tau)
+    for stream, fs in rec.frames.items():
+        out[f"{stream}_t"] = fs.t.astype(np.int64)
+        out[f"{stream}_t_ref"] = fs.t_ref.astype(np.float64)
+    for stream, im in rec.imu.items():
+        out[f"{stream}_t"] = im.t.astype(np.int64)
+        out[f"{stream}_t_ref"] = im.samples.t_ref_us.astype(np.float64)
+    for cam in CAMERAS:
+        out[f"T_cam_ref_{cam}"] = rec.T_cam_ref(cam)
+    return out
+
+
+def truth_document(rec: SynthRecording, rig: Rig, topics: dict, counts: dict) -> dict:
+    spec = rec.spec
+    clocks = {name: {"offset_us": c.offset_us, "drift": c.drift} for name, c in rec.clocks.items()}
+    clocks["host"] = {"offset_us": int(spec["clocks"]["host_offset_us"]), "drift": 0.0}
+    ev_counts = {cam: int(e.t.size) for cam, e in rec.events.items()}
+    return {
+        "id": spec["id"],
+        "seed": spec["seed"],
+        "spec": spec,
+        "bag_format": spec["bag_format"],
+        "evk4_driver": spec["evk4_driver"],
+        "topics": {k: {"topic": v[0], "type": v[1], "frame_id": v[2]} for k, v in topics.items()},
+        "clocks": clocks,
+        "T_cam_ref": {cam: rec.T_cam_ref(cam) for cam in CAMERAS},
+        "T_rig_sensor": {name: t for name, t in sorted(rec.T_rig_sensor.items())},
+        "T_rig_sensor_nominal": {name: rig.T_rig_sensor(name) for name in sorted(rig.poses)},
+        "perturbation": rec.perturbation,
+        "intrinsics": {cam: rec.cameras[cam].to_dict() for cam in CAMERAS},
+        "imu_bias": {k: {"gyro": v.samples.gyro_bias, "accel": v.samples.accel_bias}
+                     for k, v in rec.imu.items()},
+        "counts": {"events": ev_counts,
+                   "frames": {k: int(v.t.size) for k, v in rec.frames.items()},
+                   "imu": {k: int(v.t.size) for k, v in rec.imu.items()},
+                   "messages": counts},
+        "t0_us": rec.t0_us,
+        "t1_us": rec.t1_us,
+    }
+
+
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
+    """A compressed .npz with fixed zip timestamps, so the same arrays give the same bytes."""
+    with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name in sorted(arrays):
+            buf = io.BytesIO()
+            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zf.writestr(info, buf.getvalue(), compresslevel=6)
+
+
+def write_truth(rec: SynthRecording, rig: Rig, topics: dict, counts: dict, truth_npz: Path,
+                truth_json: Path) -> None:
+    write_npz(truth_npz, truth_arrays(rec))
+    with atomic_path(truth_json) as tmp:
+        tmp.write_text(dumps_json(truth_document(rec, rig, topics, counts)))
