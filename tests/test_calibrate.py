@@ -165,3 +165,10 @@ def test_cli_registers_calibrate():
     args = build_parser().parse_args(["calibrate", "--ingest", "a", "--sync", "a.json",
                                       "--out", "c.json"])
     assert callable(args.func)
+
+
+def test_config_schema_defaults_are_the_library_defaults():
+    from mmid.calibrate import DEFAULTS
+    from mmid.config import config_schema, validate
+
+    assert validate({}, config_schema(), "config")["calibrate"] == DEFAULTS

@@ -165,3 +165,18 @@ def test_cli_registers_reproject():
 
     args = build_parser().parse_args(["reproject", "i", "s.json", "c.json", "o"])
     assert callable(args.func)
+
+
+def test_config_schema_defaults_are_the_library_defaults():
+    from mmid.config import config_schema, validate
+    from mmid.reproject import DEFAULTS
+
+    assert validate({}, config_schema(), "config")["reproject"] == DEFAULTS
+
+
+def test_unknown_option_is_refused(tmp_path):
+    from mmid.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="splat_margn"):
+        run_reproject(tmp_path, tmp_path / "s.json", tmp_path / "c.json", tmp_path / "o",
+                      tmp_path / "f.png", {"splat_margn": 0.2}, ["davis"])

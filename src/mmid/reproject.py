@@ -267,6 +267,9 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
     """
     ingest_dir, out_dir, figure = Path(ingest_dir), Path(out_dir), Path(figure)
     opts = {**DEFAULTS, **(options or {})}
+    unknown = sorted(set(opts) - set(DEFAULTS))
+    if unknown:
+        raise ConfigError(f"reproject options: unknown key(s) {', '.join(unknown)}")
     calib = load_calibration(Path(calib_json))
     for need in ("d435i_depth", *cameras):
         if need not in calib:

@@ -1,0 +1,88 @@
+title: calibrate section of config.yaml
+description: >
+  Extrinsic calibration of the event cameras (mmid.calibrate): the rig's physical offsets
+  refined by homography-based (coarse) and depth-aware photometric (fine) alignment of the
+  D435i RGB, reprojected with its depth, against DAVIS APS frames and EVK4 event images.
+  A refinement beyond the bounds, or one that does not improve the edge alignment, is refused
+  and the prior kept, flagged. The defaults mirror mmid.calibrate.DEFAULTS.
+type: object
+additionalProperties: false
+properties:
+  intrinsics:
+    enum: [rig, camera_info]
+    default: rig
+    description: >
+      Where intrinsics come from: calibration/rig.yaml (rescaled to each stream's resolution),
+      or the bag's camera_info where the ingest has one for the stream (rig otherwise); the
+      source used is recorded per camera in calibration.json.
+  pairs:
+    type: integer
+    minimum: 1
+    default: 8
+    description: Frame pairs per camera and rig session, spread over its recordings and time.
+  estimate:
+    enum: [pose, rotation]
+    default: pose
+    description: >
+      Refine rotation and translation (translation under a Gaussian prior), or rotation only
+      about the camera centre.
+  max_rotation_deg:
+    type: number
+    exclusiveMinimum: 0
+    default: 3.0
+    description: A refinement rotating further than this from the prior is refused.
+  max_translation_m:
+    type: number
+    exclusiveMinimum: 0
+    default: 0.03
+    description: A refinement moving the camera further than this (metres) is refused.
+  translation_prior_m:
+    type: number
+    exclusiveMinimum: 0
+    default: 0.01
+    description: Standard deviation (metres) of the Gaussian prior on the translation correction.
+  min_improvement:
+    type: number
+    minimum: 0
+    default: 0.005
+    description: >
+      The refinement must raise the edge-alignment score (mean correlation of prediction and
+      observation over the pairs) by at least this much, or the prior is kept.
+  min_pairs:
+    type: integer
+    minimum: 1
+    default: 2
+    description: With fewer usable pairs than this the prior is kept, flagged.
+  event_window_us:
+    type: integer
+    minimum: 1
+    default: 10000
+    description: Length (µs) of the EVK4 event window centred on the RGB frame's time.
+  max_frame_dt_us:
+    type: integer
+    minimum: 0
+    default: 20000
+    description: Largest gap (µs, reference clock) between an RGB frame and its DAVIS APS frame.
+  min_events:
+    type: integer
+    minimum: 1
+    default: 2000
+    description: An EVK4 window with fewer events is not used as a pair.
+  blur_px:
+    type: array
+    items: {type: number, minimum: 0}
+    minItems: 1
+    default: [3.0, 1.5, 0.8]
+    description: >
+      Blur levels (Gaussian sigma, pixels at a DAVIS346-like focal length of 255 px; scaled
+      with the camera's focal length) of the coarse-to-fine photometric alignment.
+  max_points:
+    type: integer
+    minimum: 100
+    default: 20000
+    description: Most predicted pixels used per pair and level (the strongest gradients).
+  iterations:
+    type: integer
+    minimum: 1
+    default: 15
+    description: Most Gauss-Newton iterations per blur level.
