@@ -73,10 +73,13 @@ def camera_info(ts, width: int, height: int, stamp_us: int = 0):
     CI = ts.types["sensor_msgs/msg/CameraInfo"]
     R = ts.types["sensor_msgs/msg/RegionOfInterest"]
     K = np.array([300.0, 0, width / 2, 0, 300.0, height / 2, 0, 0, 1])
+    mats = {"D": np.array([-0.1, 0.01, 0.0, 0.0, 0.0]), "K": K, "R": np.eye(3).ravel(),
+            "P": np.zeros(12)}
+    if "k" in CI.__dataclass_fields__:  # ROS 2 spells the matrices in lower case
+        mats = {k.lower(): v for k, v in mats.items()}
     return CI(header=header(ts, stamp_us), height=height, width=width,
-              distortion_model="plumb_bob", D=np.array([-0.1, 0.01, 0.0, 0.0, 0.0]), K=K,
-              R=np.eye(3).ravel(), P=np.zeros(12), binning_x=0, binning_y=0,
-              roi=R(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False))
+              distortion_model="plumb_bob", binning_x=0, binning_y=0,
+              roi=R(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False), **mats)
 
 
 def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]]) -> Path:

@@ -498,10 +498,15 @@ class SplitImuHandler:
 # camera_info and depth units
 
 def camera_info_json(msg: object) -> dict:
+    """CameraInfo (ROS 1 spells the matrices K, D; ROS 2 k, d) as the camera_info JSON."""
     m = msg
+    k = getattr(m, "K", None)
+    k = getattr(m, "k", None) if k is None else k
+    d = getattr(m, "D", None)
+    d = getattr(m, "d", None) if d is None else d
     return {"width": int(m.width), "height": int(m.height),  # type: ignore[attr-defined]
-            "K": np.asarray(m.K, dtype=np.float64).reshape(3, 3).tolist(),  # type: ignore[attr-defined]
-            "D": [float(v) for v in m.D],  # type: ignore[attr-defined]
+            "K": np.asarray(k, dtype=np.float64).reshape(3, 3).tolist(),
+            "D": [float(v) for v in d],
             "distortion_model": str(m.distortion_model),  # type: ignore[attr-defined]
             "frame_id": str(m.header.frame_id)}  # type: ignore[attr-defined]
 

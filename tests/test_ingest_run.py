@@ -1,0 +1,170 @@
+"""run_ingest end to end on tiny bags in each container format (ROS 1, mcap, sqlite3)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+from test_ingest_util import (
+    camera_info,
+    event_array,
+    evt3_encode,
+    image,
+    imu,
+    packet,
+    store,
+    write_bag,
+)
+
+from mmid.errors import BagError
+from mmid.ingest import run_ingest
+
+T0 = 1_000_000_000  # µs, sensor clocks of a synthetic rig
+REQUIRED = ["davis", "evk4", "d435i_color", "d435i_depth", "d435i_imu", "davis_imu"]
+
+
+def _events(rng, n, t_start, t_len, w, h):
+    t = np.sort(rng.integers(t_start, t_start + t_len, n))
+    return t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n)
+
+
+def rig_bag(path, fmt, split_imu=False, seed=0):
+    """Two event cameras, three frame streams, IMUs and camera_info, 0.2 s."""
+    ts = store(fmt != "ros1")
+    rng = np.random.default_rng(seed)
+    msgs, truth = [], {"davis": [], "evk4": [], "rgb": [], "depth": []}
+    for k in range(20):  # 10 ms event messages, slightly overlapping in time
+        rec = (T0 + 10_000 * k + 12_000) * 1000
+        t, x, y, p = _events(rng, 300, T0 + 10_000 * k - 500, 10_500, 346, 260)
+        msgs.append(("/dvs/events", "dvs_msgs/msg/EventArray", rec,
+                     event_array(ts, "dvs_msgs", t, x, y, p)))
+        truth["davis"].append((t, x, y, p))
+        t, x, y, p = _events(rng, 500, T0 + 10_000 * k, 10_000, 1280, 720)
+        if fmt == "ros1":
+            msgs.append(("/prophesee/camera/cd_events_buffer",
+                         "prophesee_event_msgs/msg/EventArray", rec + 1,
+                         event_array(ts, "prophesee_event_msgs", t, x, y, p, 1280, 720)))
+        else:
+            msgs.append(("/event_camera/events", "event_camera_msgs/msg/EventPacket", rec + 1,
+                         packet(ts, evt3_encode(t, x, y, p), "evt3", int(t[0]))))
+        truth["evk4"].append((t, x, y, p))
+    for k in range(6):
+        stamp = T0 + 33_333 * k
+        rgb = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+        depth = rng.integers(0, 5000, (24, 32), dtype=np.uint16)
+        grey = rng.integers(0, 256, (26, 34), dtype=np.uint8)
+        rec = (stamp + 5000) * 1000
+        msgs += [("/camera/color/image_raw", "sensor_msgs/msg/Image", rec,
+                  image(ts, rgb[:, :, ::-1].copy(), "bgr8", stamp)),
+                 ("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image", rec + 1,
+                  image(ts, depth, "16UC1", stamp)),
+                 ("/dvs/image_raw", "sensor_msgs/msg/Image", rec + 2, image(ts, grey, "mono8", stamp))]
+        truth["rgb"].append(rgb)
+        truth["depth"].append(depth)
+    msgs += [("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
+              camera_info(ts, 32, 24)),
+             ("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
+              camera_info(ts, 32, 24))]
+    for k in range(100):  # 500 Hz
+        stamp = T0 + 2000 * k
+        msgs.append(("/dvs/imu", "sensor_msgs/msg/Imu", (stamp + 300) * 1000,
+                     imu(ts, stamp, g=(0.01 * k, 0, 0))))
+        if split_imu:
+            msgs.append(("/camera/gyro/sample", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
+                         imu(ts, stamp + 1000, g=(0, 0.02 * k, 0), a=(0, 0, 0))))
+            if k % 2 == 0:  # accel at half the rate, 1 ms earlier
+                msgs.append(("/camera/accel/sample", "sensor_msgs/msg/Imu", (stamp + 100) * 1000,
+                             imu(ts, stamp, g=(0, 0, 0), a=(0.001 * stamp, 0, 9.8))))
+        else:
+            msgs.append(("/camera/imu", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
+                         imu(ts, stamp, g=(0, 0.02 * k, 0))))
+    msgs.sort(key=lambda m: m[2])
+    return write_bag(path, fmt, msgs), truth
+
+
+def _table(out, rel):
+    return pq.read_table(out / rel).to_pydict()
+
+
+@pytest.mark.parametrize("fmt", ["ros1", "mcap", "db3"])
+def test_ingest_writes_the_contract_layout(tmp_path, fmt):
+    bag, truth = rig_bag(tmp_path / ("rig.bag" if fmt == "ros1" else "rig"), fmt)
+    out = tmp_path / "work" / "ingest"
+    opts = {"required_streams": REQUIRED, "row_group_rows": 2048, "decode_batch_events": 1000,
+            "index_step_us": 1000}
+    report = run_ingest(bag, out, opts)
+    for cam in ("davis", "evk4"):
+        ev = _table(out, f"events/{cam}.parquet")
+        t, x, y, p = (np.concatenate(c) for c in zip(*truth[cam], strict=True))
+        order = np.argsort(t, kind="stable")
+        assert ev["t"] == t[order].tolist() and ev["x"] == x[order].tolist()
+        assert ev["y"] == y[order].tolist() and ev["p"] == p[order].tolist()
+        meta = json.loads((out / "events" / f"{cam}.json").read_text())
+        assert meta["count"] == len(t) and meta["t0_us"] == int(t.min())
+        assert meta["t1_us"] == int(t.max())
+        index = np.load(out / "events" / f"{cam}.index.npy")
+        tt = np.asarray(ev["t"])
+        bounds = meta["t0_us"] + np.arange(len(index)) * meta["index_step_us"]
+        assert index.tolist() == np.searchsorted(tt, bounds, side="left").tolist()
+        assert index[-1] == len(tt)
+        md = pq.ParquetFile(out / "events" / f"{cam}.parquet").metadata
+        assert md.row_group(0).column(0).compression == "ZSTD"
+        assert md.row_group(0).num_rows == min(2048, len(tt))
+    assert report["streams"]["events"]["davis"]["reordered"] > 0  # overlapping messages sorted
+    assert report["repairs"] == []
+    rgb = np.load(out / "frames" / "d435i_color.npy")
+    assert np.array_equal(rgb, np.stack(truth["rgb"]))  # bgr8 came back as RGB
+    assert np.array_equal(np.load(out / "frames" / "d435i_depth.npy"), np.stack(truth["depth"]))
+    assert np.load(out / "frames" / "davis.npy").shape == (6, 26, 34)
+    ft = _table(out, "frames/d435i_depth.parquet")
+    assert ft["index"] == list(range(6)) and ft["t"] == [T0 + 33_333 * k for k in range(6)]
+    assert ft["t_record"] == [T0 + 33_333 * k + 5000 for k in range(6)]
+    im = _table(out, "imu/d435i_imu.parquet")
+    assert im["t"] == [T0 + 2000 * k for k in range(100)]
+    assert im["t_record"][0] == T0 + 200 and im["gy"][3] == pytest.approx(0.06)
+    assert im["az"][0] == pytest.approx(9.81)
+    assert len(_table(out, "imu/davis_imu.parquet")["t"]) == 100
+    info = json.loads((out / "camera_info" / "d435i_depth.json").read_text())
+    assert info["depth_scale_m"] == 0.001 and info["K"][0][0] == 300.0
+    assert json.loads((out / "report.json").read_text()) == report
+
+
+def test_same_inputs_give_the_same_bytes(tmp_path):
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1")
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        run_ingest(bag, out, {"row_group_rows": 2048})
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    assert len(files) >= 15
+    for rel in files:
+        assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel
+
+
+def test_split_imu_topics_are_merged_onto_gyro_times(tmp_path):
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True)
+    out = tmp_path / "ingest"
+    report = run_ingest(bag, out, {})
+    im = _table(out, "imu/d435i_imu.parquet")
+    # gyro at stamp + 1 ms; accel every 4 ms with ax = 0.001 * t: interpolation is exact
+    assert im["t"][0] == T0 + 1000
+    assert np.allclose(im["ax"], 0.001 * np.asarray(im["t"], dtype=float))
+    assert im["gy"][1] == pytest.approx(0.02)
+    # the last gyro samples are later than the last accel sample: dropped and counted
+    (rep,) = [r for r in report["repairs"] if r["kind"] == "imu_merge_outside_accel"]
+    assert rep["count"] == len(range(100)) - len(im["t"]) == 2
+
+
+def test_directory_with_one_bag_and_failure_leaves_nothing(tmp_path):
+    d = tmp_path / "bagdir"
+    d.mkdir()
+    rig_bag(d / "recording.bag", "ros1")
+    out = tmp_path / "ingest"
+    run_ingest(d, out, {})
+    assert (out / "events" / "davis.parquet").is_file()
+    # a failed run (required stream absent) keeps the old output and leaves no temporary
+    with pytest.raises(BagError, match="required stream 'gps' missing"):
+        run_ingest(d, out, {"required_streams": ["gps"]})
+    assert (out / "report.json").is_file()
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["bagdir", "ingest"]
