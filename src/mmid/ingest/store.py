@@ -1,9 +1,11 @@
 """Writers of the ingest outputs: time-sorted zstd Parquet with a time index, memmapped frames.
 
 ``SortedWriter`` takes nearly sorted rows in arrival order and writes them sorted by ``t``
-with a bounded reorder window: rows are held until the newest time seen is ``window_us``
-past them, then released in stable order (ties keep arrival order). A row that arrives
-older than rows already released is *late*: dropped and counted, or an error, by policy.
+with a bounded reorder window: once a row group's worth is held, the rows the newest time
+seen is at least ``window_us`` past are released in stable order (ties keep arrival order).
+So any row up to ``window_us`` older than the newest is always put in place. A row that
+arrives older than rows already released is *late*: dropped and counted, or an error, by
+policy.
 Memory is bounded by the window and the row-group size, not by the recording's length.
 Parquet compression runs on a shared writer thread (pyarrow releases the GIL), so decoding
 and compression overlap; at most one row group per writer is in flight.
@@ -87,10 +89,14 @@ class SortedWriter:
                 t = cols["t"]
                 if len(t) == 0:
                     return
-        tmax = int(t.max())
-        if self.max_t is not None and int(t.min()) < self.max_t:
-            self.reordered += int((t < self.max_t).sum())
-        self.max_t = tmax if self.max_t is None else max(self.max_t, tmax)
+        # rows older than a row that arrived before them (the sort puts them in place)
+        running = np.maximum.accumulate(t)
+        if self.max_t is not None:
+            running = np.maximum(running, self.max_t)
+        self.reordered += int((t[1:] < running[:-1]).sum())
+        if self.max_t is not None and t[0] < self.max_t:
+            self.reordered += 1
+        self.max_t = int(running[-1])
         self.pending.append(cols)
         self.pending_rows += len(t)
         if self.pending_rows >= self.rg_rows:
