@@ -1,0 +1,486 @@
+"""The render stage: every event representation for every sample window, in one streaming pass.
+
+For each event camera the event store ``events/{cam}.parquet`` is read once, row group by row
+group (``events/{cam}.index.npy`` finds the first and last row group needed), and every
+configured representation is emitted for every sample window on the way. Memory is bounded by
+one window's events plus one row group, however long the recording. The EROS surface sees every
+event from the start of the store in time order exactly once and never resets; a sample's EROS
+frame is the surface just before its window end ``t_end`` (all events with ``t < t_end``).
+
+Windows are half-open, ``[t_end - L, t_end)``, ``t_end`` the sample's depth time in the camera's
+clock (``mmid.sync.sample_times``), ``L`` the configured length or one depth period (the median
+step of ``t_ref``). Windows of consecutive samples may overlap or leave gaps.
+
+Outputs, ``out_dir/{cam}/``: ``{repr}.npy`` with the sample on the first axis (dtypes in
+docs/ARCHITECTURE.md), ``meta.json`` (window, conventions, parameters); and the preview
+``figure_dir/preview_{cam}.png``. Everything is written aside and moved into place.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow.parquet as pq
+
+from mmid import represent as R
+from mmid.errors import BagError, ConfigError, SyncError
+from mmid.io import Progress, atomic_path, read_json, write_json
+
+log = logging.getLogger(__name__)
+
+DEFAULT_OPTIONS = {
+    "representations": list(R.REPRESENTATIONS),
+    "window_us": None,
+    "voxel_bins": 5,
+    "eros_k": 7,
+    "eros_p": 0.3,
+    "preview_sample": None,
+}
+
+DTYPES = {"acc": np.int8, "sae": np.float32, "behi": np.uint8, "tencode": np.uint8,
+          "eros": np.uint8, "voxel": np.float32}
+
+CONVENTIONS = {
+    "window": "half-open [t_end - window_us, t_end); t_end = the sample's depth time (t_ref) "
+              "mapped into this camera's clock, microseconds",
+    "polarity": "ON = 1 / +1 / True, OFF = 0 / -1 / False",
+    "latest_event": "largest t; same pixel and same t: the event that comes last in the store",
+    "acc": "int8 (N,H,W): sign of the per-pixel sum of +1 (ON) / -1 (OFF), in {-1,0,1}",
+    "sae": "float32 (N,H,W): (t_latest - t_start) / window_us, in [0,1); empty pixels 0",
+    "behi": "uint8 (N,H,W): 1 where any event fell in the window, else 0",
+    "tencode": "uint8 (N,H,W,3), channel order RGB: ON (0,G,255), OFF (255,G,0), empty (0,0,0); "
+               "G = 255 (t_end - t_latest) / window_us rounded half up (exact integers)",
+    "eros": "uint8 (N,H,W): EROS surface (robotology/event-driven EROS::update) just before "
+            "t_end, never reset during the recording; k = side of the square, decay "
+            "d = p^(1/k); float64 state rounded half to even",
+    "voxel": "float32 (N,B,H,W): E2VID events_to_voxel_grid of the window's events (t0, dT from "
+             "its first and last event, polarity -1/+1), not normalized "
+             "(mmid.represent.normalize_voxel_grid does E2VID's normalization)",
+}
+
+
+def _options(options: dict | None) -> dict:
+    opts = {**DEFAULT_OPTIONS, **(options or {})}
+    unknown = set(opts) - set(DEFAULT_OPTIONS)
+    if unknown:
+        raise ConfigError(f"render: unknown option(s) {sorted(unknown)}")
+    bad = [r for r in opts["representations"] if r not in R.REPRESENTATIONS]
+    if bad or not opts["representations"]:
+        raise ConfigError(f"render.representations: {opts['representations']!r} must be a "
+                          f"non-empty subset of {list(R.REPRESENTATIONS)}")
+    # Keep the canonical order so the same set always gives the same files and meta.
+    opts["representations"] = [r for r in R.REPRESENTATIONS if r in opts["representations"]]
+    if opts["window_us"] is not None and int(opts["window_us"]) <= 0:
+        raise ConfigError(f"render.window_us: {opts['window_us']!r} must be positive")
+    if int(opts["voxel_bins"]) < 1:
+        raise ConfigError(f"render.voxel_bins: {opts['voxel_bins']!r} must be >= 1")
+    R.eros_decay(int(opts["eros_k"]), float(opts["eros_p"]))
+    return opts
+
+
+def window_length(t_ref: np.ndarray, window_us: int | None, where: str) -> int:
+    """The window length: as configured, or one depth period (median step of ``t_ref``)."""
+    if window_us is not None:
+        return int(window_us)
+    steps = np.diff(np.asarray(t_ref, dtype=np.int64))
+    if steps.size == 0:
+        raise ConfigError(f"{where}: fewer than two depth frames, so no depth period to use as "
+                          "the window length; set render.window_us")
+    period = int(np.rint(np.median(steps)))
+    if period <= 0:
+        raise SyncError(f"{where}: median depth frame step is {period} us")
+    return period
+
+
+# ---------------------------------------------------------------------------------------------
+# The event store
+
+
+class EventStore:
+    """A camera's ``events/{cam}.parquet`` with its ``.json`` description and time index."""
+
+    def __init__(self, ingest_dir: Path, cam: str) -> None:
+        base = Path(ingest_dir) / "events"
+        self.path = base / f"{cam}.parquet"
+        desc_path = base / f"{cam}.json"
+        index_path = base / f"{cam}.index.npy"
+        for p in (self.path, desc_path, index_path):
+            if not p.exists():
+                raise BagError(f"{p}: missing (the event store of camera {cam!r})")
+        desc = read_json(desc_path)
+        try:
+            self.width, self.height = int(desc["width"]), int(desc["height"])
+            self.count = int(desc["count"])
+            self.t0 = int(desc["t0_us"])
+            self.step = int(desc["index_step_us"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise BagError(f"{desc_path}: needs width, height, count, t0_us, index_step_us "
+                           f"({exc!r})") from exc
+        self.index = np.load(index_path, allow_pickle=False)
+        if (self.index.ndim != 1 or self.index.dtype.kind not in "iu"
+                or (self.index.size and (self.index[0] < 0 or self.index[-1] > self.count))
+                or np.any(np.diff(self.index) < 0)):
+            raise BagError(f"{index_path}: not a non-decreasing row index within "
+                           f"0..{self.count}")
+        if self.step <= 0:
+            raise BagError(f"{desc_path}: index_step_us={self.step} must be positive")
+        self.file = pq.ParquetFile(self.path)
+        meta = self.file.metadata
+        self.group_rows = np.array([meta.row_group(g).num_rows
+                                    for g in range(meta.num_row_groups)], dtype=np.int64)
+        self.group_start = np.concatenate([[0], np.cumsum(self.group_rows)])
+        if int(self.group_start[-1]) != self.count:
+            raise BagError(f"{self.path}: {int(self.group_start[-1])} rows but {desc_path} "
+                           f"says count={self.count}")
+        names = set(self.file.schema_arrow.names)
+        missing = {"t", "x", "y", "p"} - names
+        if missing:
+            raise BagError(f"{self.path}: missing column(s) {sorted(missing)}")
+
+    def row_at_or_before(self, t: int) -> int:
+        """A row no later than the first row with time >= ``t`` (from the index alone)."""
+        if self.index.size == 0:
+            return 0
+        k = (t - self.t0) // self.step
+        if k < 0:
+            return 0
+        return int(self.index[min(int(k), self.index.size - 1)])
+
+    def row_at_or_after(self, t: int) -> int:
+        """A row no earlier than the first row with time >= ``t`` (from the index alone)."""
+        if self.index.size == 0:
+            return self.count
+        k = -((self.t0 - t) // self.step)  # ceil((t - t0) / step)
+        if k < 0:
+            return 0
+        if k >= self.index.size:
+            return self.count
+        return int(self.index[k])
+
+    def groups(self, row_lo: int, row_hi: int) -> list[int]:
+        """Row groups holding any row of ``[row_lo, row_hi)``."""
+        return [g for g in range(self.group_rows.size)
+                if self.group_start[g + 1] > row_lo and self.group_start[g] < row_hi]
+
+    def read_group(self, g: int) -> tuple[np.ndarray, ...]:
+        table = self.file.read_row_group(g, columns=["t", "x", "y", "p"])
+        out = []
+        for name, dtype in (("t", np.int64), ("x", np.uint16), ("y", np.uint16),
+                            ("p", np.uint8)):
+            col = table.column(name)
+            if col.null_count:
+                raise BagError(f"{self.path}: row group {g}: column {name!r} has nulls")
+            arr = col.to_numpy()
+            if arr.dtype != dtype:
+                if name == "p" and arr.dtype == np.bool_:
+                    arr = arr.view(np.uint8)
+                else:
+                    raise BagError(f"{self.path}: row group {g}: column {name!r} is "
+                                   f"{arr.dtype}, expected {np.dtype(dtype)}")
+            out.append(arr)
+        return tuple(out)
+
+
+# ---------------------------------------------------------------------------------------------
+# Outputs
+
+
+class NpyOut:
+    """A ``.npy`` file of ``(N, *frame)`` filled one sample at a time.
+
+    The file is laid out by ``np.lib.format.open_memmap``; frames go in with ``os.pwrite`` from
+    reused buffers, which keeps resident memory flat however many samples there are.
+    """
+
+    def __init__(self, path: Path, dtype: type, shape: tuple[int, ...]) -> None:
+        self.path = path
+        self.frame_bytes = int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
+        if shape[0] == 0:
+            np.save(path, np.zeros(shape, dtype=dtype))
+            self.fd = None
+            return
+        mm = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+        self.offset = int(mm.offset)
+        del mm
+        self.fd = os.open(path, os.O_WRONLY)
+
+    def write(self, i: int, frame: np.ndarray) -> None:
+        buf = np.ascontiguousarray(frame)
+        if buf.nbytes != self.frame_bytes:
+            raise ValueError(f"{self.path}: frame of {buf.nbytes} bytes, expected "
+                             f"{self.frame_bytes}")
+        os.pwrite(self.fd, memoryview(buf).cast("B"), self.offset + i * self.frame_bytes)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+def _frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ...]:
+    if name == "tencode":
+        return (height, width, 3)
+    if name == "voxel":
+        return (bins, height, width)
+    return (height, width)
+
+
+# ---------------------------------------------------------------------------------------------
+# The streaming pass
+
+
+def render_camera(store: EventStore, t_end: np.ndarray, window_us: int, out_dir: Path,
+                  opts: dict, cam: str = "") -> dict:
+    """Stream one camera's events once and write every representation for every window.
+
+    ``t_end`` (int64, non-decreasing) are the window ends in the camera's clock. Returns a
+    summary with the event count of every window.
+    """
+    t_end = np.asarray(t_end, dtype=np.int64)
+    if np.any(np.diff(t_end) < 0):
+        i = int(np.flatnonzero(np.diff(t_end) < 0)[0]) + 1
+        raise SyncError(f"{cam}: sample {i}: window end {int(t_end[i])} is before the "
+                        f"previous one {int(t_end[i - 1])}")
+    n = t_end.size
+    t_start = t_end - window_us
+    reprs = opts["representations"]
+    bins = int(opts["voxel_bins"])
+    w, h = store.width, store.height
+    out_dir.mkdir(parents=True, exist_ok=True)
+    outs = {r: NpyOut(out_dir / f"{r}.npy", DTYPES[r], (n, *_frame_shape(r, w, h, bins)))
+            for r in reprs}
+    scratch = R.WindowScratch(w, h, [r for r in reprs if r != "eros"], bins)
+    windowed = scratch.outputs()
+    surface = R.ErosSurface(w, h, int(opts["eros_k"]), float(opts["eros_p"])) \
+        if "eros" in reprs else None
+    eros_frame = np.zeros((h, w), dtype=np.uint8)
+    counts = np.zeros(n, dtype=np.int64)
+    try:
+        rows_read = _stream(store, t_start, t_end, scratch, windowed, surface, eros_frame,
+                            outs, counts, cam)
+    finally:
+        for o in outs.values():
+            o.close()
+    return {"samples": n, "window_us": window_us, "events_read": rows_read,
+            "window_events": counts}
+
+
+def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
+            scratch: R.WindowScratch, windowed: dict, surface: R.ErosSurface | None,
+            eros_frame: np.ndarray, outs: dict, counts: np.ndarray, cam: str) -> int:
+    n = t_end.size
+    empty = (np.zeros(0, np.int64), np.zeros(0, np.uint16), np.zeros(0, np.uint16),
+             np.zeros(0, np.uint8))
+    if n == 0:
+        return 0
+    # EROS needs every event from the start of the store; the windows only their own.
+    row_lo = 0 if surface is not None else store.row_at_or_before(int(t_start[0]))
+    row_hi = store.row_at_or_after(int(t_end[-1]))
+    groups = store.groups(row_lo, row_hi)
+    bt, bx, by, bp = empty  # buffered events, in store order
+    eros_pos = 0  # buffer position up to which EROS has seen the events
+    t_prev = np.iinfo(np.int64).min
+    wi = 0
+    rows_read = 0
+    prog = Progress(f"render {cam or store.path.name}", total=n)
+    where = f"{store.path} row"
+    for gi in range(len(groups) + 1):
+        eof = gi == len(groups)
+        if not eof:
+            g = groups[gi]
+            chunk = store.read_group(g)
+            old = bt.size
+            # Always copy: the kernels want writable, contiguous arrays (one compiled variant).
+            bt, bx, by, bp = (np.concatenate([b, c]) for b, c in
+                              zip((bt, bx, by, bp), chunk, strict=True))
+            R.check_events(bx[old:], by[old:], bt[old:], bp[old:], store.width, store.height,
+                           t_prev=t_prev, where=where, offset=int(store.group_start[g]))
+            if bt.size > old:
+                t_prev = int(bt[-1])
+            rows_read += bt.size - old
+        t_hi = int(bt[-1]) if bt.size else None
+        # A window is complete once an event at or after its end has been read (or at EOF).
+        while wi < n and (eof or (t_hi is not None and t_end[wi] <= t_hi)):
+            a = int(np.searchsorted(bt, t_start[wi], side="left"))
+            b = int(np.searchsorted(bt, t_end[wi], side="left"))
+            b = max(a, b)
+            if surface is not None:
+                e = max(eros_pos, b)
+                surface.update_checked(bx[eros_pos:e], by[eros_pos:e])
+                eros_pos = e
+                surface.frame(out=eros_frame)
+                outs["eros"].write(wi, eros_frame)
+            if windowed:
+                scratch.render(bx[a:b], by[a:b], bt[a:b], bp[a:b], int(t_start[wi]),
+                               int(t_end[wi]))
+                for name, arr in windowed.items():
+                    outs[name].write(wi, arr)
+            counts[wi] = b - a
+            wi += 1
+            prog.update()
+        if wi >= n:
+            break
+        # Everything buffered now lies before the next window's end: EROS can take it all.
+        if surface is not None and eros_pos < bt.size:
+            surface.update_checked(bx[eros_pos:], by[eros_pos:])
+            eros_pos = bt.size
+        # Keep only what the next windows can still need.
+        keep = int(np.searchsorted(bt, t_start[wi], side="left"))
+        if keep:
+            bt, bx, by, bp = bt[keep:], bx[keep:], by[keep:], bp[keep:]
+            eros_pos = max(eros_pos - keep, 0)
+    prog.close()
+    return rows_read
+
+
+# ---------------------------------------------------------------------------------------------
+# Previews
+
+
+def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None:
+    """One sample's representations side by side (as the dataset paper's Fig. 1)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    names = [r for r in R.REPRESENTATIONS if r in frames]
+    fig, axes = plt.subplots(1, max(len(names), 1), figsize=(3.2 * max(len(names), 1), 2.8),
+                             squeeze=False)
+    labels = {"acc": "Acc. polarity", "sae": "SAE", "behi": "BEHI", "tencode": "Tencode",
+              "eros": "EROS", "voxel": "Voxel grid (sum of bins)"}
+    for ax, name in zip(axes[0], names, strict=False):
+        f = frames[name]
+        if name == "acc":
+            ax.imshow(f, cmap="bwr", vmin=-1, vmax=1, interpolation="nearest")
+        elif name == "sae":
+            ax.imshow(f, cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
+        elif name in ("behi", "eros"):
+            ax.imshow(f, cmap="gray", vmin=0, vmax=1 if name == "behi" else 255,
+                      interpolation="nearest")
+        elif name == "tencode":
+            ax.imshow(f, interpolation="nearest")
+        else:
+            s = f.sum(axis=0)
+            m = float(np.abs(s).max()) or 1.0
+            ax.imshow(s, cmap="bwr", vmin=-m, vmax=m, interpolation="nearest")
+        ax.set_title(labels[name], fontsize=9)
+        ax.set_axis_off()
+    if not names:
+        axes[0][0].set_axis_off()
+    fig.suptitle(title, fontsize=9)
+    fig.tight_layout()
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
+    plt.close(fig)
+
+
+def _preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:
+    return {r: np.array(np.load(cam_dir / f"{r}.npy", mmap_mode="r")[i]) for r in reprs}
+
+
+# ---------------------------------------------------------------------------------------------
+# Entry point
+
+
+def run_render(ingest_dir: Path, sync_json: Path, out_dir: Path, figure_dir: Path,
+               options: dict, cameras: list[str]) -> dict:
+    """Render every configured representation for every sample of every camera.
+
+    Writes ``out_dir/{cam}/{repr}.npy`` and ``meta.json`` (the whole ``out_dir`` appears at
+    once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.
+    """
+    from mmid import sync  # the single definition of a sample, shared with reproject, export
+
+    ingest_dir, out_dir, figure_dir = Path(ingest_dir), Path(out_dir), Path(figure_dir)
+    opts = _options(options)
+    clocks = sync.load_sync(sync_json)
+    samples = sync.sample_times(ingest_dir, clocks, list(cameras))
+    window_us = window_length(samples["t_ref"], opts["window_us"], str(ingest_dir))
+    summary: dict = {}
+    previews: list[tuple[Path, dict, str]] = []
+    with atomic_path(out_dir) as tmp:
+        tmp.mkdir(parents=True)
+        for cam in cameras:
+            store = EventStore(ingest_dir, cam)
+            t_end = samples[f"t_{cam}"]
+            log.info("render %s: %d samples, window %d us, %d x %d, %d events", cam, t_end.size,
+                     window_us, store.width, store.height, store.count)
+            res = render_camera(store, t_end, window_us, tmp / cam, opts, cam)
+            counts = res.pop("window_events")
+            meta = {
+                "camera": cam,
+                "width": store.width,
+                "height": store.height,
+                "samples": int(t_end.size),
+                "window_us": window_us,
+                "window_us_configured": opts["window_us"],
+                "representations": {
+                    r: {"file": f"{r}.npy", "dtype": np.dtype(DTYPES[r]).name,
+                        "shape": [int(t_end.size),
+                                  *_frame_shape(r, store.width, store.height,
+                                                int(opts["voxel_bins"]))],
+                        "convention": CONVENTIONS[r]}
+                    for r in opts["representations"]},
+                "conventions": {k: CONVENTIONS[k] for k in ("window", "polarity",
+                                                            "latest_event")},
+                "tencode_channels": "RGB",
+                "parameters": {
+                    "voxel_bins": int(opts["voxel_bins"]),
+                    "eros_k": int(opts["eros_k"]),
+                    "eros_p": float(opts["eros_p"]),
+                    "eros_decay": R.eros_decay(int(opts["eros_k"]), float(opts["eros_p"])),
+                },
+                "t_end_us": [int(v) for v in t_end],
+                "window_events": [int(v) for v in counts],
+                "events_read": int(res["events_read"]),
+            }
+            write_json(tmp / cam / "meta.json", meta)
+            if t_end.size:
+                pick = opts["preview_sample"]
+                i = int(np.argmax(counts)) if pick is None else int(pick)
+                if not 0 <= i < t_end.size:
+                    raise ConfigError(f"render.preview_sample: {i} is not a sample of "
+                                      f"{cam} (0..{t_end.size - 1})")
+                frames = _preview_frames(tmp / cam, opts["representations"], i)
+                title = (f"{cam}: sample {i}, window [{int(t_end[i]) - window_us}, "
+                         f"{int(t_end[i])}) us, {int(counts[i])} events")
+            else:
+                frames, title = {}, f"{cam}: no samples"
+            previews.append((figure_dir / f"preview_{cam}.png", frames, title))
+            summary[cam] = {**res, "samples": int(t_end.size), "preview": previews[-1][0]}
+    for path, frames, title in previews:
+        write_preview(path, frames, title)
+    return summary
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from mmid.config import load_config
+
+    config = load_config(args.config)
+    cameras = args.cameras or config["cameras"]
+    out = Path(args.out_dir)
+    figure_dir = Path(args.figure_dir) if args.figure_dir else out.parent / "qa"
+    summary = run_render(Path(args.ingest_dir), Path(args.sync_json), out, figure_dir,
+                         config.get("render", {}), cameras)
+    for cam, s in summary.items():
+        print(f"{cam}: {s['samples']} samples, window {s['window_us']} us, "
+              f"{s['events_read']} events read -> {out / cam}")
+    return 0
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("render", help="event representations for every sample window",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("ingest_dir", metavar="INGEST_DIR")
+    p.add_argument("sync_json", metavar="SYNC_JSON")
+    p.add_argument("out_dir", metavar="OUT_DIR")
+    p.add_argument("--config", help="config.yaml (its render section and cameras)")
+    p.add_argument("--cameras", nargs="+", choices=["davis", "evk4"],
+                   help="cameras to render (default: the config's)")
+    p.add_argument("--figure-dir", help="where previews go (default: OUT_DIR/../qa)")
+    p.set_defaults(func=_cmd)
