@@ -1,0 +1,13 @@
+"""Thin wrapper of the render rule: the snakemake object to mmid.render.run_render."""
+from mmid.io import setup_logging
+
+setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+
+from pathlib import Path  # noqa: E402
+
+from mmid.render import run_render  # noqa: E402
+
+sm = snakemake  # noqa: F821
+figure_dir = Path(sm.output.previews[0]).parent if sm.output.previews else Path(sm.output.render)
+run_render(Path(sm.input.ingest), Path(sm.input.sync), Path(sm.output.render), figure_dir,
+           dict(sm.params.options), list(sm.params.cameras))
