@@ -24,7 +24,7 @@ def _pq(path: Path, cols: dict) -> None:
 def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
                        cameras: tuple[str, ...] = ("davis", "evk4"), n_events: int = 4000,
                        polarity_pm1: bool = False, valid: float = 0.8,
-                       session: str | None = None) -> dict:
+                       session: str | None = None, write_bag: bool = True) -> dict:
     """Write work-style intermediates for one recording; return the export_recording kwargs."""
     rng = np.random.default_rng(seed)
     w = root / "work" / rec
@@ -117,8 +117,9 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
             np.save(r / f"{name}.npy", arr)
         (r / "meta.json").write_text(json.dumps({"window_us": 33333, "bins": 5}))
     bag = root / "raw" / f"{rec}.bag"
-    bag.parent.mkdir(parents=True, exist_ok=True)
-    bag.write_bytes(rng.bytes(4096))
+    if write_bag:
+        bag.parent.mkdir(parents=True, exist_ok=True)
+        bag.write_bytes(rng.bytes(4096))
     row = {"id": rec, "source": str(bag), "environment": ["corridor", "office", "classroom"][
         seed % 3], "lighting": "bright", "split": None}
     return {"rec_id": rec, "row": row, "ingest_dir": ingest, "sync_json": w / "sync.json",

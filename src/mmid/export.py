@@ -411,6 +411,7 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
     sync_doc = read_json(sync_json)
     calib_doc = read_json(calib_json)
     raw = raw_digest(bag, opts.get("digest_cache"))
+    _remove_stale_temporaries(out_dir)
     with atomic_path(out_dir) as tmp:
         tmp.mkdir(parents=True)
         counts: dict = {"events": {}, "imu": {}, "frames": {}, "samples": {}, "triggers": {}}
@@ -487,6 +488,35 @@ def recording_meta(rec_id: str, row: dict, sync_doc: dict, raw: dict, bag: Path,
         "counts": counts,
         "export_options": {k: v for k, v in sorted(opts.items()) if k != "digest_cache"},
     }
+
+
+def _remove_stale_temporaries(target: Path) -> None:
+    """Drop atomic_path temporaries a killed earlier run left next to ``target``."""
+    for stale in target.parent.glob(f".{target.name}.tmp-*"):
+        log.warning("removing %s, left by an interrupted run", stale)
+        shutil.rmtree(stale, ignore_errors=True)
+
+
+def publish_recording(export_dir: Path, dst: Path) -> int:
+    """Hard-link (or copy, across file systems) an export folder into the release, atomically.
+
+    Returns the number of files. The release copy shares inodes with ``work/{rec}/export``;
+    every stage replaces files by rename, never writes into them, so the links stay exact.
+    """
+    export_dir, dst = Path(export_dir), Path(dst)
+    if not (export_dir / "files.json").is_file():
+        raise ReleaseError(f"{export_dir}: not a complete export (no files.json)")
+    listed = read_json(export_dir / "files.json")
+    # Only what files.json lists (and itself): Snakemake's .snakemake_timestamp in the
+    # directory output is bookkeeping, not data.
+    files = [export_dir / rel for rel in sorted(listed)] + [export_dir / "files.json"]
+    _remove_stale_temporaries(dst)
+    with atomic_path(dst) as tmp:
+        for f in files:
+            target = tmp / f.relative_to(export_dir)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            _link_or_copy(f, target)
+    return len(files)
 
 
 # ---------------------------------------------------------------- command line

@@ -513,6 +513,13 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
                     shutil.rmtree(d)
                 else:
                     d.unlink()
+    # Temporaries of a killed earlier run (atomic_path siblings) must not reach the release.
+    for stale in sorted([*out_dir.glob(".*.tmp-*"), *out_dir.glob("splits/.*.tmp-*")]):
+        log.warning("removing leftover temporary %s", stale)
+        if stale.is_dir():
+            shutil.rmtree(stale)
+        else:
+            stale.unlink()
     files: dict[str, dict] = {}
     per_rec: dict[str, dict] = {}
     qa: dict[str, dict] = {}

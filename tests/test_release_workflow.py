@@ -1,0 +1,276 @@
+"""The export/publish/release rules under Snakemake: incremental, reproducible, safe.
+
+The harness workflow includes the project's common.smk, export.smk and release.smk and stands
+in for the upstream stages with one rule that writes their outputs (the contract's layout),
+so these properties are tested whatever state the other stages are in. A last test runs
+the real Snakefile's dry run once every rule file exists.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TESTS = Path(__file__).resolve().parent
+SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
+
+pytestmark = pytest.mark.slow
+
+HARNESS = """
+configfile: "config.yaml"
+
+include: "@ROOT@/workflow/rules/common.smk"
+include: "@ROOT@/workflow/rules/export.smk"
+include: "@ROOT@/workflow/rules/release.smk"
+
+
+rule data:
+    input:
+        rules.release_data.output,
+    default_target: True
+
+
+rule upstream:
+    # Stand-in for ingest..render: the contract's intermediates and QA figures.
+    input:
+        ancient(bag_input),
+    output:
+        ingest=directory(f"{WORK}/{{rec}}/ingest"),
+        sync=f"{WORK}/{{rec}}/sync.json",
+        calib=f"{WORK}/calib/{{rec}}/calibration.json",
+        aligned=directory(expand(f"{WORK}/{{{{rec}}}}/aligned/{{cam}}", cam=CAMERAS)),
+        render=directory(expand(f"{WORK}/{{{{rec}}}}/render/{{cam}}", cam=CAMERAS)),
+        figs=[f"{WORK}/{{rec}}/qa/{f}.png" for f in ("event_rate", "sync", "valid_density")]
+        + expand(f"{WORK}/{{{{rec}}}}/qa/preview_{{cam}}.png", cam=CAMERAS)
+        + expand(f"{WORK}/calib/{{{{rec}}}}/overlay_{{cam}}.png", cam=CAMERAS),
+    log:
+        "logs/upstream/{rec}.log",
+    run:
+        import sys
+        sys.path.insert(0, "@TESTS@")
+        from test_export_fixtures import make_intermediates
+        if Path(input[0]).read_bytes().startswith(b"BAD"):
+            raise ValueError(f"recording {wildcards.rec}: bad bag {input[0]}")
+        n = 800_000 if "big" in wildcards.rec else 3000
+        make_intermediates(Path("."), wildcards.rec, seed=sum(map(ord, wildcards.rec)),
+                           cameras=tuple(CAMERAS), n_events=n, write_bag=False)
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        for f in output.figs:
+            Path(f).parent.mkdir(parents=True, exist_ok=True)
+            plt.imsave(f, [[0, 1], [1, 0]])
+""".replace("@ROOT@", str(ROOT)).replace("@TESTS@", str(TESTS))
+
+CONFIG = "version: '0.0.1'\ncameras: [davis, evk4]\n"
+HEADER = "id\tsource\tenvironment\tlighting\n"
+
+
+def _row(rec: str, env: str = "corridor") -> str:
+    return f"{rec}\traw/{rec}.bag\t{env}\tbright\n"
+
+
+def _setup(d: Path, recs: list[str], bad: tuple[str, ...] = (), extra_config: str = "") -> None:
+    d.mkdir(parents=True, exist_ok=True)
+    (d / "Snakefile").write_text(HARNESS)
+    (d / "config.yaml").write_text(CONFIG + extra_config)
+    (d / "raw").mkdir(exist_ok=True)
+    envs = ("corridor", "office", "classroom")
+    for rec in recs:
+        bag = d / "raw" / f"{rec}.bag"
+        if not bag.exists():
+            prefix = b"BAD" if rec in bad else b"OK"
+            bag.write_bytes(prefix + hashlib.sha256(rec.encode()).digest() * 64)
+            bag.chmod(0o444)  # raw recordings are read-only
+    (d / "sequences.tsv").write_text(HEADER + "".join(_row(r, envs[i % 3])
+                                                      for i, r in enumerate(recs)))
+
+
+def _smk(d: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    r = subprocess.run([SNAKEMAKE, "--cores", "1", "--quiet", "rules", *args], cwd=d,
+                       capture_output=True, text=True, timeout=300)
+    if check and r.returncode != 0:
+        raise AssertionError(r.stdout[-3000:] + r.stderr[-3000:])
+    return r
+
+
+def _jobs(d: Path, *args: str) -> dict[str, int]:
+    """The dry run's job counts per rule."""
+    r = subprocess.run([SNAKEMAKE, "-n", "--cores", "1", *args], cwd=d, capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    out = r.stdout + r.stderr
+    _jobs.last_output = out  # for the assertion messages
+    if "Nothing to be done" in out:
+        return {}
+    counts: dict[str, int] = {}
+    in_table = False
+    for line in out.splitlines():
+        parts = line.split()
+        if parts[:2] == ["job", "count"]:
+            in_table = True
+            continue
+        if in_table and len(parts) == 2 and parts[1].isdigit():
+            if parts[0] == "total":
+                break
+            counts[parts[0]] = int(parts[1])
+    return counts
+
+
+def _assert_same_release(a: Path, b: Path) -> None:
+    """Identical SHA256SUMS, except for what the shared checkout may change in between.
+
+    Other engineers commit while this runs, which changes manifest.json's code version and
+    (with new config sections) its parameters; every other file must be byte-identical.
+    """
+    import json
+
+    sa = (a / "release" / "0.0.1" / "SHA256SUMS").read_text().splitlines()
+    sb = (b / "release" / "0.0.1" / "SHA256SUMS").read_text().splitlines()
+    if sa == sb:
+        return
+    assert [x for x in sa if not x.endswith("manifest.json")] == \
+        [x for x in sb if not x.endswith("manifest.json")]
+    ma, mb = (json.loads((x / "release" / "0.0.1" / "manifest.json").read_text())
+              for x in (a, b))
+    for m in (ma, mb):
+        for k in ("code_version", "config_hash", "parameters"):
+            m.pop(k)
+    assert ma == mb
+
+
+def _raw_hashes(d: Path) -> dict[str, str]:
+    return {p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+            for p in sorted((d / "raw").iterdir())}
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    d = tmp_path_factory.mktemp("wf") / "a"
+    _setup(d, ["rec_a", "rec_b"])
+    before = _raw_hashes(d)
+    _smk(d)
+    return d, before
+
+
+def test_build_verifies_and_leaves_raw_untouched(built):
+    d, before = built
+    rel = d / "release" / "0.0.1"
+    r = subprocess.run(["sha256sum", "--quiet", "-c", "SHA256SUMS"], cwd=rel,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    from mmid.release import verify_release
+    assert verify_release(rel) == []
+    assert _raw_hashes(d) == before
+    # published files are hard links of the exports (no copy of the data)
+    a = rel / "recordings" / "rec_a" / "events" / "davis.parquet"
+    assert a.stat().st_ino == (d / "work" / "rec_a" / "export" / "events" / "davis.parquet") \
+        .stat().st_ino
+    assert (d / "work" / "report" / "rec_a" / "sync.png").is_file()
+
+
+def test_touching_raw_rebuilds_nothing_adding_a_row_rebuilds_only_it(built):
+    d, _ = built
+    # Bring the aggregate up to date first: config sections other engineers add to the shared
+    # checkout meanwhile are (rightly) params of the aggregate.
+    _smk(d)
+    os.utime(d / "raw" / "rec_a.bag")
+    assert _jobs(d) == {}, _jobs.last_output[-3000:]
+    _setup(d, ["rec_a", "rec_b", "rec_new"])
+    assert _jobs(d) == {"upstream": 1, "export": 1, "publish": 1, "qa_figures": 1,
+                        "release_data": 1, "data": 1}, _jobs.last_output[-3000:]
+    # A release-wide setting reaches the aggregate only.
+    _setup(d, ["rec_a", "rec_b"], extra_config="release:\n  license: mit\n")
+    assert _jobs(d) == {"release_data": 1, "data": 1}, _jobs.last_output[-3000:]
+    _setup(d, ["rec_a", "rec_b"])
+
+
+def test_two_clean_builds_and_a_killed_build_give_the_same_sums(built, tmp_path):
+    d, _ = built
+    recs = ["rec_a", "rec_b"]
+    b = tmp_path / "b"
+    _setup(b, recs)
+    _smk(b)
+    _assert_same_release(d, b)
+
+    # Kill inside the heavy export of a big recording, then resume.
+    k = tmp_path / "k"
+    _setup(k, ["rec_big"])
+    c = tmp_path / "c"
+    _setup(c, ["rec_big"])
+    _smk(c)
+    proc = subprocess.Popen([SNAKEMAKE, "--cores", "1", "--quiet", "rules"], cwd=k,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    deadline = time.monotonic() + 240
+    killed = False
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list((k / "work" / "rec_big").glob(".export.tmp-*")):
+            time.sleep(0.2)
+            os.killpg(proc.pid, signal.SIGKILL)
+            killed = True
+            break
+        time.sleep(0.02)
+    proc.wait()
+    assert killed, "the export job was never caught running"
+    assert not (k / "work" / "rec_big" / "export").exists()
+    assert not (k / "release" / "0.0.1" / "SHA256SUMS").exists()
+    _smk(k, "--unlock")
+    _smk(k, "--rerun-incomplete")
+    assert not list((k / "work" / "rec_big").glob(".export.tmp-*"))
+    _assert_same_release(k, c)
+
+
+def test_keep_going_with_a_bad_recording(tmp_path):
+    d = tmp_path / "kg"
+    _setup(d, ["rec_a", "rec_bad"], bad=("rec_bad",))
+    r = _smk(d, "--keep-going", check=False)
+    assert r.returncode != 0
+    assert "rec_bad" in r.stdout + r.stderr
+    rel = d / "release" / "0.0.1"
+    assert (rel / "recordings" / "rec_a" / "files.json").is_file()
+    assert not (rel / "recordings" / "rec_bad").exists()
+    assert not (rel / "SHA256SUMS").exists()  # no release that silently lacks a recording
+    # Excluding the failed recording releases the others, and records nothing from it.
+    (d / "config.yaml").write_text(CONFIG + "release:\n  exclude: [rec_bad]\n")
+    _smk(d)
+    sums = (rel / "SHA256SUMS").read_text()
+    assert "rec_bad" not in sums and "recordings/rec_a/" in sums
+    assert "rec_bad" in (rel / "qa.md").read_text()  # the exclusion is stated
+
+
+def test_real_workflow_dry_run_lists_one_recordings_jobs(tmp_path):
+    needed = [ROOT / "workflow" / "rules" / f"{s}.smk" for s in
+              ("synth", "ingest", "sync", "calibrate", "reproject", "render", "baseline")]
+    missing = [p.name for p in needed if not p.exists()]
+    if missing:
+        pytest.skip(f"stage rule files not written yet: {', '.join(missing)}")
+    sheet = (ROOT / "sequences.tsv").read_text().splitlines()
+    header, rows = sheet[0], [s for s in sheet[1:] if s.strip()]
+    cols = header.split("\t")
+    new = dict.fromkeys(cols, "")
+    new.update(id="syn_extra", source="synth:ros1", environment="office", lighting="dim",
+               seed="99")
+    (tmp_path / "seq.tsv").write_text("\n".join([header, *rows[:1],
+                                                 "\t".join(new[c] for c in cols)]) + "\n")
+    (tmp_path / "one.tsv").write_text("\n".join([header, *rows[:1]]) + "\n")
+
+    def jobs(sheet_path: Path) -> dict[str, int]:
+        cfg = tmp_path / f"{sheet_path.stem}.yaml"
+        cfg.write_text(f"sequences: {sheet_path}\nwork_dir: {tmp_path}/work\n"
+                       f"release_dir: {tmp_path}/release\n")
+        return _jobs(ROOT, "data", "--configfile", str(cfg))
+
+    one, two = jobs(tmp_path / "one.tsv"), jobs(tmp_path / "seq.tsv")
+    per_rec = {r: two.get(r, 0) - one.get(r, 0) for r in two}
+    assert per_rec.get("export") == 1 and per_rec.get("publish") == 1
+    assert two.get("release_data") == 1
+    assert all(v in (0, 1) for v in per_rec.values()), per_rec

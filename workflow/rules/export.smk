@@ -1,0 +1,57 @@
+# export: one recording's version-independent release folder, then its publication.
+from mmid.export import raw_digest
+
+
+rule export:
+    """work/{rec}/export/: every released file of one recording, in the reference clock."""
+    input:
+        ingest=f"{WORK}/{{rec}}/ingest",
+        sync=f"{WORK}/{{rec}}/sync.json",
+        calib=lambda w: f"{WORK}/calib/{session_of(w.rec)}/calibration.json",
+        aligned=expand(f"{WORK}/{{{{rec}}}}/aligned/{{cam}}", cam=CAMERAS),
+        render=expand(f"{WORK}/{{{{rec}}}}/render/{{cam}}", cam=CAMERAS),
+        # The raw bag's mtime is ignored (touching it rebuilds nothing); its content is
+        # tracked by the raw_sha256 param below (a stat-keyed digest cache).
+        bag=ancient(bag_input),
+    output:
+        directory(f"{WORK}/{{rec}}/export"),
+    params:
+        row=lambda w: {k: v for k, v in SEQ[w.rec].items() if k != "split"},
+        options=CONFIG["export"],
+        cameras=CAMERAS,
+        digest_cache=f"{WORK}/.raw_digest",
+        raw_sha256=lambda w: (
+            "synthetic"
+            if is_synthetic(SEQ[w.rec])
+            else raw_digest(Path(bag_input(w)), Path(WORK) / ".raw_digest")["sha256"]
+        ),
+    log:
+        "logs/export/{rec}.log",
+    benchmark:
+        "benchmarks/out/export/{rec}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2048,
+    script:
+        "../scripts/export.py"
+
+
+rule publish:
+    """release/{version}/recordings/{rec}/: hard links to the recording's export folder.
+
+    The output is a small receipt outside the release: a directory() output there would get
+    Snakemake's .snakemake_timestamp, a file the release's checksums do not list.
+    """
+    input:
+        f"{WORK}/{{rec}}/export",
+    output:
+        f"{WORK}/publish/{VERSION}/{{rec}}.json",
+    params:
+        dst=f"{RELEASE}/recordings/{{rec}}",
+    log:
+        f"logs/publish/{VERSION}/{{rec}}.log",
+    threads: 1
+    resources:
+        mem_mb=256,
+    script:
+        "../scripts/export.py"

@@ -1,0 +1,64 @@
+title: export section of config.yaml
+description: >
+  What each recording's release folder (work/{rec}/export/, published as
+  release/{version}/recordings/{rec}/) contains and how it is stored. Per recording; changing it
+  re-exports every recording.
+type: object
+additionalProperties: false
+properties:
+  representations:
+    type: array
+    items: {enum: [acc, sae, behi, tencode, eros, voxel]}
+    uniqueItems: true
+    default: [acc, sae, behi, tencode, eros, voxel]
+    description: Event representations stored in every sample's .npz (from work/{rec}/render/{cam}/).
+  aligned:
+    type: array
+    items: {enum: [depth, rgb]}
+    uniqueItems: true
+    default: [depth, rgb]
+    description: Reprojected arrays stored in every sample's .npz (from work/{rec}/aligned/{cam}/).
+  frames:
+    type: array
+    items: {enum: [d435i_color, d435i_depth, davis]}
+    uniqueItems: true
+    default: [d435i_color, d435i_depth, davis]
+    description: Native frame streams exported (as recorded, with reference-clock timestamps and intrinsics).
+  imu:
+    type: boolean
+    default: true
+    description: Export the IMU streams of both devices (reference clock).
+  events:
+    type: boolean
+    default: true
+    description: Export the native event streams of the configured cameras (reference clock, ms index).
+  dtypes:
+    type: object
+    additionalProperties: {enum: [float32, float16]}
+    default: {}
+    description: >
+      Per sample member (depth, sae, voxel, ...) a floating-point dtype to store it as, e.g.
+      {voxel: float16} to halve its size. Only floating-point members may change dtype.
+  compression:
+    enum: [stored, deflate]
+    default: stored
+    description: >
+      Zip method of the per-sample .npz files. 'stored' loads fastest; 'deflate' is smaller
+      (numpy reads both).
+  compress_level:
+    type: integer
+    minimum: 1
+    maximum: 9
+    default: 1
+    description: Deflate level when compression is 'deflate'.
+  events_row_group:
+    type: integer
+    minimum: 1024
+    default: 1048576
+    description: Rows per Parquet row group (and per streamed batch) of exported events.
+  zstd_level:
+    type: integer
+    minimum: 1
+    maximum: 22
+    default: 3
+    description: zstd level of every exported Parquet file.

@@ -1,0 +1,20 @@
+"""Thin wrapper of the release rules: the snakemake object to mmid.release."""
+from mmid.io import setup_logging
+
+setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+
+import shutil  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from mmid.io import atomic_path  # noqa: E402
+from mmid.release import build_release, stats_figure  # noqa: E402
+
+sm = snakemake  # noqa: F821
+if sm.rule == "qa_figures":
+    for src, dst in zip(sm.input, sm.output, strict=True):
+        with atomic_path(dst) as tmp:
+            shutil.copyfile(src, tmp)
+else:
+    build_release(sm.params.version, dict(sm.params.rows), Path(sm.params.recordings_dir),
+                  Path(sm.params.out_dir), dict(sm.params.options), dict(sm.params.config))
+    stats_figure(Path(sm.output.stats_json), Path(sm.output.figure))
