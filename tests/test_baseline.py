@@ -9,17 +9,19 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 import torch
+import yaml
 
 from mmid.baseline import baseline_options, run_baseline, run_baseline_on
 from mmid.baseline.data import MODALITIES, fit_scaling, to_chw
 from mmid.baseline.model import CycleGAN, ImagePool, NLayerDiscriminator, ResnetGenerator
 from mmid.cli import main as mmid_main
+from mmid.config import PROJECT_ROOT
 from mmid.errors import ConfigError, ReleaseError
 
 W, H = 32, 24
 SPLITS = {"train": ["rec_a", "rec_b"], "val": ["rec_c"], "test": ["rec_d"]}
 TINY = {"width": W, "height": H, "ngf": 4, "ndf": 4, "n_blocks": 1, "batch_size": 2,
-        "epochs": 1, "cameras": ["davis"], "threads": 1}
+        "epochs": 1, "cameras": ["davis"], "threads": 1, "train_every": 1}
 
 
 def make_sample(rec_no: int, k: int, w: int = 40, h: int = 30, bins: int = 3) -> dict:
@@ -195,6 +197,16 @@ def test_empty_test_split_and_bad_shapes_raise_naming_the_place(tmp_path):
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
+def test_full_configuration_carries_the_papers_table_iii():
+    full = yaml.safe_load((PROJECT_ROOT / "config" / "baseline_full.yaml").read_text())
+    o = baseline_options(full["baseline"])
+    assert (o["epochs"], o["batch_size"], o["lr_g"], o["lr_d"], o["beta1"], o["beta2"]) == (
+        100, 8, 2e-4, 2e-4, 0.5, 0.999)
+    assert (o["ngf"], o["ndf"], o["n_blocks"], o["n_layers_d"], o["pool_size"]) == (
+        64, 64, 9, 3, 50)
+    assert (o["lambda_cyc"], o["lambda_id"], o["train_every"]) == (10.0, 0.5, 1)
+
+
 def test_bad_options_raise_config_error():
     with pytest.raises(ConfigError, match="width"):
         baseline_options({"width": 30})
@@ -227,9 +239,12 @@ def test_run_baseline_on_a_release_and_through_the_cli(tmp_path):
     opts = {**TINY, "modalities": ["eros"], "cameras": None, "work_dir": str(tmp_path / "w")}
     res = run_baseline(rel, rel / "baseline", opts)
     assert res["models"]["davis/eros"]["samples"] == {"train": 4, "val": 2, "test": 2}
+    res = run_baseline(rel, tmp_path / "every2",
+                       {**opts, "train_every": 2, "work_dir": str(tmp_path / "w2")})
+    assert res["models"]["davis/eros"]["samples"] == {"train": 2, "val": 2, "test": 2}
     cfg = tmp_path / "cfg.yaml"
     cfg.write_text("baseline:\n  modalities: [eros]\n  width: 32\n  height: 24\n  ngf: 4\n"
-                   "  ndf: 4\n  n_blocks: 1\n  epochs: 1\n  batch_size: 2\n  threads: 1\n"
+                   "  ndf: 4\n  n_blocks: 1\n  epochs: 1\n  batch_size: 2\n  threads: 1\n  train_every: 1\n"
                    f"  work_dir: {tmp_path / 'w'}\n")
     assert mmid_main(["baseline", str(rel), str(tmp_path / "cli_out"), "--config", str(cfg)]) == 0
     assert sums(tmp_path / "cli_out") == sums(rel / "baseline")

@@ -132,7 +132,8 @@ def run_baseline_on(provider: Provider, out_dir: Path, options: dict,
         for cam in cameras:
             for mod in modalities:
                 label = f"{cam}/{mod}"
-                splits = {s: load_split(provider, s, cam, mod, w, h_px)
+                splits = {s: load_split(provider, s, cam, mod, w, h_px,
+                                        opts["train_every"] if s == "train" else 1)
                           for s in ("train", "val", "test")}
                 for s in ("train", "test"):
                     if not len(splits[s]):

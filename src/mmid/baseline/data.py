@@ -141,13 +141,18 @@ class Split:
 
 
 def load_split(provider: Provider, split: str, camera: str, modality: str, width: int,
-               height: int) -> Split:
-    """Every sample of a split, resized; checks shapes and channel counts as it goes."""
+               height: int, every: int = 1) -> Split:
+    """The samples of a split (every ``every``-th of each recording), resized; checks shapes
+    and channel counts as it goes."""
     recs: list[str] = []
     inputs: list[np.ndarray] = []
     depths: list[np.ndarray] = []
+    seen: dict[str, int] = {}
     for rec, x, d in provider(split, camera, modality):
-        where = f"split {split}, camera {camera}, recording {rec}, sample {len(recs)}"
+        k = seen[rec] = seen.get(rec, -1) + 1
+        if k % every:
+            continue
+        where = f"split {split}, camera {camera}, recording {rec}, sample {k}"
         x = to_chw(modality, x, where)
         d = np.asarray(d)
         if d.ndim != 2:

@@ -1,4 +1,3 @@
-$schema: "https://json-schema.org/draft/2020-12/schema"
 title: baseline section of config.yaml
 description: >
   The CycleGAN baseline (dataset paper, section IV) trained per input modality and event camera
@@ -30,6 +29,13 @@ properties:
     minimum: 1
     default: 4
     description: Samples per batch (the paper uses 8).
+  train_every:
+    type: integer
+    minimum: 1
+    default: 3
+    description: >
+      Train on every n-th sample of each train recording (samples 1/30 s apart are nearly
+      alike; the demo keeps its CPU time down with 3). Val and test always use every sample.
   lr_g:
     type: number
     exclusiveMinimum: 0

@@ -1,0 +1,10 @@
+from mmid.io import setup_logging; setup_logging(snakemake.log[0])  # noqa: E702, F821, I001
+
+from pathlib import Path  # noqa: E402
+
+from mmid.baseline import run_baseline  # noqa: E402
+
+sm = snakemake  # noqa: F821
+# torch uses the configured thread count, not the scheduler's (possibly smaller) grant: the
+# reduction order, hence the bytes of the results, must not depend on --cores.
+run_baseline(Path(sm.params.release), Path(sm.output[0]), dict(sm.params.options))
