@@ -168,3 +168,22 @@ def test_directory_with_one_bag_and_failure_leaves_nothing(tmp_path):
         run_ingest(d, out, {"required_streams": ["gps"]})
     assert (out / "report.json").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bagdir", "ingest"]
+
+
+def test_evt3_from_the_synth_writer_comes_back_in_the_evk4_clock(tmp_path):
+    # the synthetic writer's own encoder: counter = EVK4 µs mod 2^24, header = first event time
+    from mmid.synth import messages as synth_msgs
+
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.integers(99_000_000, 99_000_000 + 40_000, 4000))  # past several wraps
+    x, y, p = rng.integers(0, 1280, 4000), rng.integers(0, 720, 4000), rng.integers(0, 2, 4000)
+    msgs = []
+    for k, sl in enumerate(np.array_split(np.arange(4000), 40)):
+        payload = synth_msgs.evt3_encode(t[sl], x[sl], y[sl], p[sl])
+        raw = synth_msgs.event_packet(True, int(t[sl][0]), "evk4", k, 720, 1280, payload)
+        msgs.append(("/event_camera/events", "event_camera_msgs/msg/EventPacket", k + 1, raw))
+    bag = write_bag(tmp_path / "syn", "db3", msgs)
+    run_ingest(bag, tmp_path / "out", {})
+    ev = _table(tmp_path / "out", "events/evk4.parquet")
+    order = np.argsort(t, kind="stable")
+    assert ev["t"] == t[order].tolist() and ev["x"] == x[order].tolist()

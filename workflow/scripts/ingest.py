@@ -1,0 +1,15 @@
+"""Thin wrapper of the ingest rule: the snakemake object to mmid.ingest.run_ingest."""
+from mmid.io import setup_logging
+
+setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+
+from pathlib import Path  # noqa: E402
+
+from mmid.ingest import plot_event_rate, run_ingest  # noqa: E402
+
+sm = snakemake  # noqa: F821
+options = dict(sm.params.options)
+options["required_streams"] = list(sm.params.required)
+out = Path(sm.output.ingest)
+run_ingest(Path(sm.input.bag), out, options)
+plot_event_rate(out, Path(sm.output.qa))
