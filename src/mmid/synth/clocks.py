@@ -57,8 +57,10 @@ def record_times_ns(rng: np.random.Generator, t_ready_ref_us: np.ndarray, host_o
     """Bag record times (host clock, ns) of messages ready at ``t_ready_ref_us``.
 
     Transport adds a fixed latency and a one-sided (exponential) jitter, so a message is never
-    recorded before it exists; the host clock runs ``host_offset_us`` ahead of the reference.
+    recorded before it exists; one topic is a FIFO, so its messages keep their order (a late
+    message holds up the next). The host clock runs ``host_offset_us`` ahead of the reference.
     """
     t = np.asarray(t_ready_ref_us, dtype=np.float64)
     delay = latency_us + rng.exponential(jitter_us, size=t.shape) if jitter_us > 0 else latency_us
-    return (np.rint(t + delay).astype(np.int64) + np.int64(host_offset_us)) * 1000
+    arrival = np.maximum.accumulate(np.rint(t + delay).astype(np.int64)) if t.size else t.astype(np.int64)
+    return (arrival + np.int64(host_offset_us)) * 1000

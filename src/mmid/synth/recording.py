@@ -256,12 +256,14 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
         _, g, sid = render(scene, traj.sensor_pose(tau, poses["d435i_color"]), rays_c, color.K[0, 0])
         rgb[k] = _to_uint8(gain * shade_rgb(scene, g, sid), rngs[5], noise * 0.5).reshape(
             color.height, color.width, 3)
-        z, _, _ = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d, depth.K[0, 0])
+        z, _, _ = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d,
+                         depth.K[0, 0], shade=False)
         dmm[k] = _depth_mm(rngs[6], z.reshape(depth.height, depth.width), spec["depth"],
                            float(dx.get("min_range_m", 0.2)), float(dx.get("max_range_m", 8.0)),
                            float(dx.get("depth_scale_m", 0.001)))
         for c in EVENT_CAMERAS:
-            zc, _, _ = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c], cams[c].K[0, 0])
+            zc, _, _ = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c], cams[c].K[0, 0],
+                              shade=False)
             truth[c][k] = zc.reshape(cams[c].height, cams[c].width)
         prog.update()
     prog.close()

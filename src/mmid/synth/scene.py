@@ -248,7 +248,7 @@ def _bilinear(tex: np.ndarray, off: int, size: int, u: float, v: float) -> float
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
-          surf_albedo, textures, level_offset, illumination, depth_out, grey_out, sid_out):
+          surf_albedo, textures, level_offset, illumination, shade, depth_out, grey_out, sid_out):
     n = rays.shape[0]
     nb = boxes.shape[0]
     n_levels = level_offset.shape[0]
@@ -300,6 +300,11 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
             grey_out[i] = 0.0
             sid_out[i] = -1
             continue
+        depth_out[i] = best
+        sid_out[i] = sid
+        if not shade:
+            grey_out[i] = 0.0
+            continue
         px = origin[0] + best * d0
         py = origin[1] + best * d1
         pz = origin[2] + best * d2
@@ -339,9 +344,7 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
         if axis == 0:
             face += 0.08 if d0 > 0 else -0.04
         lamp = 0.8 + 0.2 * np.cos(2 * np.pi * pz / 3.0) * np.cos(2 * np.pi * px / 4.0)
-        depth_out[i] = best
         grey_out[i] = illumination * alb * face * lamp
-        sid_out[i] = sid
 
 
 def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
@@ -374,12 +377,13 @@ def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
     return rects
 
 
-def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float
-           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float,
+           shade: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ray cast one view: z-depth (m), grey radiance (~[0, 1]) and surface id per ray.
 
     ``rays`` are (N, 3) camera-frame rays with z = 1 (CameraModel.rays() flattened), so the
-    hit distance along a ray is the z-depth; ``focal`` (pixels) sets the mip level.
+    hit distance along a ray is the z-depth; ``focal`` (pixels) sets the mip level. With
+    ``shade`` False only depth and surface ids are computed (grey is 0).
     """
     n = rays.shape[0]
     depth = np.empty(n, dtype=np.float64)
@@ -389,7 +393,7 @@ def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float
     rot = np.ascontiguousarray(t_w_cam[:3, :3], dtype=np.float64)
     _cast(origin, rot, rays, float(focal), scene.room, scene.boxes, box_rects(scene, t_w_cam),
           scene.surf_tex, scene.surf_texel, scene.surf_offset, scene.surf_albedo,
-          scene.textures, scene.level_offset, scene.illumination, depth, grey, sid)
+          scene.textures, scene.level_offset, scene.illumination, shade, depth, grey, sid)
     return depth, grey, sid
 
 

@@ -71,8 +71,15 @@ def resolve_spec(spec: dict) -> dict:
     """
     spec = dict(spec)
     row = {k: spec.pop(k) for k in ROW_FIELDS if k in spec}
-    for k in ("sequence", "notes", "bag", "rig_session", "split"):
-        spec.pop(k, None)  # other sheet columns travel with the row; synth has no use for them
+    source = spec.pop("source", None)
+    if "bag_format" not in row and isinstance(source, str) and source.startswith("synth:"):
+        row["bag_format"] = source.split(":", 1)[1]
+    # Other sheet columns may travel with the row; the row's manual sync offsets are the sync
+    # stage's business, not the truth clocks'.
+    for k in ("notes", "rig_session", "split", "davis_offset_us", "evk4_offset_us"):
+        spec.pop(k, None)
+    if spec.get("evk4_driver") in (None, ""):
+        spec.pop("evk4_driver", None)
     out = _merge(DEFAULTS, spec, "")
     out["id"] = str(row.get("id", "synthetic"))
     try:

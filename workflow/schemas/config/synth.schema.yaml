@@ -1,0 +1,156 @@
+title: synth section of config.yaml
+description: >
+  Synthetic recordings of the rig (mmid.synth): a procedural indoor scene seen by every sensor
+  from its own pose, at its own rate and resolution, written as a bag with the real drivers'
+  topics and types, plus truth.npz / truth.json. The sequence row gives id, seed, environment,
+  lighting, the bag format (source synth:ros1|mcap|db3) and optionally evk4_driver. The
+  defaults mirror mmid.synth.spec.DEFAULTS and are sized for the demo: 5 s recordings with
+  D435i RGB 480x270, depth 320x180, DAVIS 346x260 (full) and EVK4 320x180, so the four demo
+  recordings take about a minute each on one core and the whole release stays near 15 minutes
+  on 2 cores.
+type: object
+additionalProperties: false
+properties:
+  duration_s:
+    type: number
+    exclusiveMinimum: 0
+    default: 5.0
+    description: Length of each synthetic recording in seconds.
+  t0_us:
+    type: integer
+    minimum: 0
+    default: 100000000
+    description: >
+      Reference-clock (D435i) time of the recording's start in µs. At the default the EVK4's
+      24-bit evt3 counter (wrapping every 16.78 s) usually wraps during a recording.
+  render_rate_hz:
+    type: number
+    exclusiveMinimum: 0
+    default: 400.0
+    description: >
+      Render steps per second of the event cameras; the contrast-threshold model interpolates
+      log intensity linearly between steps (keep motion under ~1-2 pixels per step).
+  scale:
+    type: object
+    additionalProperties: false
+    description: >
+      Resolution of each camera as a fraction of its native one (rig.yaml), intrinsics scaled
+      with CameraModel.scaled. Native: D435i RGB 1920x1080, depth 1280x720, DAVIS 346x260,
+      EVK4 1280x720.
+    properties:
+      d435i_color: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25, description: "D435i RGB scale (0.25 = 480x270)."}
+      d435i_depth: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25, description: "D435i depth scale (0.25 = 320x180)."}
+      davis: {type: number, exclusiveMinimum: 0, maximum: 1, default: 1.0, description: "DAVIS346 scale (1 = 346x260, 0.5 = 173x130)."}
+      evk4: {type: number, exclusiveMinimum: 0, maximum: 1, default: 0.25, description: "EVK4 scale (0.25 = 320x180)."}
+  rates:
+    type: object
+    additionalProperties: false
+    description: Sensor rates in Hz, each regular in the sensor's own clock.
+    properties:
+      d435i_frames_hz: {type: number, exclusiveMinimum: 0, default: 30.0, description: "D435i colour and depth frame rate."}
+      d435i_imu_hz: {type: number, exclusiveMinimum: 0, default: 200.0, description: "D435i IMU rate (unified gyro + accel topic)."}
+      davis_frames_hz: {type: number, exclusiveMinimum: 0, default: 20.0, description: "DAVIS APS grey frame rate."}
+      davis_imu_hz: {type: number, exclusiveMinimum: 0, default: 1000.0, description: "DAVIS IMU rate."}
+  trajectory:
+    type: object
+    additionalProperties: false
+    description: The robot's drive and head turns (smooth, non-periodic, drawn from the seed).
+    properties:
+      speed_mps: {type: number, minimum: 0, default: 0.4, description: "Mean forward speed (m/s), +/-20 % per seed."}
+      yaw_rate_peak: {type: number, minimum: 0, default: 1.5, description: "Peak yaw rate of the head turns (rad/s)."}
+      pitch_rate_peak: {type: number, minimum: 0, default: 0.6, description: "Peak pitch rate (rad/s); roll peaks at 15 % of it."}
+  events:
+    type: object
+    additionalProperties: false
+    description: The contrast-threshold event model.
+    properties:
+      contrast_threshold: {type: number, exclusiveMinimum: 0, default: 0.3, description: "Mean ON/OFF threshold C on log intensity."}
+      threshold_sigma: {type: number, minimum: 0, default: 0.03, description: "Per-pixel threshold mismatch (std of C across pixels)."}
+      refractory_us: {type: number, minimum: 0, default: 100, description: "Refractory period (µs): crossings sooner after a pixel's last event are lost."}
+      texture_contrast: {type: number, minimum: 0, default: 0.7, description: "Scale of the surface textures (0 = flat surfaces, only edges and shading)."}
+  lighting_presets:
+    type: object
+    additionalProperties: false
+    description: What the row's lighting (bright or dim) means. Dim is darker, lower contrast and noisier.
+    properties:
+      bright:
+        type: object
+        additionalProperties: false
+        description: Bright lighting.
+        properties:
+          illumination: {type: number, exclusiveMinimum: 0, default: 1.0, description: "Scene radiance scale."}
+          log_noise_sigma: {type: number, minimum: 0, default: 0.005, description: "Temporal noise (std) of each pixel's log intensity per render step."}
+          background_rate_hz: {type: number, minimum: 0, default: 0.05, description: "Background-activity noise events per pixel per second."}
+          image_noise_sigma: {type: number, minimum: 0, default: 1.5, description: "Std of the APS/RGB read noise in grey levels (RGB gets half)."}
+      dim:
+        type: object
+        additionalProperties: false
+        description: Dim lighting.
+        properties:
+          illumination: {type: number, exclusiveMinimum: 0, default: 0.15, description: "Scene radiance scale."}
+          log_noise_sigma: {type: number, minimum: 0, default: 0.02, description: "Temporal noise (std) of each pixel's log intensity per render step."}
+          background_rate_hz: {type: number, minimum: 0, default: 0.5, description: "Background-activity noise events per pixel per second."}
+          image_noise_sigma: {type: number, minimum: 0, default: 5.0, description: "Std of the APS/RGB read noise in grey levels (RGB gets half)."}
+  imu:
+    type: object
+    additionalProperties: false
+    description: IMU errors (both IMUs); a constant bias per recording plus white noise.
+    properties:
+      gyro_noise_density: {type: number, minimum: 0, default: 0.004, description: "Gyro white noise density (rad/s/sqrt(Hz))."}
+      gyro_bias_max: {type: number, minimum: 0, default: 0.01, description: "Gyro bias per axis drawn uniformly within +/- this (rad/s)."}
+      accel_noise_density: {type: number, minimum: 0, default: 0.03, description: "Accelerometer white noise density (m/s^2/sqrt(Hz))."}
+      accel_bias_max: {type: number, minimum: 0, default: 0.1, description: "Accelerometer bias per axis within +/- this (m/s^2)."}
+  depth:
+    type: object
+    additionalProperties: false
+    description: D435i-like invalid pixels and noise of the raw depth (16UC1 mm, 0 = invalid; range limits from rig.yaml).
+    properties:
+      hole_fraction: {type: number, minimum: 0, maximum: 1, default: 0.01, description: "Fraction of pixels lost in random blob-shaped holes."}
+      edge_dropout_px: {type: integer, minimum: 0, default: 2, description: "Width (px) of the band dropped around depth discontinuities."}
+      edge_jump_m: {type: number, exclusiveMinimum: 0, default: 0.15, description: "Depth step between neighbours (m) that counts as a discontinuity."}
+      noise_rel: {type: number, minimum: 0, default: 0.001, description: "Depth noise std = noise_rel * z^2 (z in m)."}
+  clocks:
+    type: object
+    additionalProperties: false
+    description: >
+      Sensor clocks, t_ref = offset_us + (1 + drift) * t_sensor. Offsets and drifts left null
+      are drawn from the seed, DAVIS and EVK4 independently.
+    properties:
+      davis_offset_us: {type: [number, "null"], default: null, description: "DAVIS clock offset (µs); null = drawn."}
+      davis_drift_ppm: {type: [number, "null"], default: null, description: "DAVIS clock drift (ppm); null = drawn."}
+      evk4_offset_us: {type: [number, "null"], default: null, description: "EVK4 clock offset (µs); null = drawn."}
+      evk4_drift_ppm: {type: [number, "null"], default: null, description: "EVK4 clock drift (ppm); null = drawn."}
+      max_offset_us: {type: number, minimum: 0, default: 500000, description: "Drawn offsets lie within +/- this (µs)."}
+      max_drift_ppm: {type: number, minimum: 0, default: 100.0, description: "Drawn drifts lie within +/- this (ppm)."}
+      host_offset_us: {type: integer, minimum: 0, default: 1700000000000000, description: "Host (bag record time) clock minus the reference clock (µs)."}
+  latency_us:
+    type: object
+    additionalProperties: false
+    description: Transport latency from the sensor to the bag recorder (µs), plus exponential jitter.
+    properties:
+      d435i_image: {type: number, minimum: 0, default: 12000, description: "D435i colour/depth frames."}
+      d435i_imu: {type: number, minimum: 0, default: 1500, description: "D435i IMU samples."}
+      davis: {type: number, minimum: 0, default: 2500, description: "Every DAVIS message."}
+      evk4: {type: number, minimum: 0, default: 1500, description: "EVK4 event packets (after the packet's time slice closes)."}
+      jitter: {type: number, minimum: 0, default: 800, description: "Mean of the exponential jitter added to every latency."}
+  perturbation:
+    type: object
+    additionalProperties: false
+    description: True extrinsics of the DAVIS and the EVK4 = rig.yaml pose times a random perturbation (drawn from the seed, between 25 % and 100 % of these bounds).
+    properties:
+      max_rotation_deg: {type: number, minimum: 0, default: 2.0, description: "Largest rotation of the perturbation (degrees)."}
+      max_translation_m: {type: number, minimum: 0, default: 0.01, description: "Largest translation of the perturbation (m)."}
+  packets:
+    type: object
+    additionalProperties: false
+    description: Time slice of one event message in each driver (µs of the camera's clock).
+    properties:
+      davis_us: {type: integer, minimum: 1, default: 1000, description: "rpg_dvs_ros dvs_msgs/EventArray."}
+      prophesee_us: {type: integer, minimum: 1, default: 100, description: "prophesee_ros_driver cd_events_buffer."}
+      evt3_us: {type: integer, minimum: 1, default: 1000, description: "metavision_driver evt3 EventPacket."}
+  evk4_driver:
+    enum: [auto, prophesee, metavision_evt3]
+    default: auto
+    description: >
+      EVK4 driver whose messages are written, unless the sequence row names one: auto =
+      prophesee for ROS 1 bags, metavision_evt3 (event_camera_msgs/EventPacket) for ROS 2.
