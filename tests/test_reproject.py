@@ -68,14 +68,14 @@ def test_zbuffer_does_not_depend_on_write_order():
     src, dst = camera("d435i_depth", 160), camera("evk4", 320)
     depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
     rp = DepthReprojector(src, dst, invert_transform(pose("evk4")) @ pose("d435i_depth"))
-    rays = rp._rays.reshape(1, -1, 2)
+    rays = rp._rays.reshape(1, -1, 3)
     flat = depth_src.reshape(1, -1).astype(np.float32)
     perm = np.random.default_rng(1).permutation(flat.shape[1])
     outs = []
     for order in (np.arange(flat.shape[1]), perm, perm[::-1]):
         o = np.empty((dst.height, dst.width), np.float32)
         _zbuffer.splat_depth(np.ascontiguousarray(flat[:, order]), 1.0,
-                             np.ascontiguousarray(rays[:, order]), rp._rot, rp._trans, dst.K,
+                             np.ascontiguousarray(rays[:, order]), rp._trans, dst.K,
                              dst.D, rp._r2max, rp._half_x, rp._half_y, o)
         outs.append(o)
     np.testing.assert_array_equal(outs[0], outs[1])

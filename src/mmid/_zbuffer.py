@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _distort(xn, yn, d):
     k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
     r2 = xn * xn + yn * yn
@@ -23,12 +23,18 @@ def _distort(xn, yn, d):
     return xd, yd
 
 
-@njit(cache=True, nogil=True)
-def splat_depth(depth, scale, rays, rot, trans, k, d, r2max, half_x, half_y, out):
+# FMA contraction and reciprocal division only: no assumption about NaN or infinity, which
+# the validity tests rely on.
+_FAST = {"contract", "arcp", "nsz"}
+
+
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
+def splat_depth(depth, scale, rays, trans, k, d, r2max, half_x, half_y, out):
     """Forward-project ``depth * scale`` through ``rays`` into ``out`` (z-buffer, 0 = empty).
 
-    depth: (Hs, Ws) any numeric dtype; rays: (Hs, Ws, 2) normalized undistorted source rays;
-    rot, trans: source -> target; k, d: target intrinsics and plumb_bob distortion; r2max: the
+    depth: (Hs, Ws) any numeric dtype; rays: (Hs, Ws, 3) source rays (unit z, undistorted)
+    already rotated into the target frame, so a point is ``rays * z + trans``; k, d: target
+    intrinsics and plumb_bob distortion; r2max: the
     largest squared normalized radius the target sees (beyond it polynomial distortion can fold
     far-away points back into the image). half_x, half_y: half the footprint, in target pixels,
     of one source pixel at equal depth; the footprint scales with z_src / z_dst.
@@ -40,28 +46,42 @@ def splat_depth(depth, scale, rays, rot, trans, k, d, r2max, half_x, half_y, out
         for j in range(wt):
             out[i, j] = inf
     fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
+    t0, t1, t2 = trans[0], trans[1], trans[2]
     for i in range(hs):
         for j in range(ws):
             z = depth[i, j] * scale
             if not (z > 0.0):
                 continue
-            xs = rays[i, j, 0] * z
-            ys = rays[i, j, 1] * z
-            x = rot[0, 0] * xs + rot[0, 1] * ys + rot[0, 2] * z + trans[0]
-            y = rot[1, 0] * xs + rot[1, 1] * ys + rot[1, 2] * z + trans[1]
-            zc = rot[2, 0] * xs + rot[2, 1] * ys + rot[2, 2] * z + trans[2]
+            x = rays[i, j, 0] * z + t0
+            y = rays[i, j, 1] * z + t1
+            zc = rays[i, j, 2] * z + t2
             if zc <= 1e-6:
                 continue
-            xn = x / zc
-            yn = y / zc
-            if xn * xn + yn * yn > r2max:
+            inv = 1.0 / zc
+            xn = x * inv
+            yn = y * inv
+            r2 = xn * xn + yn * yn
+            if r2 > r2max:
                 continue
-            xd, yd = _distort(xn, yn, d)
+            # plumb_bob, written out here: as a function call it costs a third of the loop
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+            yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
             u = fx * xd + skew * yd + cx
             v = fy * yd + cy
-            ratio = z / zc
+            ratio = z * inv
+            zc32 = np.float32(zc)
             hx = half_x * ratio
             hy = half_y * ratio
+            if hx < 0.5 and hy < 0.5:
+                # footprint below a pixel: the nearest pixel only (the common, fast case)
+                iu = math.floor(u + 0.5)
+                iv = math.floor(v + 0.5)
+                if iu >= 0 and iv >= 0 and iu < wt and iv < ht:
+                    # min() compiles without a branch: the z-test outcome is unpredictable
+                    out[iv, iu] = min(out[iv, iu], zc32)
+                continue
             u0 = math.ceil(u - hx)
             u1 = math.floor(u + hx)
             if u1 < u0:
@@ -80,15 +100,14 @@ def splat_depth(depth, scale, rays, rot, trans, k, d, r2max, half_x, half_y, out
             v1 = min(v1, ht - 1)
             for vv in range(v0, v1 + 1):
                 for uu in range(u0, u1 + 1):
-                    if zc < out[vv, uu]:
-                        out[vv, uu] = zc
+                    out[vv, uu] = min(out[vv, uu], zc32)
     for i in range(ht):
         for j in range(wt):
             if out[i, j] == inf:
                 out[i, j] = 0.0
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
 def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_sy,
                occ_rel, occ_abs, out):
     """Backward-sample ``rgb`` (source camera) at the points seen by the target's valid pixels.

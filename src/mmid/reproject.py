@@ -78,7 +78,9 @@ class DepthReprojector:
         t = np.asarray(self.T_dst_src, dtype=np.float64)
         self._rot = np.ascontiguousarray(t[:3, :3])
         self._trans = np.ascontiguousarray(t[:3, 3])
-        self._rays = camera_rays(self.src)
+        rays = self.src.rays().reshape(-1, 3) @ self._rot.T
+        self._rays = np.ascontiguousarray(rays.reshape(self.src.height, self.src.width, 3),
+                                          dtype=np.float32)
         self._r2max = max_radius2(self.dst)
         grow = 1.0 + self.splat_margin
         self._half_x = 0.5 * grow * self.dst.K[0, 0] / self.src.K[0, 0]
@@ -92,7 +94,7 @@ class DepthReprojector:
                             f"camera {self.src.width}x{self.src.height}")
         if out is None:
             out = np.empty((self.dst.height, self.dst.width), np.float32)
-        _zbuffer.splat_depth(np.ascontiguousarray(depth), float(scale), self._rays, self._rot,
+        _zbuffer.splat_depth(np.ascontiguousarray(depth), float(scale), self._rays,
                              self._trans, self.dst.K, self.dst.D, self._r2max,
                              self._half_x, self._half_y, out)
         return out
