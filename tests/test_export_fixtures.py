@@ -73,7 +73,10 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
         entry = {"offset_us": off, "drift": drift,
                  "method": "reference" if name == "d435i" else "gyro_xcorr"}
         if name != "d435i":
-            entry.update(evidence={"confidence": 0.9, "peak": 0.8}, override=False)
+            # Shaped like mmid.sync's evidence: a peak height, per route for the EVK4.
+            evidence = ({"peak": 0.9, "peak_ratio": 2.0} if name == "davis" else
+                        {"route_davis": {"peak": 0.7}, "route_gyro": {"peak": 0.95}})
+            entry.update(evidence=evidence, override=False)
         sync["clocks"][name] = entry
     (w / "sync.json").write_text(json.dumps(sync))
 

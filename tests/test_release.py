@@ -86,7 +86,7 @@ def test_release_files_checksums_and_verify(exports, tmp_path):
     line_c = next(line for line in qa.splitlines() if line.startswith("| rec_c "))
     line_a = next(line for line in qa.splitlines() if line.startswith("| rec_a "))
     assert "valid-depth density" in line_c and line_a.endswith("| ok |")
-    assert "davis 0.900" in line_a  # sync confidence from the sync evidence
+    assert "davis 0.900" in line_a and "evk4 0.700" in line_a  # weakest route's peak
 
     card = (rel / "README.md").read_text()
     front = yaml.safe_load(card.split("---\n")[1])

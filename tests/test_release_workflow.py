@@ -46,8 +46,8 @@ rule upstream:
         ingest=directory(f"{WORK}/{{rec}}/ingest"),
         sync=f"{WORK}/{{rec}}/sync.json",
         calib=f"{WORK}/calib/{{rec}}/calibration.json",
-        aligned=directory(expand(f"{WORK}/{{{{rec}}}}/aligned/{{cam}}", cam=CAMERAS)),
-        render=directory(expand(f"{WORK}/{{{{rec}}}}/render/{{cam}}", cam=CAMERAS)),
+        aligned=directory(f"{WORK}/{{rec}}/aligned"),
+        render=directory(f"{WORK}/{{rec}}/render"),
         figs=[f"{WORK}/{{rec}}/qa/{f}.png" for f in ("event_rate", "sync", "valid_density")]
         + expand(f"{WORK}/{{{{rec}}}}/qa/preview_{{cam}}.png", cam=CAMERAS)
         + expand(f"{WORK}/calib/{{{{rec}}}}/overlay_{{cam}}.png", cam=CAMERAS),

@@ -231,6 +231,18 @@ def _numbers(d: object, prefix: str = "") -> dict[str, float]:
     return out
 
 
+def _sync_confidence(clock: dict) -> float | None:
+    """The evidence's ``confidence``, else its normalised correlation peak height(s).
+
+    mmid.sync records ``peak`` (and, per route, ``*.peak``); the weakest route counts.
+    """
+    ev = clock.get("evidence") or {}
+    if "confidence" in ev:
+        return float(ev["confidence"])
+    peaks = [v for k, v in _numbers(ev).items() if k == "peak" or k.endswith(".peak")]
+    return min(peaks) if peaks else None
+
+
 def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
     """Sync confidence, calibration error and valid-depth density of one recording, flagged."""
     flags: list[str] = []
@@ -240,7 +252,7 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
     for name, c in sorted((sync.get("clocks") or {}).items()):
         if c.get("method") == "reference":
             continue
-        conf = (c.get("evidence") or {}).get("confidence", c.get("confidence"))
+        conf = _sync_confidence(c)
         sync_conf[name] = None if conf is None else float(conf)
         if c.get("override"):
             flags.append(f"{name}: manual clock override")

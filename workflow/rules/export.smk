@@ -8,8 +8,8 @@ rule export:
         ingest=f"{WORK}/{{rec}}/ingest",
         sync=f"{WORK}/{{rec}}/sync.json",
         calib=lambda w: f"{WORK}/calib/{session_of(w.rec)}/calibration.json",
-        aligned=expand(f"{WORK}/{{{{rec}}}}/aligned/{{cam}}", cam=CAMERAS),
-        render=expand(f"{WORK}/{{{{rec}}}}/render/{{cam}}", cam=CAMERAS),
+        aligned=f"{WORK}/{{rec}}/aligned",
+        render=f"{WORK}/{{rec}}/render",
         # The raw bag's mtime is ignored (touching it rebuilds nothing); its content is
         # tracked by the raw_sha256 param below (a stat-keyed digest cache).
         bag=ancient(bag_input),

@@ -17,7 +17,7 @@ else:
     rec = sm.wildcards.rec
     export_recording(
         rec, dict(sm.params.row), Path(sm.input.ingest), Path(sm.input.sync),
-        Path(sm.input.calib), Path(sm.input.aligned[0]).parent,
-        Path(sm.input.render[0]).parent, Path(sm.input.bag), Path(sm.output[0]),
+        Path(sm.input.calib), Path(sm.input.aligned), Path(sm.input.render),
+        Path(sm.input.bag), Path(sm.output[0]),
         {**sm.params.options, "digest_cache": sm.params.digest_cache}, list(sm.params.cameras),
     )
