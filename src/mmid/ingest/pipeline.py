@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import concurrent.futures as cf
+import functools
 import logging
 from pathlib import Path
 
@@ -17,6 +18,7 @@ import cv2
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+import yaml
 
 from mmid.errors import BagError
 from mmid.ingest import decoders as dec
@@ -41,12 +43,21 @@ log = logging.getLogger(__name__)
 DUPLICATE_MEMORY = 16  # recent messages per topic a duplicate is looked for among
 
 
+@functools.cache
+def _section_schema() -> dict:
+    from mmid.config import SCHEMA_DIR
+
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # the C loader: ~50x faster
+    schema = yaml.load((SCHEMA_DIR / "config" / "ingest.schema.yaml").read_text(), Loader=loader)
+    schema.setdefault("type", "object")
+    return schema
+
+
 def default_options(options: dict | None = None) -> dict:
     """``options`` (a config["ingest"] section, possibly partial) with schema defaults filled."""
-    from mmid.config import config_schema, validate
+    from mmid.config import validate
 
-    schema = config_schema()["properties"]["ingest"]
-    return validate(dict(options or {}), schema, "ingest options")
+    return validate(dict(options or {}), _section_schema(), "ingest options")
 
 
 def _stamp_us(header: object) -> int:

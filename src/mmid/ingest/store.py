@@ -32,8 +32,10 @@ FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record",
 
 
 def parquet_options(schema: pa.Schema) -> dict:
-    """Writer settings: zstd, no dictionaries (unique times), delta-coded time columns."""
-    enc = {f.name: "DELTA_BINARY_PACKED" for f in schema if f.name in ("t", "t_record")}
+    """Writer settings: zstd level 1, no dictionaries (times are unique), delta-coded times."""
+    # byte-stream-split small integer columns: faster to write and smaller than plain
+    enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record") else "BYTE_STREAM_SPLIT"
+           for f in schema if pa.types.is_integer(f.type)}
     return {"compression": "zstd", "compression_level": 1, "use_dictionary": False,
             "column_encoding": enc, "write_statistics": ["t"]}
 
@@ -143,12 +145,15 @@ class SortedWriter:
             self._write_group(self.rg_rows)
 
     def _write_group(self, nrows: int) -> None:
-        merged = {k: np.concatenate([c[k] for c in self.out]) for k in self.names}
-        table = pa.table({k: v[:nrows] for k, v in merged.items()}, schema=self.schema)
-        rest = {k: v[nrows:] for k, v in merged.items()}
-        self.out = [rest] if len(rest["t"]) else []
-        self.out_rows = len(rest["t"])
-        self._submit(table)
+        # a table over the released chunks as they are (no copy); its first nrows are a group
+        table = pa.Table.from_batches(
+            [pa.record_batch([c[k] for k in self.names], schema=self.schema) for c in self.out],
+            schema=self.schema)
+        group = table.slice(0, nrows)
+        rest = table.slice(nrows)
+        self.out = [{k: rest.column(k).to_numpy() for k in self.names}] if rest.num_rows else []
+        self.out_rows = rest.num_rows
+        self._submit(group)
 
     def _submit(self, table: pa.Table) -> None:
         if self.future is not None:
