@@ -22,6 +22,7 @@ are written in record-time order, as a recorder writes them.
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 from pathlib import Path
@@ -37,6 +38,8 @@ from mmid.rosmsgs import typestore
 from mmid.synth import messages as msgs
 from mmid.synth.clocks import record_times_ns
 from mmid.synth.recording import SynthRecording
+
+log = logging.getLogger(__name__)
 
 IMAGE = "sensor_msgs/msg/Image"
 INFO = "sensor_msgs/msg/CameraInfo"
@@ -141,7 +144,7 @@ def build_messages(rec: SynthRecording) -> tuple[list[tuple[int, int, str, bytes
         else:
             kind, slice_us = "evt3", int(spec["packets"]["evt3_us"])
         starts, ends, slice_end = _packets(e.t, slice_us)
-        prog = Progress(f"synth packets {cam}", total=len(starts))
+        prog = Progress(f"synth packets {cam}", total=len(starts), logger=log)
         raws = []
         for k, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
             sl = slice(a, b)
