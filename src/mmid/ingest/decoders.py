@@ -177,13 +177,26 @@ def event_array_segments(raw: bytes | memoryview, h: EventArrayHeader, cdr: bool
     return [first, mv[o + 14:o + 14 + 16 * (h.count - 1) - 1], b"\0"]
 
 
+@numba.njit(cache=True, nogil=True)
+def _array_kernel(rows_sec, rows_nsec, rows_x, rows_y, rows_p, t, x, y, p):  # pragma: no cover
+    for i in range(t.shape[0]):
+        t[i] = np.int64(rows_sec[i]) * 1_000_000 + np.int64(rows_nsec[i]) // 1000
+        x[i] = rows_x[i]
+        y[i] = rows_y[i]
+        p[i] = 1 if rows_p[i] != 0 else 0
+
+
 def decode_event_array_batch(segments: list, cdr: bool) -> dict[str, np.ndarray]:
     """Columns ``t x y p`` of the events whose bytes ``segments`` hold, in order."""
     buf = b"".join(segments)
     rows = np.frombuffer(buf, dtype=_CDR_EVENT if cdr else _ROS1_EVENT)
-    t = rows["sec"].astype(np.int64) * 1_000_000 + (rows["nsec"] // 1000).astype(np.int64)
-    return {"t": t, "x": rows["x"].copy(), "y": rows["y"].copy(),
-            "p": (rows["p"] != 0).astype(np.uint8)}
+    n = len(rows)
+    cols = {"t": np.empty(n, np.int64), "x": np.empty(n, np.uint16),
+            "y": np.empty(n, np.uint16), "p": np.empty(n, np.uint8)}
+    # one pass over the strided fields instead of a numpy temporary per operation
+    _array_kernel(rows["sec"], rows["nsec"], rows["x"], rows["y"], rows["p"],
+                  cols["t"], cols["x"], cols["y"], cols["p"])
+    return cols
 
 
 # ---------------------------------------------------------------------------------------------

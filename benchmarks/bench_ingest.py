@@ -1,0 +1,289 @@
+"""Ingest throughput and peak memory, side by side with rosbags' generic deserialize.
+
+    .venv/bin/python benchmarks/bench_ingest.py [--events 20e6] [--big 100e6] [--out DIR]
+
+Writes synthetic bags made of numpy-built raw messages (no Python object per event), then for
+each case runs, in a fresh subprocess each:
+
+- ``ingest``: ``mmid.ingest.run_ingest`` end to end (decode, sort, zstd Parquet, index);
+- ``decode``: the same message loop and batch decoders without writing anything;
+- ``generic``: rosbags' ``deserialize_ros1/cdr`` plus numpy arrays from the message objects
+  (what reading events "the usual way" costs), over the first messages only.
+
+Cases: ROS 1 dvs_msgs/EventArray with 50k events a message; ROS 1 prophesee_event_msgs
+EventArray in 100 µs packets (10 Mev/s sensor rate: 1000 events a packet); ROS 2 mcap
+dvs_msgs/EventArray (CDR); ROS 2 mcap event_camera_msgs/EventPacket evt3, 1 ms packets.
+Then peak RSS of ingesting a 100M-event ROS 1 recording. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import struct
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+_ROS1_EVENT = np.dtype({"names": ["x", "y", "sec", "nsec", "p"],
+                        "formats": ["<u2", "<u2", "<u4", "<u4", "u1"],
+                        "offsets": [0, 2, 4, 8, 12], "itemsize": 13})
+_CDR_EVENT = np.dtype({"names": ["x", "y", "sec", "nsec", "p"],
+                       "formats": ["<u2", "<u2", "<i4", "<u4", "u1"],
+                       "offsets": [0, 2, 6, 10, 14], "itemsize": 16})
+
+
+def _events(rng: np.random.Generator, n: int, t0: int, rate: float, w: int, h: int):
+    dt = rng.exponential(1e6 / rate, n)
+    t = (t0 + np.cumsum(dt)).astype(np.int64)
+    return t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n)
+
+
+def _ros1_array(seq: int, t, x, y, p, w: int, h: int) -> bytes:
+    rows = np.zeros(len(t), _ROS1_EVENT)
+    rows["x"], rows["y"], rows["p"] = x, y, p
+    rows["sec"], rows["nsec"] = t // 1_000_000, (t % 1_000_000) * 1000
+    st = int(t[0])
+    head = struct.pack("<III", seq, st // 1_000_000, (st % 1_000_000) * 1000)
+    head += struct.pack("<I", 3) + b"cam" + struct.pack("<III", h, w, len(t))
+    return head + rows.tobytes()
+
+
+def _cdr_array(t, x, y, p, w: int, h: int) -> bytes:
+    rows = np.zeros(len(t), _CDR_EVENT)
+    rows["x"], rows["y"], rows["p"] = x, y, p
+    rows["sec"], rows["nsec"] = t // 1_000_000, (t % 1_000_000) * 1000
+    st = int(t[0])
+    head = b"\0\1\0\0" + struct.pack("<iI", st // 1_000_000, (st % 1_000_000) * 1000)
+    head += struct.pack("<I", 4) + b"cam\0" + struct.pack("<III", h, w, len(t))
+    first = rows[:1].tobytes()
+    first = first[:4] + first[6:15]  # the first event packed 4-aligned: 13 bytes + 1 pad
+    return head + first + b"\0" + rows[1:].tobytes()[:-1]
+
+
+def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
+    """Write one benchmark bag; returns its description."""
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+
+    from mmid.rosmsgs import typestore
+
+    rng = np.random.default_rng(seed)
+    spec = {
+        "ros1_dvs_50k": dict(ros2=False, per=50_000, rate=2e6, w=346, h=260,
+                             topic="/dvs/events", type="dvs_msgs/msg/EventArray"),
+        "ros1_prophesee_100us": dict(ros2=False, per=1000, rate=10e6, w=1280, h=720,
+                                     topic="/prophesee/camera/cd_events_buffer",
+                                     type="prophesee_event_msgs/msg/EventArray"),
+        "mcap_dvs_cdr": dict(ros2=True, per=10_000, rate=2e6, w=346, h=260,
+                             topic="/dvs/events", type="dvs_msgs/msg/EventArray"),
+        "mcap_evt3_1ms": dict(ros2=True, per=10_000, rate=10e6, w=1280, h=720,
+                              topic="/event_camera/events",
+                              type="event_camera_msgs/msg/EventPacket"),
+    }[case]
+    ros2 = spec["ros2"]
+    if ros2:
+        writer = Writer2(path, version=9, storage_plugin=StoragePlugin.MCAP)
+    else:
+        writer = Writer1(path)
+    ts = typestore(ros2)
+    if case == "mcap_evt3_1ms":
+        from mmid.synth.messages import event_packet, evt3_encode
+    per, t0, n_msgs = spec["per"], 100_000_000, n_events // spec["per"]
+    with writer:
+        conn = writer.add_connection(spec["topic"], spec["type"], typestore=ts)
+        for k in range(n_msgs):
+            t, x, y, p = _events(rng, per, t0, spec["rate"], spec["w"], spec["h"])
+            t0 = int(t[-1]) + 1
+            if case == "mcap_evt3_1ms":
+                raw = event_packet(True, int(t[0]), "evk4", k, spec["h"], spec["w"],
+                                   evt3_encode(t, x, y, p))
+            elif ros2:
+                raw = _cdr_array(t, x, y, p, spec["w"], spec["h"])
+            else:
+                raw = _ros1_array(k, t, x, y, p, spec["w"], spec["h"])
+            writer.write(conn, (int(t[-1]) + 500) * 1000, raw)
+    return {"case": case, "events": n_msgs * per, "messages": n_msgs,
+            "events_per_message": per, "msgtype": spec["type"], "ros2": ros2}
+
+
+# ---------------------------------------------------------------------------------------------
+# what each subprocess runs
+
+def _child(mode: str, bag: str, out: str, limit: int) -> None:
+    import resource
+
+    # imports and the numba kernels' first load happen before the clock starts
+    from rosbags.highlevel import AnyReader  # noqa: F401
+
+    from mmid.ingest import decoders as dec
+    from mmid.ingest import run_ingest  # noqa: F401
+
+    dec.Evt3Decoder().decode([b"\x00\x80"])
+    dec.CaerCmpDecoder().decode([b"\x00\x00"], [0])
+    t_start = time.perf_counter()
+    events = 0
+    if mode == "ingest":
+        from mmid.ingest import run_ingest
+
+        report = run_ingest(Path(bag), Path(out), {})
+        events = sum(s["count"] for s in report["streams"]["events"].values())
+    elif mode == "decode":
+        events = _decode_only(Path(bag))
+    else:
+        events = _generic(Path(bag), limit)
+    elapsed = time.perf_counter() - t_start
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+    print(json.dumps({"events": events, "seconds": elapsed, "peak_rss": rss}))
+
+
+def _decode_only(bag: Path) -> int:
+    """The ingest message loop and batch decoders, the decoded columns thrown away."""
+    from mmid.ingest import decoders as dec
+    from mmid.ingest.bagio import open_bag
+
+    n = 0
+    with open_bag(bag) as b:
+        (topic,) = b.topics
+        msgtype = b.topics[topic].msgtype
+        cdr = b.ros2
+        evt3 = dec.Evt3Decoder()
+        batch, events = [], 0
+        for _, _, raw in b.messages({topic}):
+            if msgtype.endswith("EventPacket"):
+                h = dec.parse_packet(raw, cdr)
+                batch.append(memoryview(raw)[h.offset:h.offset + h.size])
+                events += h.size // 2
+            else:
+                h = dec.parse_event_array(raw, cdr)
+                batch.extend(dec.event_array_segments(raw, h, cdr))
+                events += h.count
+            if events >= 262_144:
+                n += _decode(batch, msgtype, cdr, evt3)
+                batch, events = [], 0
+        n += _decode(batch, msgtype, cdr, evt3)
+    return n
+
+
+def _decode(batch: list, msgtype: str, cdr: bool, evt3) -> int:
+    from mmid.ingest import decoders as dec
+
+    if not batch:
+        return 0
+    if msgtype.endswith("EventPacket"):
+        cols, _ = evt3.decode(batch)
+    else:
+        cols = dec.decode_event_array_batch(batch, cdr)
+    return len(cols["t"])
+
+
+def _generic(bag: Path, limit: int) -> int:
+    """rosbags' generic deserializer, then numpy columns from the objects (first messages)."""
+    from rosbags.highlevel import AnyReader
+
+    from mmid.rosmsgs import typestore
+
+    ros2 = bag.suffix != ".bag"
+    n = 0
+    with AnyReader([bag], default_typestore=typestore(ros2)) as r:
+        for c, _, raw in r.messages():
+            msg = r.deserialize(raw, c.msgtype)
+            if c.msgtype.endswith("EventPacket"):
+                # no generic evt3 decoder exists: a per-word Python loop is the generic path
+                sys.path.insert(0, str(ROOT / "tests"))
+                from test_ingest_util import evt3_reference
+
+                cd, _, _ = evt3_reference(np.frombuffer(msg.events.tobytes(), "<u2"))
+                n += len(cd)
+            else:
+                ev = msg.events
+                t = np.array([e.ts.sec * 1_000_000 + e.ts.nanosec // 1000 for e in ev], np.int64)
+                x = np.array([e.x for e in ev], np.uint16)
+                y = np.array([e.y for e in ev], np.uint16)
+                p = np.array([e.polarity for e in ev], np.uint8)
+                n += len(t) + 0 * (len(x) + len(y) + len(p))
+            if n >= limit:
+                break
+    return n
+
+
+def run_child(mode: str, bag: Path, out: Path, limit: int = 0) -> dict:
+    cmd = [sys.executable, __file__, "--child", mode, str(bag), str(out), str(limit)]
+    res = subprocess.run(cmd, check=True, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+# ---------------------------------------------------------------------------------------------
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--events", type=float, default=20e6, help="events per throughput case")
+    ap.add_argument("--big", type=float, default=100e6, help="events of the memory case (0: skip)")
+    ap.add_argument("--generic-events", type=float, default=300_000,
+                    help="events the generic deserializer is timed over")
+    ap.add_argument("--out", type=Path, default=None, help="scratch directory")
+    ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        mode, bag, out, limit = args.child
+        _child(mode, bag, out, int(limit))
+        return
+    scratch = Path(args.out or tempfile.mkdtemp(prefix="bench_ingest_"))
+    scratch.mkdir(parents=True, exist_ok=True)
+    print(f"# ingest benchmark, {platform.node()}, {os.cpu_count()} cores, "
+          f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}")
+    print()
+    print("| case | events | msgs | ev/msg | ingest Mev/s | decode Mev/s | generic Mev/s "
+          "| ingest / generic | ingest peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    cases = ["ros1_dvs_50k", "ros1_prophesee_100us", "mcap_dvs_cdr", "mcap_evt3_1ms"]
+    for case in cases:
+        bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
+        desc = write_case(bag, case, int(args.events))
+        out = scratch / (case + "_out")
+        ing = run_child("ingest", bag, out)
+        decode = run_child("decode", bag, out)
+        gen = run_child("generic", bag, out, int(args.generic_events))
+        r_ing = ing["events"] / ing["seconds"] / 1e6
+        r_dec = decode["events"] / decode["seconds"] / 1e6
+        r_gen = gen["events"] / gen["seconds"] / 1e6
+        print(f"| {case} | {desc['events']:,} | {desc['messages']:,} | "
+              f"{desc['events_per_message']:,} | {r_ing:.1f} | {r_dec:.1f} | {r_gen:.3f} | "
+              f"{r_ing / r_gen:.0f}x | {ing['peak_rss'] / 2**20:.0f} |", flush=True)
+        shutil.rmtree(out, ignore_errors=True)
+        _remove(bag)
+    if args.big:
+        bag = scratch / "big.bag"
+        desc = write_case(bag, "ros1_dvs_50k", int(args.big), seed=1)
+        size = bag.stat().st_size
+        ing = run_child("ingest", bag, scratch / "big_out")
+        print()
+        print(f"Memory: ingest of a {desc['events']:,}-event ROS 1 recording "
+              f"({size / 2**30:.2f} GiB bag): peak RSS {ing['peak_rss'] / 2**20:.0f} MiB, "
+              f"{ing['events'] / ing['seconds'] / 1e6:.1f} Mev/s")
+        shutil.rmtree(scratch / "big_out", ignore_errors=True)
+        _remove(bag)
+    if args.out is None:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _remove(p: Path) -> None:
+    if p.is_dir():
+        shutil.rmtree(p)
+    elif p.exists():
+        p.unlink()
+
+
+if __name__ == "__main__":
+    main()
