@@ -111,15 +111,16 @@ def test_time_going_backwards_within_the_window_is_sorted(tmp_path):
 
 def test_time_going_backwards_beyond_the_window_is_a_counted_drop_or_an_error(tmp_path):
     chunks = [chunk(1_000_000 + 10_000 * k, n=100) for k in range(20)]
-    chunks.insert(12, chunk(100))  # a message a second in the past, after rows were written
+    chunks.insert(16, chunk(100))  # a message a second in the past, after rows were written
     bag = dvs_bag(tmp_path / "a.bag", chunks)
-    opts = {"sort_window_us": 1000, "row_group_rows": 1024, "decode_batch_events": 20}
+    # batches of ~5 messages: the position must still name the one message
+    opts = {"sort_window_us": 1000, "row_group_rows": 1024, "decode_batch_events": 500}
     report = run_ingest(bag, tmp_path / "out", opts)
     (rep,) = repairs(report, "late_events")
     assert rep["count"] == 10 and rep["policy"] == "drop"
-    assert "topic /dvs/events: message 12" in rep["first_position"]
+    assert "topic /dvs/events: message 16 " in rep["first_position"]
     assert report["streams"]["events"]["davis"]["count"] == 2000
-    with pytest.raises(BagError, match=r"topic /dvs/events: message 12 .*10 davis events go "
+    with pytest.raises(BagError, match=r"topic /dvs/events: message 16 .*10 davis events go "
                                        r"back in time"):
         run_ingest(bag, tmp_path / "out2", opts | {"policies": {"late_events": "error"}})
 

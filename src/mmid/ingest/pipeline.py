@@ -41,6 +41,7 @@ from mmid.rosmsgs import EVENT_ARRAY_TYPES
 log = logging.getLogger(__name__)
 
 DUPLICATE_MEMORY = 16  # recent messages per topic a duplicate is looked for among
+DUPLICATE_BYTES = 8 << 20  # ... holding at most this many bytes of them
 
 
 @functools.cache
@@ -90,6 +91,7 @@ class EventHandler:
         self.messages = 0
         self.empty_messages = 0
         self.first_stamp_us: int | None = None
+        self._kept: np.ndarray | None = None
         self.evt3: dec.Evt3Decoder | None = None
         self.caer: dec.CaerCmpDecoder | None = None
         common = {"window_us": opts["sort_window_us"], "row_group_rows": opts["row_group_rows"],
@@ -166,9 +168,11 @@ class EventHandler:
                 f"(record time {r0}..{r1} ns)")
 
     def _row_where(self, row: int) -> str:
-        """The message holding decoded row ``row`` of the batch (exact for event arrays)."""
+        """The message holding row ``row`` of the batch (exact for event arrays)."""
         if not self.is_array:
             return self._batch_where()
+        if self._kept is not None:  # rows after the out-of-sensor filter
+            row = int(self._kept[row])
         acc = 0
         for i, t_rec, n in self.batch_msgs:
             if row < acc + n:
@@ -198,14 +202,15 @@ class EventHandler:
                     anchor = 0
                 cols["t"] += anchor
                 trig["t"] += anchor
+        self._kept = None
         cols = self._inside_sensor(cols)
-        self.writer.add(cols, self._batch_where() if not self.is_array else self._row_where(0))
+        self.writer.add(cols, self._row_where)
         if trig is not None and len(trig["t"]):
             if self.triggers is None:
                 self.triggers = SortedWriter(self.out / "events" / f"{self.name}_trigger.parquet",
                                              TRIGGER_SCHEMA, what=f"{self.name} triggers",
                                              **self._trigger_common)
-            self.triggers.add(trig, self._batch_where())
+            self.triggers.add(trig, lambda _row: self._batch_where())
         self.batch, self.batch_bases, self.batch_msgs, self.batch_events = [], [], [], 0
 
     def _evt3_checks(self, before: np.ndarray) -> None:
@@ -236,6 +241,7 @@ class EventHandler:
         self.repairs.add(self.name, self.topic, "out_of_sensor", self.policies["out_of_sensor"],
                          nbad, where)
         keep = ~bad
+        self._kept = np.flatnonzero(keep)
         return {k: v[keep] for k, v in cols.items()}
 
     def close(self) -> dict:
@@ -437,8 +443,10 @@ class ImuHandler:
 
     def flush(self, i: int | None = None) -> None:
         if self.rows:
-            self.writer.add(_imu_cols(self.rows), f"{self.bag.path}: topic {self.topic}: "
-                                                  f"messages {self.first_i}..{i}")
+            first = self.first_i
+            self.writer.add(_imu_cols(self.rows),
+                            lambda row: f"{self.bag.path}: topic {self.topic}: message "
+                                        f"{first + row}")
             self.rows = []
 
     def close(self) -> dict:
@@ -649,6 +657,11 @@ def _is_duplicate(recent: collections.deque, raw: bytes) -> bool:
         if k == key and r == raw:
             return True
     recent.append((key, raw))
+    # keep at most DUPLICATE_BYTES of recent messages (but always the last one): big frames
+    # are compared with the previous frame only
+    held = sum(k[0] for k, _ in recent)
+    while len(recent) > 1 and held > DUPLICATE_BYTES:
+        held -= recent.popleft()[0][0]
     return False
 
 

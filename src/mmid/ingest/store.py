@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ast
 import concurrent.futures as cf
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -70,8 +71,8 @@ class SortedWriter:
         path.parent.mkdir(parents=True, exist_ok=True)
 
     # -- input
-    def add(self, cols: dict[str, np.ndarray], position: str) -> None:
-        """Append rows in arrival order; ``position`` names where they came from (errors)."""
+    def add(self, cols: dict[str, np.ndarray], where: Callable[[int], str]) -> None:
+        """Append rows in arrival order; ``where(row)`` names the message a row came from."""
         t = cols["t"]
         if len(t) == 0:
             return
@@ -79,6 +80,7 @@ class SortedWriter:
             late = t < self.released_t
             if late.any():
                 nlate = int(late.sum())
+                position = where(int(np.argmax(late)))
                 if self.late_policy == "error":
                     raise BagError(f"{position}: {nlate} {self.what} go back in time "
                                    f"beyond the {self.window_us} µs reorder window (to "
