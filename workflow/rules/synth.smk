@@ -10,8 +10,13 @@ rule synth:
         truth_npz="data/synthetic/{rec}/truth.npz",
         truth_json="data/synthetic/{rec}/truth.json",
     params:
-        # config["synth"] merged with the row (id, seed, environment, lighting, source, ...)
-        spec=lambda w: {**CONFIG["synth"], **SEQ[w.rec], "id": w.rec},
+        # config["synth"] merged with the row's synthesis fields (source gives the bag format)
+        spec=lambda w: {
+            **CONFIG["synth"],
+            **{k: v for k, v in SEQ[w.rec].items()
+               if k in ("seed", "environment", "lighting", "source", "evk4_driver")},
+            "id": w.rec,
+        },
     log:
         "logs/synth/{rec}.log",
     benchmark:
