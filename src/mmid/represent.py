@@ -162,50 +162,55 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    ``last`` (int64, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found.
+    ``last`` (int32, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found.
     """
     n = t.size
     height, width = last.shape
     do_acc = (flags & 1) != 0
     need_last = (flags & (2 | 4 | 8)) != 0
-    for i in range(n):
-        xi = x[i]
-        yi = y[i]
-        if need_last:
-            last[yi, xi] = i  # time-sorted input: the final write is the latest event
-        if do_acc:
-            count[yi, xi] += 1 if p[i] != 0 else -1
-    if (flags & 16) != 0:
+    if (flags & 16) == 0:
+        for i in range(n):
+            if need_last:
+                last[y[i], x[i]] = i  # time-sorted input: the final write is the latest event
+            if do_acc:
+                count[y[i], x[i]] += 1 if p[i] != 0 else -1
+    else:
         bins = vox.shape[0]
         vox[:] = 0.0
-        if n > 0:
-            t0 = t[0]
-            span = t[n - 1] - t0
-            denom = float(span) if span != 0 else 1.0
-            scale = float(bins - 1)
-            # E2VID adds every left share before any right share, and float32 sums depend on
-            # order. Bin b gets left shares only from the events with floor(t*) = b and right
-            # shares only from those with floor(t*) = b - 1; in sorted input both are
-            # contiguous runs, so bin by bin "lefts of run b, then rights of run b - 1" is
-            # E2VID's order while touching one bin plane at a time.
-            i = 0
-            prev_a = 0
-            prev_b = 0
-            for b in range(bins):
-                a = i
-                while i < n:
-                    ts = scale * float(t[i] - t0) / denom
-                    if int(ts) != b:
-                        break
-                    pol = 1.0 if p[i] != 0 else -1.0
-                    vox[b, y[i], x[i]] += pol * (1.0 - (ts - b))
-                    i += 1
-                for j in range(prev_a, prev_b):
-                    ts = scale * float(t[j] - t0) / denom
-                    pol = 1.0 if p[j] != 0 else -1.0
-                    vox[b, y[j], x[j]] += pol * (ts - (b - 1))
-                prev_a = a
-                prev_b = i
+        t0 = t[0] if n > 0 else 0
+        span = t[n - 1] - t0 if n > 0 else 0
+        denom = float(span) if span != 0 else 1.0
+        scale = float(bins - 1)
+        # E2VID adds every left share before any right share, and float32 sums depend on
+        # order. Bin b gets left shares only from the events with floor(t*) = b and right
+        # shares only from those with floor(t*) = b - 1; in sorted input both are contiguous
+        # runs, so bin by bin "lefts of run b, then rights of run b - 1" is E2VID's order
+        # while touching one bin plane at a time. The lefts walk every event once, in order,
+        # so the per-pixel updates of the other representations ride along.
+        i = 0
+        prev_a = 0
+        prev_b = 0
+        for b in range(bins):
+            a = i
+            while i < n:
+                ts = scale * float(t[i] - t0) / denom
+                if int(ts) != b:
+                    break
+                xi = x[i]
+                yi = y[i]
+                on = p[i] != 0
+                vox[b, yi, xi] += (1.0 if on else -1.0) * (1.0 - (ts - b))
+                if need_last:
+                    last[yi, xi] = i
+                if do_acc:
+                    count[yi, xi] += 1 if on else -1
+                i += 1
+            for j in range(prev_a, prev_b):
+                ts = scale * float(t[j] - t0) / denom
+                pol = 1.0 if p[j] != 0 else -1.0
+                vox[b, y[j], x[j]] += pol * (ts - (b - 1))
+            prev_a = a
+            prev_b = i
     span_w = t_end - t_start
     do_sae = (flags & 2) != 0
     do_behi = (flags & 4) != 0
@@ -256,7 +261,7 @@ class WindowScratch:
         self.width, self.height, self.bins = width, height, bins
         self.flags = 0
         shape = (height, width)
-        self.last = np.full(shape, -1, dtype=np.int64)
+        self.last = np.full(shape, -1, dtype=np.int32)
         self.count = np.zeros(shape, dtype=np.int32)
 
         def buf(name: str, bit: int, dims: tuple[int, ...], dtype: type) -> np.ndarray:
@@ -274,6 +279,8 @@ class WindowScratch:
     def render(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
                t_start: int, t_end: int) -> None:
         """Fill the buffers from canonical, checked events of exactly one window."""
+        if t.size >= 2**31:
+            raise ConfigError(f"{t.size} events in one window: at most 2**31 - 1 per call")
         _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), self.flags,
                        self.last, self.count, self.acc, self.sae, self.behi, self.tencode,
                        self.voxel)

@@ -1,0 +1,327 @@
+"""Throughput and peak memory of the event representations, side by side in one run.
+
+    .venv/bin/python benchmarks/bench_render.py [--events 10000000] [--stream]
+
+For every representation: mmid (numba), a plain numpy version written here, and tonic where
+tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 by default,
+uniform in space and over one second (the worst case for caches: real events cluster). Each
+figure comes from a fresh child process that builds the events, warms up (numba compiles on a
+small slice, so compile time is not measured), then times the call (best of 3 when a call is
+under 2 s); peak memory is the growth of the process's peak RSS over its RSS before the call.
+``--stream`` adds the whole render stage (``mmid.render.run_render``) on a synthetic event store
+of the same events with 30 Hz depth samples: every representation of every window, in one
+pass over the Parquet file, outputs included.
+
+tonic is imported here only (never by mmid or its tests).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+W, H = 1280, 720
+SPAN_US = 1_000_000
+ROWS = [  # (representation, implementations)
+    ("acc", ["mmid", "numpy", "tonic"]),
+    ("sae", ["mmid", "numpy", "tonic"]),
+    ("behi", ["mmid", "numpy", "tonic"]),
+    ("tencode", ["mmid", "numpy"]),
+    ("voxel", ["mmid", "numpy", "tonic"]),
+    ("eros", ["mmid", "numpy"]),
+    ("all six, one pass", ["mmid"]),
+]
+TONIC_WHAT = {"acc": "to_frame (1 bin)", "behi": "to_frame (1 bin)",
+              "sae": "to_timesurface (1 surface)", "voxel": "to_voxel_grid"}
+NUMPY_EROS_EVENTS = 100_000  # a Python loop per event: measured on a slice, rate reported
+
+
+def make_events(n: int, seed: int = 0) -> tuple[np.ndarray, ...]:
+    """Uniform events, built in chunks so no large temporaries inflate the peak RSS."""
+    rng = np.random.default_rng(seed)
+    x = np.empty(n, np.uint16)
+    y = np.empty(n, np.uint16)
+    p = np.empty(n, np.uint8)
+    for a in range(0, n, 1_000_000):
+        b = min(n, a + 1_000_000)
+        x[a:b] = rng.integers(0, W, b - a)
+        y[a:b] = rng.integers(0, H, b - a)
+        p[a:b] = rng.integers(0, 2, b - a)
+    t = np.sort(rng.integers(0, SPAN_US, n)).astype(np.int64)
+    return x, y, t, p
+
+
+def rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def peak_rss_bytes() -> int:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+
+
+# ---------------------------------------------------------------------------------------------
+# Plain numpy versions: the obvious vectorized code, same conventions as mmid.
+
+
+def np_acc(x, y, t, p):
+    s = np.bincount(y.astype(np.int64) * W + x, weights=2.0 * p - 1.0, minlength=W * H)
+    return np.sign(s).astype(np.int8).reshape(H, W)
+
+
+def _np_latest(x, y, t):
+    idx = y.astype(np.int64) * W + x
+    last = np.full(W * H, -1, np.int64)
+    last[idx] = np.arange(idx.size)  # numpy: the last write of a repeated index wins
+    return last
+
+
+def np_sae(x, y, t, p):
+    last = _np_latest(x, y, t)
+    out = np.zeros(W * H, np.float32)
+    hit = last >= 0
+    out[hit] = (t[last[hit]] - 0) / SPAN_US
+    return out.reshape(H, W)
+
+
+def np_behi(x, y, t, p):
+    out = np.zeros(W * H, np.uint8)
+    out[y.astype(np.int64) * W + x] = 1
+    return out.reshape(H, W)
+
+
+def np_tencode(x, y, t, p):
+    last = _np_latest(x, y, t)
+    out = np.zeros((W * H, 3), np.uint8)
+    hit = np.flatnonzero(last >= 0)
+    j = last[hit]
+    g = (510 * (SPAN_US - t[j]) + SPAN_US) // (2 * SPAN_US)
+    on = p[j] != 0
+    out[hit, 0] = np.where(on, 0, 255)
+    out[hit, 1] = g
+    out[hit, 2] = np.where(on, 255, 0)
+    return out.reshape(H, W, 3)
+
+
+def np_voxel(x, y, t, p, bins=5):
+    ts = (bins - 1) * (t - t[0]).astype(np.float64) / max(int(t[-1] - t[0]), 1)
+    ti = ts.astype(np.int64)
+    dt = ts - ti
+    pol = 2.0 * p - 1.0
+    base = y.astype(np.int64) * W + x
+    grid = np.bincount(ti * W * H + base, weights=pol * (1 - dt), minlength=bins * W * H)
+    ok = ti + 1 < bins
+    grid += np.bincount((ti[ok] + 1) * W * H + base[ok], weights=(pol * dt)[ok],
+                        minlength=bins * W * H)
+    return grid.astype(np.float32).reshape(bins, H, W)
+
+
+def np_eros(x, y, k=7, pp=0.3):
+    d = pp ** (1 / k)
+    half = k // 2
+    surf = np.zeros((H, W))
+    for xi, yi in zip(x.tolist(), y.tolist(), strict=True):
+        surf[max(yi - half, 0):yi + half + 1, max(xi - half, 0):xi + half + 1] *= d
+        surf[yi, xi] = 255.0
+    return np.rint(surf).astype(np.uint8)
+
+
+# ---------------------------------------------------------------------------------------------
+# One measurement (child process)
+
+
+def measure(impl: str, rep: str, n: int) -> dict:
+    x, y, t, p = make_events(n)
+    if impl == "mmid":
+        from mmid import represent as R
+
+        funcs = {"acc": R.accumulated_polarity, "sae": R.sae, "behi": R.behi,
+                 "tencode": R.tencode, "voxel": R.voxel_grid}
+        if rep == "eros":
+            def run(xx, yy, tt, pp):
+                s = R.ErosSurface(W, H)
+                s.update(xx, yy)
+                return s.frame()
+        elif rep == "all six, one pass":
+            def run(xx, yy, tt, pp):
+                xs, ys, ts, ps = R.canonical_events(xx, yy, tt, pp, W, H)
+                scratch = R.WindowScratch(W, H, R.REPRESENTATIONS)
+                scratch.render(xs, ys, ts, ps, 0, SPAN_US)
+                s = R.ErosSurface(W, H)
+                s.update_checked(xs, ys)
+                return s.frame()
+        else:
+            def run(xx, yy, tt, pp):
+                return funcs[rep](xx, yy, tt, pp, W, H, 0, SPAN_US)
+        run(x[:1000], y[:1000], t[:1000], p[:1000])  # compile / load the numba cache
+        args = (x, y, t, p)
+    elif impl == "numpy":
+        if rep == "eros":
+            m = NUMPY_EROS_EVENTS
+            x, y = x[:m], y[:m]
+
+            def run(xx, yy, tt, pp):
+                return np_eros(xx, yy)
+            args = (x, y, None, None)
+        else:
+            f = {"acc": np_acc, "sae": np_sae, "behi": np_behi, "tencode": np_tencode,
+                 "voxel": np_voxel}[rep]
+
+            def run(xx, yy, tt, pp):
+                return f(xx, yy, tt, pp)
+            args = (x, y, t, p)
+    else:
+        import tonic.functional as TF
+
+        ev = np.empty(n, dtype=[("x", np.int16), ("y", np.int16), ("t", np.int64),
+                                ("p", np.int8)])
+        ev["x"], ev["y"], ev["t"], ev["p"] = x, y, t, p
+        del x, y, t, p
+        size = (W, H, 2)
+        if rep in ("acc", "behi"):
+            def run(e):
+                return TF.to_frame_numpy(e, size, n_time_bins=1)
+        elif rep == "sae":
+            def run(e):
+                return TF.to_timesurface_numpy(e, size, dt=SPAN_US, tau=SPAN_US / 4,
+                                               include_incomplete=True)
+        else:
+            def run(e):
+                return TF.to_voxel_grid_numpy(e, size, n_time_bins=5)
+        fresh = ev.copy()  # tonic's voxel grid rewrites the caller's polarities in place
+        rss0 = rss_bytes()
+        t0 = time.perf_counter()
+        run(fresh)
+        dt = time.perf_counter() - t0
+        return {"events": n, "seconds": dt, "peak_mb": (peak_rss_bytes() - rss0) / 2**20}
+    best = None
+    rss0 = rss_bytes()
+    for _ in range(3):
+        t0 = time.perf_counter()
+        run(*args)
+        dt = time.perf_counter() - t0
+        best = dt if best is None else min(best, dt)
+        if dt > 2.0:
+            break
+    events = len(args[0])
+    return {"events": events, "seconds": best, "peak_mb": (peak_rss_bytes() - rss0) / 2**20}
+
+
+def measure_stream(n: int) -> dict:
+    """The whole render stage on a synthetic event store of the same events."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from mmid.render import EventStore, _options, render_camera, run_render
+
+    x, y, t, p = make_events(n)
+    with tempfile.TemporaryDirectory(prefix="bench_render_") as tmp:
+        tmp = Path(tmp)
+        ev = tmp / "ingest" / "events"
+        ev.mkdir(parents=True)
+        (tmp / "ingest" / "frames").mkdir()
+        pq.write_table(pa.table({"t": t, "x": x, "y": y, "p": p}), ev / "evk4.parquet",
+                       row_group_size=1_000_000, compression="zstd")
+        step = 1000
+        edges = step * np.arange(SPAN_US // step + 2)
+        np.save(ev / "evk4.index.npy", np.searchsorted(t, edges).astype(np.int64))
+        (ev / "evk4.json").write_text(json.dumps({
+            "width": W, "height": H, "count": n, "t0_us": 0, "t1_us": int(t[-1]),
+            "index_step_us": step}))
+        depth_t = 33_333 * np.arange(1, 31, dtype=np.int64)  # 30 Hz: 30 windows of 33 ms
+        pq.write_table(pa.table({"index": np.arange(depth_t.size), "t": depth_t,
+                                 "t_record": depth_t}),
+                       tmp / "ingest" / "frames" / "d435i_depth.parquet")
+        (tmp / "sync.json").write_text(json.dumps({"reference": "d435i", "clocks": {
+            "d435i": {"offset_us": 0, "drift": 0.0},
+            "evk4": {"offset_us": 0, "drift": 0.0}}}))
+        del x, y, t, p
+        # Warm the numba cache on a tiny run, then time the real one.
+        run_render(tmp / "ingest", tmp / "sync.json", tmp / "warm", tmp / "qa_warm",
+                   {"preview_sample": 0, "window_us": 10}, ["evk4"])
+        rss0 = rss_bytes()
+        t0 = time.perf_counter()
+        run_render(tmp / "ingest", tmp / "sync.json", tmp / "render", tmp / "qa", {}, ["evk4"])
+        dt = time.perf_counter() - t0
+        out_mb = sum(f.stat().st_size for f in (tmp / "render" / "evk4").iterdir()) / 2**20
+        # The streaming pass alone (no sample table, meta or preview figure).
+        opts = _options({})
+        t1 = time.perf_counter()
+        render_camera(EventStore(tmp / "ingest", "evk4"), depth_t, 33_333, tmp / "pass", opts)
+        dt_pass = time.perf_counter() - t1
+        return {"events": n, "seconds": dt, "pass_seconds": dt_pass,
+                "peak_mb": (peak_rss_bytes() - rss0) / 2**20, "samples": int(depth_t.size),
+                "output_mb": out_mb}
+
+
+# ---------------------------------------------------------------------------------------------
+# The parent: every measurement in its own process, one table
+
+
+def child(args: list[str]) -> dict:
+    r = subprocess.run([sys.executable, __file__, *args], capture_output=True, text=True)
+    if r.returncode != 0:
+        raise SystemExit(f"child {args} failed:\n{r.stderr}")
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--events", type=int, default=10_000_000)
+    ap.add_argument("--stream", action="store_true", help="also time the whole render stage")
+    ap.add_argument("--child", nargs=2, metavar=("IMPL", "REPR"), help=argparse.SUPPRESS)
+    ap.add_argument("--child-stream", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.child:
+        print(json.dumps(measure(a.child[0], a.child[1], a.events)))
+        return
+    if a.child_stream:
+        print(json.dumps(measure_stream(a.events)))
+        return
+    load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"# bench_render: {a.events:,} events, {W}x{H}, uniform over {SPAN_US} us; "
+          f"{os.cpu_count()} CPUs, load average {load} at start\n")
+    print("| representation | mmid Mev/s | mmid peak MB | numpy Mev/s | numpy peak MB "
+          "| tonic Mev/s | tonic peak MB | mmid / tonic |")
+    print("|---|---|---|---|---|---|---|---|")
+    for rep, impls in ROWS:
+        res = {i: child(["--events", str(a.events), "--child", i, rep]) for i in impls}
+        cells = [rep]
+        for i in ("mmid", "numpy", "tonic"):
+            if i in res:
+                r = res[i]
+                rate = r["events"] / r["seconds"] / 1e6
+                note = f" ({r['events']:,} ev)" if r["events"] != a.events else ""
+                cells += [f"{rate:.1f}{note}", f"{max(r['peak_mb'], 0.0):.0f}"]
+            else:
+                cells += ["-", "-"]
+        if "tonic" in res:
+            ratio = res["tonic"]["seconds"] / res["mmid"]["seconds"]
+            cells.append(f"{ratio:.0f}x ({TONIC_WHAT[rep]})")
+        else:
+            cells.append("-")
+        print("| " + " | ".join(cells) + " |", flush=True)
+    if a.stream:
+        r = child(["--events", str(a.events), "--child-stream"])
+        print(f"\nrender stage (run_render, all six, {r['samples']} windows of 33 ms, Parquet "
+              f"in, .npy out): {r['events'] / r['seconds'] / 1e6:.1f} Mev/s, "
+              f"{r['seconds']:.2f} s with the preview figure; the streaming pass alone "
+              f"{r['events'] / r['pass_seconds'] / 1e6:.1f} Mev/s, {r['pass_seconds']:.2f} s; "
+              f"peak RSS growth {r['peak_mb']:.0f} MB; output {r['output_mb']:.0f} MB")
+
+
+    load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"\nload average {load} at the end")
+
+
+if __name__ == "__main__":
+    main()
