@@ -554,7 +554,8 @@ def _ingest(b: Bag, out: Path, opts: dict) -> dict:
     plan = plan_streams(topics, opts["topics"], str(b.path))
     _check_required(b, plan, opts)
     repairs = Repairs()
-    executor = cf.ThreadPoolExecutor(max_workers=1, thread_name_prefix="parquet")
+    # two writer threads: two cameras compress in parallel; each writer keeps its own order
+    executor = cf.ThreadPoolExecutor(max_workers=2, thread_name_prefix="parquet")
     handlers: dict[str, object] = {}
     split: dict[str, SplitImuHandler] = {}
     infos: dict[str, object] = {}
