@@ -22,9 +22,11 @@ are written in record-time order, as a recorder writes them.
 
 from __future__ import annotations
 
+import heapq
 import logging
 import os
 import shutil
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -34,10 +36,11 @@ from rosbags.rosbag2 import Writer as Writer2
 
 from mmid.errors import ConfigError
 from mmid.io import Progress
+from mmid.rig import CameraModel
 from mmid.rosmsgs import typestore
 from mmid.synth import messages as msgs
 from mmid.synth.clocks import record_times_ns
-from mmid.synth.recording import SynthRecording
+from mmid.synth.recording import EventStream, FrameStream, ImuStream, SynthRecording
 
 log = logging.getLogger(__name__)
 
@@ -84,21 +87,33 @@ def _packets(t: np.ndarray, slice_us: int) -> tuple[np.ndarray, np.ndarray, np.n
 
 
 class _Messages:
-    """Collects (record time, stream, raw bytes); sorted by record time when written."""
+    """Per stream: record times and a lazy sequence of raw messages; merged in record order.
+
+    Each stream's record times are non-decreasing (a topic is a FIFO), so a k-way merge gives
+    the recorder's order without holding every serialized message at once.
+    """
 
     def __init__(self) -> None:
-        self.items: list[tuple[int, int, str, bytes]] = []
+        self.streams: list[tuple[str, np.ndarray, Iterable[bytes]]] = []
 
-    def add(self, record_ns: np.ndarray, stream: str, raws: list[bytes]) -> None:
-        for t, raw in zip(record_ns.tolist(), raws, strict=True):
-            self.items.append((int(t), len(self.items), stream, raw))
+    def add(self, record_ns: np.ndarray, stream: str, raws: Iterable[bytes]) -> None:
+        self.streams.append((stream, record_ns, raws))
 
-    def ordered(self) -> list[tuple[int, int, str, bytes]]:
-        return sorted(self.items, key=lambda it: (it[0], it[1]))
+    def counts(self) -> dict[str, int]:
+        return {stream: int(t.size) for stream, t, _ in self.streams}
+
+    def ordered(self) -> Iterator[tuple[int, str, bytes]]:
+        def one(idx: int, stream: str, t: np.ndarray, raws: Iterable[bytes]) -> Iterator:
+            for k, (tt, raw) in enumerate(zip(t.tolist(), raws, strict=True)):
+                yield int(tt), idx, k, stream, raw
+
+        merged = heapq.merge(*(one(i, s, t, r) for i, (s, t, r) in enumerate(self.streams)))
+        for t, _, _, stream, raw in merged:
+            yield t, stream, raw
 
 
-def build_messages(rec: SynthRecording) -> tuple[list[tuple[int, int, str, bytes]], dict]:
-    """All messages of the bag in record order, and per-stream message counts."""
+def build_messages(rec: SynthRecording) -> tuple[Iterator[tuple[int, str, bytes]], dict]:
+    """All messages of the bag in record order (lazily serialized), and per-stream counts."""
     spec = rec.spec
     ros2 = spec["bag_format"] != "ros1"
     # The 13th child of the seed: make_arrays uses the first twelve.
@@ -119,24 +134,19 @@ def build_messages(rec: SynthRecording) -> tuple[list[tuple[int, int, str, bytes
         fs = rec.frames[stream]
         frame_id = topics[stream][2]
         cam = rec.cameras[stream]
-        raws = [msgs.image(ros2, int(t), frame_id, k, img, enc)
-                for k, (t, img) in enumerate(zip(fs.t, fs.images, strict=True))]
-        out.add(rec_ns(fs.t_ref, latency), stream, raws)
-        infos = [msgs.camera_info(ros2, int(t), frame_id, k, cam) for k, t in enumerate(fs.t)]
-        out.add(rec_ns(fs.t_ref, latency), f"{stream}_info", infos)
+        out.add(rec_ns(fs.t_ref, latency), stream, _images(ros2, fs, frame_id, enc))
+        out.add(rec_ns(fs.t_ref, latency), f"{stream}_info", _infos(ros2, fs, frame_id, cam))
 
     for stream, latency in (("d435i_imu", lat["d435i_imu"]), ("davis_imu", lat["davis"])):
         im = rec.imu[stream]
         frame_id = topics[stream][2]
-        raws = [msgs.imu(ros2, int(t), frame_id, k, g, a) for k, (t, g, a) in
-                enumerate(zip(im.t, im.samples.gyro, im.samples.accel, strict=True))]
-        out.add(rec_ns(im.samples.t_ref_us, latency), stream, raws)
+        out.add(rec_ns(im.samples.t_ref_us, latency), stream, _imus(ros2, im, frame_id))
 
     # Event packets.
     for cam in ("davis", "evk4"):
         e = rec.events[cam]
         stream = f"{cam}_events"
-        _, msgtype, frame_id = topics[stream]
+        frame_id = topics[stream][2]
         if cam == "davis":
             kind, slice_us = "dvs", int(spec["packets"]["davis_us"])
         elif spec["evk4_driver"] == "prophesee":
@@ -144,47 +154,63 @@ def build_messages(rec: SynthRecording) -> tuple[list[tuple[int, int, str, bytes
         else:
             kind, slice_us = "evt3", int(spec["packets"]["evt3_us"])
         starts, ends, slice_end = _packets(e.t, slice_us)
-        prog = Progress(f"synth packets {cam}", total=len(starts), logger=log)
-        raws = []
-        for k, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
-            sl = slice(a, b)
-            if kind == "evt3":
-                payload = msgs.evt3_encode(e.t[sl], e.x[sl], e.y[sl], e.p[sl])
-                raws.append(msgs.event_packet(ros2, int(e.t[a]), frame_id, k, e.height,
-                                              e.width, payload))
-            else:
-                stamp = int(e.t[b - 1]) if kind == "dvs" else int(e.t[a])
-                raws.append(msgs.event_array(ros2, stamp, frame_id, k, e.height, e.width,
-                                             e.t[sl], e.x[sl], e.y[sl], e.p[sl]))
-            prog.update()
-        prog.close()
         ready = rec.clocks[cam].to_ref(slice_end)
-        out.add(rec_ns(ready, lat[cam]), stream, raws)
-    items = out.ordered()
-    counts: dict[str, int] = {}
-    for _, _, stream, _ in items:
-        counts[stream] = counts.get(stream, 0) + 1
-    return items, counts
+        out.add(rec_ns(ready, lat[cam]), stream,
+                _event_packets(ros2, e, kind, frame_id, starts, ends, cam))
+    return out.ordered(), out.counts()
 
 
-def _write_ros1(path: Path, items: list, topics: dict) -> None:
+# Lazy serializers (functions, so each binds its own arguments).
+def _images(ros2: bool, fs: FrameStream, frame_id: str, enc: str) -> Iterator[bytes]:
+    for k, (t, img) in enumerate(zip(fs.t, fs.images, strict=True)):
+        yield msgs.image(ros2, int(t), frame_id, k, img, enc)
+
+
+def _infos(ros2: bool, fs: FrameStream, frame_id: str, cam: CameraModel) -> Iterator[bytes]:
+    for k, t in enumerate(fs.t):
+        yield msgs.camera_info(ros2, int(t), frame_id, k, cam)
+
+
+def _imus(ros2: bool, im: ImuStream, frame_id: str) -> Iterator[bytes]:
+    for k, (t, g, a) in enumerate(zip(im.t, im.samples.gyro, im.samples.accel, strict=True)):
+        yield msgs.imu(ros2, int(t), frame_id, k, g, a)
+
+
+def _event_packets(ros2: bool, e: EventStream, kind: str, frame_id: str, starts: np.ndarray,
+                   ends: np.ndarray, cam: str) -> Iterator[bytes]:
+    """The camera's event messages, one per time slice, serialized as they are written."""
+    prog = Progress(f"synth packets {cam}", total=len(starts), logger=log)
+    for k, (a, b) in enumerate(zip(starts.tolist(), ends.tolist(), strict=True)):
+        sl = slice(a, b)
+        if kind == "evt3":
+            payload = msgs.evt3_encode(e.t[sl], e.x[sl], e.y[sl], e.p[sl])
+            yield msgs.event_packet(ros2, int(e.t[a]), frame_id, k, e.height, e.width, payload)
+        else:
+            stamp = int(e.t[b - 1]) if kind == "dvs" else int(e.t[a])
+            yield msgs.event_array(ros2, stamp, frame_id, k, e.height, e.width,
+                                   e.t[sl], e.x[sl], e.y[sl], e.p[sl])
+        prog.update()
+    prog.close()
+
+
+def _write_ros1(path: Path, items: Iterable, topics: dict) -> None:
     store = typestore(False)
     with Writer1(path) as writer:
         conns = {}
         for stream, (topic, msgtype, _) in topics.items():
             conns[stream] = writer.add_connection(topic, msgtype, typestore=store)
-        for t, _, stream, raw in items:
+        for t, stream, raw in items:
             writer.write(conns[stream], t, raw)
 
 
-def _write_ros2(path: Path, items: list, topics: dict, storage: StoragePlugin) -> None:
+def _write_ros2(path: Path, items: Iterable, topics: dict, storage: StoragePlugin) -> None:
     store = typestore(True)
     writer = Writer2(path, version=8, storage_plugin=storage)
     with writer:
         conns = {}
         for stream, (topic, msgtype, _) in topics.items():
             conns[stream] = writer.add_connection(topic, msgtype, typestore=store)
-        for t, _, stream, raw in items:
+        for t, stream, raw in items:
             writer.write(conns[stream], t, raw)
 
 
