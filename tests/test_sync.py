@@ -11,7 +11,19 @@ import pyarrow.parquet as pq
 import pytest
 
 from mmid.errors import SyncError
-from mmid.sync import ClockMap, load_sync, nearest_frames, sample_times
+from mmid.sync import (
+    ClockMap,
+    Series,
+    bin_events,
+    find_peak,
+    huber_line,
+    load_sync,
+    ncc_lags,
+    ncc_window,
+    nearest_frames,
+    resample,
+    sample_times,
+)
 
 
 def test_clockmap_round_trip_large_times() -> None:
@@ -73,3 +85,68 @@ def test_load_sync(tmp_path: Path) -> None:
     p.write_text(json.dumps({"clocks": {"d435i": {"offset_us": 0}}}))
     with pytest.raises(SyncError, match="clocks.d435i"):
         load_sync(p)
+
+
+def test_ncc_lags_matches_direct_sums() -> None:
+    rng = np.random.default_rng(1)
+    a = Series(rng.normal(size=300), rng.random(300) > 0.1, 0.0, 1.0)
+    b = Series(rng.normal(size=250), rng.random(250) > 0.1, 0.0, 1.0)
+    a = Series(np.where(a.valid, a.values, 0.0), a.valid, 0.0, 1.0)
+    b = Series(np.where(b.valid, b.values, 0.0), b.valid, 0.0, 1.0)
+    lags = np.arange(-40, 41)
+    fft = ncc_lags(a, b, lags, 10)
+    direct = ncc_window(a, b, 0, a.values.size, lags, 10)
+    np.testing.assert_allclose(fft, direct, atol=1e-9)
+    for i, lag in enumerate(lags[::20]):
+        k = np.arange(300)
+        j = k - lag
+        m = (j >= 0) & (j < 250)
+        m[m] &= a.valid[k[m]] & b.valid[j[m]]
+        r = np.corrcoef(a.values[k[m]], b.values[j[m]])[0, 1]
+        assert abs(fft[i * 20] - r) < 1e-9
+
+
+def test_find_peak_subsample_and_second_peak() -> None:
+    offs = np.arange(-300, 301) * 1000.0
+    true = 12_345.0
+    r = np.exp(-0.5 * ((offs - true) / 40_000.0) ** 2) + 0.4 * np.exp(
+        -0.5 * ((offs + 200_000.0) / 10_000.0) ** 2)
+    p = find_peak(offs, r)
+    assert abs(p.offset_us - true) < 20.0
+    assert abs(p.second_offset_us + 200_000.0) <= 1000.0
+    assert p.ratio == pytest.approx(p.height / p.second)
+    assert not p.at_edge and p.sharpness_per_ms2 > 0
+    edge = find_peak(offs, np.linspace(0, 1, offs.size))
+    assert edge.at_edge
+
+
+def test_huber_line_ignores_outliers() -> None:
+    rng = np.random.default_rng(2)
+    x = np.linspace(1e8, 1.3e8, 30)
+    y = 5000.0 + 40e-6 * (x - 1e8) + rng.normal(0, 20, x.size)
+    y[[3, 17]] += 8000.0
+    fit = huber_line(x, y)
+    assert abs(fit.slope - 40e-6) < 3e-6
+    assert not fit.inliers[3] and not fit.inliers[17] and fit.inliers.sum() == 28
+    clock = fit.clock()
+    t = np.array([1e8, 1.2e8])
+    np.testing.assert_allclose(clock.to_ref(t) - t, 5000.0 + 40e-6 * (t - 1e8), atol=30)
+
+
+def test_resample_and_bin_events() -> None:
+    t = np.array([0.0, 10.0, 20.0, 100.0, 110.0])
+    s = resample(t, t * 2, 0.0, 5.0, 25, max_gap_us=30.0)
+    assert s.valid[:5].all() and not s.valid[5:20].any() and s.valid[20:23].all()
+    assert s.values[1] == 10.0 and not s.valid[23:].any()
+    clock = ClockMap(1000.0, 0.0)
+    ev = bin_events([np.array([0, 4, 5, 9]), np.array([10, 10])], 1000.0, 10.0, 3,
+                    (995.0, 1015.0), clock)
+    # Bins centred at 1000, 1010, 1020 (reference clock), each [c - 5, c + 5).
+    assert ev.values.tolist() == [2.0, 4.0, 0.0] and ev.valid.tolist() == [True, True, False]
+
+
+def test_schema_defaults_mirror_the_module() -> None:
+    from mmid.config import load_config
+    from mmid.sync import DEFAULT_OPTIONS
+
+    assert load_config({})["sync"] == DEFAULT_OPTIONS

@@ -206,11 +206,11 @@ def resample(t: np.ndarray, v: np.ndarray, t0: float, step: float, n: int,
     t = np.asarray(t, dtype=np.float64)
     g = t0 + step * np.arange(n)
     values = np.interp(g, t, v)
-    right = np.searchsorted(t, g, side="left")
-    inside = (right > 0) & (right < t.size) | (g == t[0])
-    left = np.clip(right - 1, 0, t.size - 1)
-    gap = t[np.clip(right, 0, t.size - 1)] - t[left]
-    valid = inside & (gap <= max_gap_us)
+    right = np.searchsorted(t, g, side="right")
+    left = right - 1
+    exact = (left >= 0) & (t[np.maximum(left, 0)] == g)
+    gap = t[np.minimum(right, t.size - 1)] - t[np.maximum(left, 0)]
+    valid = (g >= t[0]) & (g <= t[-1]) & (exact | (gap <= max_gap_us))
     return Series(np.where(valid, values, 0.0), valid, t0, step)
 
 
@@ -298,10 +298,10 @@ def bin_events(chunks, t0: float, step: float, n: int, span: tuple[float, float]
 # --------------------------------------------------------------------------------------------
 
 def _cross(f: np.ndarray, g: np.ndarray, lags: np.ndarray) -> np.ndarray:
-    """sum_k f[k] g[k - L] for each L in ``lags``."""
-    from scipy.signal import correlate
-
-    full = correlate(f, g, mode="full", method="fft")
+    """sum_k f[k] g[k - L] for each L in ``lags`` (FFT convolution with the reversed g)."""
+    size = f.size + g.size - 1
+    nfft = 1 << max(int(size - 1).bit_length(), 1)
+    full = np.fft.irfft(np.fft.rfft(f, nfft) * np.fft.rfft(g[::-1], nfft), nfft)[:size]
     idx = lags + g.size - 1
     ok = (idx >= 0) & (idx < full.size)
     out = np.zeros(lags.size)
@@ -836,6 +836,17 @@ def _override(entry: dict, est: Estimate | None, failures: list[str], manual_us:
     return entry
 
 
+def _manual_value(name: str, value: object) -> float | None:
+    """A manual offset as the sequence sheet gives it: a number, or empty/None (estimate)."""
+    if value is None or (isinstance(value, str) and not value.strip()):
+        return None
+    try:
+        return float(value)
+    except (TypeError, ValueError):
+        raise SyncError(f"manual {name} offset {value!r} is not a number of microseconds") \
+            from None
+
+
 @dataclass
 class SyncResult:
     doc: dict
@@ -849,7 +860,7 @@ def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
     """All clock mappings of a recording: the sync.json document, the estimates behind it and
     the failures that no manual offset covers (empty: the document is good)."""
     opts = {**DEFAULT_OPTIONS, **(options or {})}
-    manual = manual or {}
+    manual = {name: _manual_value(name, (manual or {}).get(name)) for name in ("davis", "evk4")}
     clocks: dict = {REFERENCE: {"offset_us": 0, "drift": 0.0, "method": "reference"}}
     estimates: list[Estimate] = []
     failures: list[str] = []
@@ -940,9 +951,14 @@ def plot_sync(estimates: list[Estimate], path: Path, title: str) -> None:
         w = est.windows
         if w is not None and w.ok.size:
             t0 = float(w.t_sensor.min())
-            mid = est.fit.c0 if est.fit is not None else float(np.nanmedian(w.offset_us))
+            finite = w.offset_us[np.isfinite(w.offset_us)]
+            mid = est.fit.c0 if est.fit is not None else \
+                float(np.median(finite)) if finite.size else 0.0
             x = (w.t_sensor - t0) / 1e6
             ax_w.plot(x[w.ok], w.offset_us[w.ok] - mid, "o", ms=3, label="window offsets")
+            if not w.ok.any():
+                ax_w.text(0.5, 0.5, "no window with a clear peak", transform=ax_w.transAxes,
+                          ha="center")
             if (~w.ok).any():
                 ax_w.plot(x[~w.ok], np.zeros((~w.ok).sum()), "rx", ms=4,
                           label="rejected windows")
@@ -958,7 +974,9 @@ def plot_sync(estimates: list[Estimate], path: Path, title: str) -> None:
         if est.failures:
             ax_w.set_title("FAILED: " + "; ".join(est.failures)[:110], fontsize=7, color="red")
     fig.suptitle(title, fontsize=10)
-    fig.tight_layout()
+    # Fixed margins: tight_layout would draw the figure once more just to measure it.
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1 / rows, top=1 - 0.25 / rows,
+                        hspace=0.55, wspace=0.22)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=80, metadata={"Software": None})
     plt.close(fig)

@@ -1,0 +1,12 @@
+"""Thin wrapper of the sync rule: the snakemake object to mmid.sync.run_sync."""
+from mmid.io import setup_logging
+
+setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+
+from pathlib import Path  # noqa: E402
+
+from mmid.sync import run_sync  # noqa: E402
+
+sm = snakemake  # noqa: F821
+run_sync(Path(sm.input.ingest), Path(sm.output.sync), Path(sm.output.qa),
+         dict(sm.params.options), dict(sm.params.manual))
