@@ -187,3 +187,51 @@ def test_evt3_from_the_synth_writer_comes_back_in_the_evk4_clock(tmp_path):
     ev = _table(tmp_path / "out", "events/evk4.parquet")
     order = np.argsort(t, kind="stable")
     assert ev["t"] == t[order].tolist() and ev["x"] == x[order].tolist()
+
+
+def test_mcap_fast_path_reads_what_rosbags_reads(tmp_path):
+    from mmid.ingest.bagio import open_bag
+
+    bag, _ = rig_bag(tmp_path / "rig", "mcap")
+    with open_bag(bag) as b:
+        topics = set(b.topics)
+        fast = [(t, ts, bytes(raw)) for t, ts, raw in b.messages(topics)]
+        conns = [c for c in b.reader.connections if c.topic in topics]
+        generic = [(t, ts, bytes(raw)) for t, ts, raw in b._rosbags_messages(conns)]
+    assert b.mcap_files() and len(fast) == len(generic) == 260
+    assert sorted(fast) == sorted(generic)
+
+
+def test_unclaimed_event_topics_get_streams_named_after_them_and_overrides_merge(tmp_path):
+    ts = store(False)
+    t = np.arange(10, 20)
+    msg = event_array(ts, "dvs_msgs", t, t, t, t % 2)
+    bag = write_bag(tmp_path / "a.bag", "ros1", [("/left/events", "dvs_msgs/msg/EventArray", 1, msg),
+                                                 ("/dvs/events", "dvs_msgs/msg/EventArray", 2, msg)])
+    report = run_ingest(bag, tmp_path / "out", {})
+    assert report["plan"]["events"] == {"davis": "/dvs/events", "left_events": "/left/events"}
+    assert (tmp_path / "out" / "events" / "left_events.parquet").is_file()
+    # an override names only what differs: /left/events becomes the DAVIS, defaults stay
+    report = run_ingest(bag, tmp_path / "out2", {"topics": {"events": {"davis": ["/left/events"]}}})
+    assert report["plan"]["events"] == {"davis": "/left/events", "dvs_events": "/dvs/events"}
+    assert report["plan"]["auto_events"] == ["dvs_events"]
+
+
+def test_compressed_images(tmp_path):
+    import cv2
+
+    ts = store(False)
+    CI = ts.types["sensor_msgs/msg/CompressedImage"]
+    rgb = np.random.default_rng(6).integers(0, 256, (8, 10, 3), dtype=np.uint8)
+    depth = np.arange(80, dtype=np.uint16).reshape(8, 10) * 300
+    png = cv2.imencode(".png", rgb[:, :, ::-1])[1].ravel()  # OpenCV encodes BGR
+    dpng = np.concatenate([np.zeros(12, np.uint8), cv2.imencode(".png", depth)[1].ravel()])
+    from test_ingest_util import header
+
+    msgs = [("/camera/color/image_raw/compressed", "sensor_msgs/msg/CompressedImage", 1,
+             CI(header=header(ts, 5), format="rgb8; png compressed bgr8", data=png)),
+            ("/camera/depth/image_rect_raw/compressedDepth", "sensor_msgs/msg/CompressedImage", 2,
+             CI(header=header(ts, 5), format="16UC1; compressedDepth png", data=dpng))]
+    run_ingest(write_bag(tmp_path / "c.bag", "ros1", msgs), tmp_path / "out", {})
+    assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_color.npy")[0], rgb)
+    assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_depth.npy")[0], depth)

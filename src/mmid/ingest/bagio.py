@@ -14,6 +14,7 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
 from rosbags.highlevel import AnyReader
 
 from mmid.errors import BagError
@@ -88,14 +89,34 @@ class Bag:
         return REALSENSE_SDK_MARKER in self.topics and any(
             t.startswith("/device_0/") for t in self.topics)
 
+    def mcap_files(self) -> list[Path]:
+        """The .mcap files of an mcap recording (bare file or rosbag2 directory), else []."""
+        if self.format == "mcap":
+            return [self.path]
+        if self.format == "rosbag2":
+            loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+            try:
+                meta = yaml.load((self.path / "metadata.yaml").read_text(), Loader=loader)
+                info = meta["rosbag2_bagfile_information"]
+                if info.get("storage_identifier") == "mcap":
+                    return [self.path / Path(f).name for f in info["relative_file_paths"]]
+            except (OSError, KeyError, TypeError, yaml.YAMLError):
+                return []  # rosbags opened it; let rosbags read it
+        return []
+
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
-        """(topic, record time ns, raw bytes) in record-time order, for ``topics``."""
+        """(topic, record time ns, raw bytes) in record-time order, for ``topics``.
+
+        mcap files are read with the mcap package (faster than the generic path); everything
+        else through rosbags.
+        """
         conns = [c for c in self.reader.connections if c.topic in topics]
         if not conns:
             return
+        files = self.mcap_files()
+        it = self._mcap_messages(files, topics) if files else self._rosbags_messages(conns)
         n = 0
         last = None
-        it = self.reader.messages(connections=conns)
         while True:
             try:
                 item = next(it)
@@ -106,10 +127,26 @@ class Bag:
                          else "before the first message")
                 raise BagError(f"{self.path}: damaged or truncated recording, reading failed "
                                f"{where}: {type(exc).__name__}: {exc}") from exc
-            conn, t, raw = item
+            topic, t, raw = item
             n += 1
             last = t
+            yield topic, t, raw
+
+    def _rosbags_messages(self, conns: list) -> Iterator[tuple[str, int, bytes]]:
+        for conn, t, raw in self.reader.messages(connections=conns):
             yield conn.topic, t, raw
+
+    @staticmethod
+    def _mcap_messages(files: list[Path], topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+        from mcap.reader import make_reader
+
+        # a split recording's files follow each other in time
+        for path in files:
+            with open(path, "rb") as f:
+                reader = make_reader(f)
+                for _, channel, msg in reader.iter_messages(topics=sorted(topics),
+                                                            log_time_order=True):
+                    yield channel.topic, msg.log_time, msg.data
 
     def deserialize(self, raw: bytes, msgtype: str) -> object:
         return self.reader.deserialize(raw, msgtype)

@@ -34,7 +34,7 @@ from mmid.ingest.store import (
     save_npy,
     shrink_npy,
 )
-from mmid.ingest.streams import Plan, plan_streams
+from mmid.ingest.streams import Plan, merge_topics, plan_streams
 from mmid.io import Progress, atomic_path, write_json
 from mmid.rosmsgs import EVENT_ARRAY_TYPES
 
@@ -55,10 +55,18 @@ def _section_schema() -> dict:
 
 
 def default_options(options: dict | None = None) -> dict:
-    """``options`` (a config["ingest"] section, possibly partial) with schema defaults filled."""
+    """``options`` (a config["ingest"] section, possibly partial) with schema defaults filled.
+
+    A ``topics`` mapping given there is merged onto the drivers' defaults per stream (a
+    stream listed replaces its candidates; ``[]`` switches it off), so a recording's
+    overrides need only name what differs.
+    """
     from mmid.config import validate
 
-    return validate(dict(options or {}), _section_schema(), "ingest options")
+    opts = validate(dict(options or {}), _section_schema(), "ingest options")
+    defaults = _section_schema()["properties"]["topics"]["default"]
+    opts["topics"] = merge_topics(defaults, opts["topics"])
+    return opts
 
 
 def _stamp_us(header: object) -> int:

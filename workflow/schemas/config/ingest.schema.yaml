@@ -12,7 +12,9 @@ properties:
     description: >
       Stream name -> candidate topics, per kind. Defaults are the drivers' topics
       (realsense-ros, RealSense SDK bags, rpg_dvs_ros, prophesee_ros_driver, metavision_driver).
-      Event topics no stream claims become camera streams named after their topic.
+      What is given here is merged onto the defaults per stream (a listed stream replaces its
+      candidates, [] switches it off). Event topics no stream claims become camera streams
+      named after their topic.
     default:
       events:
         davis: [/dvs/events]
