@@ -180,9 +180,13 @@ def test_build_verifies_and_leaves_raw_untouched(built):
 def test_touching_raw_rebuilds_nothing_adding_a_row_rebuilds_only_it(built):
     d, _ = built
     # Bring the aggregate up to date first: config sections other engineers add to the shared
-    # checkout meanwhile are (rightly) params of the aggregate.
-    _smk(d)
-    os.utime(d / "raw" / "rec_a.bag")
+    # checkout meanwhile are (rightly) params of the aggregate, so a schema landing between
+    # the two calls gets one more try; a touch that rebuilds would fail all of them.
+    for _ in range(3):
+        _smk(d)
+        os.utime(d / "raw" / "rec_a.bag")
+        if _jobs(d) == {}:
+            break
     assert _jobs(d) == {}, _jobs.last_output[-3000:]
     _setup(d, ["rec_a", "rec_b", "rec_new"])
     assert _jobs(d) == {"upstream": 1, "export": 1, "publish": 1, "qa_figures": 1,

@@ -80,8 +80,6 @@ rule release_data:
     params:
         version=VERSION,
         rows=lambda w: {r: SEQ[r] for r in RECS if r not in CONFIG["release"]["exclude"]},
-        recordings_dir=f"{RELEASE}/recordings",
-        out_dir=RELEASE,
         options=CONFIG["release"],
         config=CONFIG,
     log:

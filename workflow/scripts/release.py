@@ -15,6 +15,7 @@ if sm.rule == "qa_figures":
         with atomic_path(dst) as tmp:
             shutil.copyfile(src, tmp)
 else:
-    build_release(sm.params.version, dict(sm.params.rows), Path(sm.params.recordings_dir),
-                  Path(sm.params.out_dir), dict(sm.params.options), dict(sm.params.config))
+    out_dir = Path(sm.output.sums).parent  # release/{version}/
+    build_release(sm.params.version, dict(sm.params.rows), out_dir / "recordings", out_dir,
+                  dict(sm.params.options), dict(sm.params.config))
     stats_figure(Path(sm.output.stats_json), Path(sm.output.figure))
