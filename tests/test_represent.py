@@ -257,3 +257,24 @@ def test_bad_window_and_bins():
         R.voxel_grid(*_ev(), 3, 2, 0, 5, bins=0)
     with pytest.raises(R.EventError, match="event 1"):
         R.ErosSurface(3, 2).update(np.array([0, 5]), np.array([0, 0]))
+
+
+def test_scratch_reuse_across_sparse_and_dense_windows():
+    # Few events take the sparse path (clear what the last window touched), many the dense
+    # one; a reused scratch must give what a fresh call gives, whatever the sequence.
+    rng = np.random.default_rng(11)
+    width, height = 8, 6
+    scratch = R.WindowScratch(width, height, ["acc", "sae", "behi", "tencode", "voxel"], 3)
+    for n in (3, 40, 0, 5, 100, 2, 2, 11):
+        x = rng.integers(0, width, n).astype(np.uint16)
+        y = rng.integers(0, height, n).astype(np.uint16)
+        t = np.sort(rng.integers(0, 50, n)).astype(np.int64)
+        p = rng.integers(0, 2, n).astype(np.uint8)
+        scratch.render(x, y, t, p, 0, 50)
+        args = (x, y, t, p, width, height, 0, 50)
+        assert np.array_equal(scratch.acc, R.accumulated_polarity(*args))
+        assert np.array_equal(scratch.sae, R.sae(*args))
+        assert np.array_equal(scratch.behi, R.behi(*args))
+        assert np.array_equal(scratch.tencode, R.tencode(*args))
+        assert np.array_equal(scratch.voxel, R.voxel_grid(*args, bins=3))
+        assert (scratch.last == -1).all() and not scratch.count.any()

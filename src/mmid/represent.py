@@ -48,6 +48,7 @@ REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
 
 # Bits of the window kernel's ``flags``: which outputs to compute.
 _ACC, _SAE, _BEHI, _TENC, _VOX = 1, 2, 4, 8, 16
+_SPARSE = 32  # outputs arrive zeroed; write only the pixels events touched
 _T_MIN = np.iinfo(np.int64).min
 
 
@@ -162,21 +163,25 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    ``last`` (int32, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found.
+    ``last`` (int32, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found. With
+    the ``_SPARSE`` flag the outputs must arrive all zero and only touched pixels are written;
+    without it every pixel is written.
     """
     n = t.size
     height, width = last.shape
     do_acc = (flags & 1) != 0
-    need_last = (flags & (2 | 4 | 8)) != 0
+    sparse = (flags & _SPARSE) != 0
     if (flags & 16) == 0:
         for i in range(n):
-            if need_last:
-                last[y[i], x[i]] = i  # time-sorted input: the final write is the latest event
+            # Time-sorted input: the final write is the latest event. Every touched pixel
+            # has ``last`` set, which is how the output pass finds it.
+            last[y[i], x[i]] = i
             if do_acc:
                 count[y[i], x[i]] += 1 if p[i] != 0 else -1
     else:
         bins = vox.shape[0]
-        vox[:] = 0.0
+        if not sparse:
+            vox[:] = 0.0
         t0 = t[0] if n > 0 else 0
         span = t[n - 1] - t0 if n > 0 else 0
         denom = float(span) if span != 0 else 1.0
@@ -200,8 +205,7 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                 yi = y[i]
                 on = p[i] != 0
                 vox[b, yi, xi] += (1.0 if on else -1.0) * (1.0 - (ts - b))
-                if need_last:
-                    last[yi, xi] = i
+                last[yi, xi] = i
                 if do_acc:
                     count[yi, xi] += 1 if on else -1
                 i += 1
@@ -212,43 +216,77 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
             prev_a = a
             prev_b = i
     span_w = t_end - t_start
-    do_sae = (flags & 2) != 0
-    do_behi = (flags & 4) != 0
-    do_tenc = (flags & 8) != 0
+    if sparse:
+        # Outputs arrive zeroed: visit each touched pixel once, through its latest event.
+        for i in range(n):
+            r = y[i]
+            c = x[i]
+            if last[r, c] == i:
+                _put_pixel(r, c, i, t, p, t_start, t_end, span_w, flags, last, count,
+                           acc, sae, behi, tenc)
+        return
     for r in range(height):
         for c in range(width):
-            if do_acc:
-                s = count[r, c]
-                acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-                count[r, c] = 0
-            if not need_last:
-                continue
             j = last[r, c]
-            if j < 0:
-                if do_sae:
-                    sae[r, c] = 0.0
-                if do_behi:
-                    behi[r, c] = 0
-                if do_tenc:
-                    tenc[r, c, 0] = 0
-                    tenc[r, c, 1] = 0
-                    tenc[r, c, 2] = 0
+            if j >= 0:
+                _put_pixel(r, c, j, t, p, t_start, t_end, span_w, flags, last, count,
+                           acc, sae, behi, tenc)
                 continue
-            last[r, c] = -1
-            tj = t[j]
-            if do_sae:
-                sae[r, c] = float(tj - t_start) / float(span_w)
-            if do_behi:
-                behi[r, c] = 1
-            if do_tenc:
-                g = (510 * (t_end - tj) + span_w) // (2 * span_w)
-                tenc[r, c, 1] = g
-                if p[j] != 0:
-                    tenc[r, c, 0] = 0
-                    tenc[r, c, 2] = 255
-                else:
-                    tenc[r, c, 0] = 255
-                    tenc[r, c, 2] = 0
+            if do_acc:
+                acc[r, c] = 0
+            if (flags & 2) != 0:
+                sae[r, c] = 0.0
+            if (flags & 4) != 0:
+                behi[r, c] = 0
+            if (flags & 8) != 0:
+                tenc[r, c, 0] = 0
+                tenc[r, c, 1] = 0
+                tenc[r, c, 2] = 0
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _put_pixel(r, c, j, t, p, t_start, t_end, span_w, flags, last, count,
+               acc, sae, behi, tenc):  # pragma: no cover - compiled
+    """Write the outputs of a pixel whose latest event is ``j``; reset its scratch."""
+    last[r, c] = -1
+    if (flags & 1) != 0:
+        s = count[r, c]
+        acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
+        count[r, c] = 0
+    tj = t[j]
+    if (flags & 2) != 0:
+        sae[r, c] = float(tj - t_start) / float(span_w)
+    if (flags & 4) != 0:
+        behi[r, c] = 1
+    if (flags & 8) != 0:
+        tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
+        if p[j] != 0:
+            tenc[r, c, 0] = 0
+            tenc[r, c, 2] = 255
+        else:
+            tenc[r, c, 0] = 255
+            tenc[r, c, 2] = 0
+
+
+@numba.njit(cache=True, nogil=True)
+def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
+    """Zero the output pixels these events touched (all voxel bins included)."""
+    for i in range(x.size):
+        r = y[i]
+        c = x[i]
+        if (flags & 1) != 0:
+            acc[r, c] = 0
+        if (flags & 2) != 0:
+            sae[r, c] = 0.0
+        if (flags & 4) != 0:
+            behi[r, c] = 0
+        if (flags & 8) != 0:
+            tenc[r, c, 0] = 0
+            tenc[r, c, 1] = 0
+            tenc[r, c, 2] = 0
+        if (flags & 16) != 0:
+            for b in range(vox.shape[0]):
+                vox[b, r, c] = 0.0
 
 
 class WindowScratch:
@@ -275,15 +313,29 @@ class WindowScratch:
         self.behi = buf("behi", _BEHI, shape, np.uint8)
         self.tencode = buf("tencode", _TENC, (height, width, 3), np.uint8)
         self.voxel = buf("voxel", _VOX, (bins, height, width), np.float32)
+        self._clean = True  # all outputs zero
+        self._touched: tuple[np.ndarray, np.ndarray] | None = None  # (x, y) of a sparse fill
 
     def render(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
                t_start: int, t_end: int) -> None:
         """Fill the buffers from canonical, checked events of exactly one window."""
         if t.size >= 2**31:
             raise ConfigError(f"{t.size} events in one window: at most 2**31 - 1 per call")
-        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), self.flags,
-                       self.last, self.count, self.acc, self.sae, self.behi, self.tencode,
-                       self.voxel)
+        # Few events: clear what the last window touched and write only touched pixels, so a
+        # window costs in proportion to its events, not to the sensor size.
+        sparse = 4 * t.size < self.width * self.height
+        if sparse and not self._clean:
+            if self._touched is not None:
+                _clear_kernel(*self._touched, self.flags, self.acc, self.sae, self.behi,
+                              self.tencode, self.voxel)
+            else:
+                for a in self.outputs().values():
+                    a.fill(0)
+        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end),
+                       self.flags | (_SPARSE if sparse else 0), self.last, self.count,
+                       self.acc, self.sae, self.behi, self.tencode, self.voxel)
+        self._clean = False
+        self._touched = (x, y) if sparse else None
 
     def outputs(self) -> dict[str, np.ndarray]:
         names = {"acc": _ACC, "sae": _SAE, "behi": _BEHI, "tencode": _TENC, "voxel": _VOX}
