@@ -92,6 +92,31 @@ def homography_to_rotation(h: np.ndarray, k1: np.ndarray, k2: np.ndarray) -> np.
     return project_to_so3(m)
 
 
+def rotation_between_rays(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Rotation R minimising sum |b_i - R a_i|^2 over unit rays (Kabsch / Wahba)."""
+    a = a / np.linalg.norm(a, axis=1, keepdims=True)
+    b = b / np.linalg.norm(b, axis=1, keepdims=True)
+    return project_to_so3(b.T @ a)
+
+
+def rotation_from_warp(w: np.ndarray, k: np.ndarray, mask: np.ndarray,
+                       step: int = 8) -> np.ndarray:
+    """The rotation whose image motion best matches an image warp (2x3 or 3x3) over ``mask``.
+
+    A Euclidean or affine warp is no rotation homography, and projecting its matrix onto SO(3)
+    halves the pan and tilt; fitting rays through the warped pixels does not.
+    """
+    wm = np.eye(3)
+    wm[: w.shape[0]] = w
+    v, u = np.nonzero(mask[::step, ::step])
+    x = np.stack([u * step, v * step, np.ones(u.size)], 1).astype(np.float64)
+    if x.shape[0] < 3:
+        raise CalibrationError("warp-to-rotation: too few valid pixels")
+    y = x @ wm.T
+    kinv = np.linalg.inv(k)
+    return rotation_between_rays(x @ kinv.T, (y / y[:, 2:3]) @ kinv.T)
+
+
 def rotation_vector(r: np.ndarray) -> np.ndarray:
     v, _ = cv2.Rodrigues(np.asarray(r, dtype=np.float64))
     return v.ravel()
@@ -160,6 +185,30 @@ def log_edges(grey_img: np.ndarray, mask: np.ndarray) -> np.ndarray:
     return np.sqrt(gx * gx + gy * gy)
 
 
+def predicted_events(grey_img: np.ndarray, mask: np.ndarray, pin: CameraModel,
+                     omega_cam: np.ndarray | None, min_rate: float = 0.1) -> np.ndarray:
+    """Where events fire: |grad log I . flow| for the rotational flow of ``omega_cam`` (rad/s,
+    camera frame), or |grad log I| when the rotation is too slow to dominate the flow.
+
+    Edges parallel to the motion make no events; predicting that keeps them from pulling the
+    alignment.
+    """
+    lg = np.log(np.maximum(grey_img.astype(np.float32), 1.0) / 255.0)
+    lg = masked_blur(lg, mask, 0.7)
+    gx = cv2.Sobel(lg, cv2.CV_32F, 1, 0, ksize=3) / 8
+    gy = cv2.Sobel(lg, cv2.CV_32F, 0, 1, ksize=3) / 8
+    if omega_cam is None or np.linalg.norm(omega_cam) < min_rate:
+        return np.sqrt(gx * gx + gy * gy)
+    r = pin.rays()
+    pdot = -np.cross(np.asarray(omega_cam, dtype=np.float64), r)  # static points, rotating camera
+    fx, fy = pin.K[0, 0], pin.K[1, 1]
+    du = fx * (pdot[..., 0] - r[..., 0] * pdot[..., 2])
+    dv = fy * (pdot[..., 1] - r[..., 1] * pdot[..., 2])
+    speed = np.sqrt(du * du + dv * dv)
+    speed = np.where(speed > 0, speed, 1.0)
+    return np.abs(gx * du / speed + gy * dv / speed).astype(np.float32)
+
+
 def observed_feature(kind: str, img: np.ndarray) -> np.ndarray:
     """The signal compared with the prediction: APS grey, or compressed event counts."""
     if kind == "grey":
@@ -198,6 +247,8 @@ class Pair:
     observed: np.ndarray  # camera image as recorded (distorted): APS grey or event counts
     kind: str  # "grey" or "events"
     where: str = ""  # recording and sample, for messages
+    omega_ref: np.ndarray | None = None  # rig angular velocity at the RGB time (rad/s, ref frame)
+    dt_us: float = 0.0  # observation time minus RGB time (reference clock)
 
 
 @dataclass
@@ -224,6 +275,9 @@ class Prepared:
     obs_grey: np.ndarray  # uint8, for feature matching / figures
     kind: str
     where: str
+    motion: np.ndarray  # rotation of the camera from the RGB time to the observation's
+    fine_pred: np.ndarray  # what the fine stage compares: log-intensity edges (grey) or the
+    fine_obs: np.ndarray  # predicted event image (events), and the observation's counterpart
 
 
 def prepare_pair(pair: Pair, geo: Geometry, T_cam_ref: np.ndarray) -> Prepared:  # noqa: N803
@@ -241,26 +295,43 @@ def prepare_pair(pair: Pair, geo: Geometry, T_cam_ref: np.ndarray) -> Prepared: 
     g = grey(rgb)
     valid = (depth > 0) & rgb.any(axis=2)
     valid = cv2.erode(valid.astype(np.uint8), np.ones((5, 5), np.uint8)) > 0
+    omega_cam = None
+    motion = np.eye(3)
+    if pair.omega_ref is not None:
+        omega_cam = T_cam_ref[:3, :3] @ np.asarray(pair.omega_ref, dtype=np.float64)
+        # body-frame rotation over dt: static points turn the other way in the camera
+        motion = rotation_from_vector(-omega_cam * pair.dt_us * 1e-6)
     obs_img, obs_valid = undistort_image(pair.observed, geo.cam)
     obs_valid = cv2.erode(obs_valid.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     if pair.kind == "grey":
         pred = g
         obs_grey = np.clip(obs_img, 0, 255).astype(np.uint8)
     else:
-        pred = log_edges(g, valid)
+        pred = predicted_events(g, valid, pin, omega_cam)
         o = observed_feature("events", obs_img)
         top = float(np.percentile(o[obs_valid], 99.5)) if obs_valid.any() else 1.0
         obs_grey = np.clip(o * 255 / max(top, 1e-6), 0, 255).astype(np.uint8)
     obs = observed_feature(pair.kind, obs_img) if pair.kind == "events" else obs_img
+    if pair.kind == "grey":
+        # edges, not intensities: the APS and the colour camera's grey differ per surface
+        # (tint, response), which no global gain absorbs, while their edges sit together
+        fine_pred, fine_obs = log_edges(g, valid), log_edges(obs_img, obs_valid)
+    else:
+        fine_pred, fine_obs = pred, obs
     return Prepared(depth, pred.astype(np.float32), valid,
                     np.clip(g, 0, 255).astype(np.uint8), obs.astype(np.float32), obs_valid,
-                    obs_grey, pair.kind, pair.where)
+                    obs_grey, pair.kind, pair.where, motion, fine_pred.astype(np.float32),
+                    fine_obs.astype(np.float32))
 
 
 def coarse_rotation(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
     """Rotation correction of one pair from a homography (pred -> obs), or None and why."""
     if p.kind == "grey":
-        return _rotation_from_features(p, k)
+        r, why = _rotation_from_features(p, k)
+        if r is not None:
+            return r, why
+        r, why_ecc = _rotation_from_ecc(p, k)
+        return r, f"{why}; {why_ecc}"
     return _rotation_from_ecc(p, k)
 
 
@@ -279,7 +350,7 @@ def _rotation_from_features(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | No
     h, inl = cv2.findHomography(a, b, cv2.USAC_MAGSAC, 2.0, maxIters=5000, confidence=0.999)
     if h is None or int(inl.sum()) < 10:
         return None, "no homography (USAC_MAGSAC)"
-    return homography_to_rotation(h, k, k), f"{int(inl.sum())}/{len(good)} inliers"
+    return p.motion.T @ homography_to_rotation(h, k, k), f"{int(inl.sum())}/{len(good)} inliers"
 
 
 def _rotation_from_ecc(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
@@ -288,21 +359,25 @@ def _rotation_from_ecc(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, s
     inp = masked_blur(p.pred, p.pred_valid, 1.5)
     mask = (p.pred_valid & p.obs_valid).astype(np.uint8)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6)
-    w = np.eye(3, dtype=np.float32)
+    # A Euclidean warp (pan, tilt, roll near the centre) is all a small rotation needs; a
+    # full homography over partial overlap wanders off into perspective terms.
+    w = np.eye(3)
     try:
         # coarse at half resolution for a wider basin, then full resolution
-        s = np.diag([0.5, 0.5, 1.0]).astype(np.float32)
+        s = np.diag([0.5, 0.5, 1.0])
         small = (tpl.shape[1] // 2, tpl.shape[0] // 2)
-        _, w2 = cv2.findTransformECC(cv2.resize(tpl, small), cv2.resize(inp, small), w.copy(),
-                                     cv2.MOTION_HOMOGRAPHY, crit,
+        _, w2 = cv2.findTransformECC(cv2.resize(tpl, small), cv2.resize(inp, small),
+                                     np.eye(2, 3, dtype=np.float32), cv2.MOTION_EUCLIDEAN, crit,
                                      cv2.resize(mask, small, interpolation=cv2.INTER_NEAREST), 5)
-        w = np.linalg.inv(s) @ w2 @ s
-        cc, w = cv2.findTransformECC(tpl, inp, w.astype(np.float32), cv2.MOTION_HOMOGRAPHY,
-                                     crit, mask, 5)
+        w[:2] = w2
+        w = np.linalg.inv(s) @ w @ s
+        cc, w2 = cv2.findTransformECC(tpl, inp, w[:2].astype(np.float32), cv2.MOTION_EUCLIDEAN,
+                                      crit, mask, 5)
+        w[:2] = w2
     except cv2.error as exc:
         return None, f"ECC did not converge ({str(exc).strip().splitlines()[-1][:80]})"
-    r_obs_to_pred = homography_to_rotation(w, k, k)
-    return r_obs_to_pred.T, f"ECC correlation {cc:.3f}"
+    r_obs_to_pred = rotation_from_warp(w, k, mask > 0)
+    return p.motion.T @ r_obs_to_pred.T, f"ECC correlation {cc:.3f}"
 
 
 # --- fine alignment ----------------------------------------------------------------------
@@ -331,11 +406,12 @@ class _Samples:
     gx: np.ndarray
     gy: np.ndarray
     obs_valid: np.ndarray
+    motion: np.ndarray
 
 
 def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> _Samples:
-    pred = masked_blur(p.pred, p.pred_valid, sigma)
-    obs = masked_blur(p.obs, p.obs_valid, sigma)
+    pred = masked_blur(p.fine_pred, p.pred_valid, sigma)
+    obs = masked_blur(p.fine_obs, p.obs_valid, sigma)
     sel = p.pred_valid & ~depth_edges(p.depth)
     sel = cv2.erode(sel.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     iv, iu = np.nonzero(sel)
@@ -349,7 +425,7 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     a = pred[iv, iu].astype(np.float64)
     gx = cv2.Sobel(obs, cv2.CV_32F, 1, 0, ksize=3) / 8
     gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
-    return _Samples(pts, a, obs, gx, gy, p.obs_valid)
+    return _Samples(pts, a, obs, gx, gy, p.obs_valid, p.motion)
 
 
 def _normalize(x: np.ndarray) -> np.ndarray:
@@ -363,7 +439,7 @@ def alignment_score(prepared: list[Prepared], pin: CameraModel, rot: np.ndarray,
     scores = []
     for p in prepared:
         s = _level_samples(p, pin, sigma, max_points)
-        q = s.points @ rot.T + trans
+        q = (s.points @ rot.T + trans) @ s.motion.T
         u, v = _project(pin.K, q)
         inside = _inside(s, u, v, q)
         if inside.sum() < 50:
@@ -401,7 +477,7 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
             grad = np.zeros(npar + 2 * len(samples))
             sq, n_all = 0.0, 0
             for j, s in enumerate(samples):
-                q = s.points @ rot.T + trans
+                q = (s.points @ rot.T + trans) @ s.motion.T
                 u, v = _project(pin.K, q)
                 ok = _inside(s, u, v, q)
                 if ok.sum() < 50:
@@ -423,6 +499,10 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 dv = np.stack([-fy * (1 + y**2 / z**2), fy * x * y / z**2, fy * x / z,
                                np.zeros_like(z), fy / z, -fy * y / z**2], 1)
                 jg = gxs[:, None] * du[:, :npar] + gys[:, None] * dv[:, :npar]
+                # the correction acts before the pair's known motion M: M exp(d) = exp(M d) M
+                jg[:, :3] = jg[:, :3] @ s.motion
+                if estimate_t:
+                    jg[:, 3:6] = jg[:, 3:6] @ s.motion
                 # residual: gain * an + bias - bn, the gain at its least-squares value (the
                 # correlation); Jacobian wrt (xi, gain, bias) so the step projects them out
                 gain = float(np.clip(np.mean(an * bn), 0.05, 1.0))
@@ -483,7 +563,8 @@ def edge_distance_px(prepared: list[Prepared], geo: Geometry, pairs: list[Pair],
     pin = pinhole(geo.cam)
     dists = []
     for p, pair in zip(prepared, pairs, strict=True):
-        depth = DepthReprojector(geo.depth_cam, pin, T_cam_ref @ geo.T_ref_depth)(pair.depth_m)
+        t = make_transform(p.motion, np.zeros(3)) @ T_cam_ref
+        depth = DepthReprojector(geo.depth_cam, pin, t @ geo.T_ref_depth)(pair.depth_m)
         e = depth_edges(depth) & p.obs_valid
         obs_edges = _observed_edges(p)
         if not e.any() or not obs_edges.any():
@@ -615,8 +696,8 @@ def _frame_table(ingest_dir: Path, stream: str) -> tuple[np.ndarray, np.ndarray]
     return tab.column("index").to_numpy().astype(np.int64), tab.column("t").to_numpy()
 
 
-def _gyro_norm_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
-    """D435i gyro rate norm (rad/s) at reference times, or None without an IMU stream."""
+def _gyro_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
+    """D435i gyro (rad/s, IMU frame) at reference times, (N, 3); None without an IMU stream."""
     path = ingest_dir / "imu" / "d435i_imu.parquet"
     if not path.exists():
         return None
@@ -624,8 +705,8 @@ def _gyro_norm_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
     t = tab.column("t").to_numpy().astype(np.float64)
     if t.size < 2:
         return None
-    g = np.sqrt(sum(tab.column(c).to_numpy() ** 2 for c in ("gx", "gy", "gz")))
-    return np.interp(t_ref.astype(np.float64), t, g)
+    tq = np.asarray(t_ref, dtype=np.float64)
+    return np.stack([np.interp(tq, t, tab.column(c).to_numpy()) for c in ("gx", "gy", "gz")], 1)
 
 
 def _event_counts(ingest_dir: Path, cam: str, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
@@ -662,12 +743,14 @@ def _camera_size(ingest_dir: Path, cam: str) -> tuple[int, int] | None:
 
 
 def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
-                 options: dict) -> list[Pair]:
+                 options: dict, r_ref_imu: np.ndarray | None = None) -> list[Pair]:
     """Up to ``n_pairs`` frame pairs of one recording for camera ``cam``, spread over time.
 
-    The recording is cut into ``n_pairs`` spans and each gives the sample where misalignment
-    from motion is least likely: the smallest gyro rate times the time gap to the camera's
-    frame (DAVIS), or the smallest gyro rate among windows with enough events (EVK4).
+    The recording is cut into ``n_pairs`` spans and each gives one sample: for the DAVIS the
+    one with the smallest gyro rate times the gap between the RGB and the APS frame (what
+    motion compensation by the gyro leaves is translation), for the EVK4 the fastest rotation
+    among windows with enough events (rotational flow then dominates, which the predicted
+    event image models). ``r_ref_imu`` rotates D435i gyro readings into the reference frame.
     """
     from mmid import sync
 
@@ -681,22 +764,25 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
     pos_of = {int(i): k for k, i in enumerate(color_index)}
     rgb_rows = np.asarray(samples["rgb_frame"])[have_rgb]
     t_rgb = np.array([color_ref[pos_of[int(i)]] for i in rgb_rows], dtype=np.int64)
-    gyro = _gyro_norm_at(ingest_dir, t_rgb)
-    cost = np.ones(t_rgb.size) if gyro is None else gyro + 1e-3
+    gyro = _gyro_at(ingest_dir, t_rgb)
+    rate = np.ones(t_rgb.size) if gyro is None else np.linalg.norm(gyro, axis=1) + 1e-3
+    r_ref_imu = np.eye(3) if r_ref_imu is None else np.asarray(r_ref_imu, dtype=np.float64)
     half = int(options["event_window_us"]) // 2
     if cam == "davis":
         d_index, d_t = _frame_table(ingest_dir, "davis")
         d_ref = clocks[cam].to_ref(d_t)
         pos = sync.nearest_frames(t_rgb, d_ref, float(options["max_frame_dt_us"]))
         ok = pos >= 0
-        gap = np.where(ok, np.abs(d_ref[np.maximum(pos, 0)] - t_rgb), 0)
-        cost = cost * (gap + 1000.0)
+        dt = np.where(ok, d_ref[np.maximum(pos, 0)] - t_rgb, 0)
+        cost = rate * (np.abs(dt) + 1000.0)
         extra = np.where(ok, d_index[np.maximum(pos, 0)], -1)
     else:
         t_cam = clocks[cam].to_sensor(t_rgb)
         counts = _event_counts(ingest_dir, cam, t_cam - half, t_cam + half)
         ok = counts >= int(options["min_events"])
         extra = t_cam
+        dt = np.zeros(t_rgb.size)
+        cost = -rate
     spans = np.array_split(np.arange(t_rgb.size), max(1, n_pairs))
     chosen = []
     for span in spans:
@@ -723,7 +809,12 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
                                      int(extra[c]) - half, int(extra[c]) + half)
             obs = event_image(x, y, *size)
             kind = "events"
-        out.append(Pair(d, col, obs, kind, where))
+        omega = None
+        if gyro is not None:
+            # the mean rate over the gap, for the motion compensation
+            g = _gyro_at(ingest_dir, np.array([t_rgb[c] + dt[c] / 2.0]))[0]
+            omega = r_ref_imu @ g
+        out.append(Pair(d, col, obs, kind, where, omega, float(dt[c])))
     return out
 
 
@@ -836,8 +927,10 @@ def run_calibrate(ingest_dirs: list[Path], sync_jsons: list[Path], rig_path: Pat
                                        _camera_size(first, cam), src)
         per_rec = -(-int(opts["pairs"]) // len(ingest_dirs))
         pairs: list[Pair] = []
+        r_ref_imu = (rig.T_a_b("d435i_color", "d435i_imu")[:3, :3]
+                     if "d435i_imu" in rig.poses else np.eye(3))
         for ing, sj in zip(ingest_dirs, sync_jsons, strict=True):
-            pairs += select_pairs(ing, sj, cam, per_rec, opts)
+            pairs += select_pairs(ing, sj, cam, per_rec, opts, r_ref_imu)
         T_prior = rig.T_a_b(cam, "d435i_color")  # noqa: N806
         geo = Geometry(depth_cam, color_cam, model, T_ref_depth)
         log.info("%s: %d frame pairs from %d recording(s)", cam, len(pairs), len(ingest_dirs))
