@@ -7,9 +7,9 @@ import pyarrow.parquet as pq
 import pytest
 from test_export_fixtures import make_intermediates
 
-from mmid.dataset import open_release
+from mmid.dataset import open_release, read_npz
 from mmid.errors import ReleaseError
-from mmid.export import export_recording
+from mmid.export import export_recording, npz_bytes
 from mmid.release import build_release
 
 
@@ -57,3 +57,19 @@ def test_events_window_matches_brute_force(release):
 def test_open_release_rejects_a_non_release(tmp_path):
     with pytest.raises(ReleaseError, match="release folder"):
         open_release(tmp_path)
+
+
+def test_read_npz_equals_numpy_load(tmp_path):
+    rng = np.random.default_rng(3)
+    arrays = {"a": rng.random((4, 5), dtype=np.float32), "b": rng.integers(0, 9, (2, 3, 3)),
+              "c": np.asfortranarray(rng.random((3, 2))), "e": np.zeros((0, 4), np.uint8)}
+    for comp in ("stored", "deflate"):
+        p = tmp_path / f"{comp}.npz"
+        p.write_bytes(npz_bytes(arrays, comp))
+        got = read_npz(p)
+        with np.load(p) as z:
+            for k in arrays:
+                np.testing.assert_array_equal(got[k], z[k])
+                assert got[k].dtype == z[k].dtype and got[k].shape == z[k].shape
+    with pytest.raises(ReleaseError, match="no member"):
+        read_npz(p, ["zz"])

@@ -10,6 +10,8 @@ Every timestamp is int64 microseconds in the reference (D435i) clock.
 from __future__ import annotations
 
 import json
+import struct
+import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -56,12 +58,7 @@ class Release:
         path = self.recording_dir(rec) / "samples" / camera / f"{int(i):06d}.npz"
         if not path.exists():
             raise ReleaseError(f"{path}: no sample {i} for camera {camera!r} in {rec}")
-        with np.load(path, allow_pickle=False) as z:
-            names = z.files if modalities is None else list(modalities)
-            missing = [m for m in names if m not in z.files]
-            if missing:
-                raise ReleaseError(f"{path}: no member(s) {missing}; it has {z.files}")
-            return {m: z[m] for m in names}
+        return read_npz(path, modalities)
 
     def samples(self, split: str, camera: str,
                 modalities: list[str] | None = None) -> Iterator[dict]:
@@ -92,6 +89,41 @@ class Release:
         cols = {c: table.column(c).to_numpy() for c in ("t", "x", "y", "p")}
         keep = (cols["t"] >= t0_us) & (cols["t"] < t1_us)
         return {c: v[keep] for c, v in cols.items()}
+
+
+def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Members of a sample .npz; stored (uncompressed) members are read straight from disk.
+
+    Same result as ``numpy.load(path)[name]``, without zipfile's chunked copy and CRC pass,
+    which dominate for the large dense members (a full-resolution EVK4 sample is ~32 MB).
+    """
+    out: dict[str, np.ndarray] = {}
+    with zipfile.ZipFile(path) as zf, open(path, "rb") as f:
+        members = [n.removesuffix(".npy") for n in zf.namelist()]
+        names = members if names is None else list(names)
+        missing = [m for m in names if m not in members]
+        if missing:
+            raise ReleaseError(f"{path}: no member(s) {missing}; it has {members}")
+        for name in names:
+            info = zf.getinfo(f"{name}.npy")
+            if info.compress_type != zipfile.ZIP_STORED:
+                with zf.open(info) as m:
+                    out[name] = np.lib.format.read_array(m, allow_pickle=False)
+                continue
+            f.seek(info.header_offset)
+            head = f.read(30)
+            n_name, n_extra = struct.unpack("<HH", head[26:30])
+            f.seek(info.header_offset + 30 + n_name + n_extra)
+            version = np.lib.format.read_magic(f)
+            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0)
+            shape, fortran, dtype = read(f)
+            count = int(np.prod(shape, dtype=np.int64))
+            arr = np.fromfile(f, dtype=dtype, count=count)
+            if arr.size != count:
+                raise ReleaseError(f"{path}: member {name!r} is truncated")
+            out[name] = arr.reshape(shape, order="F" if fortran else "C")
+    return out
 
 
 def _read_rows(pf: pq.ParquetFile, r0: int, r1: int):

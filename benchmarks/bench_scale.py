@@ -1,0 +1,280 @@
+"""Scale benchmark: one synthetic recording at the real rig's rates, at two lengths.
+
+Runs every stage through its entry point (synth, ingest, sync, calibrate, reproject, render,
+export) in a fresh process each, so each stage's peak memory (max RSS) is its own, and prints
+per stage the wall time and peak memory at both lengths, end-to-end events/s and depth
+frames/s, and the projected time of the dataset paper's full release on this machine.
+
+    .venv/bin/python benchmarks/bench_scale.py --lengths 2 4 --out /tmp/mmid-bench
+
+The projection fits, per stage, time = fixed + slope * seconds of recording from the two
+lengths (so per-recording overheads are not scaled up) and applies it to the paper's release:
+50 recordings, 15.98K depth frames at 30 Hz (532.7 s), 1.697B events. Event-driven stages'
+slopes are corrected by (real event rate / measured event rate). The synthesis itself is not
+part of a release build (raw bags are given) and is left out of the projection.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import multiprocessing as mp
+import resource
+import shutil
+import statistics
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TARGET_EVK4_EPS = 2.65e6
+TARGET_DAVIS_EPS = 0.53e6
+FULL = {"recordings": 50, "depth_frames": 15_980, "events": 282.88e6 + 1.414e9}
+FULL_SECONDS = FULL["depth_frames"] / 30.0
+EVENT_STAGES = ("ingest", "sync", "render", "export")
+STAGES = ("synth", "ingest", "sync", "calibrate", "reproject", "render", "export")
+
+
+def _stage(name: str, d: str, spec: dict, config: dict) -> None:
+    """Run one stage (in a child process)."""
+    from mmid.io import setup_logging
+
+    setup_logging(Path(d) / "logs" / f"{name}.log")
+    d = Path(d)
+    rig = ROOT / "calibration" / "rig.yaml"
+    rec = spec["id"]
+    w = d / "work" / rec
+    cams = config["cameras"]
+    if name == "synth":
+        from mmid.synth import run_synth
+        run_synth(spec, rig, d / "bag", d / "truth.npz", d / "truth.json")
+    elif name == "ingest":
+        from mmid.ingest.pipeline import run_ingest
+        opts = dict(config["ingest"])
+        opts["required_streams"] = sorted(set(cams) | {"d435i_color", "d435i_depth",
+                                                       "d435i_imu"})
+        run_ingest(d / "bag", w / "ingest", opts)
+    elif name == "sync":
+        from mmid.sync import run_sync
+        run_sync(w / "ingest", w / "sync.json", w / "qa" / "sync.png", config["sync"],
+                 {"davis": None, "evk4": None})
+    elif name == "calibrate":
+        from mmid.calibrate import run_calibrate
+        run_calibrate([w / "ingest"], [w / "sync.json"], rig,
+                      d / "work" / "calib" / rec / "calibration.json",
+                      d / "work" / "calib" / rec, config["calibrate"], cams)
+    elif name == "reproject":
+        from mmid.reproject import run_reproject
+        run_reproject(w / "ingest", w / "sync.json",
+                      d / "work" / "calib" / rec / "calibration.json", w / "aligned",
+                      w / "qa" / "valid_density.png", config["reproject"], cams)
+    elif name == "render":
+        from mmid.render import run_render
+        run_render(w / "ingest", w / "sync.json", w / "render", w / "qa", config["render"],
+                   cams)
+    elif name == "export":
+        from mmid.export import export_recording
+        export_recording(rec, {"id": rec, "source": "synth:ros1", "environment": "corridor",
+                               "lighting": "bright"}, w / "ingest", w / "sync.json",
+                         d / "work" / "calib" / rec / "calibration.json", w / "aligned",
+                         w / "render", d / "bag", w / "export", config["export"], cams)
+
+
+def _child(name: str, d: str, spec: dict, config: dict, q) -> None:
+    t0 = time.perf_counter()
+    try:
+        _stage(name, d, spec, config)
+        err = None
+    except Exception as exc:  # report, the parent prints it
+        err = f"{type(exc).__name__}: {exc}"
+    q.put((time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+           err))
+
+
+def run_stage(name: str, d: Path, spec: dict, config: dict) -> tuple[float, float]:
+    ctx = mp.get_context("spawn")
+    q = ctx.Queue()
+    p = ctx.Process(target=_child, args=(name, str(d), spec, config, q))
+    p.start()
+    wall, rss_mb, err = q.get()
+    p.join()
+    if err:
+        raise SystemExit(f"stage {name} failed ({d}): {err}")
+    return wall, rss_mb
+
+
+def counts(d: Path, rec: str) -> dict:
+    import numpy as np
+
+    ing = d / "work" / rec / "ingest"
+    ev = {c: json.loads((ing / "events" / f"{c}.json").read_text())["count"]
+          for c in ("davis", "evk4") if (ing / "events" / f"{c}.json").exists()}
+    depth = np.load(ing / "frames" / "d435i_depth.npy", mmap_mode="r").shape[0]
+    return {"events": ev, "depth_frames": int(depth)}
+
+
+def sample_load_ms(d: Path, rec: str, camera: str) -> float:
+    """Median time to load one sample (all members) from the built release, in ms."""
+    from mmid.dataset import open_release
+    from mmid.export import publish_recording
+    from mmid.release import build_release
+
+    rel = d / "release"
+    if rel.exists():
+        shutil.rmtree(rel)
+    publish_recording(d / "work" / rec / "export", rel / "recordings" / rec)
+    build_release("bench", {rec: {"id": rec, "environment": "corridor", "split": "train"}},
+                  rel / "recordings", rel, {}, {})
+    r = open_release(rel)
+    n = len(r.sample_index(rec, camera)["sample"])
+    times = []
+    for i in range(0, n, max(1, n // 20)):
+        t0 = time.perf_counter()
+        r.sample(rec, camera, i)
+        times.append((time.perf_counter() - t0) * 1000)
+    return statistics.median(times)
+
+
+def full_res_sample_ms(d: Path, n: int = 15) -> dict:
+    """Write and load one sample at the cameras' native resolutions (all members), in ms.
+
+    The scale runs use reduced resolutions to keep the synthesis affordable; this measures
+    the dense per-sample cost of export and loading where it matters, at 1280x720 / 346x260.
+    """
+    import numpy as np
+
+    from mmid.dataset import read_npz
+    from mmid.export import npz_bytes
+
+    out = {}
+    for cam, (w, h) in {"evk4": (1280, 720), "davis": (346, 260)}.items():
+        rng = np.random.default_rng(0)
+        arrays = {"depth": rng.random((h, w), dtype=np.float32),
+                  "rgb": rng.integers(0, 255, (h, w, 3), dtype=np.uint8),
+                  "acc": rng.integers(-1, 2, (h, w)).astype(np.int8),
+                  "sae": rng.random((h, w), dtype=np.float32),
+                  "behi": rng.integers(0, 2, (h, w), dtype=np.uint8),
+                  "tencode": rng.integers(0, 255, (h, w, 3), dtype=np.uint8),
+                  "eros": rng.integers(0, 255, (h, w), dtype=np.uint8),
+                  "voxel": rng.random((5, h, w), dtype=np.float32)}
+        path = d / f"full_{cam}.npz"
+        wt, lt, nt = [], [], []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            path.write_bytes(npz_bytes(arrays))
+            wt.append((time.perf_counter() - t0) * 1000)
+            t0 = time.perf_counter()
+            read_npz(path)
+            lt.append((time.perf_counter() - t0) * 1000)
+            t0 = time.perf_counter()
+            with np.load(path) as z:
+                for k in z.files:
+                    z[k]
+            nt.append((time.perf_counter() - t0) * 1000)
+        out[cam] = {"write_ms": statistics.median(wt), "load_ms": statistics.median(lt),
+                    "np_load_ms": statistics.median(nt), "mb": path.stat().st_size / 2**20}
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--lengths", type=float, nargs=2, default=[2.0, 4.0])
+    ap.add_argument("--out", type=Path, default=Path("/tmp/mmid-bench"))
+    ap.add_argument("--evk4-scale", type=float, default=0.5)
+    ap.add_argument("--depth-scale", type=float, default=0.5)
+    ap.add_argument("--background-hz", type=float, default=None,
+                    help="background events per pixel per second (default: chosen to reach "
+                         "the EVK4's real event rate)")
+    ap.add_argument("--results", type=Path, default=None, help="write the markdown table here")
+    ap.add_argument("--samples-only", action="store_true",
+                    help="only the native-resolution sample write/load measurement")
+    args = ap.parse_args(argv)
+    if args.samples_only:
+        args.out.mkdir(parents=True, exist_ok=True)
+        for cam, r in full_res_sample_ms(args.out).items():
+            print(f"{cam}: one sample {r['mb']:.1f} MB, write {r['write_ms']:.1f} ms, "
+                  f"load {r['load_ms']:.1f} ms with mmid.dataset, {r['np_load_ms']:.1f} ms "
+                  "with numpy.load (medians)")
+        return 0
+    sys.path.insert(0, str(ROOT / "src"))
+    from mmid.config import load_config
+
+    config = load_config(ROOT / "config.yaml")
+    evk4_px = 1280 * 720 * args.evk4_scale ** 2
+    bg = args.background_hz if args.background_hz is not None else \
+        0.8 * TARGET_EVK4_EPS / evk4_px
+    runs = []
+    for length in args.lengths:
+        d = args.out / f"len_{length:g}"
+        if d.exists():
+            shutil.rmtree(d)
+        d.mkdir(parents=True)
+        synth = json.loads(json.dumps(config["synth"]))
+        synth["duration_s"] = length
+        synth["scale"].update(evk4=args.evk4_scale, d435i_depth=args.depth_scale,
+                              d435i_color=args.depth_scale)
+        synth["lighting_presets"]["bright"]["background_rate_hz"] = bg
+        spec = {**synth, "id": "bench", "seed": 1, "environment": "corridor",
+                "lighting": "bright", "source": "synth:ros1"}
+        row = {"length_s": length, "stages": {}}
+        for name in STAGES:
+            wall, rss = run_stage(name, d, spec, config)
+            row["stages"][name] = {"wall_s": wall, "peak_mb": rss}
+            print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB", flush=True)
+            if name == "ingest":
+                row.update(counts(d, "bench"))
+        row["sample_load_ms"] = {c: sample_load_ms(d, "bench", c) for c in config["cameras"]}
+        runs.append(row)
+    report = summarize(runs, args)
+    print(report)
+    if args.results:
+        args.results.write_text(report)
+    return 0
+
+
+def summarize(runs: list[dict], args: argparse.Namespace) -> str:
+    a, b = runs
+    la, lb = a["length_s"], b["length_s"]
+    ev_rate = sum(b["events"].values()) / lb
+    lines = ["| stage | " + f"{la:g} s: wall | peak MB | {lb:g} s: wall | peak MB | "
+             "projected full release |", "|---|---:|---:|---:|---:|---:|"]
+    total_proj = 0.0
+    pipeline = [s for s in STAGES if s != "synth"]
+    for s in STAGES:
+        ta, tb = a["stages"][s]["wall_s"], b["stages"][s]["wall_s"]
+        slope = max((tb - ta) / (lb - la), 0.0)
+        fixed = max(ta - slope * la, 0.0)
+        if s in EVENT_STAGES:
+            slope *= (FULL["events"] / FULL_SECONDS) / ev_rate
+        proj = fixed * FULL["recordings"] + slope * FULL_SECONDS
+        if s in pipeline:
+            total_proj += proj
+        lines.append(f"| {s} | {ta:.1f} s | {a['stages'][s]['peak_mb']:.0f} | {tb:.1f} s | "
+                     f"{b['stages'][s]['peak_mb']:.0f} | "
+                     f"{'(not part of a build)' if s == 'synth' else f'{proj / 60:.1f} min'} |")
+    e2e = sum(b["stages"][s]["wall_s"] for s in pipeline)
+    peak = max(b["stages"][s]["peak_mb"] for s in STAGES)
+    lines += [
+        "",
+        f"- recording rates measured ({lb:g} s run): "
+        + ", ".join(f"{c} {n / lb / 1e6:.2f} M events/s" for c, n in b["events"].items())
+        + f" (targets: evk4 {TARGET_EVK4_EPS / 1e6:.2f}, davis {TARGET_DAVIS_EPS / 1e6:.2f}); "
+        f"{b['depth_frames'] / lb:.1f} depth frames/s",
+        f"- end to end (ingest..export, {lb:g} s run): {e2e:.1f} s = "
+        f"{sum(b['events'].values()) / e2e / 1e6:.2f} M events/s, "
+        f"{b['depth_frames'] / e2e:.1f} depth frames/s",
+        f"- peak memory of any stage: {peak:.0f} MB (at {la:g} s: "
+        f"{max(a['stages'][s]['peak_mb'] for s in STAGES):.0f} MB)",
+        f"- projected full release (50 recordings, 1.697B events, 15.98K depth frames), "
+        f"without the baseline: {total_proj / 60:.1f} min (target <= 30 min)",
+        "- one sample (all members) loads in "
+        + ", ".join(f"{c} {ms:.1f} ms" for c, ms in b["sample_load_ms"].items())
+        + " (median; target well under 50 ms)",
+        f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
+        "DAVIS native 346x260",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+if __name__ == "__main__":
+    sys.exit(main())
