@@ -175,6 +175,11 @@ def test_build_verifies_and_leaves_raw_untouched(built):
     assert a.stat().st_ino == (d / "work" / "rec_a" / "export" / "events" / "davis.parquet") \
         .stat().st_ino
     assert (d / "work" / "report" / "rec_a" / "sync.png").is_file()
+    r = subprocess.run([SNAKEMAKE, "--report", "report.html"], cwd=d, capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stdout[-3000:] + r.stderr[-3000:]
+    html = (d / "report.html").read_text(errors="replace")
+    assert "rec_a" in html and "stats.png" in html
 
 
 def test_touching_raw_rebuilds_nothing_adding_a_row_rebuilds_only_it(built):
