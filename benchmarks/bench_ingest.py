@@ -132,6 +132,7 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
     dec.Evt3Decoder().decode([b"\x00\x80"])
     dec.CaerCmpDecoder().decode([b"\x00\x00"], [0])
     t_start = time.perf_counter()
+    cpu_start = time.process_time()  # all threads of the process
     events = 0
     if mode == "ingest":
         from mmid.ingest import run_ingest
@@ -143,8 +144,9 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
     else:
         events = _generic(Path(bag), limit)
     elapsed = time.perf_counter() - t_start
+    cpu = time.process_time() - cpu_start
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(json.dumps({"events": events, "seconds": elapsed, "peak_rss": rss}))
+    print(json.dumps({"events": events, "seconds": elapsed, "cpu_seconds": cpu, "peak_rss": rss}))
 
 
 def _decode_only(bag: Path) -> int:
@@ -244,8 +246,11 @@ def main() -> None:
     print(f"# ingest benchmark, {platform.node()}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}")
     print()
-    print("| case | events | msgs | ev/msg | ingest Mev/s | decode Mev/s | generic Mev/s "
-          "| ingest / generic | ingest peak RSS MiB |")
+    print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
+          "(all threads; insensitive to other load on a shared box).")
+    print()
+    print("| case | events | ev/msg | ingest Mev/s | decode Mev/s | generic Mev/s "
+          "| ingest / generic | decode / generic | ingest peak RSS MiB |")
     print("|---|---|---|---|---|---|---|---|---|")
     cases = ["ros1_dvs_50k", "ros1_prophesee_100us", "mcap_dvs_cdr", "mcap_evt3_1ms"]
     for case in cases:
@@ -255,12 +260,15 @@ def main() -> None:
         ing = run_child("ingest", bag, out)
         decode = run_child("decode", bag, out)
         gen = run_child("generic", bag, out, int(args.generic_events))
-        r_ing = ing["events"] / ing["seconds"] / 1e6
-        r_dec = decode["events"] / decode["seconds"] / 1e6
-        r_gen = gen["events"] / gen["seconds"] / 1e6
-        print(f"| {case} | {desc['events']:,} | {desc['messages']:,} | "
-              f"{desc['events_per_message']:,} | {r_ing:.1f} | {r_dec:.1f} | {r_gen:.3f} | "
-              f"{r_ing / r_gen:.0f}x | {ing['peak_rss'] / 2**20:.0f} |", flush=True)
+        r = {k: (v["events"] / v["seconds"] / 1e6, v["events"] / v["cpu_seconds"] / 1e6)
+             for k, v in (("ingest", ing), ("decode", decode), ("generic", gen))}
+        cell = {k: f"{w:.1f} ({c:.1f})" if k != "generic" else f"{w:.3f} ({c:.3f})"
+                for k, (w, c) in r.items()}
+        ratio_i = f"{r['ingest'][0] / r['generic'][0]:.0f}x ({r['ingest'][1] / r['generic'][1]:.0f}x)"
+        ratio_d = f"{r['decode'][0] / r['generic'][0]:.0f}x ({r['decode'][1] / r['generic'][1]:.0f}x)"
+        print(f"| {case} | {desc['events']:,} | {desc['events_per_message']:,} | "
+              f"{cell['ingest']} | {cell['decode']} | {cell['generic']} | {ratio_i} | {ratio_d} | "
+              f"{ing['peak_rss'] / 2**20:.0f} |", flush=True)
         shutil.rmtree(out, ignore_errors=True)
         _remove(bag)
     if args.big:
@@ -271,7 +279,8 @@ def main() -> None:
         print()
         print(f"Memory: ingest of a {desc['events']:,}-event ROS 1 recording "
               f"({size / 2**30:.2f} GiB bag): peak RSS {ing['peak_rss'] / 2**20:.0f} MiB, "
-              f"{ing['events'] / ing['seconds'] / 1e6:.1f} Mev/s")
+              f"{ing['events'] / ing['seconds'] / 1e6:.1f} Mev/s "
+              f"({ing['events'] / ing['cpu_seconds'] / 1e6:.1f} per CPU-s)")
         shutil.rmtree(scratch / "big_out", ignore_errors=True)
         _remove(bag)
     if args.out is None:
