@@ -171,11 +171,13 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
     height, width = last.shape
     do_acc = (flags & 1) != 0
     sparse = (flags & _SPARSE) != 0
+    need_last = (flags & (2 | 4 | 8)) != 0
+    # The sparse output pass finds touched pixels through ``last``, so it always keeps it.
+    keep_last = need_last or sparse
     if (flags & 16) == 0:
         for i in range(n):
-            # Time-sorted input: the final write is the latest event. Every touched pixel
-            # has ``last`` set, which is how the output pass finds it.
-            last[y[i], x[i]] = i
+            if keep_last:
+                last[y[i], x[i]] = i  # time-sorted input: the final write is the latest
             if do_acc:
                 count[y[i], x[i]] += 1 if p[i] != 0 else -1
     else:
@@ -205,7 +207,8 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                 yi = y[i]
                 on = p[i] != 0
                 vox[b, yi, xi] += (1.0 if on else -1.0) * (1.0 - (ts - b))
-                last[yi, xi] = i
+                if keep_last:
+                    last[yi, xi] = i
                 if do_acc:
                     count[yi, xi] += 1 if on else -1
                 i += 1
@@ -221,19 +224,29 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
         for i in range(n):
             r = y[i]
             c = x[i]
-            if last[r, c] == i:
-                _put_pixel(r, c, i, t, p, t_start, t_end, span_w, flags, last, count,
-                           acc, sae, behi, tenc)
+            if last[r, c] != i:
+                continue
+            if do_acc:
+                s = count[r, c]
+                acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
+                count[r, c] = 0
+            if need_last:
+                _put_latest(r, c, i, t, p, t_start, t_end, span_w, flags, sae, behi, tenc)
+            last[r, c] = -1
         return
     for r in range(height):
         for c in range(width):
+            if do_acc:
+                s = count[r, c]
+                acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
+                count[r, c] = 0
+            if not need_last:
+                continue
             j = last[r, c]
             if j >= 0:
-                _put_pixel(r, c, j, t, p, t_start, t_end, span_w, flags, last, count,
-                           acc, sae, behi, tenc)
+                _put_latest(r, c, j, t, p, t_start, t_end, span_w, flags, sae, behi, tenc)
+                last[r, c] = -1
                 continue
-            if do_acc:
-                acc[r, c] = 0
             if (flags & 2) != 0:
                 sae[r, c] = 0.0
             if (flags & 4) != 0:
@@ -245,14 +258,9 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
-def _put_pixel(r, c, j, t, p, t_start, t_end, span_w, flags, last, count,
-               acc, sae, behi, tenc):  # pragma: no cover - compiled
-    """Write the outputs of a pixel whose latest event is ``j``; reset its scratch."""
-    last[r, c] = -1
-    if (flags & 1) != 0:
-        s = count[r, c]
-        acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-        count[r, c] = 0
+def _put_latest(r, c, j, t, p, t_start, t_end, span_w, flags, sae, behi,
+                tenc):  # pragma: no cover - compiled
+    """SAE, BEHI and Tencode of a pixel whose latest event is ``j``."""
     tj = t[j]
     if (flags & 2) != 0:
         sae[r, c] = float(tj - t_start) / float(span_w)
