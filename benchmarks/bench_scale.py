@@ -56,8 +56,11 @@ def _stage(name: str, d: str, spec: dict, config: dict) -> None:
         run_ingest(d / "bag", w / "ingest", opts)
     elif name == "sync":
         from mmid.sync import run_sync
+        # Short benchmark recordings can lack the motion sync needs; the synthetic truth's
+        # offsets stand in as manual offsets then (the estimation still runs and is timed).
+        truth = json.loads((d / "truth.json").read_text())["clocks"]
         run_sync(w / "ingest", w / "sync.json", w / "qa" / "sync.png", config["sync"],
-                 {"davis": None, "evk4": None})
+                 {c: round(truth[c]["offset_us"]) for c in ("davis", "evk4")})
     elif name == "calibrate":
         from mmid.calibrate import run_calibrate
         run_calibrate([w / "ingest"], [w / "sync.json"], rig,
@@ -186,6 +189,10 @@ def main(argv: list[str] | None = None) -> int:
                     help="background events per pixel per second (default: chosen to reach "
                          "the EVK4's real event rate)")
     ap.add_argument("--results", type=Path, default=None, help="write the markdown table here")
+    ap.add_argument("--sessions", type=int, default=5,
+                    help="rig sessions assumed for the projection's second figure")
+    ap.add_argument("--reuse", action="store_true",
+                    help="keep an existing synthetic bag of the same length (synth not timed)")
     ap.add_argument("--samples-only", action="store_true",
                     help="only the native-resolution sample write/load measurement")
     args = ap.parse_args(argv)
@@ -206,9 +213,10 @@ def main(argv: list[str] | None = None) -> int:
     runs = []
     for length in args.lengths:
         d = args.out / f"len_{length:g}"
-        if d.exists():
+        reuse = args.reuse and (d / "truth.json").exists()
+        if d.exists() and not reuse:
             shutil.rmtree(d)
-        d.mkdir(parents=True)
+        d.mkdir(parents=True, exist_ok=True)
         synth = json.loads(json.dumps(config["synth"]))
         synth["duration_s"] = length
         synth["scale"].update(evk4=args.evk4_scale, d435i_depth=args.depth_scale,
@@ -218,6 +226,11 @@ def main(argv: list[str] | None = None) -> int:
                 "lighting": "bright", "source": "synth:ros1"}
         row = {"length_s": length, "stages": {}}
         for name in STAGES:
+            if name == "synth" and reuse:
+                row["stages"][name] = {"wall_s": float("nan"), "peak_mb": float("nan")}
+                continue
+            if name != "synth" and (d / "work").exists() and name == "ingest":
+                shutil.rmtree(d / "work")
             wall, rss = run_stage(name, d, spec, config)
             row["stages"][name] = {"wall_s": wall, "peak_mb": rss}
             print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB", flush=True)
@@ -225,6 +238,7 @@ def main(argv: list[str] | None = None) -> int:
                 row.update(counts(d, "bench"))
         row["sample_load_ms"] = {c: sample_load_ms(d, "bench", c) for c in config["cameras"]}
         runs.append(row)
+    (args.out / "runs.json").write_text(json.dumps(runs, indent=1))
     report = summarize(runs, args)
     print(report)
     if args.results:
@@ -239,6 +253,7 @@ def summarize(runs: list[dict], args: argparse.Namespace) -> str:
     lines = ["| stage | " + f"{la:g} s: wall | peak MB | {lb:g} s: wall | peak MB | "
              "projected full release |", "|---|---:|---:|---:|---:|---:|"]
     total_proj = 0.0
+    calib_proj = 0.0
     pipeline = [s for s in STAGES if s != "synth"]
     for s in STAGES:
         ta, tb = a["stages"][s]["wall_s"], b["stages"][s]["wall_s"]
@@ -249,11 +264,13 @@ def summarize(runs: list[dict], args: argparse.Namespace) -> str:
         proj = fixed * FULL["recordings"] + slope * FULL_SECONDS
         if s in pipeline:
             total_proj += proj
+        if s == "calibrate":
+            calib_proj = proj
         lines.append(f"| {s} | {ta:.1f} s | {a['stages'][s]['peak_mb']:.0f} | {tb:.1f} s | "
                      f"{b['stages'][s]['peak_mb']:.0f} | "
                      f"{'(not part of a build)' if s == 'synth' else f'{proj / 60:.1f} min'} |")
     e2e = sum(b["stages"][s]["wall_s"] for s in pipeline)
-    peak = max(b["stages"][s]["peak_mb"] for s in STAGES)
+    peak = max(b["stages"][s]["peak_mb"] for s in pipeline)
     lines += [
         "",
         f"- recording rates measured ({lb:g} s run): "
@@ -263,10 +280,14 @@ def summarize(runs: list[dict], args: argparse.Namespace) -> str:
         f"- end to end (ingest..export, {lb:g} s run): {e2e:.1f} s = "
         f"{sum(b['events'].values()) / e2e / 1e6:.2f} M events/s, "
         f"{b['depth_frames'] / e2e:.1f} depth frames/s",
-        f"- peak memory of any stage: {peak:.0f} MB (at {la:g} s: "
-        f"{max(a['stages'][s]['peak_mb'] for s in STAGES):.0f} MB)",
+        f"- peak memory of any pipeline stage: {peak:.0f} MB (at {la:g} s: "
+        f"{max(a['stages'][s]['peak_mb'] for s in pipeline):.0f} MB; the synthesis is "
+        "not part of a build)",
         f"- projected full release (50 recordings, 1.697B events, 15.98K depth frames), "
-        f"without the baseline: {total_proj / 60:.1f} min (target <= 30 min)",
+        f"without the baseline: {total_proj / 60:.1f} min (target <= 30 min), of which "
+        f"calibration {calib_proj / 60:.1f} min at one calibration per recording; with "
+        f"recordings grouped into {args.sessions} rig sessions (sequences.tsv rig_session): "
+        f"{(total_proj - calib_proj * (1 - args.sessions / FULL['recordings'])) / 60:.1f} min",
         "- one sample (all members) loads in "
         + ", ".join(f"{c} {ms:.1f} ms" for c, ms in b["sample_load_ms"].items())
         + " (median; target well under 50 ms)",

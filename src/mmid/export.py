@@ -316,6 +316,36 @@ def export_frames(ingest_dir: Path, stream: str, out: Path, clock, options: dict
     return desc
 
 
+class NpyRows:
+    """Rows of a C-ordered .npy read one at a time with plain reads.
+
+    A memmap would do, but its pages count as the process's memory until unmapped, so a
+    long recording would look (and, under pressure, behave) like it needs its whole size.
+    """
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.f = open(path, "rb")  # noqa: SIM115 - closed by close()
+        version = np.lib.format.read_magic(self.f)
+        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                else np.lib.format.read_array_header_2_0)
+        self.shape, fortran, self.dtype = read(self.f)
+        if fortran or not self.shape:
+            raise ReleaseError(f"{path}: expected a C-ordered array with a sample axis")
+        self.offset = self.f.tell()
+        self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
+
+    def row(self, i: int) -> np.ndarray:
+        self.f.seek(self.offset + i * self.row_items * self.dtype.itemsize)
+        out = np.fromfile(self.f, dtype=self.dtype, count=self.row_items)
+        if out.size != self.row_items:
+            raise ReleaseError(f"{self.path}: truncated at sample {i}")
+        return out.reshape(self.shape[1:])
+
+    def close(self) -> None:
+        self.f.close()
+
+
 def _cast(name: str, arr: np.ndarray, dtypes: dict, source: Path) -> np.ndarray:
     want = dtypes.get(name)
     if want is None or np.dtype(want) == arr.dtype:
@@ -343,7 +373,7 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     for name, path in sources.items():
         if not path.exists():
             raise ReleaseError(f"{path}: {name!r} is configured for export but missing")
-        arr = np.load(path, mmap_mode="r", allow_pickle=False)
+        arr = NpyRows(path)
         if arr.shape[0] != n:
             raise ReleaseError(f"{path}: {arr.shape[0]} samples but {samples_pq} lists {n}")
         arrays[name] = arr
@@ -353,7 +383,7 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     prog = Progress(f"export samples {cam}", n)
     for i in range(n):
         rel = f"samples/{cam}/{i:06d}.npz"
-        member = {name: _cast(name, np.asarray(arr[i]), options["dtypes"], sources[name])
+        member = {name: _cast(name, arr.row(i), options["dtypes"], sources[name])
                   for name, arr in arrays.items()}
         (sample_dir / f"{i:06d}.npz").write_bytes(
             npz_bytes(member, options["compression"], int(options["compress_level"])))
@@ -372,9 +402,11 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     }, schema=SAMPLE_SCHEMA)
     _write_table(out / f"{cam}.parquet", index, options)
     render_meta = render / "meta.json"
-    members = {name: {"dtype": str(_cast(name, np.asarray(arr[:0]), options["dtypes"],
+    members = {name: {"dtype": str(_cast(name, np.zeros(0, arr.dtype), options["dtypes"],
                                          sources[name]).dtype),
                       "shape": list(arr.shape[1:])} for name, arr in arrays.items()}
+    for arr in arrays.values():
+        arr.close()
     desc = {"camera": cam, "count": n, "members": members,
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
