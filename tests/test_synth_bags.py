@@ -22,6 +22,8 @@ RIG = ROOT / "calibration" / "rig.yaml"
 
 TINY = {
     "duration_s": 0.6,
+    # The EVK4 clock (offset -345678 us) then crosses its 24-bit evt3 wrap at 16.777216 s.
+    "t0_us": 16_200_000,
     "scale": {"d435i_color": 0.05, "d435i_depth": 0.05, "davis": 0.25, "evk4": 0.05},
     "clocks": {"davis_offset_us": 123_456.0, "davis_drift_ppm": 60.0,
                "evk4_offset_us": -345_678.0, "evk4_drift_ppm": -40.0},

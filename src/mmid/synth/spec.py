@@ -18,7 +18,7 @@ EVK4_DRIVERS = ("auto", "prophesee", "metavision_evt3")
 # Demo scales: D435i RGB 480x270, depth 320x180, DAVIS 346x260 (full), EVK4 320x180.
 DEFAULTS: dict = {
     "duration_s": 5.0,
-    "t0_us": 100_000_000,
+    "t0_us": 14_000_000,
     "render_rate_hz": 400.0,
     "scale": {"d435i_color": 0.25, "d435i_depth": 0.25, "davis": 1.0, "evk4": 0.25},
     "rates": {"d435i_frames_hz": 30.0, "d435i_imu_hz": 200.0, "davis_frames_hz": 20.0,
@@ -100,6 +100,10 @@ def resolve_spec(spec: dict) -> dict:
         out["evk4_driver"] = "prophesee" if out["bag_format"] == "ros1" else "metavision_evt3"
     if not out["duration_s"] > 0 or not out["render_rate_hz"] > 0:
         raise ConfigError(f"synth spec {out['id']!r}: duration_s and render_rate_hz must be > 0")
+    if out["t0_us"] <= out["clocks"]["max_offset_us"] or any(
+            abs(out["clocks"][f"{c}_offset_us"] or 0) >= out["t0_us"] for c in ("davis", "evk4")):
+        raise ConfigError(f"synth spec {out['id']!r}: t0_us must exceed every clock offset, "
+                          "or sensor stamps would be negative")
     for name, s in out["scale"].items():
         if not 0 < float(s) <= 1:
             raise ConfigError(f"synth spec {out['id']!r}: scale.{name} = {s} not in (0, 1]")

@@ -67,10 +67,10 @@ def _draw_angle(rng: np.random.Generator, duration: float, peak_rate: float, n_t
                 max_angle: float) -> Angle:
     freq = rng.uniform(0.15, 0.9, size=3) * np.array([1.0, 1.618, 2.414]) ** 0.5
     amp = rng.uniform(0.5, 1.0, size=3) / freq
-    # Drive vibration and servo jitter: small, fast wobbles (2-15 Hz) that real heads have and
+    # Drive vibration and servo jitter: small, fast wobbles (4-20 Hz) that real heads have and
     # that give the gyro (and the event rate) the sharp features clock sync locks onto.
-    vib_f = rng.uniform(2.0, 15.0, size=6)
-    vib_a = rng.uniform(0.1, 0.25, size=6) / (2 * np.pi * vib_f)
+    vib_f = rng.uniform(4.0, 20.0, size=6)
+    vib_a = rng.uniform(0.3, 0.6, size=6) / (2 * np.pi * vib_f)
     freq = np.concatenate([freq, vib_f])
     amp = np.concatenate([amp, vib_a])
     phase = rng.uniform(0, 2 * np.pi, size=freq.size)

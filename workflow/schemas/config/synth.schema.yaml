@@ -19,10 +19,12 @@ properties:
   t0_us:
     type: integer
     minimum: 0
-    default: 100000000
+    default: 14000000
     description: >
-      Reference-clock (D435i) time of the recording's start in µs. At the default the EVK4's
-      24-bit evt3 counter (wrapping every 16.78 s) usually wraps during a recording.
+      Reference-clock (D435i) time of the recording's start in µs: sensor clocks count from
+      about their power-up, so an offset (defined at t_sensor = 0) is not inflated by drift
+      times a large epoch. At the default, with offsets up to 0.5 s, the EVK4's 24-bit evt3
+      counter (wrapping at 16.78 s) wraps during a 5 s recording. Must exceed max_offset_us.
   render_rate_hz:
     type: number
     exclusiveMinimum: 0
