@@ -11,7 +11,8 @@ each case runs, in a fresh subprocess each:
   (what reading events "the usual way" costs), over the first messages only.
 
 Cases: ROS 1 dvs_msgs/EventArray with 50k events a message; ROS 1 prophesee_event_msgs
-EventArray in 100 µs packets (10 Mev/s sensor rate: 1000 events a packet); ROS 2 mcap
+EventArray in 100 µs packets at 10 Mev/s (a fast head turn: 1000 events a packet) and at the
+dataset's mean EVK4 rate, 2.65 Mev/s (265 events a packet); ROS 2 mcap
 dvs_msgs/EventArray (CDR); ROS 2 mcap event_camera_msgs/EventPacket evt3, 1 ms packets.
 Then peak RSS of ingesting a 100M-event ROS 1 recording. Prints a Markdown table.
 """
@@ -85,6 +86,9 @@ def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
         "ros1_prophesee_100us": dict(ros2=False, per=1000, rate=10e6, w=1280, h=720,
                                      topic="/prophesee/camera/cd_events_buffer",
                                      type="prophesee_event_msgs/msg/EventArray"),
+        "ros1_prophesee_100us_mean": dict(ros2=False, per=265, rate=2.65e6, w=1280, h=720,
+                                          topic="/prophesee/camera/cd_events_buffer",
+                                          type="prophesee_event_msgs/msg/EventArray"),
         "mcap_dvs_cdr": dict(ros2=True, per=10_000, rate=2e6, w=346, h=260,
                              topic="/dvs/events", type="dvs_msgs/msg/EventArray"),
         "mcap_evt3_1ms": dict(ros2=True, per=10_000, rate=10e6, w=1280, h=720,
@@ -235,6 +239,9 @@ def main() -> None:
     ap.add_argument("--generic-events", type=float, default=300_000,
                     help="events the generic deserializer is timed over")
     ap.add_argument("--out", type=Path, default=None, help="scratch directory")
+    ap.add_argument("--cases", default="ros1_dvs_50k,ros1_prophesee_100us,"
+                    "ros1_prophesee_100us_mean,mcap_dvs_cdr,mcap_evt3_1ms",
+                    help="comma-separated cases")
     ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -252,8 +259,7 @@ def main() -> None:
     print("| case | events | ev/msg | ingest Mev/s | decode Mev/s | generic Mev/s "
           "| ingest / generic | decode / generic | ingest peak RSS MiB |")
     print("|---|---|---|---|---|---|---|---|---|")
-    cases = ["ros1_dvs_50k", "ros1_prophesee_100us", "mcap_dvs_cdr", "mcap_evt3_1ms"]
-    for case in cases:
+    for case in args.cases.split(","):
         bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
         desc = write_case(bag, case, int(args.events))
         out = scratch / (case + "_out")

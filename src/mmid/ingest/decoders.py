@@ -115,12 +115,36 @@ class _Cursor:
         return sec * 1_000_000 + nsec // 1000, self.string()
 
 
+_HEAD_ROS1 = struct.Struct("<IIII")  # seq, sec, nsec, frame_id length
+_HEAD_CDR = struct.Struct("<4xiII")  # (encapsulation) sec, nsec, frame_id length incl. NUL
+_GEOMETRY = struct.Struct("<III")  # height, width, event count
+
+
 def parse_event_array(raw: bytes | memoryview, cdr: bool) -> EventArrayHeader:
-    """Header of a dvs_msgs / prophesee_event_msgs EventArray, checking the payload size."""
-    c = _Cursor(raw, cdr)
-    stamp_us, frame_id = c.header()
-    height, width, count = c.u32(), c.u32(), c.u32()
-    offset = c.pos
+    """Header of a dvs_msgs / prophesee_event_msgs EventArray, checking the payload size.
+
+    A fixed-layout fast path (small packets make this per-message cost matter); the general
+    cursor explains what is wrong when the fast path does not fit.
+    """
+    try:
+        if cdr:
+            if raw[1] != 1:
+                raise struct.error("not little-endian CDR")
+            sec, nsec, flen = _HEAD_CDR.unpack_from(raw, 0)
+            pos = 16 + flen
+            frame = bytes(raw[16:pos]).rstrip(b"\0")
+            pos += -(pos - 4) % 4
+        else:
+            _, sec, nsec, flen = _HEAD_ROS1.unpack_from(raw, 0)
+            pos = 16 + flen
+            frame = bytes(raw[16:pos])
+        height, width, count = _GEOMETRY.unpack_from(raw, pos)
+        stamp_us, frame_id, offset = sec * 1_000_000 + nsec // 1000, frame.decode(), pos + 12
+    except (struct.error, IndexError, UnicodeDecodeError):
+        c = _Cursor(raw, cdr)
+        stamp_us, frame_id = c.header()
+        height, width, count = c.u32(), c.u32(), c.u32()
+        offset = c.pos
     need = _event_array_bytes(count, cdr)
     if offset + need > len(raw):
         raise DecodeError(f"{count} events need {need} bytes after byte {offset}, "

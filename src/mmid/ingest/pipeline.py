@@ -613,8 +613,7 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
           repairs: Repairs) -> dict:
     per_topic = {t: {"messages": 0, "duplicates": 0, "t_record_first_ns": None,
                      "t_record_last_ns": None} for t in wanted}
-    recent: dict[str, collections.deque] = {t: collections.deque(maxlen=DUPLICATE_MEMORY)
-                                             for t in wanted}
+    recent = {t: RecentMessages() for t in wanted}
     total = sum(b.topics[t].count for t in wanted)
     progress = Progress(f"ingest {b.path.name}", total=total, logger=log)
     dup_policy = opts["policies"]["duplicates"]
@@ -626,7 +625,7 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
             pt["t_record_first_ns"] = t_rec
         pt["t_record_last_ns"] = t_rec
         progress.update()
-        if _is_duplicate(recent[topic], raw):
+        if recent[topic].seen(raw):
             where = f"{b.path}: topic {topic}: message {i} (record time {t_rec} ns)"
             if dup_policy == "error":
                 raise BagError(f"{where}: duplicate of a recent message on the topic")
@@ -659,19 +658,30 @@ def _stream_of(topic: str, handlers: dict, split: dict, info_topics: dict,
     return info_topics.get(topic) or unit_topics.get(topic) or topic
 
 
-def _is_duplicate(recent: collections.deque, raw: bytes) -> bool:
-    # a cheap key (size and the first/last bytes), the full bytes compared only on a key match
-    key = (len(raw), bytes(raw[:64]), bytes(raw[-64:]))
-    for k, r in recent:
-        if k == key and r == raw:
-            return True
-    recent.append((key, raw))
-    # keep at most DUPLICATE_BYTES of recent messages (but always the last one): big frames
-    # are compared with the previous frame only
-    held = sum(k[0] for k, _ in recent)
-    while len(recent) > 1 and held > DUPLICATE_BYTES:
-        held -= recent.popleft()[0][0]
-    return False
+class RecentMessages:
+    """The last messages of one topic, to recognise a byte-identical re-sent message.
+
+    Holds at most DUPLICATE_MEMORY messages and DUPLICATE_BYTES bytes (always the last one),
+    so big frames are compared with the previous frame only.
+    """
+
+    def __init__(self) -> None:
+        self.items: collections.deque = collections.deque()
+        self.held = 0
+
+    def seen(self, raw: bytes) -> bool:
+        # a cheap key (size and the first/last bytes); full bytes compared on a key match only
+        n = len(raw)
+        key = (n, bytes(raw[:64]), bytes(raw[-64:]))
+        for k, r in self.items:
+            if k == key and r == raw:
+                return True
+        self.items.append((key, raw))
+        self.held += n
+        while len(self.items) > 1 and (len(self.items) > DUPLICATE_MEMORY
+                                       or self.held > DUPLICATE_BYTES):
+            self.held -= self.items.popleft()[0][0]
+        return False
 
 
 def _check_required(b: Bag, plan: Plan, opts: dict) -> None:
