@@ -6,7 +6,7 @@ import logging
 
 import numpy as np
 import pytest
-from test_reproject_scene import RIG, SIZES, camera, pose, render, write_ingest
+from test_reproject_scene import RIG, SIZES, camera, pose, render
 
 from mmid.calibrate import (
     Geometry,
@@ -16,15 +16,17 @@ from mmid.calibrate import (
     grey,
     homography_to_rotation,
     rotation_from_vector,
-    run_calibrate,
 )
-from mmid.reproject import reproject_depth
 from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
 
 PERTURB = {
     "davis": make_transform(rotation_from_rpy_deg([1.3, -1.1, 0.9]), [0.004, -0.003, 0.003]),
     "evk4": make_transform(rotation_from_rpy_deg([-0.9, 1.2, -1.0]), [-0.003, 0.004, -0.002]),
 }
+
+
+# enough for a refusal to show, not for accuracy
+CHEAP = {"blur_px": [3.0], "iterations": 4, "max_points": 3000}
 
 
 def _pairs(name: str, n: int, seed: int) -> tuple[list[Pair], list[np.ndarray]]:
@@ -105,8 +107,8 @@ def test_a_correction_beyond_the_bound_is_refused_and_flagged(caplog):
     pairs, _ = _pairs("davis", 2, seed=3)
     prior = invert_transform(RIG.T_rig_sensor("davis"))
     with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
-        entry = calibrate_camera(pairs, _geometry("davis"), prior, {"max_rotation_deg": 0.5},
-                                 "davis")
+        entry = calibrate_camera(pairs, _geometry("davis"), prior,
+                                 {**CHEAP, "max_rotation_deg": 0.5}, "davis")
     assert not entry["refined"]
     assert "max_rotation_deg" in entry["flag"]
     np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
@@ -121,42 +123,10 @@ def test_unrelated_images_do_not_improve_the_score_and_keep_the_prior(caplog):
         p.observed = rng.uniform(0, 255, p.observed.shape).astype(np.float32)
     prior = invert_transform(RIG.T_rig_sensor("davis"))
     with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
-        entry = calibrate_camera(pairs, _geometry("davis"), prior, {}, "davis")
+        entry = calibrate_camera(pairs, _geometry("davis"), prior, CHEAP, "davis")
     assert not entry["refined"] and entry["flag"]
     np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
     assert caplog.records
-
-
-def test_run_calibrate_writes_calibration_and_figures(tmp_path):
-    ing, sync_json, poses = write_ingest(tmp_path / "rec", n=3, perturb=PERTURB, seed=2)
-    out = tmp_path / "calib" / "calibration.json"
-    doc = run_calibrate([ing], [sync_json], "calibration/rig.yaml", out, out.parent,
-                        {"pairs": 3}, ["davis", "evk4"])
-    from mmid.io import read_json
-
-    assert read_json(out) == read_json(out)  # valid JSON
-    assert set(doc["cameras"]) == {"d435i_color", "d435i_depth", "davis", "evk4"}
-    depth = doc["cameras"]["d435i_depth"]
-    assert (depth["width"], depth["height"]) == (320, 180)
-    np.testing.assert_allclose(depth["T_cam_ref"], invert_transform(pose("d435i_depth")))
-    for name in ("davis", "evk4"):
-        c = doc["cameras"][name]
-        m = camera(name, SIZES[name])
-        assert (c["width"], c["height"]) == (m.width, m.height)
-        np.testing.assert_allclose(c["K"], m.K)
-        assert c["refined"] and c["flag"] is None, c["flag"]
-        assert len(c["pairs"]) == 3
-        truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
-        est = np.asarray(c["T_cam_ref"])
-        assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
-        assert (out.parent / f"overlay_{name}.png").stat().st_size > 5000
-        # reprojecting with the refined extrinsics puts depth where the truth has it
-        d, _ = render(camera("d435i_depth", 320), poses[0] @ pose("d435i_depth"))
-        t_cam_depth = est @ pose("d435i_depth")
-        got = reproject_depth(d, camera("d435i_depth", 320), m, t_cam_depth)
-        want, _ = render(m, poses[0] @ RIG.T_rig_sensor(name) @ PERTURB[name])
-        both = (got > 0) & (want > 0)
-        assert np.median(np.abs(got[both] - want[both]) / want[both]) < 0.01
 
 
 def test_cli_registers_calibrate():

@@ -747,10 +747,11 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
     """Up to ``n_pairs`` frame pairs of one recording for camera ``cam``, spread over time.
 
     The recording is cut into ``n_pairs`` spans and each gives one sample: for the DAVIS the
-    one with the smallest gyro rate times the gap between the RGB and the APS frame (what
-    motion compensation by the gyro leaves is translation), for the EVK4 the fastest rotation
-    among windows with enough events (rotational flow then dominates, which the predicted
-    event image models). ``r_ref_imu`` rotates D435i gyro readings into the reference frame.
+    one with the shortest gap between the RGB and the APS frame (weighted by the gyro rate;
+    the gyro compensates rotation over the gap, not translation), for the EVK4 the fastest
+    rotation among windows with enough events (rotational flow then dominates, which the
+    predicted event image models). ``r_ref_imu`` rotates D435i gyro readings into the
+    reference frame.
     """
     from mmid import sync
 
@@ -774,7 +775,9 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         pos = sync.nearest_frames(t_rgb, d_ref, float(options["max_frame_dt_us"]))
         ok = pos >= 0
         dt = np.where(ok, d_ref[np.maximum(pos, 0)] - t_rgb, 0)
-        cost = rate * (np.abs(dt) + 1000.0)
+        # the gyro compensates rotation over the gap, not translation: prefer short gaps,
+        # then slow turns (the compensation's error grows with the rate)
+        cost = np.abs(dt) * (1.0 + rate)
         extra = np.where(ok, d_index[np.maximum(pos, 0)], -1)
     else:
         t_cam = clocks[cam].to_sensor(t_rgb)

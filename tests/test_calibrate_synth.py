@@ -1,0 +1,152 @@
+"""Alignment on a tiny synthetic recording (mmid.synth): calibration and reprojection against
+the recording's ground truth (true extrinsics, depth rendered directly in each event camera).
+
+One recording is made once for the module (about 0.6 s of a corridor), written in the ingest
+layout, and calibrated and reprojected with the pipeline's own entry points.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from scipy import ndimage
+
+from mmid.calibrate import depth_edges, run_calibrate
+from mmid.reproject import run_reproject
+from mmid.rig import load_rig, rotation_angle_deg
+
+synth = pytest.importorskip("mmid.synth.recording")
+
+RIG_PATH = "calibration/rig.yaml"
+SPEC = {"id": "calib_test", "seed": 3, "environment": "corridor", "duration_s": 0.6,
+        "render_rate_hz": 300.0}
+FAST = {"pairs": 6, "max_points": 8000, "iterations": 10}
+
+
+def write_ingest(rec, root):
+    """The recording in the ingest layout of docs/ARCHITECTURE.md, and its true sync.json."""
+    ing = root / "ingest"
+    for sub in ("frames", "events", "camera_info", "imu"):
+        (ing / sub).mkdir(parents=True)
+    for name, fs in rec.frames.items():
+        np.save(ing / "frames" / f"{name}.npy", fs.images)
+        t = fs.t.astype(np.int64)
+        pq.write_table(pa.table({"index": np.arange(t.size, dtype=np.int64), "t": t,
+                                 "t_record": t}), ing / "frames" / f"{name}.parquet")
+    for name, e in rec.events.items():
+        pq.write_table(pa.table({"t": e.t, "x": e.x, "y": e.y, "p": e.p}),
+                       ing / "events" / f"{name}.parquet", row_group_size=100_000)
+        (ing / "events" / f"{name}.json").write_text(json.dumps(
+            {"width": e.width, "height": e.height, "count": int(e.t.size),
+             "t0_us": int(e.t[0]), "t1_us": int(e.t[-1])}))
+    imu = rec.imu["d435i_imu"]
+    t = imu.t.astype(np.int64)
+    g, a = imu.samples.gyro, imu.samples.accel
+    pq.write_table(pa.table({"t": t, "t_record": t, "gx": g[:, 0], "gy": g[:, 1], "gz": g[:, 2],
+                             "ax": a[:, 0], "ay": a[:, 1], "az": a[:, 2]}),
+                   ing / "imu" / "d435i_imu.parquet")
+    (ing / "camera_info" / "d435i_depth.json").write_text(json.dumps(
+        {**rec.cameras["d435i_depth"].to_dict(), "depth_scale_m": 0.001}))
+    sync_json = root / "sync.json"
+    sync_json.write_text(json.dumps({"reference": "d435i", "clocks": {
+        k: {"offset_us": c.offset_us, "drift": c.drift} for k, c in rec.clocks.items()}}))
+    return ing, sync_json
+
+
+@pytest.fixture(scope="module")
+def aligned(tmp_path_factory):
+    root = tmp_path_factory.mktemp("synrec")
+    rec = synth.make_arrays(dict(SPEC), load_rig(RIG_PATH))
+    ing, sync_json = write_ingest(rec, root)
+    calib = root / "calib" / "calibration.json"
+    doc = run_calibrate([ing], [sync_json], RIG_PATH, calib, calib.parent, FAST,
+                        ["davis", "evk4"])
+    out = root / "aligned"
+    run_reproject(ing, sync_json, calib, out, root / "qa" / "valid_density.png", {},
+                  ["davis", "evk4"])
+    return rec, doc, root
+
+
+def _edge_error_px(rec, cam, t_est):
+    """Mean pixel distance between D435i depth-edge points projected with the estimate and
+    with the true extrinsics (every third depth frame)."""
+    dcam, m = rec.cameras["d435i_depth"], rec.cameras[cam]
+    t_true, t_ref_depth = rec.T_cam_ref(cam), rec.T_rig_sensor["d435i_depth"]
+    rays = dcam.rays()
+    errs = []
+    for d_mm in rec.frames["d435i_depth"].images[::3]:
+        d = d_mm.astype(np.float64) * 0.001
+        iv, iu = np.nonzero(depth_edges(d))
+        p = rays[iv, iu] * d[iv, iu, None] @ t_ref_depth[:3, :3].T + t_ref_depth[:3, 3]
+        a, _ = m.project(p @ t_est[:3, :3].T + t_est[:3, 3])
+        b, _ = m.project(p @ t_true[:3, :3].T + t_true[:3, 3])
+        inside = (b[:, 0] >= 0) & (b[:, 0] < m.width) & (b[:, 1] >= 0) & (b[:, 1] < m.height)
+        errs.append(np.linalg.norm(a - b, axis=1)[inside])
+    return float(np.mean(np.concatenate(errs)))
+
+
+@pytest.mark.parametrize(("cam", "max_px"), [("davis", 0.5), ("evk4", 1.0)])
+def test_calibration_meets_the_accuracy_targets(aligned, cam, max_px):
+    rec, doc, root = aligned
+    c = doc["cameras"][cam]
+    prior, est, truth = (np.asarray(c["T_cam_ref_prior"]), np.asarray(c["T_cam_ref"]),
+                         rec.T_cam_ref(cam))
+    assert rec.perturbation[cam]["rotation_deg"] > 0.4  # there was something to find
+    assert c["refined"] and c["flag"] is None
+    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
+    assert _edge_error_px(rec, cam, est) <= max_px
+    assert _edge_error_px(rec, cam, prior) > 2 * max_px
+    assert c["after"]["edge_alignment"] > c["before"]["edge_alignment"]
+    assert (root / "calib" / f"overlay_{cam}.png").exists()
+
+
+def test_calibration_json_layout(aligned):
+    rec, doc, root = aligned
+    on_disk = json.loads((root / "calib" / "calibration.json").read_text())
+    assert on_disk["cameras"].keys() == {"d435i_color", "d435i_depth", "davis", "evk4"}
+    for cam in ("davis", "evk4", "d435i_depth"):
+        c = on_disk["cameras"][cam]
+        m = rec.cameras[cam]
+        assert (c["width"], c["height"]) == (m.width, m.height)
+        np.testing.assert_allclose(c["K"], m.K)
+        for key in ("D", "T_cam_ref", "T_cam_ref_prior", "refined", "flag", "before", "after"):
+            assert key in c
+
+
+@pytest.mark.parametrize("cam", ["davis", "evk4"])
+def test_reprojected_depth_matches_depth_rendered_in_the_event_camera(aligned, cam):
+    rec, _, root = aligned
+    depth = np.load(root / "aligned" / cam / "depth.npy", mmap_mode="r")
+    samples = pq.read_table(root / "aligned" / cam / "samples.parquet").to_pydict()
+    truth = rec.truth_depth[cam]
+    assert depth.shape == truth.shape
+    dcam, m = rec.cameras["d435i_depth"], rec.cameras[cam]
+    t_ref_depth = rec.T_rig_sensor["d435i_depth"]
+    t_depth_cam = np.linalg.inv(t_ref_depth) @ np.linalg.inv(rec.T_cam_ref(cam))
+    rays = m.rays()
+    for k in (0, len(truth) // 2, len(truth) - 1):
+        got, want = np.asarray(depth[k]), truth[k]
+        both = (got > 0) & (want > 0)
+        assert np.median(np.abs(got[both] - want[both]) / want[both]) <= 0.01
+        # Truth pixels away from occlusion boundaries whose surface the depth camera saw
+        # (inside its image, not hidden, not a hole or out of range in the raw depth):
+        p = rays * want[..., None]
+        q = p.reshape(-1, 3) @ t_depth_cam[:3, :3].T + t_depth_cam[:3, 3]
+        uv, _ = dcam.project(q)
+        iu = np.floor(uv[:, 0] + 0.5).astype(np.int64)
+        iv = np.floor(uv[:, 1] + 0.5).astype(np.int64)
+        inside = (iu >= 0) & (iv >= 0) & (iu < dcam.width) & (iv < dcam.height)
+        raw = np.zeros(q.shape[0])
+        src = rec.frames["d435i_depth"].images[samples["depth_frame"][k]] * 0.001
+        raw[inside] = src[iv[inside], iu[inside]]
+        seen = (raw > 0) & (np.abs(raw - q[:, 2]) < 0.03 * q[:, 2])
+        jump = depth_edges(want, rel=0.03)
+        away = ~ndimage.binary_dilation(jump, iterations=3)
+        denom = seen.reshape(want.shape) & away & (want > 0)
+        assert denom.mean() > 0.2
+        assert (got[denom] > 0).mean() >= 0.95
+    assert np.all(np.asarray(samples["valid_fraction"]) > 0.2)
