@@ -5,9 +5,11 @@
 For every representation: mmid (numba), a plain numpy version written here, and tonic where
 tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 by default,
 uniform in space and over one second (the worst case for caches: real events cluster). Each
-figure comes from a fresh child process that builds the events, warms up (numba compiles on a
-small slice, so compile time is not measured), then times the call (best of 3 when a call is
-under 2 s); peak memory is the growth of the process's peak RSS over its RSS before the call.
+row's times come from one child process that builds the events, warms up (numba compiles on a
+small slice, so compile time is not measured), then calls the implementations in turns, three
+rounds, best of each, so that load changes on the shared machine hit them alike. Peak memory
+comes from a fresh process per implementation: the growth of its peak RSS over its RSS just
+before the one call.
 ``--stream`` adds the whole render stage (``mmid.render.run_render``) on a synthetic event store
 of the same events with 30 Hz depth samples: every representation of every window, in one
 pass over the Parquet file, outputs included.
@@ -139,8 +141,10 @@ def np_eros(x, y, k=7, pp=0.3):
 # One measurement (child process)
 
 
-def measure(impl: str, rep: str, n: int) -> dict:
-    x, y, t, p = make_events(n)
+def prepare(impl: str, rep: str, events: tuple[np.ndarray, ...]):
+    """A timed call of one implementation: returns (call() -> seconds, events per call)."""
+    x, y, t, p = events
+    n = t.size
     if impl == "mmid":
         from mmid import represent as R
 
@@ -166,54 +170,68 @@ def measure(impl: str, rep: str, n: int) -> dict:
         args = (x, y, t, p)
     elif impl == "numpy":
         if rep == "eros":
-            m = NUMPY_EROS_EVENTS
-            x, y = x[:m], y[:m]
+            n = NUMPY_EROS_EVENTS
+            args = (x[:n], y[:n], None, None)
 
             def run(xx, yy, tt, pp):
                 return np_eros(xx, yy)
-            args = (x, y, None, None)
         else:
             f = {"acc": np_acc, "sae": np_sae, "behi": np_behi, "tencode": np_tencode,
                  "voxel": np_voxel}[rep]
+            args = (x, y, t, p)
 
             def run(xx, yy, tt, pp):
                 return f(xx, yy, tt, pp)
-            args = (x, y, t, p)
     else:
         import tonic.functional as TF
 
         ev = np.empty(n, dtype=[("x", np.int16), ("y", np.int16), ("t", np.int64),
                                 ("p", np.int8)])
         ev["x"], ev["y"], ev["t"], ev["p"] = x, y, t, p
-        del x, y, t, p
         size = (W, H, 2)
         if rep in ("acc", "behi"):
-            def run(e):
+            def tonic_run(e):
                 return TF.to_frame_numpy(e, size, n_time_bins=1)
         elif rep == "sae":
-            def run(e):
+            def tonic_run(e):
                 return TF.to_timesurface_numpy(e, size, dt=SPAN_US, tau=SPAN_US / 4,
                                                include_incomplete=True)
         else:
-            def run(e):
+            def tonic_run(e):
                 return TF.to_voxel_grid_numpy(e, size, n_time_bins=5)
-        fresh = ev.copy()  # tonic's voxel grid rewrites the caller's polarities in place
-        rss0 = rss_bytes()
-        t0 = time.perf_counter()
-        run(fresh)
-        dt = time.perf_counter() - t0
-        return {"events": n, "seconds": dt, "peak_mb": (peak_rss_bytes() - rss0) / 2**20}
-    best = None
-    rss0 = rss_bytes()
-    for _ in range(3):
+
+        def call() -> float:
+            fresh = ev.copy()  # tonic's voxel grid rewrites the caller's polarities in place
+            t0 = time.perf_counter()
+            tonic_run(fresh)
+            return time.perf_counter() - t0
+        return call, n
+
+    def call() -> float:
         t0 = time.perf_counter()
         run(*args)
-        dt = time.perf_counter() - t0
-        best = dt if best is None else min(best, dt)
-        if dt > 2.0:
-            break
-    events = len(args[0])
-    return {"events": events, "seconds": best, "peak_mb": (peak_rss_bytes() - rss0) / 2**20}
+        return time.perf_counter() - t0
+    return call, n
+
+
+def measure_memory(impl: str, rep: str, n: int) -> dict:
+    """Peak RSS growth of one call, in a process of its own."""
+    call, _ = prepare(impl, rep, make_events(n))
+    rss0 = rss_bytes()
+    call()
+    return {"peak_mb": (peak_rss_bytes() - rss0) / 2**20}
+
+
+def measure_times(rep: str, impls: list[str], n: int, rounds: int = 3) -> dict:
+    """Best-of-``rounds`` time of each implementation, taken in turns so that a change in the
+    shared machine's load hits all of them alike."""
+    events = make_events(n)
+    calls = {i: prepare(i, rep, events) for i in impls}
+    best = {i: float("inf") for i in impls}
+    for _ in range(rounds):
+        for i, (call, _) in calls.items():
+            best[i] = min(best[i], call())
+    return {i: {"seconds": best[i], "events": calls[i][1]} for i in impls}
 
 
 def measure_stream(n: int) -> dict:
@@ -278,11 +296,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--events", type=int, default=10_000_000)
     ap.add_argument("--stream", action="store_true", help="also time the whole render stage")
-    ap.add_argument("--child", nargs=2, metavar=("IMPL", "REPR"), help=argparse.SUPPRESS)
+    ap.add_argument("--child-mem", nargs=2, metavar=("IMPL", "REPR"), help=argparse.SUPPRESS)
+    ap.add_argument("--child-time", nargs="+", metavar="REPR IMPL", help=argparse.SUPPRESS)
     ap.add_argument("--child-stream", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    if a.child:
-        print(json.dumps(measure(a.child[0], a.child[1], a.events)))
+    if a.child_mem:
+        print(json.dumps(measure_memory(a.child_mem[0], a.child_mem[1], a.events)))
+        return
+    if a.child_time:
+        print(json.dumps(measure_times(a.child_time[0], a.child_time[1:], a.events)))
         return
     if a.child_stream:
         print(json.dumps(measure_stream(a.events)))
@@ -294,7 +316,9 @@ def main() -> None:
           "| tonic Mev/s | tonic peak MB | mmid / tonic |")
     print("|---|---|---|---|---|---|---|---|")
     for rep, impls in ROWS:
-        res = {i: child(["--events", str(a.events), "--child", i, rep]) for i in impls}
+        res = child(["--events", str(a.events), "--child-time", rep, *impls])
+        for i in impls:
+            res[i].update(child(["--events", str(a.events), "--child-mem", i, rep]))
         cells = [rep]
         for i in ("mmid", "numpy", "tonic"):
             if i in res:

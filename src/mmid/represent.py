@@ -163,9 +163,10 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    ``last`` (int32, -1) and ``count`` (int32, 0) are per-pixel scratch, left as found. With
-    the ``_SPARSE`` flag the outputs must arrive all zero and only touched pixels are written;
-    without it every pixel is written.
+    Per-pixel scratch, left as found: ``last`` (int32, -1) the position of the latest event,
+    ``count`` (int32, 0) the polarity sum. With the ``_SPARSE`` flag the outputs must arrive
+    all zero and only touched pixels are written; without it every pixel is written. The
+    per-pixel code is written out twice on purpose: a call per pixel costs array refcounting.
     """
     n = t.size
     height, width = last.shape
@@ -177,7 +178,8 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
     if (flags & 16) == 0:
         for i in range(n):
             if keep_last:
-                last[y[i], x[i]] = i  # time-sorted input: the final write is the latest
+                # Time-sorted input: the final write is the latest event (ties: the later).
+                last[y[i], x[i]] = i
             if do_acc:
                 count[y[i], x[i]] += 1 if p[i] != 0 else -1
     else:
@@ -226,12 +228,24 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
             c = x[i]
             if last[r, c] != i:
                 continue
+            tj = t[i]
             if do_acc:
                 s = count[r, c]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
                 count[r, c] = 0
             if need_last:
-                _put_latest(r, c, i, t, p, t_start, t_end, span_w, flags, sae, behi, tenc)
+                if (flags & 2) != 0:
+                    sae[r, c] = float(tj - t_start) / float(span_w)
+                if (flags & 4) != 0:
+                    behi[r, c] = 1
+                if (flags & 8) != 0:
+                    tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
+                    if p[i] != 0:
+                        tenc[r, c, 0] = 0
+                        tenc[r, c, 2] = 255
+                    else:
+                        tenc[r, c, 0] = 255
+                        tenc[r, c, 2] = 0
             last[r, c] = -1
         return
     for r in range(height):
@@ -244,7 +258,19 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                 continue
             j = last[r, c]
             if j >= 0:
-                _put_latest(r, c, j, t, p, t_start, t_end, span_w, flags, sae, behi, tenc)
+                tj = t[j]
+                if (flags & 2) != 0:
+                    sae[r, c] = float(tj - t_start) / float(span_w)
+                if (flags & 4) != 0:
+                    behi[r, c] = 1
+                if (flags & 8) != 0:
+                    tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
+                    if p[j] != 0:
+                        tenc[r, c, 0] = 0
+                        tenc[r, c, 2] = 255
+                    else:
+                        tenc[r, c, 0] = 255
+                        tenc[r, c, 2] = 0
                 last[r, c] = -1
                 continue
             if (flags & 2) != 0:
@@ -255,25 +281,6 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
                 tenc[r, c, 0] = 0
                 tenc[r, c, 1] = 0
                 tenc[r, c, 2] = 0
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _put_latest(r, c, j, t, p, t_start, t_end, span_w, flags, sae, behi,
-                tenc):  # pragma: no cover - compiled
-    """SAE, BEHI and Tencode of a pixel whose latest event is ``j``."""
-    tj = t[j]
-    if (flags & 2) != 0:
-        sae[r, c] = float(tj - t_start) / float(span_w)
-    if (flags & 4) != 0:
-        behi[r, c] = 1
-    if (flags & 8) != 0:
-        tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
-        if p[j] != 0:
-            tenc[r, c, 0] = 0
-            tenc[r, c, 2] = 255
-        else:
-            tenc[r, c, 0] = 255
-            tenc[r, c, 2] = 0
 
 
 @numba.njit(cache=True, nogil=True)
