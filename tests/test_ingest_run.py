@@ -235,3 +235,42 @@ def test_compressed_images(tmp_path):
     run_ingest(write_bag(tmp_path / "c.bag", "ros1", msgs), tmp_path / "out", {})
     assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_color.npy")[0], rgb)
     assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_depth.npy")[0], depth)
+
+
+def test_libcaer_cmp_packets_through_a_bag(tmp_path):
+    ts = store(True)
+    # one packet: ADDR_X 7, TIME_HIGH 1, TIME_LOW 5, ADDR_Y 3 (ON), VECT_BASE_Y 10 OFF, VECT_8 0b101
+    words = np.array([0x2000 | 7, 0x0000 | 1, 0x1000 | 5, 0x3000 | 0x800 | 3, 0x4000 | 10,
+                      0x5000 | 0b101], dtype="<u2")
+    msg = packet(ts, words.tobytes(), "libcaer_cmp", 0, width=346, height=260,
+                 time_base=2_000_000_000)
+    bag = write_bag(tmp_path / "c", "db3", [("/dvs/events", "event_camera_msgs/msg/EventPacket",
+                                             1, msg)])
+    report = run_ingest(bag, tmp_path / "out", {})
+    ev = _table(tmp_path / "out", "events/davis.parquet")
+    t = 2_000_000 + (1 << 12) + 5
+    assert ev == {"t": [t, t, t], "x": [7, 7, 7], "y": [3, 10, 12], "p": [1, 0, 0]}
+    assert report["streams"]["events"]["davis"]["encoding"] == "libcaer_cmp"
+
+
+def test_frame_size_change_is_refused(tmp_path):
+    ts = store(False)
+    msgs = [("/dvs/image_raw", "sensor_msgs/msg/Image", k + 1,
+             image(ts, np.zeros((4, 4 + k), np.uint8), "mono8", k)) for k in range(2)]
+    with pytest.raises(BagError, match=r"topic /dvs/image_raw: message 1 .*differs from the first"):
+        run_ingest(write_bag(tmp_path / "f.bag", "ros1", msgs), tmp_path / "out", {})
+
+
+def test_inspect_reports_span_rates_and_plan(tmp_path):
+    from mmid.ingest import inspect_bag
+    from mmid.ingest.report import format_inspect
+
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True)
+    s = inspect_bag(bag)
+    assert s["topics"]["/dvs/events"] | {"rate_hz": None} == {
+        "type": "dvs_msgs/msg/EventArray", "messages": 20, "kind": "events", "stream": "davis",
+        "rate_hz": None}
+    assert s["topics"]["/camera/gyro/sample"]["role"] == "gyro"
+    assert 90 < s["topics"]["/dvs/events"]["rate_hz"] < 110 and s["span"]["duration_s"] > 0.19
+    text = format_inspect(s)
+    assert "imu_split:d435i_imu (accel)" in text and "frames:d435i_depth" in text
