@@ -98,9 +98,9 @@ properties:
     additionalProperties: false
     description: IMU errors (both IMUs); a constant bias per recording plus white noise.
     properties:
-      gyro_noise_density: {type: number, minimum: 0, default: 0.004, description: "Gyro white noise density (rad/s/sqrt(Hz))."}
+      gyro_noise_density: {type: number, minimum: 0, default: 0.0003, description: "Gyro white noise density (rad/s/sqrt(Hz)); datasheets: BMI055 (D435i) 0.014 deg/s/sqrt(Hz) = 2.4e-4, MPU-6150 (DAVIS) 0.005 deg/s/sqrt(Hz)."}
       gyro_bias_max: {type: number, minimum: 0, default: 0.01, description: "Gyro bias per axis drawn uniformly within +/- this (rad/s)."}
-      accel_noise_density: {type: number, minimum: 0, default: 0.03, description: "Accelerometer white noise density (m/s^2/sqrt(Hz))."}
+      accel_noise_density: {type: number, minimum: 0, default: 0.004, description: "Accelerometer white noise density (m/s^2/sqrt(Hz)); BMI055 150 ug/sqrt(Hz), MPU-6150 400 ug/sqrt(Hz)."}
       accel_bias_max: {type: number, minimum: 0, default: 0.1, description: "Accelerometer bias per axis within +/- this (m/s^2)."}
   depth:
     type: object
