@@ -230,3 +230,16 @@ def test_bag_path_errors(tmp_path):
     shutil.copy(bag, d / "b.bag")
     with pytest.raises(BagError, match="holds 2"):
         run_ingest(d, tmp_path / "out", {})
+
+
+def test_duplicate_memory_is_bounded():
+    from mmid.ingest.pipeline import RecentMessages
+
+    r = RecentMessages()
+    for i in range(40):
+        assert not r.seen(bytes([i]) * 10)
+    assert len(r.order) == 16 and r.seen(bytes([39]) * 10)
+    assert not r.seen(bytes([0]) * 10)  # fell out of the last 16
+    big = RecentMessages()
+    assert not big.seen(b"a" * (5 << 20)) and not big.seen(b"b" * (5 << 20))
+    assert big.held == 5 << 20 and big.seen(b"b" * (5 << 20))  # only the last big one kept

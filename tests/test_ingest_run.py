@@ -274,3 +274,17 @@ def test_inspect_reports_span_rates_and_plan(tmp_path):
     assert 90 < s["topics"]["/dvs/events"]["rate_hz"] < 110 and s["span"]["duration_s"] > 0.19
     text = format_inspect(s)
     assert "imu_split:d435i_imu (accel)" in text and "frames:d435i_depth" in text
+
+
+def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path):
+    from mmid.ingest.bagio import open_bag
+
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True)
+    with open_bag(bag) as b:
+        topics = set(b.topics)
+        fast = [(t, ts, bytes(raw)) for t, ts, raw in b.messages(topics)]
+        conns = [c for c in b.reader.connections if c.topic in topics]
+        generic = [(t, ts, bytes(raw)) for t, ts, raw in b._rosbags_messages(conns)]
+    assert len(fast) == len(generic) > 300
+    assert sorted(fast) == sorted(generic)
+    assert [m[1] for m in fast] == sorted(m[1] for m in fast)  # record-time order

@@ -9,7 +9,9 @@ BagError naming the file and, while iterating, the last good position.
 from __future__ import annotations
 
 import contextlib
+import heapq
 import logging
+import struct
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
@@ -107,14 +109,20 @@ class Bag:
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
         """(topic, record time ns, raw bytes) in record-time order, for ``topics``.
 
-        mcap files are read with the mcap package (faster than the generic path); everything
-        else through rosbags.
+        mcap files are read with the mcap package, ROS 1 bags through rosbags' chunk index
+        with a leaner per-message loop (both faster than the generic path); the rest through
+        rosbags' iterator.
         """
         conns = [c for c in self.reader.connections if c.topic in topics]
         if not conns:
             return
         files = self.mcap_files()
-        it = self._mcap_messages(files, topics) if files else self._rosbags_messages(conns)
+        if files:
+            it = self._mcap_messages(files, topics)
+        elif self.format == "ros1" and _ros1_fast_ok(self.reader):
+            it = _ros1_messages(self.reader.readers[0], conns)
+        else:
+            it = self._rosbags_messages(conns)
         n = 0
         last = None
         while True:
@@ -170,3 +178,45 @@ def open_bag(path: Path) -> Iterator[Bag]:
     finally:
         with contextlib.suppress(Exception):
             reader.close()
+
+
+_U32 = struct.Struct("<I")
+
+
+def _ros1_fast_ok(reader: AnyReader) -> bool:
+    """Whether rosbags' ROS 1 reader exposes the index this loop uses (else the generic one)."""
+    readers = getattr(reader, "readers", None)
+    if not readers or len(readers) != 1:
+        return False
+    r1 = readers[0]
+    return all(hasattr(r1, a) for a in ("indexes", "chunks", "bio", "connections"))
+
+
+def _ros1_messages(r1: object, conns: list) -> Iterator[tuple[str, int, memoryview]]:
+    """ROS 1 messages of ``conns`` in record-time order, from rosbags' parsed chunk index.
+
+    rosbags parses every record header field by field; here a message record is located by
+    the index, its header only checked for op=0x02, and the data handed out as a view into
+    the decompressed chunk.
+    """
+    topic_of = {c.id: c.topic for c in conns}
+    streams = [[(e, cid) for e in r1.indexes[cid]] for cid in topic_of]  # type: ignore[attr-defined]
+    chunk_pos, chunk = None, memoryview(b"")
+    for entry, cid in heapq.merge(*streams, key=lambda item: item[0].time):
+        if entry.chunk_pos != chunk_pos:
+            info = r1.chunks[entry.chunk_pos]  # type: ignore[attr-defined]
+            r1.bio.seek(info.datapos)  # type: ignore[attr-defined]
+            data = r1.bio.read(info.datasize)  # type: ignore[attr-defined]
+            if len(data) != info.datasize:
+                raise OSError(f"chunk at byte {info.datapos} is cut short")
+            chunk = memoryview(info.decompressor(data))
+            chunk_pos = entry.chunk_pos
+        off = entry.offset
+        (hlen,) = _U32.unpack_from(chunk, off)
+        if bytes(chunk[off + 4:off + 4 + hlen]).find(b"op=\x02") < 0:
+            raise OSError(f"no message record at chunk byte {off} (chunk at {chunk_pos})")
+        start = off + 8 + hlen
+        (dlen,) = _U32.unpack_from(chunk, start - 4)
+        if start + dlen > len(chunk):
+            raise OSError(f"message record at chunk byte {off} runs past its chunk")
+        yield topic_of[cid], entry.time, chunk[start:start + dlen]

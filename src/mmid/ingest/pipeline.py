@@ -666,21 +666,28 @@ class RecentMessages:
     """
 
     def __init__(self) -> None:
-        self.items: collections.deque = collections.deque()
+        self.order: collections.deque = collections.deque()  # keys, oldest first
+        self.by_key: dict[tuple, bytes] = {}
         self.held = 0
 
     def seen(self, raw: bytes) -> bool:
         # a cheap key (size and the first/last bytes); full bytes compared on a key match only
         n = len(raw)
         key = (n, bytes(raw[:64]), bytes(raw[-64:]))
-        for k, r in self.items:
-            if k == key and r == raw:
+        prev = self.by_key.get(key)
+        if prev is not None:
+            if prev == raw:
                 return True
-        self.items.append((key, raw))
+            self.order.remove(key)  # same key, other bytes: the newer message replaces it
+            self.held -= n
+        self.by_key[key] = raw
+        self.order.append(key)
         self.held += n
-        while len(self.items) > 1 and (len(self.items) > DUPLICATE_MEMORY
+        while len(self.order) > 1 and (len(self.order) > DUPLICATE_MEMORY
                                        or self.held > DUPLICATE_BYTES):
-            self.held -= self.items.popleft()[0][0]
+            old = self.order.popleft()
+            del self.by_key[old]
+            self.held -= old[0]
         return False
 
 
