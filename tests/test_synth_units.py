@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import yaml
 
+from mmid import cli
 from mmid.errors import ConfigError
 from mmid.rig import load_rig
 from mmid.rosmsgs import typestore
@@ -177,3 +178,13 @@ def test_box_bounds_do_not_change_the_render():
                  True, d2, g2, s2)
         assert np.array_equal(d, d2) and np.array_equal(g, g2) and np.array_equal(s, s2)
         assert (d > 0).all() and (s >= 6).any()  # closed room, some furniture in view
+
+
+def test_cli_refuses_a_bad_config_key(tmp_path, capsys):
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(yaml.safe_dump({"synth": {"events": {"contrast": 0.2}}}))
+    rc = cli.main(["synth", "--id", "x", "--seed", "1", "--config", str(cfg), "--rig",
+                   str(ROOT / "calibration/rig.yaml"), str(tmp_path / "out")])
+    assert rc == 1
+    assert "events.'contrast'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

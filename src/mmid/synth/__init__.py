@@ -6,6 +6,14 @@ the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside i
 are pure and usable alone: ``trajectory.make_trajectory`` (pose, angular velocity and
 acceleration as functions of time), ``imu.simulate_imu``, ``clocks.Clock``/``draw_clocks``,
 ``events.step_events`` (the contrast-threshold model) and ``scene.render`` (ray casting).
+
+A tiny recording for a test takes a second or two::
+
+    rec = make_arrays({"id": "t", "seed": 3, "duration_s": 1.0, "scale": {"d435i_color": 0.05,
+                       "d435i_depth": 0.05, "davis": 0.25, "evk4": 0.05}}, load_rig(path))
+    rec.events["evk4"].t            # int64 µs in the EVK4 clock; rec.clocks["evk4"].to_ref(...)
+    rec.imu["davis_imu"].samples    # gyro/accel in the DAVIS IMU frame, true times t_ref_us
+    rec.truth_depth["davis"]        # (N, H, W) float32 m at rec.frames["d435i_depth"].t
 """
 
 from __future__ import annotations
