@@ -11,6 +11,8 @@ rule ingest:
         qa=f"{WORK}/{{rec}}/qa/event_rate.png",
     params:
         options=CONFIG["ingest"],
+        # this recording's own topic overrides, merged per stream onto the mapping
+        topics=lambda w: CONFIG["ingest"]["recording_topics"].get(w.rec, {}),
         # the pipeline needs the configured event cameras and the D435i streams
         required=lambda w: sorted(set(CONFIG["ingest"]["required_streams"]) | set(CAMERAS)
                                   | {"d435i_color", "d435i_depth", "d435i_imu"}),

@@ -59,6 +59,22 @@ properties:
               accel: {type: string, description: "Accel topic."}
       camera_info: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "sensor_msgs/CameraInfo per stream (first message kept)."}
       depth_units: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "Float topic with the depth unit in metres (RealSense SDK bags)."}
+  recording_topics:
+    type: object
+    default: {}
+    additionalProperties:
+      type: object
+      additionalProperties: false
+      properties:
+        events: {type: object, description: "Event streams of this recording."}
+        frames: {type: object, description: "Frame streams of this recording."}
+        imu: {type: object, description: "IMU streams of this recording."}
+        imu_split: {type: object, description: "Split IMU streams of this recording."}
+        camera_info: {type: object, description: "camera_info of this recording."}
+        depth_units: {type: object, description: "Depth unit topic of this recording."}
+    description: >
+      Recording id -> topic overrides for that recording only (same shape as topics), merged
+      per stream onto topics, e.g. {rec7: {events: {davis: [/davis_left/events]}}}.
   required_streams:
     type: array
     items: {type: string}
