@@ -30,7 +30,7 @@ def _events(rng, n, t_start, t_len, w, h):
     return t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n)
 
 
-def rig_bag(path, fmt, split_imu=False, seed=0):
+def rig_bag(path, fmt, split_imu=False, seed=0, compression=None):
     """Two event cameras, three frame streams, IMUs and camera_info, 0.2 s."""
     ts = store(fmt != "ros1")
     rng = np.random.default_rng(seed)
@@ -81,7 +81,7 @@ def rig_bag(path, fmt, split_imu=False, seed=0):
             msgs.append(("/camera/imu", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
                          imu(ts, stamp, g=(0, 0.02 * k, 0))))
     msgs.sort(key=lambda m: m[2])
-    return write_bag(path, fmt, msgs), truth
+    return write_bag(path, fmt, msgs, compression), truth
 
 
 def _table(out, rel):
@@ -276,10 +276,11 @@ def test_inspect_reports_span_rates_and_plan(tmp_path):
     assert "imu_split:d435i_imu (accel)" in text and "frames:d435i_depth" in text
 
 
-def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path):
+@pytest.mark.parametrize("compression", [None, "lz4", "bz2"])
+def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path, compression):
     from mmid.ingest.bagio import open_bag
 
-    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True)
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True, compression=compression)
     with open_bag(bag) as b:
         topics = set(b.topics)
         fast = [(t, ts, bytes(raw)) for t, ts, raw in b.messages(topics)]

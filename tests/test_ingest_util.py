@@ -82,12 +82,16 @@ def camera_info(ts, width: int, height: int, stamp_us: int = 0):
               roi=R(x_offset=0, y_offset=0, height=0, width=0, do_rectify=False), **mats)
 
 
-def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]]) -> Path:
-    """messages: (topic, msgtype, record time ns, message object | raw bytes). fmt ros1/mcap/db3."""
+def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]],
+              compression: str | None = None) -> Path:
+    """messages: (topic, msgtype, record time ns, message object | raw bytes). fmt ros1/mcap/db3;
+    ``compression`` (ROS 1 only): None, 'lz4' or 'bz2' chunks."""
     ros2 = fmt != "ros1"
     ts = store(ros2)
     if fmt == "ros1":
         w = Writer1(path)
+        if compression:
+            w.set_compression(Writer1.CompressionFormat[compression.upper()])
     else:
         plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
         w = Writer2(path, version=9, storage_plugin=plugin)
