@@ -1,9 +1,11 @@
 """Opening recordings read-only: ROS 1 ``.bag``, rosbag2 directories, bare ``.db3``/``.mcap``.
 
-rosbags' AnyReader does the container work (ROS 1 chunks, sqlite3, mcap) and hands out raw
-serialized messages; the project's typestore supplies the event-camera types that bags
-without embedded definitions (real ROS 2 bags) lack. Reader errors are re-raised as
-BagError naming the file and, while iterating, the last good position.
+rosbags' AnyReader opens the containers (ROS 1 chunks and index, sqlite3, mcap), lists the
+connections and deserializes the few non-event messages; the project's typestore supplies
+the event-camera types that bags without embedded definitions (real ROS 2 bags) lack. Raw
+messages come from the mcap package for mcap files and from a lean loop over rosbags' ROS 1
+chunk index for .bag files (rosbags' own iterator otherwise, e.g. sqlite3). Reader errors are
+re-raised as BagError naming the file and, while iterating, the last good position.
 """
 
 from __future__ import annotations

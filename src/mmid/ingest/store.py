@@ -7,8 +7,9 @@ So any row up to ``window_us`` older than the newest is always put in place. A r
 arrives older than rows already released is *late*: dropped and counted, or an error, by
 policy.
 Memory is bounded by the window and the row-group size, not by the recording's length.
-Parquet compression runs on a shared writer thread (pyarrow releases the GIL), so decoding
-and compression overlap; at most one row group per writer is in flight.
+Parquet compression runs on writer threads shared by all writers of a run (pyarrow releases
+the GIL), so decoding and compression overlap; at most one row group per writer is in
+flight, which keeps each file's row groups in order.
 """
 
 from __future__ import annotations
