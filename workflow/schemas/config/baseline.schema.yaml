@@ -140,8 +140,11 @@ properties:
   threads:
     type: integer
     minimum: 1
-    default: 2
-    description: CPU threads for torch (fixed, so results do not depend on the machine's cores).
+    default: 1
+    description: >
+      CPU threads for torch, fixed so the results do not depend on the machine. One is the
+      fastest for the demo's tiny networks, and several are far slower on a busy machine
+      (benchmarks/results/baseline.md).
   device:
     enum: [auto, cpu, cuda]
     default: auto
