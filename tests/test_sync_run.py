@@ -37,7 +37,7 @@ def _write_events(path: Path, stream) -> None:
 
 @pytest.fixture(scope="module")
 def recording(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict]:
-    rec = make_recording(7, duration_s=6.0, davis_k=200_000.0, evk4_k=600_000.0)
+    rec = make_recording(7, duration_s=5.0, davis_k=150_000.0, evk4_k=450_000.0)
     ingest = tmp_path_factory.mktemp("rec") / "ingest"
     _write_imu(ingest / "imu" / "d435i_imu.parquet", rec["ref"])
     _write_imu(ingest / "imu" / "davis_imu.parquet", rec["davis"])

@@ -34,7 +34,7 @@ DEFAULT_OPTIONS: dict = {
     "lag_range_s": 1.0,
     "lag_center": "zero",
     "min_overlap": 0.5,
-    "window_s": 1.0,
+    "window_s": 0.5,
     "window_search_ms": 20.0,
     "min_windows": 4,
     "min_motion_rad_s": 0.1,

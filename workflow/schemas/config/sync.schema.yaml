@@ -42,7 +42,7 @@ properties:
   window_s:
     type: number
     exclusiveMinimum: 0
-    default: 1.0
+    default: 0.5
     description: Length (s) of the windows along the recording whose offsets give the drift; shortened for short recordings so that min_windows fit.
   window_search_ms:
     type: number

@@ -1,0 +1,69 @@
+"""Clock-sync accuracy over seeds on the generator of tests/test_sync_accuracy.py, and runtime.
+
+    .venv/bin/python benchmarks/bench_sync.py [--seeds 10]
+
+Prints a markdown table: per case, the largest and RMS error over the seeds of the offset in
+the middle of the recording, of the mapping anywhere in the recording, and of the drift.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from test_sync_accuracy import make_recording, max_error_us, mid_error_us  # noqa: E402
+
+from mmid.sync import ClockMap, synchronize  # noqa: E402
+
+CASES = [
+    # name, duration (s), gyro noise density (rad/s/sqrt(Hz)), DAVIS events per rad, events?
+    ("40 s, gyro 3e-4 (datasheet-like), IMU only", 40.0, 3e-4, 0.0, False),
+    ("12 s, gyro 3e-4, events 300k/900k per rad", 12.0, 3e-4, 300_000.0, True),
+    ("5 s, gyro 3e-4, events 300k/900k per rad", 5.0, 3e-4, 300_000.0, True),
+    ("12 s, gyro 4e-3 (the synth default), IMU only", 12.0, 4e-3, 0.0, False),
+]
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--seeds", type=int, default=10)
+    ap.add_argument("--first-seed", type=int, default=1000)
+    args = ap.parse_args()
+    print("| case | clock | seeds ok | mid offset err max / rms (us) | err anywhere max (us) "
+          "| drift err max / rms (ppm) | sync time / recording (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for name, dur, nd, k, with_events in CASES:
+        errs: dict[str, list] = {"davis": [], "evk4": []}
+        ok = 0
+        times = []
+        for seed in range(args.first_seed, args.first_seed + args.seeds):
+            rec = make_recording(seed, dur, gyro_density=nd, davis_k=max(k, 1.0),
+                                 evk4_k=3 * max(k, 1.0), with_events=with_events)
+            t = time.process_time()
+            res = synchronize(rec["ref"], rec["davis"], rec.get("davis_events"),
+                              rec.get("evk4_events"), {})
+            times.append(time.process_time() - t)
+            ok += not res.failures
+            for name_c in (("davis", "evk4") if with_events else ("davis",)):
+                c = res.doc["clocks"][name_c]
+                est, true = ClockMap(c["offset_us"], c["drift"]), rec["clocks"][name_c]
+                errs[name_c].append((mid_error_us(est, true, rec["span"]),
+                                     max_error_us(est, true, rec["span"]),
+                                     (est.drift - true.drift) * 1e6))
+        for name_c, rows in errs.items():
+            if not rows:
+                continue
+            e = np.array(rows)
+            print(f"| {name} | {name_c} | {ok}/{args.seeds} | {np.abs(e[:, 0]).max():.0f} / "
+                  f"{np.sqrt((e[:, 0] ** 2).mean()):.0f} | {e[:, 1].max():.0f} | "
+                  f"{np.abs(e[:, 2]).max():.1f} / {np.sqrt((e[:, 2] ** 2).mean()):.1f} | "
+                  f"{np.mean(times):.2f} |")
+
+
+if __name__ == "__main__":
+    main()
