@@ -246,6 +246,14 @@ def _bilinear(tex: np.ndarray, off: int, size: int, u: float, v: float) -> float
     return (a * (1 - fu) + b * fu) * (1 - fv) + (c * (1 - fu) + d * fu) * fv
 
 
+@numba.njit(cache=True, inline="always")
+def _bump(x: float) -> float:
+    """A smooth periodic bump in [0, 1] (16 f^2 (1 - f)^2 of the fractional part): cheap cos."""
+    f = x - np.floor(x)
+    g = f * (1.0 - f)
+    return 16.0 * g * g
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
           surf_albedo, textures, level_offset, illumination, shade, depth_out, grey_out, sid_out):
@@ -343,7 +351,7 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
         face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
         if axis == 0:
             face += 0.08 if d0 > 0 else -0.04
-        lamp = 0.8 + 0.2 * np.cos(2 * np.pi * pz / 3.0) * np.cos(2 * np.pi * px / 4.0)
+        lamp = 0.6 + 0.4 * _bump(pz / 3.0) * _bump(px / 4.0)
         grey_out[i] = illumination * alb * face * lamp
 
 
