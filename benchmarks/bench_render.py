@@ -1,15 +1,15 @@
 """Throughput and peak memory of the event representations, side by side in one run.
 
-    .venv/bin/python benchmarks/bench_render.py [--events 10000000] [--stream]
+    .venv/bin/python benchmarks/bench_render.py [--events N] [--scene S] [--stream]
 
 For every representation: mmid (numba), a plain numpy version written here, and tonic where
-tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 by default,
-uniform in space and over one second (the worst case for caches: real events cluster). Each
-row's times come from one child process that builds the events, warms up (numba compiles on a
-small slice, so compile time is not measured), then calls the implementations in turns, three
-rounds, best of each, so that load changes on the shared machine hit them alike. Peak memory
-comes from a fresh process per implementation: the growth of its peak RSS over its RSS just
-before the one call.
+tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 over one
+second by default, from sweeping edges (``--scene edges``) or uniform over the sensor
+(``--scene uniform``, the worst case for caches). Each row's times come from one child
+process that builds the events, warms up (numba compiles on a small slice, so compile time
+is not measured), then calls the implementations in turns, three rounds, best of each, so
+that load changes on the shared machine hit them alike. Peak memory comes from a fresh
+process per implementation: the growth of its peak RSS over its RSS just before the call.
 ``--stream`` adds the whole render stage (``mmid.render.run_render``) on a synthetic event store
 of the same events with 30 Hz depth samples: every representation of every window, in one
 pass over the Parquet file, outputs included.
@@ -47,18 +47,42 @@ TONIC_WHAT = {"acc": "to_frame (1 bin)", "behi": "to_frame (1 bin)",
 NUMPY_EROS_EVENTS = 100_000  # a Python loop per event: measured on a slice, rate reported
 
 
+SCENE = "edges"  # set from --scene in main(); children inherit it on their command line
+
+
 def make_events(n: int, seed: int = 0) -> tuple[np.ndarray, ...]:
-    """Uniform events, built in chunks so no large temporaries inflate the peak RSS."""
+    """Time-sorted events, built in chunks so no large temporaries inflate the peak RSS.
+
+    ``uniform``: every pixel alike (the worst case for caches). ``edges``: eight straight
+    edges (four vertical, four horizontal) sweeping the sensor at different speeds, events
+    within +-2 px of an edge, polarity from the direction of motion with 10 % flipped, which
+    is closer to what a moving camera sees.
+    """
     rng = np.random.default_rng(seed)
+    t = np.sort(rng.integers(0, SPAN_US, n)).astype(np.int64)
     x = np.empty(n, np.uint16)
     y = np.empty(n, np.uint16)
     p = np.empty(n, np.uint8)
+    speed = np.array([0.7, -1.3, 2.1, -0.4, 1.1, -2.6, 0.5, 1.7])  # sensor extents per second
+    start = rng.uniform(0, 1, 8)
     for a in range(0, n, 1_000_000):
         b = min(n, a + 1_000_000)
-        x[a:b] = rng.integers(0, W, b - a)
-        y[a:b] = rng.integers(0, H, b - a)
-        p[a:b] = rng.integers(0, 2, b - a)
-    t = np.sort(rng.integers(0, SPAN_US, n)).astype(np.int64)
+        m = b - a
+        if SCENE == "uniform":
+            x[a:b] = rng.integers(0, W, m)
+            y[a:b] = rng.integers(0, H, m)
+            p[a:b] = rng.integers(0, 2, m)
+            continue
+        e = rng.integers(0, 8, m)
+        pos = (start[e] + speed[e] * t[a:b] / SPAN_US) % 1.0
+        jitter = rng.integers(-2, 3, m)
+        along = rng.uniform(0, 1, m)
+        vertical = e < 4
+        xv = np.where(vertical, pos * W + jitter, along * W)
+        yv = np.where(vertical, along * H, pos * H + jitter)
+        x[a:b] = np.clip(xv, 0, W - 1).astype(np.uint16)
+        y[a:b] = np.clip(yv, 0, H - 1).astype(np.uint16)
+        p[a:b] = (speed[e] > 0) ^ (rng.uniform(0, 1, m) < 0.1)
     return x, y, t, p
 
 
@@ -296,10 +320,14 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--events", type=int, default=10_000_000)
     ap.add_argument("--stream", action="store_true", help="also time the whole render stage")
+    ap.add_argument("--scene", choices=["edges", "uniform"], default="edges",
+                    help="where the events fall (see make_events)")
     ap.add_argument("--child-mem", nargs=2, metavar=("IMPL", "REPR"), help=argparse.SUPPRESS)
     ap.add_argument("--child-time", nargs="+", metavar="REPR IMPL", help=argparse.SUPPRESS)
     ap.add_argument("--child-stream", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
+    global SCENE
+    SCENE = a.scene
     if a.child_mem:
         print(json.dumps(measure_memory(a.child_mem[0], a.child_mem[1], a.events)))
         return
@@ -310,15 +338,16 @@ def main() -> None:
         print(json.dumps(measure_stream(a.events)))
         return
     load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
-    print(f"# bench_render: {a.events:,} events, {W}x{H}, uniform over {SPAN_US} us; "
+    print(f"# bench_render: {a.events:,} events, {W}x{H}, scene {a.scene!r}, {SPAN_US} us; "
           f"{os.cpu_count()} CPUs, load average {load} at start\n")
     print("| representation | mmid Mev/s | mmid peak MB | numpy Mev/s | numpy peak MB "
           "| tonic Mev/s | tonic peak MB | mmid / tonic |")
     print("|---|---|---|---|---|---|---|---|")
     for rep, impls in ROWS:
-        res = child(["--events", str(a.events), "--child-time", rep, *impls])
+        common = ["--events", str(a.events), "--scene", a.scene]
+        res = child([*common, "--child-time", rep, *impls])
         for i in impls:
-            res[i].update(child(["--events", str(a.events), "--child-mem", i, rep]))
+            res[i].update(child([*common, "--child-mem", i, rep]))
         cells = [rep]
         for i in ("mmid", "numpy", "tonic"):
             if i in res:
@@ -335,7 +364,7 @@ def main() -> None:
             cells.append("-")
         print("| " + " | ".join(cells) + " |", flush=True)
     if a.stream:
-        r = child(["--events", str(a.events), "--child-stream"])
+        r = child(["--events", str(a.events), "--scene", a.scene, "--child-stream"])
         print(f"\nrender stage (run_render, all six, {r['samples']} windows of 33 ms, Parquet "
               f"in, .npy out): {r['events'] / r['seconds'] / 1e6:.1f} Mev/s, "
               f"{r['seconds']:.2f} s with the preview figure; the streaming pass alone "

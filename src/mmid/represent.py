@@ -31,9 +31,9 @@ exactly as computed:
   centred on it (clipped at the sensor border, the event's own pixel included) by
   ``d = p ** (1 / k)`` and then sets its own pixel to 255. ``k`` is the side of the square
   (odd; the half-width is ``k // 2``); the dataset paper calls it a "radius" but uses the same
-  ``k`` in ``d = p^(1/k)``, as the code does. State is float64 from 0 (the authors keep 8-bit
-  state; the issue asks for float64) and the frame is the state rounded half to even to
-  uint8. A value that decays to 0.5 or below is set to 0: it rounds to 0 and only decays
+  ``k`` in ``d = p^(1/k)``, as the code does. State is float64 from 0 (the authors' code keeps
+  8-bit state; the dataset specifies float64) and the frame is the state rounded half to
+  even to uint8. A value that decays to 0.5 or below is set to 0: it rounds to 0 and only decays
   further, so no frame changes (the state differs from a plain float64 loop only there).
 """
 
