@@ -7,9 +7,13 @@ rule baseline:
     input:
         sums=f"{RELEASE_DIR}/{VERSION}/SHA256SUMS",
     output:
-        directory(f"{RELEASE_DIR}/{VERSION}/baseline"),
+        report(
+            directory(f"{RELEASE_DIR}/{VERSION}/baseline"),
+            patterns=["figures/{name}.png"],
+            category="Baseline",
+        ),
     params:
-        release=f"{RELEASE_DIR}/{VERSION}",
+        release=lambda w, input: str(Path(input.sums).parent),
         options={
             **CONFIG["baseline"],
             "cameras": CONFIG["baseline"]["cameras"] or CAMERAS,
