@@ -42,7 +42,8 @@ DEFAULT_OPTIONS: dict = {
     "min_window_peak": 0.5,
     "min_peak_ratio": 1.2,
     "max_peak_width_ms": 1000.0,
-    "max_residual_us": 2000.0,
+    "max_residual_us": 10000.0,
+    "max_offset_stderr_us": 1000.0,
     "max_drift_ppm": 1000.0,
     "event_bin_us": 1000,
     "event_smooth_ms": 5.0,
@@ -271,7 +272,7 @@ def gyro_series(t: np.ndarray, gyro: np.ndarray, t0: float, step: float, n: int,
     return Series(np.where(valid, norm, 0.0), valid, t0, step)
 
 
-def bin_events(chunks, t0: float, step: float, n: int, span: tuple[float, float],
+def bin_events(chunks: Iterable[np.ndarray], t0: float, step: float, n: int, span: tuple[float, float],
                clock: ClockMap | None = None) -> Series:
     """Event counts in bins of width ``step`` centred on the grid ``t0 + k * step``.
 
@@ -473,7 +474,7 @@ def huber_line(x: np.ndarray, y: np.ndarray, w0: np.ndarray | None = None, k: fl
     sxx = float(np.sum(wi * (xc[inl] - np.average(xc[inl], weights=wi)) ** 2)) if inl.sum() > 1 \
         else 0.0
     stderr = scale / np.sqrt(sxx) if sxx > 0 else float("inf")
-    # The residual reported is in microseconds at the median window precision.
+    # Reported: the robust spread (µs) of the consistent windows about the line.
     resid = 1.4826 * float(np.median(np.abs(r[inl] - np.median(r[inl])))) if inl.any() else 0.0
     return LineFit(t_mid, float(coef[0]), float(coef[1]), float(stderr), resid, inl)
 
@@ -513,7 +514,8 @@ def window_offsets(a: Series, b: Series, offset0: float, length_us: float, searc
         kk = np.arange(k0, k1)
         centre = float(a.t0 + step * kk[a.valid[kk]].mean()) if a.valid[kk].any() else \
             float(a.t0 + step * (k0 + k1 - 1) / 2.0)
-        good = p is not None and not p.at_edge and p.height >= min_peak
+        good = p is not None and not p.at_edge and p.height >= min_peak \
+            and p.sharpness_per_ms2 > 0
         # Fisher information of a delay ~ integral of s'^2 = curvature x signal energy.
         va = a.values[kk][a.valid[kk]]
         energy = float(((va - va.mean()) ** 2).sum()) if va.size else 0.0
@@ -610,12 +612,18 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
                   drift_stderr_ppm=round(min(fit.slope_stderr * 1e6, 1e9), 4),
                   t_mid_sensor_us=round(fit.t_mid, 1), offset_mid_us=round(fit.c0, 2),
                   windows_inliers=int(fit.inliers.sum()))
+        # How well the line pins the offset: the windows' spread over their square root.
+        stderr = fit.residual_us / np.sqrt(max(int(fit.inliers.sum()), 1))
+        ev["offset_stderr_us"] = round(float(stderr), 2)
         if fit.inliers.sum() < n_min:
             failures.append(f"only {int(fit.inliers.sum())} consistent windows < {n_min} "
                             "(sync.min_windows)")
         if fit.residual_us > float(opts["max_residual_us"]):
             failures.append(f"residual after the drift fit {fit.residual_us:.0f} us > "
                             f"{opts['max_residual_us']} us (sync.max_residual_us)")
+        if stderr > float(opts["max_offset_stderr_us"]):
+            failures.append(f"offset standard error {stderr:.0f} us > "
+                            f"{opts['max_offset_stderr_us']} us (sync.max_offset_stderr_us)")
         if abs(fit.slope) * 1e6 > float(opts["max_drift_ppm"]):
             failures.append(f"drift {fit.slope * 1e6:.1f} ppm beyond +/- {opts['max_drift_ppm']} "
                             "ppm (sync.max_drift_ppm)")
@@ -818,7 +826,7 @@ def _override(entry: dict, est: Estimate | None, failures: list[str], manual_us:
     of the recording (without drift the two readings coincide)."""
     drift = 0.0
     held = est is not None and est.fit is not None and not [
-        f for f in failures if "windows" in f or "residual" in f or "drift" in f]
+        f for f in failures if any(w in f for w in ("windows", "residual", "drift", "standard error"))]
     if held:
         drift = est.fit.slope
     t_mid = 0.0 if span is None else 0.5 * (span[0] + span[1])

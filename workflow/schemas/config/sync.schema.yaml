@@ -84,8 +84,13 @@ properties:
   max_residual_us:
     type: number
     exclusiveMinimum: 0
-    default: 2000.0
-    description: Largest robust residual (us) of the window offsets about the drift fit.
+    default: 10000.0
+    description: Largest robust residual (us) of the window offsets about the drift fit (windows scattered wider found no common offset).
+  max_offset_stderr_us:
+    type: number
+    exclusiveMinimum: 0
+    default: 1000.0
+    description: Largest standard error (us) of the offset from the windows (their residual over the square root of their number).
   max_drift_ppm:
     type: number
     exclusiveMinimum: 0
