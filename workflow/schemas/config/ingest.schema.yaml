@@ -39,11 +39,12 @@ properties:
       depth_units:
         d435i_depth: ["/device_0/sensor_0/option/Depth Units/value"]
     properties:
-      events: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "Event camera streams (dvs/prophesee EventArray, EventPacket)."}
-      frames: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "Image streams (sensor_msgs/Image or CompressedImage)."}
-      imu: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "IMU streams from one sensor_msgs/Imu topic."}
+      events: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Event camera streams (dvs/prophesee EventArray, EventPacket)."}
+      frames: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Image streams (sensor_msgs/Image or CompressedImage)."}
+      imu: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "IMU streams from one sensor_msgs/Imu topic."}
       imu_split:
         type: object
+        default: {}
         description: >
           IMU streams from separate gyro and accel topics (realsense-ros unite_imu off):
           accel is linearly interpolated onto the gyro times; gyro samples outside the accel
@@ -57,8 +58,8 @@ properties:
             properties:
               gyro: {type: string, description: "Gyro topic."}
               accel: {type: string, description: "Accel topic."}
-      camera_info: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "sensor_msgs/CameraInfo per stream (first message kept)."}
-      depth_units: {type: object, additionalProperties: {type: array, items: {type: string}}, description: "Float topic with the depth unit in metres (RealSense SDK bags)."}
+      camera_info: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "sensor_msgs/CameraInfo per stream (first message kept)."}
+      depth_units: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Float topic with the depth unit in metres (RealSense SDK bags)."}
   recording_topics:
     type: object
     default: {}
@@ -66,12 +67,12 @@ properties:
       type: object
       additionalProperties: false
       properties:
-        events: {type: object, description: "Event streams of this recording."}
-        frames: {type: object, description: "Frame streams of this recording."}
-        imu: {type: object, description: "IMU streams of this recording."}
-        imu_split: {type: object, description: "Split IMU streams of this recording."}
-        camera_info: {type: object, description: "camera_info of this recording."}
-        depth_units: {type: object, description: "Depth unit topic of this recording."}
+        events: {type: object, default: {}, description: "Event streams of this recording."}
+        frames: {type: object, default: {}, description: "Frame streams of this recording."}
+        imu: {type: object, default: {}, description: "IMU streams of this recording."}
+        imu_split: {type: object, default: {}, description: "Split IMU streams of this recording."}
+        camera_info: {type: object, default: {}, description: "camera_info of this recording."}
+        depth_units: {type: object, default: {}, description: "Depth unit topic of this recording."}
     description: >
       Recording id -> topic overrides for that recording only (same shape as topics), merged
       per stream onto topics, e.g. {rec7: {events: {davis: [/davis_left/events]}}}.
