@@ -21,7 +21,7 @@ a header parse and a list append; the arithmetic runs once per batch.
 from __future__ import annotations
 
 import struct
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numba
 import numpy as np
@@ -34,8 +34,7 @@ class DecodeError(ValueError):
     """A message's bytes do not match its type; the caller adds file, topic and position."""
 
 
-@dataclass(frozen=True)
-class EventArrayHeader:
+class EventArrayHeader(NamedTuple):  # a tuple: built once per message, cheaply
     stamp_us: int
     frame_id: str
     height: int
@@ -44,8 +43,7 @@ class EventArrayHeader:
     offset: int  # byte offset of the first event in the raw message
 
 
-@dataclass(frozen=True)
-class PacketHeader:
+class PacketHeader(NamedTuple):
     stamp_us: int
     frame_id: str
     height: int

@@ -673,10 +673,13 @@ class RecentMessages:
     def seen(self, raw: bytes) -> bool:
         # a cheap key (size and the first/last bytes); full bytes compared on a key match only
         n = len(raw)
-        key = (n, bytes(raw[:64]), bytes(raw[-64:]))
+        if n <= 256:  # small: the bytes are the key
+            key: tuple = (n, bytes(raw), b"")
+        else:
+            key = (n, bytes(raw[:64]), bytes(raw[-64:]))
         prev = self.by_key.get(key)
         if prev is not None:
-            if prev == raw:
+            if n <= 256 or prev == raw:
                 return True
             self.order.remove(key)  # same key, other bytes: the newer message replaces it
             self.held -= n
