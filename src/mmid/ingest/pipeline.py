@@ -236,7 +236,7 @@ class EventHandler:
 
     def _inside_sensor(self, cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if self.width == 0:
-            return cols  # no geometry known yet: judged at the end from the data
+            return cols  # no geometry from messages or config: close() refuses the stream
         bad = (cols["x"] >= self.width) | (cols["y"] >= self.height)
         if not bad.any():
             return cols
