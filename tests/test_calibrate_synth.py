@@ -24,7 +24,7 @@ synth = pytest.importorskip("mmid.synth.recording")
 RIG_PATH = "calibration/rig.yaml"
 SPEC = {"id": "calib_test", "seed": 3, "environment": "corridor", "duration_s": 0.6,
         "render_rate_hz": 300.0}
-FAST = {"pairs": 6, "max_points": 8000, "iterations": 10}
+FAST = {"max_points": 12000}
 
 
 def write_ingest(rec, root):

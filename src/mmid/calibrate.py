@@ -60,6 +60,7 @@ DEFAULTS: dict = {
     "blur_px": [3.0, 1.5, 0.8],
     "max_points": 20000,
     "iterations": 15,
+    "event_lag_prior_s": 0.005,
 }
 
 EVENT_CAMERAS = ("davis", "evk4")
@@ -276,6 +277,8 @@ class Prepared:
     kind: str
     where: str
     motion: np.ndarray  # rotation of the camera from the RGB time to the observation's
+    omega_cam: np.ndarray | None  # camera angular velocity (rad/s), None without a gyro
+    dt_s: float  # observation time minus RGB time
     fine_pred: np.ndarray  # what the fine stage compares: log-intensity edges (grey) or the
     fine_obs: np.ndarray  # predicted event image (events), and the observation's counterpart
 
@@ -320,7 +323,8 @@ def prepare_pair(pair: Pair, geo: Geometry, T_cam_ref: np.ndarray) -> Prepared: 
         fine_pred, fine_obs = pred, obs
     return Prepared(depth, pred.astype(np.float32), valid,
                     np.clip(g, 0, 255).astype(np.uint8), obs.astype(np.float32), obs_valid,
-                    obs_grey, pair.kind, pair.where, motion, fine_pred.astype(np.float32),
+                    obs_grey, pair.kind, pair.where, motion, omega_cam, pair.dt_us * 1e-6,
+                    fine_pred.astype(np.float32),
                     fine_obs.astype(np.float32))
 
 
@@ -406,7 +410,14 @@ class _Samples:
     gx: np.ndarray
     gy: np.ndarray
     obs_valid: np.ndarray
-    motion: np.ndarray
+    omega: np.ndarray | None  # camera angular velocity, for the motion over dt (+ event lag)
+    dt_s: float
+    lagged: bool  # an event observation: its apparent time lags by the estimated event lag
+
+    def motion(self, lag_s: float) -> np.ndarray:
+        if self.omega is None:
+            return np.eye(3)
+        return rotation_from_vector(-self.omega * (self.dt_s + (lag_s if self.lagged else 0.0)))
 
 
 def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> _Samples:
@@ -425,7 +436,8 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     a = pred[iv, iu].astype(np.float64)
     gx = cv2.Sobel(obs, cv2.CV_32F, 1, 0, ksize=3) / 8
     gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
-    return _Samples(pts, a, obs, gx, gy, p.obs_valid, p.motion)
+    return _Samples(pts, a, obs, gx, gy, p.obs_valid, p.omega_cam, p.dt_s,
+                    p.kind == "events")
 
 
 def _normalize(x: np.ndarray) -> np.ndarray:
@@ -434,12 +446,13 @@ def _normalize(x: np.ndarray) -> np.ndarray:
 
 
 def alignment_score(prepared: list[Prepared], pin: CameraModel, rot: np.ndarray,
-                    trans: np.ndarray, sigma: float, max_points: int = 20000) -> float:
+                    trans: np.ndarray, sigma: float, max_points: int = 20000,
+                    lag_s: float = 0.0) -> float:
     """Mean over pairs of the correlation between prediction and observation after (R, t)."""
     scores = []
     for p in prepared:
         s = _level_samples(p, pin, sigma, max_points)
-        q = (s.points @ rot.T + trans) @ s.motion.T
+        q = (s.points @ rot.T + trans) @ s.motion(lag_s).T
         u, v = _project(pin.K, q)
         inside = _inside(s, u, v, q)
         if inside.sum() < 50:
@@ -458,14 +471,23 @@ def _inside(s: _Samples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndar
 
 
 def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
-                options: dict) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-    """Joint robust Gauss-Newton over all pairs for the correction (R, t) of the prior.
+                options: dict) -> tuple[np.ndarray, np.ndarray, float, list[dict]]:
+    """Joint robust Gauss-Newton over all pairs for the correction (R, t) of the prior, and
+    for event pairs the event lag: returns (R, t, lag_s, levels).
 
-    The correction acts on points of the prior camera frame: p_true = R p_prior + t.
+    The correction acts on points of the prior camera frame: p_true = R p_prior + t. Events
+    fire once the log intensity has changed by the contrast threshold, so an event image
+    shows edges where they were a moment earlier; with the gyro that lag is one parameter
+    shared by all pairs (M_k = exp(-omega_k (dt_k + lag))), kept apart from the rotation by the
+    pairs' different rates, and under a Gaussian prior.
     """
     estimate_t = options["estimate"] == "pose"
     rot, trans = rot0.copy(), np.zeros(3)
-    npar = 6 if estimate_t else 3
+    nbase = 6 if estimate_t else 3
+    use_lag = float(options["event_lag_prior_s"]) > 0 and any(
+        p.kind == "events" and p.omega_cam is not None for p in prepared)
+    npar = nbase + (1 if use_lag else 0)
+    lag = 0.0
     levels = []
     scale = pin.K[0, 0] / 255.0  # blur levels are given for a DAVIS346-like focal length
     for sigma0 in options["blur_px"]:
@@ -477,7 +499,8 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
             grad = np.zeros(npar + 2 * len(samples))
             sq, n_all = 0.0, 0
             for j, s in enumerate(samples):
-                q = (s.points @ rot.T + trans) @ s.motion.T
+                m = s.motion(lag)
+                q = (s.points @ rot.T + trans) @ m.T
                 u, v = _project(pin.K, q)
                 ok = _inside(s, u, v, q)
                 if ok.sum() < 50:
@@ -498,11 +521,15 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                                fx / z, np.zeros_like(z), -fx * x / z**2], 1)
                 dv = np.stack([-fy * (1 + y**2 / z**2), fy * x * y / z**2, fy * x / z,
                                np.zeros_like(z), fy / z, -fy * y / z**2], 1)
-                jg = gxs[:, None] * du[:, :npar] + gys[:, None] * dv[:, :npar]
-                # the correction acts before the pair's known motion M: M exp(d) = exp(M d) M
-                jg[:, :3] = jg[:, :3] @ s.motion
+                jf = gxs[:, None] * du[:, :nbase] + gys[:, None] * dv[:, :nbase]
+                jg = np.zeros((jf.shape[0], npar))
+                # the correction acts before the pair's motion M: M exp(d) = exp(M d) M
+                jg[:, :3] = jf[:, :3] @ m
                 if estimate_t:
-                    jg[:, 3:6] = jg[:, 3:6] @ s.motion
+                    jg[:, 3:6] = jf[:, 3:6] @ m
+                if use_lag and s.lagged and s.omega is not None:
+                    # d/d(lag) of exp(-omega lag) q: a left rotation by -omega
+                    jg[:, nbase] = jf[:, :3] @ (-s.omega)
                 # residual: gain * an + bias - bn, the gain at its least-squares value (the
                 # correlation); Jacobian wrt (xi, gain, bias) so the step projects them out
                 gain = float(np.clip(np.mean(an * bn), 0.05, 1.0))
@@ -525,18 +552,25 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 prior = s2 / float(options["translation_prior_m"]) ** 2
                 hess[3:6, 3:6] += np.eye(3) * prior
                 grad[3:6] += prior * trans
+            if use_lag:
+                prior = s2 / float(options["event_lag_prior_s"]) ** 2
+                hess[nbase, nbase] += prior
+                grad[nbase] += prior * lag
             hess[np.diag_indices_from(hess)] += 1e-9
             step = -np.linalg.solve(hess, grad)
             dr = rotation_from_vector(step[:3])
             rot = dr @ rot
             trans = dr @ trans + (step[3:6] if estimate_t else 0.0)
+            if use_lag:
+                lag += float(step[nbase])
             if np.linalg.norm(step[:3]) < 1e-7 and (not estimate_t
                                                     or np.linalg.norm(step[3:6]) < 1e-7):
                 break
         levels.append({"blur_px": sigma, "iterations": it + 1,
                        "rotation_deg": rotation_angle_deg(rot),
-                       "translation_m": float(np.linalg.norm(trans))})
-    return rot, trans, levels
+                       "translation_m": float(np.linalg.norm(trans)),
+                       "event_lag_us": lag * 1e6})
+    return rot, trans, lag, levels
 
 
 def _robust_rotation_mean(rots: list[np.ndarray], tol_deg: float = 0.5) -> tuple[np.ndarray, list[bool]]:
@@ -622,11 +656,13 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
             rot0 = np.eye(3)
             entry["coarse_pairs_agreeing"] = 0
         entry["coarse_rotation_deg"] = rotation_angle_deg(rot0)
-        rot, trans, levels = refine_fine(prepared, pin, rot0, opts)
+        rot, trans, lag, levels = refine_fine(prepared, pin, rot0, opts)
         entry["levels"] = levels
+        entry["event_lag_us"] = lag * 1e6
         corr = make_transform(rot, trans)
         cand = corr @ T_prior
-        after = {"edge_alignment": alignment_score(prepared, pin, rot, trans, sigma_fine),
+        after = {"edge_alignment": alignment_score(prepared, pin, rot, trans, sigma_fine,
+                                                   lag_s=lag),
                  "edge_distance_px": edge_distance_px(prepared, geo, pairs, cand)}
         entry["candidate"] = after
         entry["correction_rotation_deg"] = rotation_angle_deg(rot)
@@ -854,6 +890,19 @@ def _frames_size(ingest_dir: Path, stream: str) -> tuple[int, int] | None:
     return int(a.shape[2]), int(a.shape[1])
 
 
+def overlay_edges(depth: np.ndarray, rel: float = 0.2) -> np.ndarray:
+    """Depth discontinuities for a figure: a relative jump within a 7x7 window, so a band of
+    stereo dropouts along the edge (the D435i leaves them) does not hide it."""
+    valid = depth > 0
+    big = np.where(valid, depth, 0).astype(np.float32)
+    small = np.where(valid, depth, 1e6).astype(np.float32)  # holes never the minimum
+    k = np.ones((7, 7), np.uint8)
+    hi = cv2.dilate(big, k)
+    lo = cv2.erode(small, k)
+    lo = np.where(lo < 1e6, lo, 0)
+    return valid & (lo > 0) & (hi - lo > rel * lo) & (depth <= lo * (1 + rel / 2))
+
+
 def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: list[Pair],
                     T_after: np.ndarray) -> None:  # noqa: N803
     import matplotlib
@@ -861,7 +910,7 @@ def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: lis
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4), dpi=100)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=100)
     pin = pinhole(geo.cam)
     prepared = entry.get("_prepared") or []
     titles = (("before (prior)", np.asarray(entry["T_cam_ref_prior"]), "before"),
@@ -871,15 +920,18 @@ def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: lis
             p, pair = prepared[0], pairs[0]
             ax.imshow(p.obs_grey, cmap="gray", vmin=0, vmax=255)
             d = DepthReprojector(geo.depth_cam, pin, t @ geo.T_ref_depth)(pair.depth_m)
-            ev, eu = np.nonzero(depth_edges(d))
-            ax.scatter(eu, ev, s=0.3, c="#ff3030", marker=".", linewidths=0)
+            edges = overlay_edges(d)
+            rgba = np.zeros((*edges.shape, 4))
+            rgba[edges] = (1.0, 0.15, 0.15, 0.9)
+            ax.imshow(rgba, interpolation="nearest")
         fig_vals = entry.get(key) or {}
         ax.set_title(f"{cam} {title}\nedge alignment {fig_vals.get('edge_alignment', float('nan')):.3f}"
                      f", edge distance {fig_vals.get('edge_distance_px', float('nan')):.2f} px",
                      fontsize=9)
         ax.set_axis_off()
-    if entry.get("flag"):
-        fig.suptitle(entry["flag"], fontsize=8, color="#b00000")
+    fig.suptitle(entry["flag"] or "red: depth edges (D435i depth reprojected) over the "
+                 f"{'APS frame' if cam == 'davis' else 'event image'}, undistorted",
+                 fontsize=8, color="#b00000" if entry.get("flag") else "black")
     fig.tight_layout()
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", metadata={"Software": None})
@@ -914,13 +966,15 @@ def run_calibrate(ingest_dirs: list[Path], sync_jsons: list[Path], rig_path: Pat
                  "options": {k: opts[k] for k in sorted(opts)}, "cameras": {}}
     doc["cameras"]["d435i_color"] = {**color_cam.to_dict(), "T_cam_ref": np.eye(4).tolist(),
                                      "T_cam_ref_prior": np.eye(4).tolist(), "refined": False,
-                                     "flag": "reference frame", "intrinsics_source": color_src}
+                                     "flag": "reference frame", "intrinsics_source": color_src,
+                                     "before": None, "after": None}
     T_depth_ref = invert_transform(T_ref_depth)  # noqa: N806
     doc["cameras"]["d435i_depth"] = {**depth_cam.to_dict(), "T_cam_ref": T_depth_ref.tolist(),
                                      "T_cam_ref_prior": T_depth_ref.tolist(), "refined": False,
                                      "flag": "factory calibrated, from the rig",
                                      "intrinsics_source": depth_src,
-                                     "depth_scale_m": _depth_scale_of(first)}
+                                     "depth_scale_m": _depth_scale_of(first),
+                                     "before": None, "after": None}
     figures = {}
     prog = Progress("calibrate cameras", total=len(cameras), logger=log)
     for cam in cameras:

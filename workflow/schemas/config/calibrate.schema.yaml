@@ -86,3 +86,11 @@ properties:
     minimum: 1
     default: 15
     description: Most Gauss-Newton iterations per blur level.
+  event_lag_prior_s:
+    type: number
+    minimum: 0
+    default: 0.005
+    description: >
+      Standard deviation (s) of the Gaussian prior on the event lag (events fire after the
+      log intensity has changed by the threshold, so an event image shows edges a moment
+      late), estimated jointly with the extrinsics from the gyro; 0 turns the estimate off.
