@@ -102,22 +102,38 @@ def normalize_polarity(p: np.ndarray) -> np.ndarray:
     return (np.asarray(p) > 0).astype(np.uint8)
 
 
-def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
-              level: int = 1) -> bytes:
-    """A numpy-readable .npz with fixed member order, dates and attributes (byte-stable)."""
+def write_npz(f, arrays: dict[str, np.ndarray], compression: str = "stored",
+              level: int = 1) -> None:
+    """Write a numpy-readable .npz to the binary file ``f``: fixed member order, dates and
+    attributes, so the same arrays always give the same bytes.
+
+    Each member's .npy header and data stream straight into the zip (no in-memory copy of
+    the dense arrays, which are tens of MB per sample at the EVK4's resolution).
+    """
     method = zipfile.ZIP_DEFLATED if compression == "deflate" else zipfile.ZIP_STORED
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", allowZip64=True) as zf:
+    with zipfile.ZipFile(f, "w", compression=method, allowZip64=True,
+                         compresslevel=level if method == zipfile.ZIP_DEFLATED else None) as zf:
         for name in arrays:
-            member = io.BytesIO()
-            np.lib.format.write_array(member, np.ascontiguousarray(arrays[name]),
-                                      allow_pickle=False)
+            arr = np.ascontiguousarray(arrays[name])
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
             info.compress_type = method
             info.create_system = 3
             info.external_attr = 0o644 << 16
-            zf.writestr(info, member.getvalue(),
-                        compresslevel=level if method == zipfile.ZIP_DEFLATED else None)
+            header = io.BytesIO()
+            np.lib.format.write_array_header_1_0(
+                header, np.lib.format.header_data_from_array_1_0(arr))
+            info.file_size = header.tell() + arr.nbytes
+            with zf.open(info, "w") as m:
+                m.write(header.getvalue())
+                if arr.nbytes:
+                    m.write(memoryview(arr.reshape(-1).view(np.uint8)))
+
+
+def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
+              level: int = 1) -> bytes:
+    """``write_npz`` into memory."""
+    buf = io.BytesIO()
+    write_npz(buf, arrays, compression, level)
     return buf.getvalue()
 
 
@@ -385,8 +401,8 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
         rel = f"samples/{cam}/{i:06d}.npz"
         member = {name: _cast(name, arr.row(i), options["dtypes"], sources[name])
                   for name, arr in arrays.items()}
-        (sample_dir / f"{i:06d}.npz").write_bytes(
-            npz_bytes(member, options["compression"], int(options["compress_level"])))
+        with open(sample_dir / f"{i:06d}.npz", "wb") as f:
+            write_npz(f, member, options["compression"], int(options["compress_level"]))
         files.append(rel)
         prog.update()
     prog.close()
