@@ -89,3 +89,15 @@ def test_synthetic_row_needs_seed(tmp_path):
 def test_bad_integer_names_the_column(tmp_path):
     with pytest.raises(ConfigError, match="seed must be an integer"):
         load_sequences(_sheet(tmp_path, "e\tsynth:db3\toffice\tbright\tx\t\n"))
+
+
+def test_section_schema_with_dialect_line_still_gets_defaults(tmp_path):
+    import shutil
+
+    schemas = tmp_path / "schemas"
+    shutil.copytree(PROJECT_ROOT / "workflow/schemas", schemas)
+    (schemas / "config/zz.schema.yaml").write_text(
+        '$schema: "https://json-schema.org/draft/2020-12/schema"\n'
+        "type: object\nadditionalProperties: false\n"
+        "properties:\n  k: {type: integer, default: 3}\n")
+    assert load_config({}, schema_dir=schemas)["zz"] == {"k": 3}

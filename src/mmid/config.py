@@ -37,6 +37,9 @@ def config_schema(schema_dir: Path = SCHEMA_DIR) -> dict:
     for section in sorted((schema_dir / "config").glob("*.schema.yaml")):
         name = section.name.removesuffix(".schema.yaml")
         sub = _load_yaml(section)
+        # A nested $schema makes jsonschema validate the section with a plain validator of that
+        # dialect, which would skip the default filling.
+        sub.pop("$schema", None)
         sub.setdefault("type", "object")
         sub.setdefault("default", {})
         schema["properties"][name] = sub
