@@ -8,6 +8,7 @@ follow |omega| times a texture seen along the heading, drawn as Poisson events.
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from mmid.sync import ClockMap, EventStream, Imu, synchronize
 
@@ -140,3 +141,22 @@ def test_evk4_accuracy_over_seeds() -> None:
         assert ev["peak"] > 0.5 and ev["gyro_route"]["peak"] > 0.3
         assert abs(mid_error_us(_clock(res.doc, "davis"), rec["clocks"]["davis"],
                                 rec["span"])) <= 200.0
+
+
+def test_record_time_centres_a_far_offset() -> None:
+    """A DAVIS clock 3 s away is outside the lag range around zero; the bag's record times
+    (host clock for both IMUs) bring the search to it."""
+    rec = make_recording(42, duration_s=12.0, with_events=False)
+    true = rec["clocks"]["davis"]
+    far = ClockMap(true.offset_us + 3e6 * (1 + true.drift), true.drift)
+    t_dav = rec["davis"].t - 3e6
+    host = 1.7e15
+    ref = Imu(rec["ref"].t, rec["ref"].gyro, rec["ref"].t + host + 1500.0)
+    davis = Imu(t_dav, rec["davis"].gyro, far.to_ref(t_dav) + host + 2500.0)
+    near = synchronize(ref, davis, None, None, {})
+    assert near.failures
+    res = synchronize(ref, davis, None, None, {"lag_center": "record_time"})
+    assert res.failures == []
+    assert res.doc["clocks"]["davis"]["evidence"]["lag_center_us"] == pytest.approx(
+        far.offset_us + far.drift * 1.05e8, abs=2000)
+    assert abs(mid_error_us(_clock(res.doc, "davis"), far, rec["span"])) <= 200.0

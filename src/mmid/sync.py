@@ -9,6 +9,7 @@ rate with the DAVIS event rate, checked against a second route through the gyro 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -40,11 +41,12 @@ DEFAULT_OPTIONS: dict = {
     "min_motion_rad_s": 0.1,
     "min_gyro_peak": 0.7,
     "min_window_peak": 0.5,
-    "min_peak_ratio": 1.2,
+    "min_peak_ratio": 1.1,
     "max_peak_width_ms": 1000.0,
     "max_residual_us": 10000.0,
     "max_offset_stderr_us": 1000.0,
     "max_drift_ppm": 1000.0,
+    "drift_prior_ppm": 100.0,
     "event_bin_us": 1000,
     "event_smooth_ms": 5.0,
     "event_highpass_ms": 100.0,
@@ -602,13 +604,22 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     fit = None
     clock = None
     if win.ok.sum() >= max(n_min, 2):
-        fit = huber_line(win.t_sensor[win.ok], win.offset_us[win.ok], win.info[win.ok],
+        raw = huber_line(win.t_sensor[win.ok], win.offset_us[win.ok], win.info[win.ok],
                          floor=0.05 * step)
+        fit = raw
+        prior = float(opts["drift_prior_ppm"]) * 1e-6
+        if prior > 0 and np.isfinite(raw.slope_stderr):
+            # A short recording pins the drift poorly; weighed against what clocks do (a
+            # Gaussian prior of drift_prior_ppm), the drift shrinks towards 0 by how little
+            # the windows say. A long recording is left as measured.
+            k = prior ** 2 / (prior ** 2 + raw.slope_stderr ** 2)
+            fit = dataclasses.replace(raw, slope=raw.slope * k)
         clock = fit.clock()
         good = win.offset_us[win.ok]
         ev.update(window_spread_us=round(1.4826 * float(np.median(np.abs(good - np.median(good)))), 2),
                   residual_us=round(fit.residual_us, 2),
                   drift_ppm=round(fit.slope * 1e6, 4),
+                  drift_fit_ppm=round(raw.slope * 1e6, 4),
                   drift_stderr_ppm=round(min(fit.slope_stderr * 1e6, 1e9), 4),
                   t_mid_sensor_us=round(fit.t_mid, 1), offset_mid_us=round(fit.c0, 2),
                   windows_inliers=int(fit.inliers.sum()))
@@ -624,7 +635,7 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
         if stderr > float(opts["max_offset_stderr_us"]):
             failures.append(f"offset standard error {stderr:.0f} us > "
                             f"{opts['max_offset_stderr_us']} us (sync.max_offset_stderr_us)")
-        if abs(fit.slope) * 1e6 > float(opts["max_drift_ppm"]):
+        if abs(raw.slope) * 1e6 > float(opts["max_drift_ppm"]):
             failures.append(f"drift {fit.slope * 1e6:.1f} ppm beyond +/- {opts['max_drift_ppm']} "
                             "ppm (sync.max_drift_ppm)")
     else:

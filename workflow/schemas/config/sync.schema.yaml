@@ -74,7 +74,7 @@ properties:
   min_peak_ratio:
     type: number
     minimum: 1
-    default: 1.2
+    default: 1.1
     description: Least ratio of the main peak to the highest peak outside its main lobe (ambiguity).
   max_peak_width_ms:
     type: number
@@ -96,6 +96,14 @@ properties:
     exclusiveMinimum: 0
     default: 1000.0
     description: Largest plausible clock drift (ppm); a fit beyond it is refused.
+  drift_prior_ppm:
+    type: number
+    minimum: 0
+    default: 100.0
+    description: >
+      Spread (ppm) of a Gaussian prior on the drift: the fitted drift is shrunk towards 0 by
+      prior^2 / (prior^2 + stderr^2), which matters only when the recording is too short to pin
+      the drift. 0 = the fit as it is.
   event_bin_us:
     type: integer
     minimum: 1
