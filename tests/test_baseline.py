@@ -162,18 +162,40 @@ def test_same_seed_same_bytes_other_seed_other_numbers(tmp_path):
     assert (tmp_path / "a" / "metrics.csv").read_text() != (tmp_path / "c" / "metrics.csv").read_text()
 
 
-def test_interrupted_training_resumes_to_the_same_result(tmp_path, caplog):
+def test_interrupted_training_resumes_to_the_same_result(tmp_path, caplog, monkeypatch):
     opts = {**TINY, "modalities": ["tencode"], "epochs": 3}
     run_baseline_on(provider(), tmp_path / "straight", {**opts, "work_dir": str(tmp_path / "w1")})
-    # The "interrupted" run got through one epoch; the restarted rule picks it up.
+    # A crash in the middle of epoch 2 (2 steps per epoch: the 4th step dies) ...
     work = str(tmp_path / "w2")
-    run_baseline_on(provider(), tmp_path / "resumed", {**opts, "epochs": 1, "work_dir": work})
+    real_step, calls = CycleGAN.train_step, []
+
+    def dying_step(self, h, z):
+        calls.append(1)
+        if len(calls) == 4:
+            raise RuntimeError("killed")
+        return real_step(self, h, z)
+
+    monkeypatch.setattr(CycleGAN, "train_step", dying_step)
+    with pytest.raises(RuntimeError, match="killed"):
+        run_baseline_on(provider(), tmp_path / "resumed", {**opts, "work_dir": work})
+    assert not (tmp_path / "resumed").exists()  # nothing half-written
+    monkeypatch.setattr(CycleGAN, "train_step", real_step)
+    # ... and the restarted run carries on after epoch 1, to the same bytes.
     with caplog.at_level(logging.INFO, logger="mmid.baseline.train"):
         run_baseline_on(provider(), tmp_path / "resumed", {**opts, "work_dir": work})
     assert "resuming after epoch 1" in caplog.text
     assert sums(tmp_path / "straight") == sums(tmp_path / "resumed")
     history = list(csv.DictReader((tmp_path / "resumed" / "training.csv").open()))
     assert [r["epoch"] for r in history] == ["1", "2", "3"]
+
+
+def test_more_epochs_continue_a_finished_model(tmp_path, caplog):
+    opts = {**TINY, "modalities": ["acc"], "work_dir": str(tmp_path / "w")}
+    run_baseline_on(provider(), tmp_path / "a", opts)
+    with caplog.at_level(logging.INFO, logger="mmid.baseline.train"):
+        run_baseline_on(provider(), tmp_path / "b", {**opts, "epochs": 2})
+    assert "resuming after epoch 1" in caplog.text
+    assert "acc epoch 1/2" not in caplog.text and "acc epoch 2/2" in caplog.text
 
 
 def test_checkpoint_of_other_options_is_not_resumed(tmp_path, caplog):

@@ -148,10 +148,12 @@ def run_baseline_on(provider: Provider, out_dir: Path, options: dict,
                 tr, va, te = splits["train"], splits["val"], splits["test"]
                 val_h = (input_tensor(va, scaling) if len(va)
                          else torch.zeros((0, c, h_px, w)))
+                train_h, train_z = input_tensor(tr, scaling), depth_tensor(tr.depth, d_max)
+                n_train = len(tr)
+                del tr, splits  # the tensors are the copy training needs; halve peak memory
                 log.info("%s: %d train, %d val, %d test samples, %d channel(s), on %s",
-                         label, len(tr), len(va), len(te), c, device)
-                trained = train_model(label, input_tensor(tr, scaling),
-                                      depth_tensor(tr.depth, d_max), val_h, va.depth, opts,
+                         label, n_train, len(va), len(te), c, device)
+                trained = train_model(label, train_h, train_z, val_h, va.depth, opts,
                                       work_dir / cam / mod, device, _model_seed(opts["seed"],
                                                                                 cam, mod))
                 pred = predict_depth(trained.model, input_tensor(te, scaling), d_max, batch)
@@ -171,7 +173,8 @@ def run_baseline_on(provider: Provider, out_dir: Path, options: dict,
                                  f"val_{opts['select_metric']}": trained.best_value,
                                  "channels": c, "scaling": scaling.as_dict(),
                                  "identity": "on" if trained.model.use_identity else "off",
-                                 "samples": {"train": len(tr), "val": len(va), "test": len(te)}}
+                                 "samples": {"train": n_train, "val": len(va),
+                                             "test": len(te)}}
                 log.info("%s on test: rmse %.4f, ssim %.4f, delta1 %.3f, abs_rel %.3f", label,
                          summary[(cam, mod)]["rmse"], summary[(cam, mod)]["ssim"],
                          summary[(cam, mod)]["delta1"], summary[(cam, mod)]["abs_rel"])
