@@ -636,7 +636,7 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
             failures.append(f"offset standard error {stderr:.0f} us > "
                             f"{opts['max_offset_stderr_us']} us (sync.max_offset_stderr_us)")
         if abs(raw.slope) * 1e6 > float(opts["max_drift_ppm"]):
-            failures.append(f"drift {fit.slope * 1e6:.1f} ppm beyond +/- {opts['max_drift_ppm']} "
+            failures.append(f"drift {raw.slope * 1e6:.1f} ppm beyond +/- {opts['max_drift_ppm']} "
                             "ppm (sync.max_drift_ppm)")
     else:
         failures.append(f"only {int(win.ok.sum())} of {win.ok.size} windows with a clear peak "
