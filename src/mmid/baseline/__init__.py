@@ -240,10 +240,11 @@ def _cli(args: argparse.Namespace) -> int:
             raise ConfigError(f"{args.config}: cannot read: {exc}") from exc
         if not isinstance(raw, dict):
             raise ConfigError(f"{args.config}: the config must be a mapping")
-        # A whole config.yaml (use its baseline section) or the section alone.
-        section = raw.get("baseline") or {} if "baseline" in raw else raw
-        if "baseline" in raw and raw.get("cameras") and not section.get("cameras"):
-            section = {**section, "cameras": raw["cameras"]}
+        # A whole config.yaml (its baseline section, its cameras) or the section alone.
+        whole = "baseline" in raw or "version" in raw or "sequences" in raw
+        section = dict(raw.get("baseline") or {}) if whole else raw
+        if whole and raw.get("cameras") and not section.get("cameras"):
+            section["cameras"] = raw["cameras"]
     result = run_baseline(Path(args.release_dir), Path(args.out_dir), section)
     all_rows = [r for r in result["metrics"] if r["recording"] == "all"]
     for r in all_rows:
