@@ -278,3 +278,20 @@ def test_scratch_reuse_across_sparse_and_dense_windows():
         assert np.array_equal(scratch.tencode, R.tencode(*args))
         assert np.array_equal(scratch.voxel, R.voxel_grid(*args, bins=3))
         assert (scratch.last == -1).all() and not scratch.count.any()
+
+
+@pytest.mark.parametrize("p, dtype", [(0.3, np.uint8), (0.8, np.uint8), (0.9, np.uint16)])
+def test_eros_interior_paths_match_reference(p, dtype):
+    # k = 7 away from the border takes the word-at-a-time path for one-byte counts below 128
+    # (p = 0.3), the byte path otherwise (p = 0.8: 195 steps; p = 0.9: two-byte counts).
+    rng = np.random.default_rng(12)
+    width, height = 41, 23
+    x = rng.integers(0, width, 1500).astype(np.uint16)
+    y = rng.integers(0, height, 1500).astype(np.uint16)
+    s = R.ErosSurface(width, height, k=7, p=p)
+    s.update(x, y)
+    assert s.steps.dtype == dtype
+    ref = eros_reference(x, y, width, height, 7, p)
+    assert np.array_equal(s.frame(), np.rint(ref).astype(np.uint8))
+    big = ref > 0.5
+    assert np.array_equal(s.state[big], ref[big]) and not s.state[~big].any()

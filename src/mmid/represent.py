@@ -469,31 +469,58 @@ def eros_table(decay: float) -> np.ndarray:
     return np.array(values, dtype=np.float64)
 
 
+_ONES8 = np.uint64(0x0101010101010101)
+_HIGH8 = np.uint64(0x8080808080808080)
+_ONES7 = np.uint64(0x0001010101010101)
+
+
 @numba.njit(cache=True, nogil=True)
-def _eros_kernel(steps, x, y, half, nmax):  # pragma: no cover - compiled
-    height, width = steps.shape
-    one = steps.dtype.type(1)
+def _eros_kernel(buf, words, x, y, half, nmax, width, swar):  # pragma: no cover - compiled
+    """Apply events to the decay counts ``buf`` (rows padded to whole 8-byte words).
+
+    With ``swar`` (one-byte counts, nmax <= 127, k = 7) a square row of 7 counts is updated
+    as one or two 64-bit words of ``words`` (the same memory): per byte, +1 where the count
+    is below nmax. Bytes stay below 128, so adding ``0x80 - nmax`` sets a byte's high bit
+    exactly when it has reached nmax, and no carry crosses bytes. Arrays are indexed in 2-D
+    throughout: taking row views costs a reference count each.
+    """
+    height = buf.shape[0]
+    one = buf.dtype.type(1)
+    k_add = np.uint64(0x80 - np.int64(nmax)) * _ONES8
+    u3 = np.uint64(3)
+    u7 = np.uint64(7)
+    u8 = np.uint64(8)
     for i in range(x.size):
         xi = np.int64(x[i])
         yi = np.int64(y[i])
-        if half == 3 and 3 <= yi < height - 3 and 3 <= xi < width - 3:
-            # The default k = 7 away from the border: fixed bounds let the compiler unroll.
+        interior = 3 <= yi < height - 3 and 3 <= xi < width - 3
+        if swar and half == 3 and interior:
+            start = np.uint64(xi - 3)
+            q = np.int64(start >> u3)
+            sh = start & u7
+            m0 = _ONES7 << (sh * u8)
+            two = sh > np.uint64(1)  # the 7 bytes spill into the next word
+            m1 = _ONES7 >> ((u8 - sh) * u8) if two else np.uint64(0)
             for dr in range(7):
-                row = steps[yi - 3 + dr]
+                r = yi - 3 + dr
+                w = words[r, q]
+                words[r, q] = w + (((~((w + k_add) & _HIGH8) & _HIGH8) >> u7) & m0)
+                if two:
+                    w = words[r, q + 1]
+                    words[r, q + 1] = w + (((~((w + k_add) & _HIGH8) & _HIGH8) >> u7) & m1)
+        elif half == 3 and interior:
+            for dr in range(7):
+                r = yi - 3 + dr
                 for dc in range(7):
-                    s = row[xi - 3 + dc]
-                    row[xi - 3 + dc] = s + one * (s < nmax)
+                    c = xi - 3 + dc
+                    v = buf[r, c]
+                    buf[r, c] = v + one * (v < nmax)
         else:
-            r0 = max(yi - half, 0)
-            r1 = min(yi + half + 1, height)
-            c0 = max(xi - half, 0)
-            c1 = min(xi + half + 1, width)
-            for r in range(r0, r1):
-                row = steps[r]
-                for c in range(c0, c1):
-                    s = row[c]
-                    row[c] = s + one * (s < nmax)
-        steps[yi, xi] = 0
+            for r in range(max(yi - half, 0), min(yi + half + 1, height)):
+                for c in range(max(xi - half, 0), min(xi + half + 1, width)):
+                    v = buf[r, c]
+                    buf[r, c] = v + one * (v < nmax)
+        buf[yi, xi] = 0
 
 
 @numba.njit(cache=True, nogil=True)
@@ -521,7 +548,11 @@ class ErosSurface:
         self.nmax = self.table.size - 1
         self.lut = np.rint(self.table).astype(np.uint8)  # rint: half to even, as cvRound
         dtype = np.uint8 if self.nmax <= 0xFF else np.uint16 if self.nmax <= 0xFFFF else np.uint32
-        self.steps = np.full((height, width), self.nmax, dtype=dtype)
+        # Rows padded to whole 8-byte words so one-byte counts can be updated a word at a time.
+        self._buf = np.full((height, -(-width // 8) * 8), self.nmax, dtype=dtype)
+        self._swar = dtype == np.uint8 and self.nmax <= 127
+        self._words = self._buf.view(np.uint64) if self._swar else np.zeros((1, 1), np.uint64)
+        self.steps = self._buf[:, :width]  # decay count per pixel; nmax means 0
 
     @property
     def state(self) -> np.ndarray:
@@ -561,7 +592,8 @@ class ErosSurface:
 
     def update_checked(self, x: np.ndarray, y: np.ndarray) -> None:
         """``update`` for uint16 arrays already known to lie inside the sensor."""
-        _eros_kernel(self.steps, x, y, self.k // 2, self.steps.dtype.type(self.nmax))
+        _eros_kernel(self._buf, self._words, x, y, self.k // 2, self._buf.dtype.type(self.nmax),
+                     self.width, self._swar)
 
     def frame(self, out: np.ndarray | None = None) -> np.ndarray:
         """The surface rounded half to even to uint8 (H, W)."""
