@@ -25,9 +25,13 @@ import pyarrow.parquet as pq
 
 from mmid.errors import BagError
 
-EVENT_SCHEMA = pa.schema([("t", pa.int64()), ("x", pa.uint16()), ("y", pa.uint16()),
-                          ("p", pa.uint8())])
-TRIGGER_SCHEMA = pa.schema([("t", pa.int64()), ("p", pa.uint8()), ("id", pa.uint8())])
+# Decoded columns never hold nulls; required (non-nullable) fields spare the writer the
+# definition levels, which cost a third of its time.
+EVENT_SCHEMA = pa.schema([pa.field(k, ty, nullable=False) for k, ty in
+                          (("t", pa.int64()), ("x", pa.uint16()), ("y", pa.uint16()),
+                           ("p", pa.uint8()))])
+TRIGGER_SCHEMA = pa.schema([pa.field(k, ty, nullable=False) for k, ty in
+                            (("t", pa.int64()), ("p", pa.uint8()), ("id", pa.uint8()))])
 IMU_SCHEMA = pa.schema([("t", pa.int64()), ("t_record", pa.int64())]
                        + [(c, pa.float64()) for c in ("gx", "gy", "gz", "ax", "ay", "az")])
 FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record", pa.int64())])
@@ -38,8 +42,22 @@ def parquet_options(schema: pa.Schema) -> dict:
     # byte-stream-split small integer columns: faster to write and smaller than plain
     enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record") else "BYTE_STREAM_SPLIT"
            for f in schema if pa.types.is_integer(f.type)}
+    # 64k-row write batches: the writer's per-batch overhead is ~10% at the default 1024
     return {"compression": "zstd", "compression_level": 1, "use_dictionary": False,
-            "column_encoding": enc, "write_statistics": ["t"]}
+            "column_encoding": enc, "write_statistics": ["t"], "write_batch_size": 65536}
+
+
+_NUMPY = {pa.int64(): np.int64, pa.uint16(): np.uint16, pa.uint8(): np.uint8,
+          pa.float64(): np.float64}
+
+
+def _arrow(values: np.ndarray, typ: pa.DataType) -> pa.Array:
+    """A numpy column as an Arrow array over the same memory.
+
+    (``pa.array`` would do, but its first call imports pandas: ~0.4 s of CPU per process.)
+    """
+    v = np.ascontiguousarray(values, dtype=_NUMPY[typ])
+    return pa.Array.from_buffers(typ, len(v), [None, pa.py_buffer(v)])
 
 
 class SortedWriter:
@@ -148,15 +166,20 @@ class SortedWriter:
             self._write_group(self.rg_rows)
 
     def _write_group(self, nrows: int) -> None:
-        # a table over the released chunks as they are (no copy); its first nrows are a group
-        table = pa.Table.from_batches(
-            [pa.record_batch([c[k] for k in self.names], schema=self.schema) for c in self.out],
-            schema=self.schema)
-        group = table.slice(0, nrows)
-        rest = table.slice(nrows)
-        self.out = [{k: rest.column(k).to_numpy() for k in self.names}] if rest.num_rows else []
-        self.out_rows = rest.num_rows
-        self._submit(group)
+        # the first nrows of the released chunks, as record batches over views (no copy)
+        batches, taken = [], 0
+        while taken < nrows:
+            c = self.out[0]
+            k = min(nrows - taken, len(c["t"]))
+            batches.append(pa.RecordBatch.from_arrays(
+                [_arrow(c[f.name][:k], f.type) for f in self.schema], schema=self.schema))
+            taken += k
+            if k == len(c["t"]):
+                self.out.pop(0)
+            else:
+                self.out[0] = {n: v[k:] for n, v in c.items()}
+        self.out_rows -= nrows
+        self._submit(pa.Table.from_batches(batches, schema=self.schema))
 
     def _submit(self, table: pa.Table) -> None:
         if self.future is not None:
