@@ -25,7 +25,7 @@ CASES = [
     ("40 s, gyro 3e-4 (datasheet-like), IMU only", 40.0, 3e-4, 0.0, False),
     ("12 s, gyro 3e-4, events 300k/900k per rad", 12.0, 3e-4, 300_000.0, True),
     ("5 s, gyro 3e-4, events 300k/900k per rad", 5.0, 3e-4, 300_000.0, True),
-    ("12 s, gyro 4e-3 (the synth default), IMU only", 12.0, 4e-3, 0.0, False),
+    ("12 s, gyro 4e-3 (13x datasheet), IMU only", 12.0, 4e-3, 0.0, False),
 ]
 
 

@@ -968,7 +968,11 @@ def plot_sync(estimates: list[Estimate], path: Path, title: str) -> None:
         ax_c.set_xlabel("offset t_ref - t_sensor (s)")
         ax_c.set_ylabel("normalized correlation")
         w = est.windows
-        if w is not None and w.ok.size:
+        if w is None:
+            ax_w.axis("off")
+            ax_w.text(0.02, 0.5, f"{est.name}:\noffset only (a check on the lobe, no drift of "
+                      "its own)", transform=ax_w.transAxes, fontsize=8)
+        elif w.ok.size:
             t0 = float(w.t_sensor.min())
             finite = w.offset_us[np.isfinite(w.offset_us)]
             mid = est.fit.c0 if est.fit is not None else \
@@ -988,13 +992,15 @@ def plot_sync(estimates: list[Estimate], path: Path, title: str) -> None:
                           label=f"fit: drift {est.fit.slope * 1e6:+.2f} ppm, "
                                 f"residual {est.fit.residual_us:.0f} us")
             ax_w.legend(fontsize=7)
-        ax_w.set_xlabel("time since the first window (s, sensor clock)")
-        ax_w.set_ylabel("offset - offset at mid (us)")
+        if w is not None:
+            ax_w.set_xlabel("time since the first window (s, sensor clock)")
+            ax_w.set_ylabel("offset - offset at mid (us)")
         if est.failures:
             ax_w.set_title("FAILED: " + "; ".join(est.failures)[:110], fontsize=7, color="red")
     fig.suptitle(title, fontsize=10)
     # Fixed margins: tight_layout would draw the figure once more just to measure it.
-    fig.subplots_adjust(left=0.07, right=0.98, bottom=0.1 / rows, top=1 - 0.25 / rows,
+    margin = 0.55 / (3.2 * rows)  # about half an inch, whatever the number of rows
+    fig.subplots_adjust(left=0.07, right=0.98, bottom=margin, top=1 - 1.5 * margin,
                         hspace=0.55, wspace=0.22)
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png", dpi=80, metadata={"Software": None})
