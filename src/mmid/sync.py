@@ -4,6 +4,14 @@ A mapping is ``t_ref = offset_us + (1 + drift) * t_sensor`` (docs/ARCHITECTURE.m
 clock is found by cross-correlating the gyro rate norms of the two IMUs (the norm does not
 depend on the unknown rotation between them), the EVK4 clock (no IMU) by correlating its event
 rate with the DAVIS event rate, checked against a second route through the gyro norm.
+
+Each correlation is global first (the offset, over a plausible lag range), then repeated in
+short windows along the recording whose offsets a robust line turns into offset and drift.
+Every mapping carries its evidence (peak height, sharpness, width, ratio to the second peak,
+window spread, residual, standard errors); weak evidence raises SyncError unless the sequence
+sheet gives a manual offset. Event rates are compared as log rates with their slow part
+removed, since the two cameras see different parts of the scene and so differ by a slowly
+changing gain.
 """
 
 from __future__ import annotations
