@@ -19,6 +19,7 @@ import concurrent.futures as cf
 from collections.abc import Callable
 from pathlib import Path
 
+import numba
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -60,6 +61,32 @@ def _arrow(values: np.ndarray, typ: pa.DataType) -> pa.Array:
     return pa.Array.from_buffers(typ, len(v), [None, pa.py_buffer(v)])
 
 
+_INT64_MIN = np.iinfo(np.int64).min
+
+
+@numba.njit(cache=True, nogil=True)
+def _scan_times(t, released, prev_max):  # pragma: no cover
+    """One pass over new times: late rows (older than ``released``: count, first, oldest) and,
+    among the rest, rows older than the running maximum (from ``prev_max``) and that maximum."""
+    nlate = 0
+    first_late = -1
+    min_late = released
+    reordered = 0
+    run = prev_max
+    for i in range(t.shape[0]):
+        v = t[i]
+        if v < released:
+            if nlate == 0:
+                first_late = i
+            nlate += 1
+            min_late = min(min_late, v)
+        elif v < run:
+            reordered += 1
+        else:
+            run = v
+    return nlate, first_late, min_late, reordered, run
+
+
 class SortedWriter:
     """Sort-and-write one table (events, triggers or IMU), optionally with a time index."""
 
@@ -81,6 +108,7 @@ class SortedWriter:
         self.late = 0
         self.late_first: str | None = None
         self.reordered = 0  # rows that arrived before an older row (sorted in the window)
+        self.in_order = True  # pending rows, chunk after chunk, are sorted
         self.t0: int | None = None
         self.t1: int | None = None
         self.index_parts: list[np.ndarray] = []
@@ -95,57 +123,56 @@ class SortedWriter:
         t = cols["t"]
         if len(t) == 0:
             return
-        if self.released_t is not None:
-            late = t < self.released_t
-            if late.any():
-                nlate = int(late.sum())
-                position = where(int(np.argmax(late)))
-                if self.late_policy == "error":
-                    raise BagError(f"{position}: {nlate} {self.what} go back in time "
-                                   f"beyond the {self.window_us} µs reorder window (to "
-                                   f"{int(t[late].min())} µs, already written up to "
-                                   f"{self.released_t} µs)")
-                self.late += nlate
-                self.late_first = self.late_first or position
-                keep = ~late
-                cols = {k: v[keep] for k, v in cols.items()}
-                t = cols["t"]
-                if len(t) == 0:
-                    return
+        released = self.released_t if self.released_t is not None else _INT64_MIN
+        prev_max = self.max_t if self.max_t is not None else _INT64_MIN
+        nlate, first_late, min_late, reordered, max_t = _scan_times(t, released, prev_max)
+        if nlate:
+            position = where(int(first_late))
+            if self.late_policy == "error":
+                raise BagError(f"{position}: {nlate} {self.what} go back in time "
+                               f"beyond the {self.window_us} µs reorder window (to "
+                               f"{int(min_late)} µs, already written up to "
+                               f"{self.released_t} µs)")
+            self.late += int(nlate)
+            self.late_first = self.late_first or position
+            keep = t >= released
+            cols = {k: v[keep] for k, v in cols.items()}
+            if len(cols["t"]) == 0:
+                return
         # rows older than a row that arrived before them (the sort puts them in place)
-        running = np.maximum.accumulate(t)
-        if self.max_t is not None:
-            running = np.maximum(running, self.max_t)
-        self.reordered += int((t[1:] < running[:-1]).sum())
-        if self.max_t is not None and t[0] < self.max_t:
-            self.reordered += 1
-        self.max_t = int(running[-1])
+        self.reordered += int(reordered)
+        self.in_order = self.in_order and reordered == 0
+        self.max_t = int(max_t)
         self.pending.append(cols)
-        self.pending_rows += len(t)
+        self.pending_rows += len(cols["t"])
         if self.pending_rows >= self.rg_rows:
             self._release(final=False)
 
     def _release(self, final: bool) -> None:
         if not self.pending:
             return
-        cols = (self.pending[0] if len(self.pending) == 1 else
-                {k: np.concatenate([c[k] for c in self.pending]) for k in self.names})
-        t = cols["t"]
-        if len(t) > 1 and bool((t[1:] < t[:-1]).any()):
-            order = np.argsort(t, kind="stable")
-            cols = {k: v[order] for k, v in cols.items()}
-            t = cols["t"]
-        if final:
-            cut = len(t)
-        else:
-            cut = int(np.searchsorted(t, self.max_t - self.window_us, side="left"))
-        done = {k: v[:cut] for k, v in cols.items()}
-        rest = {k: v[cut:] for k, v in cols.items()}
-        self.pending = [rest] if len(rest["t"]) else []
-        self.pending_rows = len(rest["t"])
-        if cut:
-            self.released_t = int(done["t"][-1])
-            self._emit(done)
+        if not self.in_order:
+            cols = (self.pending[0] if len(self.pending) == 1 else
+                    {k: np.concatenate([c[k] for c in self.pending]) for k in self.names})
+            # timsort: runs of already sorted messages are merged, not re-sorted
+            order = np.argsort(cols["t"], kind="stable")
+            self.pending = [{k: v[order] for k, v in cols.items()}]
+            self.in_order = True
+        # pending now reads sorted chunk after chunk: release whole chunks (no copy) and
+        # cut the one holding the bound
+        bound = None if final else self.max_t - self.window_us
+        keep: list[dict[str, np.ndarray]] = []
+        for k, c in enumerate(self.pending):
+            t = c["t"]
+            cut = len(t) if bound is None else int(np.searchsorted(t, bound, side="left"))
+            if cut:
+                self.released_t = int(t[cut - 1])
+                self._emit(c if cut == len(t) else {n: v[:cut] for n, v in c.items()})
+            if cut < len(t):
+                keep = [{n: v[cut:] for n, v in c.items()}, *self.pending[k + 1:]]
+                break
+        self.pending = keep
+        self.pending_rows = sum(len(c["t"]) for c in keep)
 
     def _emit(self, cols: dict[str, np.ndarray]) -> None:
         t = cols["t"]
