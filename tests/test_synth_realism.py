@@ -105,3 +105,14 @@ def test_truth_depth_is_rendered_in_the_event_cameras(textured):
         depth = rec.truth_depth[cam]
         assert depth.shape == (len(t), rec.cameras[cam].height, rec.cameras[cam].width)
         assert depth.dtype == np.float32 and (depth > 0).all() and depth.max() < 30
+
+
+def test_a_rig_session_shares_its_true_extrinsics(rig):
+    quick = {"duration_s": 0.05, "scale": {**SCALE, "davis": 0.1}}
+    a = make_arrays(_spec(seed=1, rig_session="mount1", **quick), rig)
+    b = make_arrays(_spec(seed=2, rig_session="mount1", **quick), rig)
+    c = make_arrays(_spec(seed=2, **quick), rig)
+    for cam in ("davis", "evk4", "davis_imu"):
+        assert np.array_equal(a.T_rig_sensor[cam], b.T_rig_sensor[cam])
+        assert not np.array_equal(b.T_rig_sensor[cam], c.T_rig_sensor[cam])
+    assert a.clocks["davis"] != b.clocks["davis"]  # clocks stay per recording

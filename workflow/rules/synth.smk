@@ -14,7 +14,7 @@ rule synth:
         spec=lambda w: {
             **CONFIG["synth"],
             **{k: v for k, v in SEQ[w.rec].items()
-               if k in ("seed", "environment", "lighting", "source", "evk4_driver")},
+               if k in ("seed", "environment", "lighting", "source", "evk4_driver", "rig_session")},
             "id": w.rec,
         },
     log:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import logging
 from dataclasses import dataclass, field
 
@@ -220,14 +221,19 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     """Synthesise a recording in memory from ``spec`` (config["synth"] + the row's fields).
 
     Deterministic from ``spec["seed"]``: each part draws from its own child generator, so
-    changing, say, the render rate leaves the clocks and the extrinsics as they were.
+    changing, say, the render rate leaves the clocks and the extrinsics as they were. Rows
+    with the same ``rig_session`` share the true extrinsics (drawn from the session name).
     """
     spec = resolve_spec(spec)
     seeds = np.random.SeedSequence(spec["seed"]).spawn(12)
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
     clocks = draw_clocks(rngs[0], spec["clocks"])
-    poses, pert = true_extrinsics(rngs[1], rig, spec["perturbation"])
+    pert_rng = rngs[1]
+    if spec["rig_session"]:
+        digest = hashlib.sha256(f"rig_session:{spec['rig_session']}".encode()).digest()
+        pert_rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+    poses, pert = true_extrinsics(pert_rng, rig, spec["perturbation"])
     cams = scaled_cameras(rig, spec["scale"])
     traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]), spec["trajectory"])
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),

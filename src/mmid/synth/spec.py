@@ -76,12 +76,15 @@ def resolve_spec(spec: dict) -> dict:
         row["bag_format"] = source.split(":", 1)[1]
     # Other sheet columns may travel with the row; the row's manual sync offsets are the sync
     # stage's business, not the truth clocks'.
-    for k in ("notes", "rig_session", "split", "davis_offset_us", "evk4_offset_us"):
+    session = spec.pop("rig_session", None)
+    for k in ("notes", "split", "davis_offset_us", "evk4_offset_us"):
         spec.pop(k, None)
     if spec.get("evk4_driver") in (None, ""):
         spec.pop("evk4_driver", None)
     out = _merge(DEFAULTS, spec, "")
     out["id"] = str(row.get("id", "synthetic"))
+    # Recordings of one rig session share one mounting, hence one true perturbation.
+    out["rig_session"] = str(session) if session not in (None, "") else None
     try:
         out["seed"] = int(row.get("seed", 0))
     except (TypeError, ValueError) as exc:
