@@ -289,3 +289,23 @@ def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path, compression):
     assert len(fast) == len(generic) > 300
     assert sorted(fast) == sorted(generic)
     assert [m[1] for m in fast] == sorted(m[1] for m in fast)  # record-time order
+
+
+@pytest.mark.parametrize("encoding,size,want", [("libcaer_cmp", (346, 260), "davis"),
+                                                ("mono", (346, 260), "davis"),
+                                                ("evt3", (1280, 720), "evk4")])
+def test_shared_event_camera_topic_is_named_by_encoding_and_sensor_size(tmp_path, encoding,
+                                                                         size, want):
+    # libcaer_driver (DAVIS) and metavision_driver (EVK4) both publish /event_camera/events
+    ts = store(True)
+    payload = {"libcaer_cmp": np.array([0x0000, 0x1000 | 5, 0x2000 | 7, 0x3000 | 3], "<u2"),
+               "mono": np.array([(7 << 32) | (3 << 48) | (1 << 63)], "<u8"),
+               "evt3": np.array([0x8000 | 1, 0x6000 | 5, 0x0000 | 3, 0x2000 | 7], "<u2")}
+    msg = packet(ts, payload[encoding].tobytes(), encoding, 0, width=size[0], height=size[1],
+                 time_base=2_000_000_000)
+    bag = write_bag(tmp_path / "c", "db3", [("/event_camera/events",
+                                             "event_camera_msgs/msg/EventPacket", 1, msg)])
+    report = run_ingest(bag, tmp_path / "out", {})
+    assert list(report["streams"]["events"]) == [want]
+    ev = _table(tmp_path / "out", f"events/{want}.parquet")
+    assert (ev["x"], ev["y"]) == ([7], [3])

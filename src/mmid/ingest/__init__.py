@@ -13,7 +13,7 @@ import argparse
 from pathlib import Path
 
 from mmid.ingest.bagio import open_bag
-from mmid.ingest.pipeline import default_options, run_ingest
+from mmid.ingest.pipeline import default_options, resolve_ambiguous_streams, run_ingest
 from mmid.ingest.qa import plot_event_rate
 from mmid.ingest.report import format_inspect, inspect_summary
 from mmid.ingest.streams import merge_topics, plan_streams
@@ -28,6 +28,7 @@ def inspect_bag(bag: Path, options: dict | None = None) -> dict:
     with open_bag(Path(bag)) as b:
         topics = {t: info.msgtype for t, info in b.topics.items()}
         plan = plan_streams(topics, opts["topics"], str(b.path))
+        resolve_ambiguous_streams(b, plan)
         summary = inspect_summary(b, plan)
         start, end = b.reader.start_time, b.reader.end_time
         if b.topics and end > start:

@@ -34,7 +34,14 @@ from mmid.ingest.store import (
     save_npy,
     shrink_npy,
 )
-from mmid.ingest.streams import Plan, merge_topics, plan_streams
+from mmid.ingest.streams import (
+    AMBIGUOUS_EVENT_TOPICS,
+    Plan,
+    camera_of_packets,
+    merge_topics,
+    plan_streams,
+    resolve_ambiguous,
+)
 from mmid.io import Progress, atomic_path, write_json
 from mmid.rosmsgs import EVENT_ARRAY_TYPES
 
@@ -560,6 +567,7 @@ def run_ingest(bag: Path, out_dir: Path, options: dict) -> dict:
 def _ingest(b: Bag, out: Path, opts: dict) -> dict:
     topics = {t: info.msgtype for t, info in b.topics.items()}
     plan = plan_streams(topics, opts["topics"], str(b.path))
+    resolve_ambiguous_streams(b, plan)
     _check_required(b, plan, opts)
     repairs = Repairs()
     # two writer threads: two cameras compress in parallel; each writer keeps its own order
@@ -692,6 +700,27 @@ class RecentMessages:
             del self.by_key[old]
             self.held -= old[0]
         return False
+
+
+def resolve_ambiguous_streams(b: Bag, plan: Plan) -> None:
+    """Name streams on a topic several drivers share after their first message's encoding
+    and sensor size (libcaer_driver's DAVIS and metavision_driver's EVK4 both publish
+    /event_camera/events)."""
+    seen: dict[str, str | None] = {}
+    for topic in plan.events.values():
+        if topic not in AMBIGUOUS_EVENT_TOPICS or b.topics[topic].msgtype in EVENT_ARRAY_TYPES:
+            continue
+        it = b.messages({topic})
+        try:
+            _, _, raw = next(it)
+            h = dec.parse_packet(raw, b.ros2)
+            seen[topic] = camera_of_packets(h.encoding, h.width, h.height)
+        except (StopIteration, dec.DecodeError):
+            seen[topic] = None  # no message, or a bad one the run itself reports
+        finally:
+            it.close()
+    for change in resolve_ambiguous(plan, seen):
+        log.info("%s: stream renamed after its messages, %s", b.path, change)
 
 
 def _check_required(b: Bag, plan: Plan, opts: dict) -> None:

@@ -123,6 +123,43 @@ def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
     return plan
 
 
+# Topics that more than one driver publishes by default: metavision_driver (EVK4, evt3) and
+# libcaer_driver (DAVIS, libcaer_cmp) both use /event_camera/events.
+AMBIGUOUS_EVENT_TOPICS = ("/event_camera/events",)
+DAVIS_SENSOR = (346, 260)
+
+
+def camera_of_packets(encoding: str, width: int, height: int) -> str | None:
+    """Which camera an event stream's first message shows: 'davis' for libcaer_cmp payloads
+    or a 346x260 sensor, 'evk4' for evt3 payloads; None when it does not tell."""
+    if encoding == "libcaer_cmp" or (width, height) == DAVIS_SENSOR:
+        return "davis"
+    if encoding == "evt3":
+        return "evk4"
+    return None
+
+
+def resolve_ambiguous(plan: Plan, seen: dict[str, str | None]) -> list[str]:
+    """Rename event streams fed by an ambiguous topic after what their messages show.
+
+    ``seen`` is topic -> camera_of_packets(...) of its first message. A stream is renamed only
+    when the camera it should be is not fed by another topic. Returns 'topic: old -> new'
+    for each rename.
+    """
+    renamed = []
+    for stream, topic in list(plan.events.items()):
+        want = seen.get(topic)
+        if topic not in AMBIGUOUS_EVENT_TOPICS or want is None or want == stream:
+            continue
+        if want in plan.events:
+            continue
+        plan.events = {want if k == stream else k: v for k, v in plan.events.items()}
+        if stream in plan.auto_events:
+            plan.auto_events.remove(stream)
+        renamed.append(f"{topic}: {stream} -> {want}")
+    return renamed
+
+
 def _check_type(bag: str, topic: str, msgtype: str, kind: str, stream: str) -> None:
     if msgtype not in ACCEPTED[kind]:
         raise BagError(f"{bag}: topic {topic}: type {msgtype} cannot feed {kind} stream "
