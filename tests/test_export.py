@@ -60,6 +60,10 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
         fr.column("t").to_numpy(),
         pq.read_table(kw["ingest_dir"] / "frames" / "d435i_depth.parquet").column("t").to_numpy())
     assert read_json(out / "frames" / "davis.json")["camera_info"]["frame_id"] == "davis"
+    render = read_json(out / "samples" / "davis.json")["render"]
+    assert "t_end_us" not in render  # camera-clock times stay out of the release
+    assert render["window_us"] == 33333
+    assert render["representation_conventions"]["acc"] == "acc convention"
 
     # samples: every member equals its source, the index lists the files
     index = pq.read_table(out / "samples" / "evk4.parquet")

@@ -118,7 +118,10 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
             else:
                 arr = rng.integers(0, 255, shape).astype(dt)
             np.save(r / f"{name}.npy", arr)
-        (r / "meta.json").write_text(json.dumps({"window_us": 33333, "bins": 5}))
+        (r / "meta.json").write_text(json.dumps(
+            {"window_us": 33333, "bins": 5, "t_end_us": (t_ref - 1000).tolist(),
+             "representations": {n: {"convention": f"{n} convention", "file": f"{n}.npy"}
+                                 for n in REPRS}}))
     bag = root / "raw" / f"{rec}.bag"
     if write_bag:
         bag.parent.mkdir(parents=True, exist_ok=True)

@@ -427,10 +427,26 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
             "T_cam_ref": calib.get("T_cam_ref"),
-            "render": read_json(render_meta) if render_meta.exists() else {},
+            "render": render_description(read_json(render_meta) if render_meta.exists()
+                                         else {}, options["representations"]),
             "time_base": "t_ref: window end, reference clock (d435i), microseconds"}
     (out / f"{cam}.json").write_text(dumps_json(desc))
     return desc
+
+
+def render_description(meta: dict, representations: list[str]) -> dict:
+    """The render stage's meta.json as released: parameters and conventions.
+
+    Its per-sample ``t_end_us`` are in the camera's clock (the release keeps only reference
+    time; they are ``to_sensor(t_ref)``), and its file names/shapes describe work/ files.
+    """
+    out = {k: v for k, v in meta.items()
+           if k not in ("t_end_us", "representations", "events_read", "samples")}
+    reps = meta.get("representations") or {}
+    out["representation_conventions"] = {name: reps[name].get("convention")
+                                         for name in representations
+                                         if isinstance(reps.get(name), dict)}
+    return out
 
 
 def _options(options: dict) -> dict:

@@ -449,7 +449,10 @@ fractions; the sequence sheet's `split` column pins a recording):
   (`frames/d435i_depth.npy`) are `uint16` millimetres as recorded, `0` = invalid.
 - **Images**: RGB `(H, W, 3)` uint8 in RGB order; grey `(H, W)` uint8.
 - **Sample windows**: half-open `[t_end - L, t_end)` ending at the depth frame's timestamp
-  `t_ref`; `L` and the representation parameters are in `samples/{{cam}}.json` (`render`).
+  `t_ref`, taken in the event camera's own clock (`t_end` = `t_ref` mapped with the
+  recording's clock mapping), so the window holds exactly the camera's events of that
+  interval; `L`, the per-sample event counts and the representation parameters and
+  conventions are in `samples/{{cam}}.json` (`render`).
 
 ## Files (per recording, under `recordings/<id>/`)
 
