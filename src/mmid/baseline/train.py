@@ -138,8 +138,10 @@ def train_model(label: str, h: torch.Tensor, z: torch.Tensor, val_h: torch.Tenso
             value = mean_metrics(evaluate(pred, val_depth_m, options), [metric])[metric]
         row[f"val_{metric}"] = value
         result.history.append(row)
-        best = _is_better(value, result.best_value, higher) or (
-            not len(val_h) or (result.best_epoch == 0))
+        # Without val samples the last epoch is chosen; an undefined (NaN) val metric keeps
+        # the first epoch until a defined value replaces it.
+        best = (not len(val_h) or result.best_epoch == 0
+                or _is_better(value, result.best_value, higher))
         if best:
             result.best_epoch, result.best_value = epoch, value
             _save(best_path, {"epoch": epoch, "value": value, "G_hz": model.G_hz.state_dict()})
