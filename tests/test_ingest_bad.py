@@ -238,7 +238,7 @@ def test_duplicate_memory_is_bounded():
     r = RecentMessages()
     for i in range(40):
         assert not r.seen(bytes([i]) * 10)
-    assert len(r.order) == 16 and r.seen(bytes([39]) * 10)
+    assert len(r.by_key) == 16 and r.seen(bytes([39]) * 10)
     assert not r.seen(bytes([0]) * 10)  # fell out of the last 16
     big = RecentMessages()
     assert not big.seen(b"a" * (5 << 20)) and not big.seen(b"b" * (5 << 20))

@@ -203,22 +203,29 @@ def _ros1_messages(r1: object, conns: list) -> Iterator[tuple[str, int, memoryvi
     """
     topic_of = {c.id: c.topic for c in conns}
     streams = [[(e, cid) for e in r1.indexes[cid]] for cid in topic_of]  # type: ignore[attr-defined]
-    chunk_pos, chunk = None, memoryview(b"")
-    for entry, cid in heapq.merge(*streams, key=lambda item: item[0].time):
+    if len(streams) == 1:  # one connection: its index is already in time order
+        (cid,) = topic_of
+        entries = ((e, cid) for e in r1.indexes[cid])  # type: ignore[attr-defined]
+    else:
+        entries = heapq.merge(*streams, key=lambda item: item[0].time)
+    chunk_pos, data, chunk = None, b"", memoryview(b"")
+    unpack = _U32.unpack_from
+    for entry, cid in entries:
         if entry.chunk_pos != chunk_pos:
             info = r1.chunks[entry.chunk_pos]  # type: ignore[attr-defined]
             r1.bio.seek(info.datapos)  # type: ignore[attr-defined]
-            data = r1.bio.read(info.datasize)  # type: ignore[attr-defined]
-            if len(data) != info.datasize:
+            raw = r1.bio.read(info.datasize)  # type: ignore[attr-defined]
+            if len(raw) != info.datasize:
                 raise OSError(f"chunk at byte {info.datapos} is cut short")
-            chunk = memoryview(info.decompressor(data))
+            data = bytes(info.decompressor(raw))
+            chunk = memoryview(data)
             chunk_pos = entry.chunk_pos
         off = entry.offset
-        (hlen,) = _U32.unpack_from(chunk, off)
-        if bytes(chunk[off + 4:off + 4 + hlen]).find(b"op=\x02") < 0:
+        (hlen,) = unpack(data, off)
+        if data.find(b"op=\x02", off + 4, off + 4 + hlen) < 0:
             raise OSError(f"no message record at chunk byte {off} (chunk at {chunk_pos})")
         start = off + 8 + hlen
-        (dlen,) = _U32.unpack_from(chunk, start - 4)
-        if start + dlen > len(chunk):
+        (dlen,) = unpack(data, start - 4)
+        if start + dlen > len(data):
             raise OSError(f"message record at chunk byte {off} runs past its chunk")
         yield topic_of[cid], entry.time, chunk[start:start + dlen]

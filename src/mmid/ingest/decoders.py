@@ -221,6 +221,97 @@ def decode_event_array_batch(segments: list, cdr: bool) -> dict[str, np.ndarray]
     return cols
 
 
+@numba.njit(cache=True, nogil=True, inline="always")
+def _u32(b, i):  # pragma: no cover
+    return (np.int64(b[i]) | (np.int64(b[i + 1]) << 8) | (np.int64(b[i + 2]) << 16)
+            | (np.int64(b[i + 3]) << 24))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _i32(b, i):  # pragma: no cover
+    v = _u32(b, i)
+    return v - (1 << 32) if v >= 1 << 31 else v
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _u16(b, i):  # pragma: no cover
+    return np.uint16(b[i]) | (np.uint16(b[i + 1]) << 8)
+
+
+@numba.njit(cache=True, nogil=True)
+def _array_messages_kernel(buf, starts, cdr, head, t, x, y, p):  # pragma: no cover
+    # head[m] = stamp_us, height, width, count, ok (1) -- the fixed layout of
+    # parse_event_array's fast path; ok = 0 where that path would not fit
+    n = 0
+    for m in range(starts.shape[0] - 1):
+        a = starts[m]
+        end = starts[m + 1]
+        head[m, 4] = 0
+        if end - a < 16 or (cdr and buf[a + 1] != 1):
+            continue
+        sec = _i32(buf, a + 4) if cdr else _u32(buf, a + 4)
+        nsec = _u32(buf, a + 8)
+        pos = a + 16 + _u32(buf, a + 12)
+        if cdr:
+            pos += -(pos - a - 4) % 4
+        if pos + 12 > end:
+            continue
+        count = _u32(buf, pos + 8)
+        o = pos + 12
+        need = 0 if count == 0 else (16 * count - 3 if cdr else 13 * count)
+        if o + need > end or n + count > t.shape[0]:
+            continue
+        head[m, 0] = sec * 1_000_000 + nsec // 1000
+        head[m, 1] = _u32(buf, pos)
+        head[m, 2] = _u32(buf, pos + 4)
+        head[m, 3] = count
+        head[m, 4] = 1
+        if not cdr:
+            for k in range(count):
+                e = o + 13 * k
+                t[n + k] = _u32(buf, e + 4) * 1_000_000 + _u32(buf, e + 8) // 1000
+                x[n + k] = _u16(buf, e)
+                y[n + k] = _u16(buf, e + 2)
+                p[n + k] = 1 if buf[e + 12] != 0 else 0
+        elif count:
+            # CDR: the first event packed after the count, the others 16-byte aligned rows
+            t[n] = _i32(buf, o + 4) * 1_000_000 + _u32(buf, o + 8) // 1000
+            x[n] = _u16(buf, o)
+            y[n] = _u16(buf, o + 2)
+            p[n] = 1 if buf[o + 12] != 0 else 0
+            for k in range(1, count):
+                e = o + 14 + 16 * (k - 1)
+                t[n + k] = _i32(buf, e + 6) * 1_000_000 + _u32(buf, e + 10) // 1000
+                x[n + k] = _u16(buf, e)
+                y[n + k] = _u16(buf, e + 2)
+                p[n + k] = 1 if buf[e + 14] != 0 else 0
+        n += count
+    return n
+
+
+def decode_event_array_messages(raws: list, cdr: bool
+                                ) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """Headers and events of many whole EventArray messages in one compiled pass.
+
+    Returns (head, columns): ``head[m]`` = (stamp µs, height, width, event count) of message
+    ``m``; or None when some message does not fit the fixed layout (the caller then parses
+    message by message, which names what is wrong).
+    """
+    lens = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
+    starts = np.zeros(len(raws) + 1, dtype=np.int64)
+    np.cumsum(lens, out=starts[1:])
+    buf = np.frombuffer(b"".join(raws), dtype=np.uint8)
+    cap = int(starts[-1]) // 13 + 1
+    head = np.zeros((len(raws), 5), dtype=np.int64)
+    cols = {"t": np.empty(cap, np.int64), "x": np.empty(cap, np.uint16),
+            "y": np.empty(cap, np.uint16), "p": np.empty(cap, np.uint8)}
+    n = _array_messages_kernel(buf, starts, cdr, head, cols["t"], cols["x"], cols["y"],
+                               cols["p"])
+    if not head[:, 4].all():
+        return None
+    return head[:, :4], {k: v[:n] for k, v in cols.items()}
+
+
 # ---------------------------------------------------------------------------------------------
 # mono packets
 

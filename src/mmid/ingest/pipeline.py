@@ -8,7 +8,6 @@ message count, IMU samples are sorted and written in chunks. Every repair is cou
 
 from __future__ import annotations
 
-import collections
 import concurrent.futures as cf
 import functools
 import logging
@@ -103,6 +102,12 @@ class EventHandler:
         self.batch_bases: list[int] = []
         self.batch_msgs: list[tuple[int, int, int]] = []  # (message index, record ns, events)
         self.batch_events = 0
+        # event arrays: the batched messages' indices and record times, counts once decoded
+        self.batch_idx: list[int] = []
+        self.batch_trec: list[int] = []
+        self.batch_counts = np.zeros(0, dtype=np.int64)
+        self.batch_bytes = 0
+        self.array_flush_bytes = opts["decode_batch_events"] * (16 if self.cdr else 13)
         self.messages = 0
         self.empty_messages = 0
         self.first_stamp_us: int | None = None
@@ -123,22 +128,24 @@ class EventHandler:
 
     def feed(self, raw: bytes, t_rec: int, i: int) -> None:
         self.messages += 1
+        if self.is_array:
+            # whole messages are batched; headers and events are parsed in one compiled pass
+            self.batch.append(raw)
+            self.batch_idx.append(i)
+            self.batch_trec.append(t_rec)
+            self.batch_bytes += len(raw)
+            if self.batch_bytes >= self.array_flush_bytes:
+                self.flush()
+            return
         try:
-            if self.is_array:
-                h = dec.parse_event_array(raw, self.cdr)
-                count = h.count
-                if count:
-                    self.batch.extend(dec.event_array_segments(raw, h, self.cdr))
-            else:
-                h = dec.parse_packet(raw, self.cdr)
-                self._check_encoding(h, i)
-                count = h.size  # payload bytes stand in for events when batching
-                if count:
-                    self.batch.append(memoryview(raw)[h.offset:h.offset + h.size])
-                    self.batch_bases.append(h.time_base)
+            h = dec.parse_packet(raw, self.cdr)
+            self._check_encoding(h, i)
+            count = h.size  # payload bytes stand in for events when batching
+            if count:
+                self.batch.append(memoryview(raw)[h.offset:h.offset + h.size])
+                self.batch_bases.append(h.time_base)
         except dec.DecodeError as exc:
-            raise BagError(f"{self.where(i)} (record time {t_rec} ns): not a valid "
-                           f"{self.msgtype}: {exc}") from None
+            raise BagError(self._invalid(i, t_rec, exc)) from None
         self._geometry(h.width, h.height, i)
         if self.first_stamp_us is None:
             self.first_stamp_us = h.stamp_us
@@ -147,9 +154,49 @@ class EventHandler:
             return
         self.batch_msgs.append((i, t_rec, count))
         self.batch_events += count
-        limit = self.opts["decode_batch_events"] * (1 if self.is_array else 2)
+        limit = self.opts["decode_batch_events"] * 2  # payload bytes: ~2 per event
         if self.batch_events >= limit:
             self.flush()
+
+    def _invalid(self, i: int, t_rec: int, exc: Exception) -> str:
+        return f"{self.where(i)} (record time {t_rec} ns): not a valid {self.msgtype}: {exc}"
+
+    def _decode_arrays(self) -> dict[str, np.ndarray]:
+        """Decode the batched event-array messages; checks geometry, counts empty messages."""
+        res = dec.decode_event_array_messages(self.batch, self.cdr)
+        if res is None:  # some message off the fixed layout: parse one by one (names it)
+            res = self._decode_arrays_one_by_one()
+        head, cols = res
+        if self.first_stamp_us is None:
+            self.first_stamp_us = int(head[0, 0])
+        counts = head[:, 3]
+        self.batch_counts = counts
+        self.empty_messages += int((counts == 0).sum())
+        if not self.size_fixed:
+            h, w = head[:, 1], head[:, 2]
+            has = (w != 0) & (h != 0)
+            if self.width == 0 and has.any():
+                j = int(np.argmax(has))
+                self.width, self.height = int(w[j]), int(h[j])
+            bad = has & ((w != self.width) | (h != self.height))
+            if bad.any():
+                j = int(np.argmax(bad))
+                self._geometry(int(w[j]), int(h[j]), self.batch_idx[j])
+        return cols
+
+    def _decode_arrays_one_by_one(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        head = np.zeros((len(self.batch), 4), dtype=np.int64)
+        segments: list = []
+        for j, raw in enumerate(self.batch):
+            i = self.batch_idx[j]
+            try:
+                h = dec.parse_event_array(raw, self.cdr)
+            except dec.DecodeError as exc:
+                raise BagError(self._invalid(i, self.batch_trec[j], exc)) from None
+            self._geometry(h.width, h.height, i)
+            head[j] = (h.stamp_us, h.height, h.width, h.count)
+            segments.extend(dec.event_array_segments(raw, h, self.cdr))
+        return head, dec.decode_event_array_batch(segments, self.cdr)
 
     def _check_encoding(self, h: dec.PacketHeader, i: int) -> None:
         if self.encoding is None:
@@ -178,7 +225,11 @@ class EventHandler:
                            f"{self.height} to {width}x{height}")
 
     def _batch_where(self) -> str:
-        (i0, r0, _), (i1, r1, _) = self.batch_msgs[0], self.batch_msgs[-1]
+        if self.is_array:
+            i0, r0, i1, r1 = (self.batch_idx[0], self.batch_trec[0], self.batch_idx[-1],
+                              self.batch_trec[-1])
+        else:
+            (i0, r0, _), (i1, r1, _) = self.batch_msgs[0], self.batch_msgs[-1]
         return (f"{self.bag.path}: topic {self.topic}: messages {i0}..{i1} "
                 f"(record time {r0}..{r1} ns)")
 
@@ -188,19 +239,20 @@ class EventHandler:
             return self._batch_where()
         if self._kept is not None:  # rows after the out-of-sensor filter
             row = int(self._kept[row])
-        acc = 0
-        for i, t_rec, n in self.batch_msgs:
-            if row < acc + n:
-                return f"{self.where(i)} (record time {t_rec} ns), event {row - acc}"
-            acc += n
+        ends = np.cumsum(self.batch_counts)
+        j = int(np.searchsorted(ends, row, side="right"))  # empty messages hold no row
+        if j < len(ends):
+            start = int(ends[j] - self.batch_counts[j])
+            return (f"{self.where(self.batch_idx[j])} (record time {self.batch_trec[j]} ns), "
+                    f"event {row - start}")
         return self._batch_where()
 
     def flush(self) -> None:
-        if not self.batch_msgs:
+        if not (self.batch if self.is_array else self.batch_msgs):
             return
         trig = None
         if self.is_array:
-            cols = dec.decode_event_array_batch(self.batch, self.cdr)
+            cols = self._decode_arrays()
         elif self.encoding == "mono":
             cols = dec.decode_mono_batch(self.batch, self.batch_bases)
         elif self.encoding == "libcaer_cmp":
@@ -227,6 +279,7 @@ class EventHandler:
                                              **self._trigger_common)
             self.triggers.add(trig, lambda _row: self._batch_where())
         self.batch, self.batch_bases, self.batch_msgs, self.batch_events = [], [], [], 0
+        self.batch_idx, self.batch_trec, self.batch_bytes = [], [], 0
 
     def _evt3_checks(self, before: np.ndarray) -> None:
         delta = self.evt3.counters - before
@@ -619,25 +672,29 @@ def _ingest(b: Bag, out: Path, opts: dict) -> dict:
 def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: dict,
           unit_topics: dict, infos: dict, depth_units: dict, opts: dict,
           repairs: Repairs) -> dict:
-    per_topic = {t: {"messages": 0, "duplicates": 0, "t_record_first_ns": None,
-                     "t_record_last_ns": None} for t in wanted}
+    # per topic: [messages, duplicates, first record ns, last record ns] (a list: hot loop)
+    counts = {t: [0, 0, None, None] for t in wanted}
     recent = {t: RecentMessages() for t in wanted}
     total = sum(b.topics[t].count for t in wanted)
     progress = Progress(f"ingest {b.path.name}", total=total, logger=log)
     dup_policy = opts["policies"]["duplicates"]
+    since = 0
     for topic, t_rec, raw in b.messages(wanted):
-        pt = per_topic[topic]
-        i = pt["messages"]
-        pt["messages"] = i + 1
-        if pt["t_record_first_ns"] is None:
-            pt["t_record_first_ns"] = t_rec
-        pt["t_record_last_ns"] = t_rec
-        progress.update()
+        pt = counts[topic]
+        i = pt[0]
+        pt[0] = i + 1
+        if pt[2] is None:
+            pt[2] = t_rec
+        pt[3] = t_rec
+        since += 1
+        if since == 256:
+            progress.update(since)
+            since = 0
         if recent[topic].seen(raw):
             where = f"{b.path}: topic {topic}: message {i} (record time {t_rec} ns)"
             if dup_policy == "error":
                 raise BagError(f"{where}: duplicate of a recent message on the topic")
-            pt["duplicates"] += 1
+            pt[1] += 1
             name = _stream_of(topic, handlers, split, info_topics, unit_topics)
             repairs.add(name, topic, "duplicate_messages", dup_policy, 1, where)
             continue
@@ -653,6 +710,9 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
         elif topic in unit_topics:
             msg = b.deserialize(raw, b.topics[topic].msgtype)
             depth_units.setdefault(unit_topics[topic], float(f"{float(msg.data):.7g}"))
+    progress.update(since)
+    per_topic = {t: {"messages": c[0], "duplicates": c[1], "t_record_first_ns": c[2],
+                     "t_record_last_ns": c[3]} for t, c in counts.items()}
     progress.close()
     return per_topic
 
@@ -674,30 +734,29 @@ class RecentMessages:
     """
 
     def __init__(self) -> None:
-        self.order: collections.deque = collections.deque()  # keys, oldest first
-        self.by_key: dict[tuple, bytes] = {}
+        self.by_key: dict[tuple, bytes] = {}  # insertion ordered: oldest first
         self.held = 0
 
     def seen(self, raw: bytes) -> bool:
         # a cheap key (size and the first/last bytes); full bytes compared on a key match only
         n = len(raw)
         if n <= 256:  # small: the bytes are the key
-            key: tuple = (n, bytes(raw), b"")
+            key: tuple = (n, bytes(raw))
         else:
             key = (n, bytes(raw[:64]), bytes(raw[-64:]))
-        prev = self.by_key.get(key)
+        by_key = self.by_key
+        prev = by_key.get(key)
         if prev is not None:
             if n <= 256 or prev == raw:
                 return True
-            self.order.remove(key)  # same key, other bytes: the newer message replaces it
+            del by_key[key]  # same key, other bytes: the newer message replaces it
             self.held -= n
-        self.by_key[key] = raw
-        self.order.append(key)
+        by_key[key] = raw
         self.held += n
-        while len(self.order) > 1 and (len(self.order) > DUPLICATE_MEMORY
-                                       or self.held > DUPLICATE_BYTES):
-            old = self.order.popleft()
-            del self.by_key[old]
+        while len(by_key) > 1 and (len(by_key) > DUPLICATE_MEMORY
+                                   or self.held > DUPLICATE_BYTES):
+            old = next(iter(by_key))
+            del by_key[old]
             self.held -= old[0]
         return False
 
