@@ -35,6 +35,33 @@ def test_event_array_views_match_generic_deserialize(ros2, pkg):
 
 
 @pytest.mark.parametrize("ros2", [False, True])
+def test_whole_message_batch_decoder_matches_generic_deserialize(ros2):
+    ts = store(ros2)
+    rng = np.random.default_rng(3)
+    mt = "dvs_msgs/msg/EventArray"
+    raws, heads, expect = [], [], []
+    for k, n in enumerate((3, 0, 1, 2, 250)):
+        t = np.sort(rng.integers(-(10**7), 10**12, n)) if ros2 else np.sort(
+            rng.integers(0, 10**12, n))  # CDR seconds are signed
+        x, y, p = rng.integers(0, 346, n), rng.integers(0, 260, n), rng.integers(0, 2, n)
+        msg = event_array(ts, "dvs_msgs", t, x, y, p, width=346 + k, stamp_us=100 + k)
+        raw = ts.serialize_cdr(msg, mt) if ros2 else ts.serialize_ros1(msg, mt)
+        back = ts.deserialize_cdr(raw, mt) if ros2 else ts.deserialize_ros1(raw, mt)
+        raws.append(memoryview(raw))
+        heads.append((100 + k, 260, 346 + k, n))
+        expect += [(e.ts.sec * 10**6 + e.ts.nanosec // 1000, e.x, e.y, int(e.polarity))
+                   for e in back.events]
+    head, cols = dec.decode_event_array_messages(raws, ros2)
+    assert [tuple(h) for h in head.tolist()] == heads
+    got = list(zip(cols["t"].tolist(), cols["x"].tolist(), cols["y"].tolist(),
+                   cols["p"].tolist(), strict=True))
+    assert got == expect
+    assert [cols[c].dtype for c in "txyp"] == [np.int64, np.uint16, np.uint16, np.uint8]
+    # one message cut short: the batch is refused (the caller parses one by one)
+    assert dec.decode_event_array_messages([raws[0], raws[4][:-20]], ros2) is None
+
+
+@pytest.mark.parametrize("ros2", [False, True])
 def test_packet_header_matches_generic_deserialize(ros2):
     ts = store(ros2)
     mt = "event_camera_msgs/msg/EventPacket"

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pytest
 from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
@@ -206,3 +207,40 @@ def test_write_bag_round_trips(tmp_path):
     with AnyReader([bag]) as r:
         (m,) = [r.deserialize(raw, c.msgtype) for c, _, raw in r.messages()]
     assert [e.x for e in m.events] == [1, 2]
+
+
+@pytest.mark.parametrize("shuffle", [False, True])
+def test_sorted_writer_matches_a_stable_sort(tmp_path, shuffle):
+    import concurrent.futures as cf
+
+    import pyarrow.parquet as pq
+
+    from mmid.ingest.store import EVENT_SCHEMA, SortedWriter
+
+    rng = np.random.default_rng(4)
+    n = 5000
+    t = np.sort(rng.integers(0, 20_000, n))  # many ties
+    if shuffle:  # messages overlapping by up to 300 µs: put in place by the window
+        t = t + rng.integers(0, 300, n)
+    cols = {"t": t.astype(np.int64), "x": np.arange(n, dtype=np.uint16),
+            "y": rng.integers(0, 260, n).astype(np.uint16),
+            "p": rng.integers(0, 2, n).astype(np.uint8)}
+    with cf.ThreadPoolExecutor(1) as ex:
+        w = SortedWriter(tmp_path / "e.parquet", EVENT_SCHEMA, window_us=1000,
+                         row_group_rows=300, late_policy="error", what="events",
+                         executor=ex, index_step_us=100)
+        cuts = np.sort(rng.choice(np.arange(1, n), 40, replace=False))
+        for part in np.split(np.arange(n), cuts):
+            w.add({k: v[part] for k, v in cols.items()}, str)
+        stats = w.close()
+    order = np.argsort(cols["t"], kind="stable")
+    table = pq.read_table(tmp_path / "e.parquet")
+    for k in "txyp":
+        assert np.array_equal(table.column(k).to_numpy(), cols[k][order]), k
+    assert stats["count"] == n and stats["late_dropped"] == 0
+    assert (stats["reordered"] > 0) == shuffle
+    st = cols["t"][order]
+    index = w.index()
+    bounds = st[0] + 100 * np.arange(len(index) - 1)
+    assert np.array_equal(index[:-1], np.searchsorted(st, bounds)) and index[-1] == n
+    assert pq.ParquetFile(tmp_path / "e.parquet").metadata.num_row_groups == -(-n // 300)
