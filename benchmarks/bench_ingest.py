@@ -127,16 +127,26 @@ def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
 def _child(mode: str, bag: str, out: str, limit: int) -> None:
     import resource
 
-    # imports and the numba kernels' first load happen before the clock starts
+    # once-per-process costs happen before the clock starts: imports (pyarrow, jsonschema),
+    # the typestores, the numba kernels' first load from the cache
     from rosbags.highlevel import AnyReader  # noqa: F401
 
+    import mmid.ingest.report  # noqa: F401
     from mmid.ingest import decoders as dec
-    from mmid.ingest import run_ingest  # noqa: F401
+    from mmid.ingest import store
+    from mmid.ingest.pipeline import default_options
+    from mmid.rosmsgs import typestore
 
+    typestore(False)
+    typestore(True)
+    default_options({})
     dec.Evt3Decoder().decode([b"\x00\x80"])
     dec.CaerCmpDecoder().decode([b"\x00\x00"], [0])
+    dec.decode_event_array_messages([bytes(16)], False)
+    store._scan_times(np.zeros(1, np.int64), 0, 0)
     t_start = time.perf_counter()
     cpu_start = time.process_time()  # all threads of the process
+    main_start = time.thread_time()  # this (the reading and decoding) thread only
     events = 0
     if mode == "ingest":
         from mmid.ingest import run_ingest
@@ -149,8 +159,10 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
         events = _generic(Path(bag), limit)
     elapsed = time.perf_counter() - t_start
     cpu = time.process_time() - cpu_start
+    main_cpu = time.thread_time() - main_start
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
-    print(json.dumps({"events": events, "seconds": elapsed, "cpu_seconds": cpu, "peak_rss": rss}))
+    print(json.dumps({"events": events, "seconds": elapsed, "cpu_seconds": cpu,
+                      "main_cpu_seconds": main_cpu, "peak_rss": rss}))
 
 
 def _decode_only(bag: Path) -> int:
@@ -170,10 +182,9 @@ def _decode_only(bag: Path) -> int:
                 h = dec.parse_packet(raw, cdr)
                 batch.append(memoryview(raw)[h.offset:h.offset + h.size])
                 events += h.size // 2
-            else:
-                h = dec.parse_event_array(raw, cdr)
-                batch.extend(dec.event_array_segments(raw, h, cdr))
-                events += h.count
+            else:  # whole messages, as ingest batches them
+                batch.append(raw)
+                events += len(raw) // 13
             if events >= 262_144:
                 n += _decode(batch, msgtype, cdr, evt3)
                 batch, events = [], 0
@@ -189,7 +200,7 @@ def _decode(batch: list, msgtype: str, cdr: bool, evt3) -> int:
     if msgtype.endswith("EventPacket"):
         cols, _ = evt3.decode(batch)
     else:
-        cols = dec.decode_event_array_batch(batch, cdr)
+        _, cols = dec.decode_event_array_messages(batch, cdr)
     return len(cols["t"])
 
 
@@ -254,11 +265,14 @@ def main() -> None:
           f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}")
     print()
     print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
-          "(all threads; insensitive to other load on a shared box).")
+          "(all threads; much less sensitive to other load on a shared box). `2-core bound`: "
+          "events / max(CPU-seconds of the reading/decoding thread, of the Parquet writer "
+          "threads), the wall rate on two otherwise idle cores if the two overlap fully.")
     print()
-    print("| case | events | ev/msg | ingest Mev/s | decode Mev/s | generic Mev/s "
-          "| ingest / generic | decode / generic | ingest peak RSS MiB |")
-    print("|---|---|---|---|---|---|---|---|---|")
+    print("| case | events | ev/msg | ingest Mev/s | ingest 2-core bound | decode Mev/s "
+          "| generic Mev/s | ingest / generic | 2-core bound / generic (CPU) "
+          "| ingest peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for case in args.cases.split(","):
         bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
         desc = write_case(bag, case, int(args.events))
@@ -268,12 +282,13 @@ def main() -> None:
         gen = run_child("generic", bag, out, int(args.generic_events))
         r = {k: (v["events"] / v["seconds"] / 1e6, v["events"] / v["cpu_seconds"] / 1e6)
              for k, v in (("ingest", ing), ("decode", decode), ("generic", gen))}
+        bound = _bound(ing)
         cell = {k: f"{w:.1f} ({c:.1f})" if k != "generic" else f"{w:.3f} ({c:.3f})"
                 for k, (w, c) in r.items()}
         ratio_i = f"{r['ingest'][0] / r['generic'][0]:.0f}x ({r['ingest'][1] / r['generic'][1]:.0f}x)"
-        ratio_d = f"{r['decode'][0] / r['generic'][0]:.0f}x ({r['decode'][1] / r['generic'][1]:.0f}x)"
         print(f"| {case} | {desc['events']:,} | {desc['events_per_message']:,} | "
-              f"{cell['ingest']} | {cell['decode']} | {cell['generic']} | {ratio_i} | {ratio_d} | "
+              f"{cell['ingest']} | {bound:.1f} | {cell['decode']} | {cell['generic']} | "
+              f"{ratio_i} | {bound / r['generic'][1]:.0f}x | "
               f"{ing['peak_rss'] / 2**20:.0f} |", flush=True)
         shutil.rmtree(out, ignore_errors=True)
         _remove(bag)
@@ -286,11 +301,19 @@ def main() -> None:
         print(f"Memory: ingest of a {desc['events']:,}-event ROS 1 recording "
               f"({size / 2**30:.2f} GiB bag): peak RSS {ing['peak_rss'] / 2**20:.0f} MiB, "
               f"{ing['events'] / ing['seconds'] / 1e6:.1f} Mev/s "
-              f"({ing['events'] / ing['cpu_seconds'] / 1e6:.1f} per CPU-s)")
+              f"({ing['events'] / ing['cpu_seconds'] / 1e6:.1f} per CPU-s, 2-core bound "
+              f"{_bound(ing):.1f})")
         shutil.rmtree(scratch / "big_out", ignore_errors=True)
         _remove(bag)
+    print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
     if args.out is None:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _bound(res: dict) -> float:
+    """Mev/s on two idle cores if reading/decoding and Parquet writing overlap fully."""
+    main = res["main_cpu_seconds"]
+    return res["events"] / max(main, res["cpu_seconds"] - main) / 1e6
 
 
 def _remove(p: Path) -> None:
