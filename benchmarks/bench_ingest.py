@@ -142,8 +142,12 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
     default_options({})
     dec.Evt3Decoder().decode([b"\x00\x80"])
     dec.CaerCmpDecoder().decode([b"\x00\x00"], [0])
-    dec.decode_event_array_messages([bytes(16)], False)
-    store._scan_times(np.zeros(1, np.int64), 0, 0)
+    # (guarded: --before runs this on an older tree that may lack them)
+    if hasattr(dec, "decode_event_array_messages"):
+        dec.decode_event_array_messages([bytes(16)], False)
+    dec.decode_event_array_batch([bytes(13)], False)
+    if hasattr(store, "_scan_times"):
+        store._scan_times(np.zeros(1, np.int64), 0, 0)
     t_start = time.perf_counter()
     cpu_start = time.process_time()  # all threads of the process
     main_start = time.thread_time()  # this (the reading and decoding) thread only
@@ -234,10 +238,13 @@ def _generic(bag: Path, limit: int) -> int:
     return n
 
 
-def run_child(mode: str, bag: Path, out: Path, limit: int = 0) -> dict:
+def run_child(mode: str, bag: Path, out: Path, limit: int = 0, src: Path | None = None) -> dict:
+    """One measurement in a fresh interpreter; ``src``: import mmid from that tree instead."""
     cmd = [sys.executable, __file__, "--child", mode, str(bag), str(out), str(limit)]
-    res = subprocess.run(cmd, check=True, capture_output=True, text=True,
-                         env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    env = {**os.environ, "PYTHONWARNINGS": "ignore"}
+    if src is not None:
+        env["PYTHONPATH"] = str(src)
+    res = subprocess.run(cmd, check=True, capture_output=True, text=True, env=env)
     return json.loads(res.stdout.strip().splitlines()[-1])
 
 
@@ -253,6 +260,9 @@ def main() -> None:
     ap.add_argument("--cases", default="ros1_dvs_50k,ros1_prophesee_100us,"
                     "ros1_prophesee_100us_mean,mcap_dvs_cdr,mcap_evt3_1ms",
                     help="comma-separated cases")
+    ap.add_argument("--before", type=Path, default=None,
+                    help="also time ingest with mmid imported from this older src/ tree "
+                         "(e.g. a `git archive` of an earlier commit), same bags, same run")
     ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -273,6 +283,7 @@ def main() -> None:
           "| generic Mev/s | ingest / generic | 2-core bound / generic (CPU) "
           "| ingest peak RSS MiB |")
     print("|---|---|---|---|---|---|---|---|---|---|")
+    before: list[str] = []
     for case in args.cases.split(","):
         bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
         desc = write_case(bag, case, int(args.events))
@@ -280,6 +291,12 @@ def main() -> None:
         ing = run_child("ingest", bag, out)
         decode = run_child("decode", bag, out)
         gen = run_child("generic", bag, out, int(args.generic_events))
+        if args.before:
+            shutil.rmtree(out, ignore_errors=True)
+            old = run_child("ingest", bag, out, src=args.before)
+            before.append(f"| {case} | {old['events'] / old['seconds'] / 1e6:.1f} "
+                          f"({old['events'] / old['cpu_seconds'] / 1e6:.1f}) | {_bound(old):.1f} "
+                          f"| {old['peak_rss'] / 2**20:.0f} |")
         r = {k: (v["events"] / v["seconds"] / 1e6, v["events"] / v["cpu_seconds"] / 1e6)
              for k, v in (("ingest", ing), ("decode", decode), ("generic", gen))}
         bound = _bound(ing)
@@ -292,6 +309,10 @@ def main() -> None:
               f"{ing['peak_rss'] / 2**20:.0f} |", flush=True)
         shutil.rmtree(out, ignore_errors=True)
         _remove(bag)
+    if before:
+        print(f"\nThe same bags, ingest with mmid from {args.before}:\n")
+        print("| case | ingest Mev/s | 2-core bound | peak RSS MiB |\n|---|---|---|---|")
+        print("\n".join(before), flush=True)
     if args.big:
         bag = scratch / "big.bag"
         desc = write_case(bag, "ros1_dvs_50k", int(args.big), seed=1)
