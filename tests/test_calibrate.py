@@ -93,7 +93,8 @@ def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
     prior = invert_transform(RIG.T_rig_sensor(name))
     truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
     assert rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T) > 1.5
-    entry = calibrate_camera(pairs, _geometry(name), prior, {}, name)
+    # translation matters at this scene's depths: the pose estimate, not rotation only
+    entry = calibrate_camera(pairs, _geometry(name), prior, {"estimate": "pose"}, name)
     assert entry["refined"] and entry["flag"] is None
     est = np.asarray(entry["T_cam_ref"])
     assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1

@@ -91,9 +91,9 @@ def _edge_error_px(rec, cam, t_est):
 
 # Issue 4's targets: rotation error <= 0.1 deg, depth-edge reprojection error <= 0.5 px (DAVIS)
 # and <= 1 px (EVK4). The EVK4 meets its edge target but not yet the rotation one on this clip
-# (0.2 deg: a 0.6 s turn gives event images one motion direction, and translation and event
-# lag trade off against rotation); its bound here is what is achieved, not the issue's.
-@pytest.mark.parametrize(("cam", "max_deg", "max_px"), [("davis", 0.1, 0.5), ("evk4", 0.3, 1.0)])
+# (0.13 deg: a 0.6 s turn gives event images of one motion direction, and event lag trades
+# off against rotation); its bound here is what is achieved, not the issue's.
+@pytest.mark.parametrize(("cam", "max_deg", "max_px"), [("davis", 0.1, 0.5), ("evk4", 0.2, 1.0)])
 def test_calibration_meets_the_accuracy_targets(aligned, cam, max_deg, max_px):
     rec, doc, root = aligned
     c = doc["cameras"][cam]

@@ -12,10 +12,12 @@ on several synchronized frame pairs, in two stages:
    the RGB time. Each H becomes a rotation (projected onto SO(3)); the median over pairs
    starts stage 2.
 2. Fine, joint over all pairs (depth-aware): the depth-lifted 3D points of the predicted view
-   are moved by a correction (rotation, and translation under a Gaussian prior) and
-   projected into the observed image; robust Gauss-Newton maximises the photometric
-   agreement (per-pair affine gain) coarse to fine over blur levels. Near indoor structure
-   makes translation visible, which a pure homography cannot absorb.
+   are moved by a correction (rotation about the camera centre by default; with
+   ``estimate: pose`` also translation, under a Gaussian prior) and projected into the
+   observed image; robust Gauss-Newton maximises the agreement of edge images (per-pair
+   affine gain) coarse to fine over blur levels. The D435i gyro compensates the rig's
+   rotation between the RGB frame and the APS frame, and predicts which edges fire events
+   (rotational flow); the event lag is estimated with the extrinsics.
 
 A correction larger than the configured bound, or one that does not improve the edge-alignment
 score, is refused: the prior is kept and ``flag`` says why (with a warning in the log).
@@ -48,11 +50,12 @@ log = logging.getLogger(__name__)
 DEFAULTS: dict = {
     "intrinsics": "rig",
     "pairs": 8,
-    "estimate": "pose",
+    "estimate": "rotation",
     "max_rotation_deg": 3.0,
     "max_translation_m": 0.03,
     "translation_prior_m": 0.01,
     "min_improvement": 0.005,
+    "min_alignment": 0.15,
     "min_pairs": 2,
     "event_window_us": 10000,
     "max_frame_dt_us": 20000,
@@ -673,6 +676,10 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         elif np.linalg.norm(trans) > float(opts["max_translation_m"]):
             entry["flag"] = (f"refinement moves {np.linalg.norm(trans) * 1000:.1f} mm from "
                              f"the prior, beyond max_translation_m {opts['max_translation_m']}")
+        elif not after["edge_alignment"] >= float(opts["min_alignment"]):
+            entry["flag"] = (f"the observations do not match the prediction: edge alignment "
+                             f"{after['edge_alignment']:.4f} after refinement, below "
+                             f"min_alignment {opts['min_alignment']}")
         elif not (after["edge_alignment"] >= before["edge_alignment"]
                   + float(opts["min_improvement"])):
             entry["flag"] = (f"refinement does not improve the edge alignment "

@@ -22,10 +22,13 @@ properties:
     description: Frame pairs per camera and rig session, spread over its recordings and time.
   estimate:
     enum: [pose, rotation]
-    default: pose
+    default: rotation
     description: >
-      Refine rotation and translation (translation under a Gaussian prior), or rotation only
-      about the camera centre.
+      Refine the rotation only, about the camera centre (translation kept from the rig), or
+      rotation and translation (translation under a Gaussian prior). On the synthetic test
+      recording (mounting perturbed by up to 2 deg and 1 cm) rotation-only recovers the
+      rotation better (DAVIS 0.016 vs 0.073 deg, EVK4 0.13 vs 0.20 deg) at similar depth-edge
+      error; pose pays off when the translation error is large against the scene depth.
   max_rotation_deg:
     type: number
     exclusiveMinimum: 0
@@ -48,6 +51,15 @@ properties:
     description: >
       The refinement must raise the edge-alignment score (mean correlation of prediction and
       observation over the pairs) by at least this much, or the prior is kept.
+  min_alignment:
+    type: number
+    minimum: -1
+    maximum: 1
+    default: 0.15
+    description: >
+      The edge-alignment score after refinement must reach at least this (a correlation;
+      aligned recordings score 0.5 to 0.9), or the observations are taken not to show what
+      the D435i saw and the prior is kept: any optimiser raises the score a little on noise.
   min_pairs:
     type: integer
     minimum: 1
