@@ -18,7 +18,7 @@ from test_ingest_util import (
     write_bag,
 )
 
-from mmid.errors import BagError
+from mmid.errors import BagError, ConfigError
 from mmid.ingest import run_ingest
 
 T0 = 1_000_000_000  # µs, sensor clocks of a synthetic rig
@@ -309,3 +309,16 @@ def test_shared_event_camera_topic_is_named_by_encoding_and_sensor_size(tmp_path
     assert list(report["streams"]["events"]) == [want]
     ev = _table(tmp_path / "out", f"events/{want}.parquet")
     assert (ev["x"], ev["y"]) == ([7], [3])
+
+
+def test_zstd_level_is_configurable_and_changes_only_the_bytes(tmp_path):
+    bag, _ = rig_bag(tmp_path / "rig.bag", "ros1")
+    run_ingest(bag, tmp_path / "a", {})
+    run_ingest(bag, tmp_path / "b", {"zstd_level": 9})
+    for rel in ("events/davis.parquet", "imu/davis_imu.parquet"):
+        a, b = tmp_path / "a" / rel, tmp_path / "b" / rel
+        assert pq.read_table(a).equals(pq.read_table(b))
+        meta = pq.ParquetFile(b).metadata.row_group(0).column(0)
+        assert meta.compression == "ZSTD"
+    with pytest.raises(ConfigError, match="zstd_level"):
+        run_ingest(bag, tmp_path / "c", {"zstd_level": 40})

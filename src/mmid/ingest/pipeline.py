@@ -115,7 +115,8 @@ class EventHandler:
         self.evt3: dec.Evt3Decoder | None = None
         self.caer: dec.CaerCmpDecoder | None = None
         common = {"window_us": opts["sort_window_us"], "row_group_rows": opts["row_group_rows"],
-                  "late_policy": self.policies["late_events"], "executor": executor}
+                  "late_policy": self.policies["late_events"], "executor": executor,
+                  "zstd_level": opts["zstd_level"]}
         self.writer = SortedWriter(out / "events" / f"{name}.parquet", EVENT_SCHEMA,
                                    what=f"{name} events", index_step_us=opts["index_step_us"],
                                    **common)
@@ -459,7 +460,7 @@ class FrameHandler:
                          schema=FRAME_SCHEMA)
         if n:
             pq.write_table(table, self.out / "frames" / f"{self.name}.parquet",
-                           **parquet_options(FRAME_SCHEMA))
+                           **parquet_options(FRAME_SCHEMA, self.opts["zstd_level"]))
         return {"kind": "frames", "topic": self.topic, "msgtype": self.msgtype, "count": n,
                 "shape": shape, "dtype": dtype,
                 "t0_us": int(t.min()) if n else None, "t1_us": int(t.max()) if n else None,
@@ -500,7 +501,8 @@ class ImuHandler:
                                    window_us=opts["sort_window_us"],
                                    row_group_rows=opts["row_group_rows"],
                                    late_policy=opts["policies"]["late_events"],
-                                   what=f"{name} IMU samples", executor=executor)
+                                   what=f"{name} IMU samples", executor=executor,
+                                   zstd_level=opts["zstd_level"])
 
     def feed(self, raw: bytes, t_rec: int, i: int) -> None:
         if not self.rows:
@@ -572,7 +574,7 @@ class SplitImuHandler:
             g[c] = np.interp(tg, ta, a[c])
         table = pa.table(g, schema=IMU_SCHEMA)
         pq.write_table(table, self.out / "imu" / f"{self.name}.parquet",
-                       **parquet_options(IMU_SCHEMA))
+                       **parquet_options(IMU_SCHEMA, self.opts["zstd_level"]))
         n = len(g["t"])
         t0 = int(g["t"][0]) if n else None
         t1 = int(g["t"][-1]) if n else None

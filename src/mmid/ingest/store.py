@@ -38,13 +38,14 @@ IMU_SCHEMA = pa.schema([("t", pa.int64()), ("t_record", pa.int64())]
 FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record", pa.int64())])
 
 
-def parquet_options(schema: pa.Schema) -> dict:
-    """Writer settings: zstd level 1, no dictionaries (times are unique), delta-coded times."""
+def parquet_options(schema: pa.Schema, zstd_level: int = 1) -> dict:
+    """Writer settings: zstd (level 1 unless told), no dictionaries (times are unique),
+    delta-coded times, statistics on ``t`` only."""
     # byte-stream-split small integer columns: faster to write and smaller than plain
     enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record") else "BYTE_STREAM_SPLIT"
            for f in schema if pa.types.is_integer(f.type)}
     # 64k-row write batches: the writer's per-batch overhead is ~10% at the default 1024
-    return {"compression": "zstd", "compression_level": 1, "use_dictionary": False,
+    return {"compression": "zstd", "compression_level": zstd_level, "use_dictionary": False,
             "column_encoding": enc, "write_statistics": ["t"], "write_batch_size": 65536}
 
 
@@ -92,10 +93,11 @@ class SortedWriter:
 
     def __init__(self, path: Path, schema: pa.Schema, *, window_us: int, row_group_rows: int,
                  late_policy: str, what: str, executor: cf.Executor,
-                 index_step_us: int | None = None) -> None:
+                 index_step_us: int | None = None, zstd_level: int = 1) -> None:
         self.path, self.schema, self.what = path, schema, what
         self.window_us, self.rg_rows, self.late_policy = window_us, row_group_rows, late_policy
         self.index_step_us = index_step_us
+        self.options = parquet_options(schema, zstd_level)
         self.executor = executor
         self.names = schema.names
         self.pending: list[dict[str, np.ndarray]] = []
@@ -212,7 +214,7 @@ class SortedWriter:
         if self.future is not None:
             self.future.result()  # at most one group in flight; re-raises a write error
         if self.writer is None:
-            self.writer = pq.ParquetWriter(self.path, self.schema, **parquet_options(self.schema))
+            self.writer = pq.ParquetWriter(self.path, self.schema, **self.options)
         self.future = self.executor.submit(self.writer.write_table, table,
                                            row_group_size=len(table))
 
@@ -225,7 +227,7 @@ class SortedWriter:
         if self.future is not None:
             self.future.result()
         if self.writer is None:  # no rows at all: still an (empty) table
-            pq.write_table(self.schema.empty_table(), self.path, **parquet_options(self.schema))
+            pq.write_table(self.schema.empty_table(), self.path, **self.options)
         else:
             self.writer.close()
         stats = {"count": self.count, "t0_us": self.t0, "t1_us": self.t1,

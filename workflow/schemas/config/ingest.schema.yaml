@@ -150,6 +150,15 @@ properties:
     minimum: 1024
     default: 1048576
     description: Parquet row-group size (and the sort chunk), rows.
+  zstd_level:
+    type: integer
+    minimum: -7
+    maximum: 22
+    default: 1
+    description: >
+      zstd level of every Parquet output (events, triggers, IMU, frame tables). 1 keeps the
+      Parquet writer near 40M events per CPU-second; negative levels are ~7% faster and ~4%
+      larger, higher levels smaller and slower (benchmarks/results/ingest.md).
   decode_batch_events:
     type: integer
     minimum: 1
