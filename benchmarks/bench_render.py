@@ -6,10 +6,16 @@ For every representation: mmid (numba), a plain numpy version written here, and 
 tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 over one
 second by default, from sweeping edges (``--scene edges``) or uniform over the sensor
 (``--scene uniform``, the worst case for caches). Each row's times come from one child
-process that builds the events, warms up (numba compiles on a small slice, so compile time
-is not measured), then calls the implementations in turns, three rounds, best of each, so
-that load changes on the shared machine hit them alike. Peak memory comes from a fresh
-process per implementation: the growth of its peak RSS over its RSS just before the call.
+process that builds the events once (every implementation gets the same arrays), warms up
+(numba compiles on a small slice, so compile time is not measured), then calls the
+implementations in turns, five rounds, so that load changes on the shared machine hit them
+alike; each figure is the median of the five. Both the wall-clock time and the CPU time of
+the process are reported: on a box shared by many, the wall clock also counts the time other
+processes held the core, the CPU time does not (every implementation here is
+single-threaded). Peak memory comes from a fresh process per implementation: the growth of its
+peak RSS over its RSS just before the call. ``--baseline FILE`` adds a column for another
+version of ``mmid/represent.py`` (e.g. ``git show REV:src/mmid/represent.py > /tmp/x.py``),
+timed in the same turns.
 ``--stream`` adds the whole render stage (``mmid.render.run_render``) on a synthetic event store
 of the same events with 30 Hz depth samples: every representation of every window, in one
 pass over the Parquet file, outputs included.
@@ -48,6 +54,7 @@ NUMPY_EROS_EVENTS = 100_000  # a Python loop per event: measured on a slice, rat
 
 
 SCENE = "edges"  # set from --scene in main(); children inherit it on their command line
+BASELINE = None  # --baseline FILE: another represent.py, timed as implementation "before"
 
 
 def make_events(n: int, seed: int = 0) -> tuple[np.ndarray, ...]:
@@ -169,8 +176,15 @@ def prepare(impl: str, rep: str, events: tuple[np.ndarray, ...]):
     """A timed call of one implementation: returns (call() -> seconds, events per call)."""
     x, y, t, p = events
     n = t.size
-    if impl == "mmid":
-        from mmid import represent as R
+    if impl in ("mmid", "before"):
+        if impl == "mmid":
+            from mmid import represent as R
+        else:
+            import importlib
+
+            # A module with a real name, so that numba can cache it.
+            sys.path.insert(0, str(Path(BASELINE).resolve().parent))
+            R = importlib.import_module(Path(BASELINE).stem)
 
         funcs = {"acc": R.accumulated_polarity, "sae": R.sae, "behi": R.behi,
                  "tencode": R.tencode, "voxel": R.voxel_grid}
@@ -224,17 +238,17 @@ def prepare(impl: str, rep: str, events: tuple[np.ndarray, ...]):
             def tonic_run(e):
                 return TF.to_voxel_grid_numpy(e, size, n_time_bins=5)
 
-        def call() -> float:
+        def call() -> tuple[float, float]:
             fresh = ev.copy()  # tonic's voxel grid rewrites the caller's polarities in place
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             tonic_run(fresh)
-            return time.perf_counter() - t0
+            return time.perf_counter() - t0, time.process_time() - c0
         return call, n
 
-    def call() -> float:
-        t0 = time.perf_counter()
+    def call() -> tuple[float, float]:
+        t0, c0 = time.perf_counter(), time.process_time()
         run(*args)
-        return time.perf_counter() - t0
+        return time.perf_counter() - t0, time.process_time() - c0
     return call, n
 
 
@@ -246,16 +260,20 @@ def measure_memory(impl: str, rep: str, n: int) -> dict:
     return {"peak_mb": (peak_rss_bytes() - rss0) / 2**20}
 
 
-def measure_times(rep: str, impls: list[str], n: int, rounds: int = 3) -> dict:
-    """Best-of-``rounds`` time of each implementation, taken in turns so that a change in the
-    shared machine's load hits all of them alike."""
+def measure_times(rep: str, impls: list[str], n: int, rounds: int = 5) -> dict:
+    """Median wall-clock and CPU time of each implementation over ``rounds`` calls, taken in
+    turns so that a change in the shared machine's load hits all of them alike."""
     events = make_events(n)
     calls = {i: prepare(i, rep, events) for i in impls}
-    best = {i: float("inf") for i in impls}
+    wall: dict[str, list[float]] = {i: [] for i in impls}
+    cpu: dict[str, list[float]] = {i: [] for i in impls}
     for _ in range(rounds):
         for i, (call, _) in calls.items():
-            best[i] = min(best[i], call())
-    return {i: {"seconds": best[i], "events": calls[i][1]} for i in impls}
+            w, c = call()
+            wall[i].append(w)
+            cpu[i].append(c)
+    return {i: {"seconds": float(np.median(wall[i])), "cpu_seconds": float(np.median(cpu[i])),
+                "events": calls[i][1]} for i in impls}
 
 
 def measure_stream(n: int) -> dict:
@@ -316,18 +334,29 @@ def child(args: list[str]) -> dict:
     return json.loads(r.stdout.strip().splitlines()[-1])
 
 
+def ratio(res: dict, other: str) -> str:
+    """How many times faster mmid is than ``other``: wall clock / CPU time."""
+    if other not in res:
+        return "-"
+    m, o = res["mmid"], res[other]
+    return f"{o['seconds'] / m['seconds']:.1f}x / {o['cpu_seconds'] / m['cpu_seconds']:.1f}x"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--events", type=int, default=10_000_000)
     ap.add_argument("--stream", action="store_true", help="also time the whole render stage")
     ap.add_argument("--scene", choices=["edges", "uniform"], default="edges",
                     help="where the events fall (see make_events)")
+    ap.add_argument("--baseline", metavar="FILE",
+                    help="another mmid/represent.py to time beside the current one")
     ap.add_argument("--child-mem", nargs=2, metavar=("IMPL", "REPR"), help=argparse.SUPPRESS)
     ap.add_argument("--child-time", nargs="+", metavar="REPR IMPL", help=argparse.SUPPRESS)
     ap.add_argument("--child-stream", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
-    global SCENE
+    global SCENE, BASELINE
     SCENE = a.scene
+    BASELINE = a.baseline
     if a.child_mem:
         print(json.dumps(measure_memory(a.child_mem[0], a.child_mem[1], a.events)))
         return
@@ -340,28 +369,32 @@ def main() -> None:
     load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"# bench_render: {a.events:,} events, {W}x{H}, scene {a.scene!r}, {SPAN_US} us; "
           f"{os.cpu_count()} CPUs, load average {load} at start\n")
-    print("| representation | mmid Mev/s | mmid peak MB | numpy Mev/s | numpy peak MB "
-          "| tonic Mev/s | tonic peak MB | mmid / tonic |")
-    print("|---|---|---|---|---|---|---|---|")
+    cols = ["mmid", *(["before"] if a.baseline else []), "numpy", "tonic"]
+    print("Mev/s as wall clock / CPU time (medians of 5 turns); peak MB = RSS growth\n")
+    print("| representation | " + " | ".join(f"{c} Mev/s | {c} peak MB" if c != "before"
+                                           else "before Mev/s" for c in cols)
+          + " | mmid / tonic | mmid / before |")
+    print("|---" * (2 * len(cols) + 3 - (1 if a.baseline else 0)) + "|")
     for rep, impls in ROWS:
-        common = ["--events", str(a.events), "--scene", a.scene]
-        res = child([*common, "--child-time", rep, *impls])
+        common = ["--events", str(a.events), "--scene", a.scene,
+                  *(["--baseline", a.baseline] if a.baseline else [])]
+        timed = [*impls[:1], *(["before"] if a.baseline else []), *impls[1:]]
+        res = child([*common, "--child-time", rep, *timed])
         for i in impls:
             res[i].update(child([*common, "--child-mem", i, rep]))
         cells = [rep]
-        for i in ("mmid", "numpy", "tonic"):
+        for i in cols:
             if i in res:
                 r = res[i]
-                rate = r["events"] / r["seconds"] / 1e6
                 note = f" ({r['events']:,} ev)" if r["events"] != a.events else ""
-                cells += [f"{rate:.1f}{note}", f"{max(r['peak_mb'], 0.0):.0f}"]
+                cells.append(f"{r['events'] / r['seconds'] / 1e6:.1f} / "
+                             f"{r['events'] / r['cpu_seconds'] / 1e6:.1f}{note}")
+                if i != "before":
+                    cells.append(f"{max(r['peak_mb'], 0.0):.0f}")
             else:
-                cells += ["-", "-"]
-        if "tonic" in res:
-            ratio = res["tonic"]["seconds"] / res["mmid"]["seconds"]
-            cells.append(f"{ratio:.0f}x ({TONIC_WHAT[rep]})")
-        else:
-            cells.append("-")
+                cells += ["-"] if i == "before" else ["-", "-"]
+        cells.append(ratio(res, "tonic") + (f" ({TONIC_WHAT[rep]})" if "tonic" in res else ""))
+        cells.append(ratio(res, "before"))
         print("| " + " | ".join(cells) + " |", flush=True)
     if a.stream:
         r = child(["--events", str(a.events), "--scene", a.scene, "--child-stream"])

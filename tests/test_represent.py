@@ -280,12 +280,15 @@ def test_scratch_reuse_across_sparse_and_dense_windows():
         assert (scratch.last == -1).all() and not scratch.count.any()
 
 
-@pytest.mark.parametrize("p, dtype", [(0.3, np.uint8), (0.8, np.uint8), (0.9, np.uint16)])
-def test_eros_interior_paths_match_reference(p, dtype):
+@pytest.mark.parametrize("p, dtype, width", [(0.3, np.uint8, 41), (0.3, np.uint8, 40),
+                                             (0.8, np.uint8, 41), (0.9, np.uint16, 41)])
+def test_eros_interior_paths_match_reference(p, dtype, width):
     # k = 7 away from the border takes the word-at-a-time path for one-byte counts below 128
-    # (p = 0.3), the byte path otherwise (p = 0.8: 195 steps; p = 0.9: two-byte counts).
+    # (p = 0.3), the byte path otherwise (p = 0.8: 195 steps; p = 0.9: two-byte counts). A
+    # word reaches one byte past the square, into the row padding at the right border (width
+    # 40: no slack from rounding up to whole words).
     rng = np.random.default_rng(12)
-    width, height = 41, 23
+    height = 23
     x = rng.integers(0, width, 1500).astype(np.uint16)
     y = rng.integers(0, height, 1500).astype(np.uint16)
     s = R.ErosSurface(width, height, k=7, p=p)

@@ -41,6 +41,9 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import cgutils, types
+from numba.extending import intrinsic
 
 from mmid.errors import BagError, ConfigError
 
@@ -49,7 +52,34 @@ REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
 # Bits of the window kernel's ``flags``: which outputs to compute.
 _ACC, _SAE, _BEHI, _TENC, _VOX = 1, 2, 4, 8, 16
 _SPARSE = 32  # outputs arrive zeroed; write only the pixels events touched
+_ZERO_VOX = 64  # dense window: the voxel grid must be zeroed first (it is not known clean)
 _T_MIN = np.iinfo(np.int64).min
+# How many events ahead the kernels prefetch the pixels they will update. Events scatter over
+# the sensor, so nearly every update misses the cache; asking for the line early overlaps the
+# misses (measured 1.7x on the voxel grid; any distance from 16 to 64 does about as well).
+_AHEAD = 32
+
+
+@intrinsic
+def _prefetch(typingctx, arr, flat):  # pragma: no cover - compiled
+    """Hint that element ``flat`` of C-contiguous ``arr`` will be written soon.
+
+    Only a hint: an address outside the array is never dereferenced, so it cannot fault.
+    """
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], types.intp)
+        ptr = builder.gep(ary.data, [idx])
+        i8p = ir.IntType(8).as_pointer()
+        i32 = ir.IntType(32)
+        fn = cgutils.get_or_insert_function(
+            builder.module, ir.FunctionType(ir.VoidType(), [i8p, i32, i32, i32]),
+            "llvm.prefetch.p0i8")
+        # rw = 1 (write), locality = 3 (keep in all cache levels), cache type = 1 (data)
+        builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 1), ir.Constant(i32, 3),
+                          ir.Constant(i32, 1)])
+        return context.get_dummy_value()
+    return types.void(arr, flat), codegen
 
 
 class EventError(BagError):
@@ -158,33 +188,60 @@ def _check_window(t_start: int, t_end: int) -> None:
 # The window kernel: every windowed representation from one pass over the window's events
 
 
-@numba.njit(cache=True, nogil=True)
-def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
+@numba.njit(cache=True, nogil=True, inline="always")
+def _tenc_green(age, span, inv_den):  # pragma: no cover - compiled
+    """``(510 age + span) // (2 span)`` for 0 <= age <= span, without an integer divide.
+
+    The float estimate is off by at most one (the numerator is exact in float64 below 2**53),
+    and the two integer checks make the result exact.
+    """
+    num = 510 * age + span
+    den = 2 * span
+    q = np.int64(float(num) * inv_den)
+    if q * den > num:
+        q -= 1
+    elif (q + 1) * den <= num:
+        q += 1
+    return q
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    Per-pixel scratch, left as found: ``last`` (int32, -1) the position of the latest event,
-    ``count`` (int32, 0) the polarity sum. With the ``_SPARSE`` flag the outputs must arrive
-    all zero and only touched pixels are written; without it every pixel is written. The
-    per-pixel code is written out twice on purpose: a call per pixel costs array refcounting.
+    ``pix`` (int32 (H, W, 2), left as found) is the per-pixel scratch: ``[..., 0]`` the
+    position of the latest event (-1: none), ``[..., 1]`` the polarity sum; the two share a
+    cache line, so an event costs one scattered access for both. With ``_SPARSE`` the outputs
+    arrive all zero and only touched pixels are written; without it every pixel is written
+    (and the voxel grid zeroed first under ``_ZERO_VOX``). The per-pixel code is written out
+    twice on purpose: a call per pixel costs array refcounting.
     """
     n = t.size
-    height, width = last.shape
-    do_acc = (flags & 1) != 0
+    height = pix.shape[0]
+    width = pix.shape[1]
+    do_acc = (flags & _ACC) != 0
     sparse = (flags & _SPARSE) != 0
-    need_last = (flags & (2 | 4 | 8)) != 0
-    # The sparse output pass finds touched pixels through ``last``, so it always keeps it.
-    keep_last = need_last or sparse
-    if (flags & 16) == 0:
+    need_last = (flags & (_SAE | _BEHI | _TENC)) != 0
+    # The sparse output pass finds touched pixels through the latest-event position.
+    keep_last = need_last or (sparse and do_acc)
+    if (flags & _VOX) == 0:
         for i in range(n):
+            if keep_last or do_acc:
+                ia = min(i + _AHEAD, n - 1)
+                _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
+            r = np.int32(y[i])
+            c = np.int32(x[i])
+            # Time-sorted input: the final write is the latest event (ties: the later).
             if keep_last:
-                # Time-sorted input: the final write is the latest event (ties: the later).
-                last[y[i], x[i]] = i
+                pix[r, c, 0] = i
             if do_acc:
-                count[y[i], x[i]] += 1 if p[i] != 0 else -1
+                pix[r, c, 1] += np.int32(1) if p[i] != 0 else np.int32(-1)
     else:
         bins = vox.shape[0]
-        if not sparse:
+        height_v = vox.shape[1]
+        width_v = vox.shape[2]
+        if (flags & _ZERO_VOX) != 0 and not sparse:
             vox[:] = 0.0
         t0 = t[0] if n > 0 else 0
         span = t[n - 1] - t0 if n > 0 else 0
@@ -199,107 +256,124 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, last, count,
         i = 0
         prev_a = 0
         prev_b = 0
+        plane = np.int64(height_v) * width_v
         for b in range(bins):
             a = i
+            fb = float(b)
+            off = b * plane
             while i < n:
                 ts = scale * float(t[i] - t0) / denom
-                if int(ts) != b:
+                if ts >= fb + 1.0:
                     break
-                xi = x[i]
-                yi = y[i]
+                ia = min(i + _AHEAD, n - 1)
+                pa = np.int64(y[ia]) * width_v + np.int64(x[ia])
+                _prefetch(vox, off + pa)
+                if keep_last or do_acc:
+                    _prefetch(pix, 2 * pa)
+                r = np.int32(y[i])
+                c = np.int32(x[i])
                 on = p[i] != 0
-                vox[b, yi, xi] += (1.0 if on else -1.0) * (1.0 - (ts - b))
+                w = 1.0 - (ts - fb)
+                vox[b, r, c] += w if on else -w
                 if keep_last:
-                    last[yi, xi] = i
+                    pix[r, c, 0] = i
                 if do_acc:
-                    count[yi, xi] += 1 if on else -1
+                    pix[r, c, 1] += np.int32(1) if on else np.int32(-1)
                 i += 1
+            fb1 = fb - 1.0
             for j in range(prev_a, prev_b):
+                ja = min(j + _AHEAD, prev_b - 1)
+                _prefetch(vox, off + np.int64(y[ja]) * width_v + np.int64(x[ja]))
                 ts = scale * float(t[j] - t0) / denom
-                pol = 1.0 if p[j] != 0 else -1.0
-                vox[b, y[j], x[j]] += pol * (ts - (b - 1))
+                w = ts - fb1
+                vox[b, np.int32(y[j]), np.int32(x[j])] += w if p[j] != 0 else -w
             prev_a = a
             prev_b = i
+    if not (do_acc or need_last):
+        return
     span_w = t_end - t_start
+    fspan = float(span_w)
+    inv_den = 1.0 / float(2 * span_w)
     if sparse:
         # Outputs arrive zeroed: visit each touched pixel once, through its latest event.
         for i in range(n):
-            r = y[i]
-            c = x[i]
-            if last[r, c] != i:
+            ia = min(i + _AHEAD, n - 1)
+            _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
+            r = np.int32(y[i])
+            c = np.int32(x[i])
+            if pix[r, c, 0] != i:
                 continue
             tj = t[i]
             if do_acc:
-                s = count[r, c]
+                s = pix[r, c, 1]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-                count[r, c] = 0
-            if need_last:
-                if (flags & 2) != 0:
-                    sae[r, c] = float(tj - t_start) / float(span_w)
-                if (flags & 4) != 0:
-                    behi[r, c] = 1
-                if (flags & 8) != 0:
-                    tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
-                    if p[i] != 0:
-                        tenc[r, c, 0] = 0
-                        tenc[r, c, 2] = 255
-                    else:
-                        tenc[r, c, 0] = 255
-                        tenc[r, c, 2] = 0
-            last[r, c] = -1
+                pix[r, c, 1] = 0
+            if (flags & _SAE) != 0:
+                sae[r, c] = float(tj - t_start) / fspan
+            if (flags & _BEHI) != 0:
+                behi[r, c] = 1
+            if (flags & _TENC) != 0:
+                tenc[r, c, 1] = _tenc_green(t_end - tj, span_w, inv_den)
+                if p[i] != 0:
+                    tenc[r, c, 0] = 0
+                    tenc[r, c, 2] = 255
+                else:
+                    tenc[r, c, 0] = 255
+                    tenc[r, c, 2] = 0
+            pix[r, c, 0] = -1
         return
     for r in range(height):
         for c in range(width):
             if do_acc:
-                s = count[r, c]
+                s = pix[r, c, 1]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-                count[r, c] = 0
+                pix[r, c, 1] = 0
             if not need_last:
                 continue
-            j = last[r, c]
+            j = pix[r, c, 0]
             if j >= 0:
                 tj = t[j]
-                if (flags & 2) != 0:
-                    sae[r, c] = float(tj - t_start) / float(span_w)
-                if (flags & 4) != 0:
+                if (flags & _SAE) != 0:
+                    sae[r, c] = float(tj - t_start) / fspan
+                if (flags & _BEHI) != 0:
                     behi[r, c] = 1
-                if (flags & 8) != 0:
-                    tenc[r, c, 1] = (510 * (t_end - tj) + span_w) // (2 * span_w)
+                if (flags & _TENC) != 0:
+                    tenc[r, c, 1] = _tenc_green(t_end - tj, span_w, inv_den)
                     if p[j] != 0:
                         tenc[r, c, 0] = 0
                         tenc[r, c, 2] = 255
                     else:
                         tenc[r, c, 0] = 255
                         tenc[r, c, 2] = 0
-                last[r, c] = -1
+                pix[r, c, 0] = -1
                 continue
-            if (flags & 2) != 0:
+            if (flags & _SAE) != 0:
                 sae[r, c] = 0.0
-            if (flags & 4) != 0:
+            if (flags & _BEHI) != 0:
                 behi[r, c] = 0
-            if (flags & 8) != 0:
+            if (flags & _TENC) != 0:
                 tenc[r, c, 0] = 0
                 tenc[r, c, 1] = 0
                 tenc[r, c, 2] = 0
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, boundscheck=False)
 def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Zero the output pixels these events touched (all voxel bins included)."""
     for i in range(x.size):
-        r = y[i]
-        c = x[i]
-        if (flags & 1) != 0:
+        r = np.int32(y[i])
+        c = np.int32(x[i])
+        if (flags & _ACC) != 0:
             acc[r, c] = 0
-        if (flags & 2) != 0:
+        if (flags & _SAE) != 0:
             sae[r, c] = 0.0
-        if (flags & 4) != 0:
+        if (flags & _BEHI) != 0:
             behi[r, c] = 0
-        if (flags & 8) != 0:
+        if (flags & _TENC) != 0:
             tenc[r, c, 0] = 0
             tenc[r, c, 1] = 0
             tenc[r, c, 2] = 0
-        if (flags & 16) != 0:
+        if (flags & _VOX) != 0:
             for b in range(vox.shape[0]):
                 vox[b, r, c] = 0.0
 
@@ -314,8 +388,6 @@ class WindowScratch:
         self.width, self.height, self.bins = width, height, bins
         self.flags = 0
         shape = (height, width)
-        self.last = np.full(shape, -1, dtype=np.int32)
-        self.count = np.zeros(shape, dtype=np.int32)
 
         def buf(name: str, bit: int, dims: tuple[int, ...], dtype: type) -> np.ndarray:
             if name in reprs:
@@ -328,6 +400,10 @@ class WindowScratch:
         self.behi = buf("behi", _BEHI, shape, np.uint8)
         self.tencode = buf("tencode", _TENC, (height, width, 3), np.uint8)
         self.voxel = buf("voxel", _VOX, (bins, height, width), np.float32)
+        # Latest-event position and polarity sum side by side; the voxel grid needs neither.
+        pix_shape = (height, width, 2) if self.flags & (_ACC | _SAE | _BEHI | _TENC) else (0, 0, 2)
+        self.pix = np.zeros(pix_shape, dtype=np.int32)
+        self.pix[..., 0] = -1
         self._clean = True  # all outputs zero
         self._touched: tuple[np.ndarray, np.ndarray] | None = None  # (x, y) of a sparse fill
 
@@ -346,11 +422,21 @@ class WindowScratch:
             else:
                 for a in self.outputs().values():
                     a.fill(0)
-        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end),
-                       self.flags | (_SPARSE if sparse else 0), self.last, self.count,
+        flags = self.flags | (_SPARSE if sparse else 0) | (0 if self._clean else _ZERO_VOX)
+        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), flags, self.pix,
                        self.acc, self.sae, self.behi, self.tencode, self.voxel)
         self._clean = False
         self._touched = (x, y) if sparse else None
+
+    @property
+    def last(self) -> np.ndarray:
+        """Per-pixel scratch: position of the latest event (-1 between windows)."""
+        return self.pix[..., 0]
+
+    @property
+    def count(self) -> np.ndarray:
+        """Per-pixel scratch: polarity sum (0 between windows)."""
+        return self.pix[..., 1]
 
     def outputs(self) -> dict[str, np.ndarray]:
         names = {"acc": _ACC, "sae": _SAE, "behi": _BEHI, "tencode": _TENC, "voxel": _VOX}
@@ -474,40 +560,55 @@ _HIGH8 = np.uint64(0x8080808080808080)
 _ONES7 = np.uint64(0x0001010101010101)
 
 
-@numba.njit(cache=True, nogil=True)
-def _eros_kernel(buf, words, x, y, half, nmax, width, swar):  # pragma: no cover - compiled
-    """Apply events to the decay counts ``buf`` (rows padded to whole 8-byte words).
+@intrinsic
+def _load_u64(typingctx, arr, offset):  # pragma: no cover - compiled
+    """The 8 bytes at byte ``offset`` of ``arr``'s data as one (unaligned) little-endian word."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], types.intp)
+        ptr = builder.gep(builder.bitcast(ary.data, ir.IntType(8).as_pointer()), [idx])
+        return builder.load(builder.bitcast(ptr, ir.IntType(64).as_pointer()), align=1)
+    return types.uint64(arr, offset), codegen
+
+
+@intrinsic
+def _store_u64(typingctx, arr, offset, value):  # pragma: no cover - compiled
+    """Write a word to the 8 bytes at byte ``offset`` of ``arr``'s data (unaligned)."""
+    def codegen(context, builder, signature, args):
+        ary = context.make_array(signature.args[0])(context, builder, args[0])
+        idx = context.cast(builder, args[1], signature.args[1], types.intp)
+        ptr = builder.gep(builder.bitcast(ary.data, ir.IntType(8).as_pointer()), [idx])
+        builder.store(args[2], builder.bitcast(ptr, ir.IntType(64).as_pointer()), align=1)
+        return context.get_dummy_value()
+    return types.void(arr, offset, value), codegen
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _eros_kernel(buf, x, y, half, nmax, width, swar):  # pragma: no cover - compiled
+    """Apply events to the decay counts ``buf`` (C-contiguous; rows padded by >= 8 bytes).
 
     With ``swar`` (one-byte counts, nmax <= 127, k = 7) a square row of 7 counts is updated
-    as one or two 64-bit words of ``words`` (the same memory): per byte, +1 where the count
-    is below nmax. Bytes stay below 128, so adding ``0x80 - nmax`` sets a byte's high bit
-    exactly when it has reached nmax, and no carry crosses bytes. Arrays are indexed in 2-D
-    throughout: taking row views costs a reference count each.
+    as one unaligned 64-bit word starting at the square's first column: per byte, +1 where
+    the count is below nmax, the eighth byte left as it is. Bytes stay below 128, so adding
+    ``0x80 - nmax`` sets a byte's high bit exactly when it has reached nmax, and no carry
+    crosses bytes. The eighth byte is at most column ``width``, inside the row's padding.
+    Arrays are indexed in 2-D throughout: taking row views costs a reference count each.
     """
     height = buf.shape[0]
+    row = np.int64(buf.shape[1])
     one = buf.dtype.type(1)
     k_add = np.uint64(0x80 - np.int64(nmax)) * _ONES8
-    u3 = np.uint64(3)
     u7 = np.uint64(7)
-    u8 = np.uint64(8)
     for i in range(x.size):
         xi = np.int64(x[i])
         yi = np.int64(y[i])
         interior = 3 <= yi < height - 3 and 3 <= xi < width - 3
         if swar and half == 3 and interior:
-            start = np.uint64(xi - 3)
-            q = np.int64(start >> u3)
-            sh = start & u7
-            m0 = _ONES7 << (sh * u8)
-            two = sh > np.uint64(1)  # the 7 bytes spill into the next word
-            m1 = _ONES7 >> ((u8 - sh) * u8) if two else np.uint64(0)
-            for dr in range(7):
-                r = yi - 3 + dr
-                w = words[r, q]
-                words[r, q] = w + (((~((w + k_add) & _HIGH8) & _HIGH8) >> u7) & m0)
-                if two:
-                    w = words[r, q + 1]
-                    words[r, q + 1] = w + (((~((w + k_add) & _HIGH8) & _HIGH8) >> u7) & m1)
+            off = (yi - 3) * row + (xi - 3)
+            for _ in range(7):
+                w = _load_u64(buf, off)
+                _store_u64(buf, off, w + (((~((w + k_add) & _HIGH8) & _HIGH8) >> u7) & _ONES7))
+                off += row
         elif half == 3 and interior:
             for dr in range(7):
                 r = yi - 3 + dr
@@ -548,10 +649,9 @@ class ErosSurface:
         self.nmax = self.table.size - 1
         self.lut = np.rint(self.table).astype(np.uint8)  # rint: half to even, as cvRound
         dtype = np.uint8 if self.nmax <= 0xFF else np.uint16 if self.nmax <= 0xFFFF else np.uint32
-        # Rows padded to whole 8-byte words so one-byte counts can be updated a word at a time.
-        self._buf = np.full((height, -(-width // 8) * 8), self.nmax, dtype=dtype)
+        # Rows padded by 8 bytes or more, so one-byte counts can be updated 8 at a time.
+        self._buf = np.full((height, -(-width // 8) * 8 + 8), self.nmax, dtype=dtype)
         self._swar = dtype == np.uint8 and self.nmax <= 127
-        self._words = self._buf.view(np.uint64) if self._swar else np.zeros((1, 1), np.uint64)
         self.steps = self._buf[:, :width]  # decay count per pixel; nmax means 0
 
     @property
@@ -592,7 +692,7 @@ class ErosSurface:
 
     def update_checked(self, x: np.ndarray, y: np.ndarray) -> None:
         """``update`` for uint16 arrays already known to lie inside the sensor."""
-        _eros_kernel(self._buf, self._words, x, y, self.k // 2, self._buf.dtype.type(self.nmax),
+        _eros_kernel(self._buf, x, y, self.k // 2, self._buf.dtype.type(self.nmax),
                      self.width, self._swar)
 
     def frame(self, out: np.ndarray | None = None) -> np.ndarray:
