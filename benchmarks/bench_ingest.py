@@ -1,6 +1,7 @@
 """Ingest throughput and peak memory, side by side with rosbags' generic deserialize.
 
     .venv/bin/python benchmarks/bench_ingest.py [--events 20e6] [--big 100e6] [--out DIR]
+        [--before OLD/src]
 
 Writes synthetic bags made of numpy-built raw messages (no Python object per event), then for
 each case runs, in a fresh subprocess each:
@@ -8,7 +9,14 @@ each case runs, in a fresh subprocess each:
 - ``ingest``: ``mmid.ingest.run_ingest`` end to end (decode, sort, zstd Parquet, index);
 - ``decode``: the same message loop and batch decoders without writing anything;
 - ``generic``: rosbags' ``deserialize_ros1/cdr`` plus numpy arrays from the message objects
-  (what reading events "the usual way" costs), over the first messages only.
+  (what reading events "the usual way" costs), over the first messages only;
+- with ``--before``: ``ingest`` again with ``mmid`` imported from an older source tree.
+
+Once-per-process costs (imports, typestores, loading the numba kernels) are paid before the
+clock starts. Each rate is given per second of wall time and per CPU-second of the process;
+the ``2-core bound`` divides the events by the larger of the reading/decoding thread's and
+the Parquet writer threads' CPU time: what two otherwise idle cores would reach with the two
+overlapping fully (the box this runs on is shared, so wall rates mostly measure the load).
 
 Cases: ROS 1 dvs_msgs/EventArray with 50k events a message; ROS 1 prophesee_event_msgs
 EventArray in 100 µs packets at 10 Mev/s (a fast head turn: 1000 events a packet) and at the
