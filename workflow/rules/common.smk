@@ -2,6 +2,7 @@
 from pathlib import Path
 
 from mmid.config import is_synthetic, load_config, load_sequences
+from mmid.export import raw_digest
 
 CONFIG = load_config(config)
 # Raw bag paths are relative to the working directory, like every other path of the workflow.
@@ -26,6 +27,24 @@ def bag_input(wildcards):
     if is_synthetic(row):
         return f"data/synthetic/{wildcards.rec}/bag"
     return row["source"]
+
+
+def raw_input(wildcards):
+    """The raw recording as a rule input, tracked by content rather than modification time.
+
+    A raw bag's mtime is ignored (touching it rebuilds nothing) and its content enters the
+    jobs through the raw_sha256 param instead. Synthetic bags are the workflow's own outputs
+    and are tracked like any other file.
+    """
+    path = bag_input(wildcards)
+    return path if is_synthetic(SEQ[wildcards.rec]) else ancient(path)
+
+
+def raw_sha256(wildcards):
+    """Content digest of a raw recording (cached by stat under work/.raw_digest)."""
+    if is_synthetic(SEQ[wildcards.rec]):
+        return "synthetic"
+    return raw_digest(Path(bag_input(wildcards)), Path(WORK) / ".raw_digest")["sha256"]
 
 
 def session_of(rec):

@@ -1,5 +1,4 @@
 # export: one recording's version-independent release folder, then its publication.
-from mmid.export import raw_digest
 
 
 rule export:
@@ -10,9 +9,7 @@ rule export:
         calib=lambda w: f"{WORK}/calib/{session_of(w.rec)}/calibration.json",
         aligned=f"{WORK}/{{rec}}/aligned",
         render=f"{WORK}/{{rec}}/render",
-        # The raw bag's mtime is ignored (touching it rebuilds nothing); its content is
-        # tracked by the raw_sha256 param below (a stat-keyed digest cache).
-        bag=ancient(bag_input),
+        bag=raw_input,
     output:
         directory(f"{WORK}/{{rec}}/export"),
     params:
@@ -20,11 +17,7 @@ rule export:
         options=CONFIG["export"],
         cameras=CAMERAS,
         digest_cache=f"{WORK}/.raw_digest",
-        raw_sha256=lambda w: (
-            "synthetic"
-            if is_synthetic(SEQ[w.rec])
-            else raw_digest(Path(bag_input(w)), Path(WORK) / ".raw_digest")["sha256"]
-        ),
+        raw_sha256=raw_sha256,
     log:
         "logs/export/{rec}.log",
     benchmark:

@@ -4,12 +4,13 @@
 rule ingest:
     """work/{rec}/ingest/: every event, frame and IMU sample of the bag, in each sensor's clock."""
     input:
-        bag=bag_input,
+        bag=raw_input,
     output:
         ingest=directory(f"{WORK}/{{rec}}/ingest"),
         # gathered into snakemake --report by the release rules
         qa=f"{WORK}/{{rec}}/qa/event_rate.png",
     params:
+        raw_sha256=raw_sha256,
         options=CONFIG["ingest"],
         # this recording's own topic overrides, merged per stream onto the mapping
         topics=lambda w: CONFIG["ingest"]["recording_topics"].get(w.rec, {}),
