@@ -2,21 +2,32 @@
 # trained on the release's train split, chosen on val, evaluated on test (mmid.baseline).
 
 
+BASELINE_CAMERAS = CONFIG["baseline"]["cameras"] or CAMERAS
+
+
 rule baseline:
     """Train and evaluate the CycleGAN baseline on the release; tables, figures, own SHA256SUMS."""
     input:
         sums=f"{RELEASE_DIR}/{VERSION}/SHA256SUMS",
+    # Files, not a directory output: Snakemake would drop its .snakemake_timestamp marker
+    # into a directory output, and every file of the release must be listed in a checksum file.
     output:
-        report(
-            directory(f"{RELEASE_DIR}/{VERSION}/baseline"),
-            patterns=["figures/{name}.png"],
+        sums=f"{RELEASE}/baseline/SHA256SUMS",
+        metrics=f"{RELEASE}/baseline/metrics.csv",
+        tables=f"{RELEASE}/baseline/tables.md",
+        training=f"{RELEASE}/baseline/training.csv",
+        summary=f"{RELEASE}/baseline/baseline.json",
+        figures=report(
+            expand(f"{RELEASE}/baseline/figures/{{kind}}_{{cam}}.png",
+                   kind=["qualitative", "losses"], cam=BASELINE_CAMERAS),
             category="Baseline",
         ),
     params:
         release=lambda w, input: str(Path(input.sums).parent),
+        out_dir=lambda w, output: str(Path(output.sums).parent),
         options={
             **CONFIG["baseline"],
-            "cameras": CONFIG["baseline"]["cameras"] or CAMERAS,
+            "cameras": BASELINE_CAMERAS,
             "work_dir": CONFIG["baseline"]["work_dir"] or f"{WORK}/baseline",
         },
     log:
@@ -26,5 +37,7 @@ rule baseline:
     threads: CONFIG["baseline"]["threads"]
     resources:
         mem_mb=4000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/baseline.py"

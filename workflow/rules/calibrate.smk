@@ -21,5 +21,7 @@ rule calibrate:
     threads: 1
     resources:
         mem_mb=3000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/calibrate.py"

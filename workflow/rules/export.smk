@@ -25,6 +25,8 @@ rule export:
     threads: 1
     resources:
         mem_mb=2048,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/export.py"
 
@@ -46,5 +48,7 @@ rule publish:
     threads: 1
     resources:
         mem_mb=256,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/export.py"

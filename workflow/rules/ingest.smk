@@ -24,5 +24,7 @@ rule ingest:
     threads: 2
     resources:
         mem_mb=1500,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/ingest.py"

@@ -48,6 +48,8 @@ rule qa_figures:
     threads: 1
     resources:
         mem_mb=256,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/release.py"
 
@@ -89,5 +91,7 @@ rule release_data:
     threads: 1
     resources:
         mem_mb=1024,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/release.py"

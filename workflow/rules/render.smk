@@ -20,5 +20,7 @@ rule render:
     threads: 1
     resources:
         mem_mb=3000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/render.py"

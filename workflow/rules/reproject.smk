@@ -21,5 +21,7 @@ rule reproject:
     threads: 1
     resources:
         mem_mb=2000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/reproject.py"

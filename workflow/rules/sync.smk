@@ -21,5 +21,7 @@ rule sync:
     threads: 1
     resources:
         mem_mb=1000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/sync.py"

@@ -24,5 +24,7 @@ rule synth:
     threads: 1
     resources:
         mem_mb=3000,
+    conda:
+        "../envs/mmid.yaml"
     script:
         "../scripts/synth.py"

@@ -7,4 +7,4 @@ from mmid.baseline import run_baseline  # noqa: E402
 sm = snakemake  # noqa: F821
 # torch uses the configured thread count, not the scheduler's (possibly smaller) grant: the
 # reduction order, hence the bytes of the results, must not depend on --cores.
-run_baseline(Path(sm.params.release), Path(sm.output[0]), dict(sm.params.options))
+run_baseline(Path(sm.params.release), Path(sm.params.out_dir), dict(sm.params.options))
