@@ -210,9 +210,10 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    ``pix`` (int32 (H, W, 2), left as found) is the per-pixel scratch: ``[..., 0]`` the
-    position of the latest event (-1: none), ``[..., 1]`` the polarity sum; the two share a
-    cache line, so an event costs one scattered access for both. With ``_SPARSE`` the outputs
+    ``pix`` (int64 (H, W, 2), left as found) is the per-pixel scratch: ``[..., 0]`` the
+    latest event as ``2 (t - t_start) + on`` (-1: none), ``[..., 1]`` the polarity sum. The
+    two share a cache line, so an event costs one scattered access for both, and the output
+    passes read the latest event from the record instead of gathering it from ``t`` and ``p``. With ``_SPARSE`` the outputs
     arrive all zero and only touched pixels are written; without it every pixel is written
     (and the voxel grid zeroed first under ``_ZERO_VOX``). The per-pixel code is written out
     twice on purpose: a call per pixel costs array refcounting.
@@ -223,7 +224,7 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
     do_acc = (flags & _ACC) != 0
     sparse = (flags & _SPARSE) != 0
     need_last = (flags & (_SAE | _BEHI | _TENC)) != 0
-    # The sparse output pass finds touched pixels through the latest-event position.
+    # The sparse output pass finds touched pixels through the latest-event record.
     keep_last = need_last or (sparse and do_acc)
     if (flags & _VOX) == 0:
         for i in range(n):
@@ -232,11 +233,12 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                 _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
             r = np.int32(y[i])
             c = np.int32(x[i])
+            on = p[i] != 0
             # Time-sorted input: the final write is the latest event (ties: the later).
             if keep_last:
-                pix[r, c, 0] = i
+                pix[r, c, 0] = 2 * (t[i] - t_start) + (1 if on else 0)
             if do_acc:
-                pix[r, c, 1] += np.int32(1) if p[i] != 0 else np.int32(-1)
+                pix[r, c, 1] += 1 if on else -1
     else:
         bins = vox.shape[0]
         height_v = vox.shape[1]
@@ -276,9 +278,9 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                 w = 1.0 - (ts - fb)
                 vox[b, r, c] += w if on else -w
                 if keep_last:
-                    pix[r, c, 0] = i
+                    pix[r, c, 0] = 2 * (t[i] - t_start) + (1 if on else 0)
                 if do_acc:
-                    pix[r, c, 1] += np.int32(1) if on else np.int32(-1)
+                    pix[r, c, 1] += 1 if on else -1
                 i += 1
             fb1 = fb - 1.0
             for j in range(prev_a, prev_b):
@@ -295,26 +297,27 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
     fspan = float(span_w)
     inv_den = 1.0 / float(2 * span_w)
     if sparse:
-        # Outputs arrive zeroed: visit each touched pixel once, through its latest event.
+        # Outputs arrive zeroed: visit each touched pixel once (its record is then cleared).
         for i in range(n):
             ia = min(i + _AHEAD, n - 1)
             _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
             r = np.int32(y[i])
             c = np.int32(x[i])
-            if pix[r, c, 0] != i:
+            code = pix[r, c, 0]
+            if code < 0:
                 continue
-            tj = t[i]
+            age = code >> 1
             if do_acc:
                 s = pix[r, c, 1]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
                 pix[r, c, 1] = 0
             if (flags & _SAE) != 0:
-                sae[r, c] = float(tj - t_start) / fspan
+                sae[r, c] = float(age) / fspan
             if (flags & _BEHI) != 0:
                 behi[r, c] = 1
             if (flags & _TENC) != 0:
-                tenc[r, c, 1] = _tenc_green(t_end - tj, span_w, inv_den)
-                if p[i] != 0:
+                tenc[r, c, 1] = _tenc_green(span_w - age, span_w, inv_den)
+                if (code & 1) != 0:
                     tenc[r, c, 0] = 0
                     tenc[r, c, 2] = 255
                 else:
@@ -330,16 +333,16 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                 pix[r, c, 1] = 0
             if not need_last:
                 continue
-            j = pix[r, c, 0]
-            if j >= 0:
-                tj = t[j]
+            code = pix[r, c, 0]
+            if code >= 0:
+                age = code >> 1
                 if (flags & _SAE) != 0:
-                    sae[r, c] = float(tj - t_start) / fspan
+                    sae[r, c] = float(age) / fspan
                 if (flags & _BEHI) != 0:
                     behi[r, c] = 1
                 if (flags & _TENC) != 0:
-                    tenc[r, c, 1] = _tenc_green(t_end - tj, span_w, inv_den)
-                    if p[j] != 0:
+                    tenc[r, c, 1] = _tenc_green(span_w - age, span_w, inv_den)
+                    if (code & 1) != 0:
                         tenc[r, c, 0] = 0
                         tenc[r, c, 2] = 255
                     else:
@@ -378,6 +381,15 @@ def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover -
                 vox[b, r, c] = 0.0
 
 
+@numba.njit(cache=True, nogil=True)
+def _init_pix(pix):  # pragma: no cover - compiled
+    """No latest event, polarity sum 0: one pass, where numpy would take two."""
+    flat = pix.reshape(-1)
+    for i in range(0, flat.size, 2):
+        flat[i] = -1
+        flat[i + 1] = 0
+
+
 class WindowScratch:
     """Per-pixel scratch and output buffers of one sensor, reused from window to window."""
 
@@ -402,8 +414,8 @@ class WindowScratch:
         self.voxel = buf("voxel", _VOX, (bins, height, width), np.float32)
         # Latest-event position and polarity sum side by side; the voxel grid needs neither.
         pix_shape = (height, width, 2) if self.flags & (_ACC | _SAE | _BEHI | _TENC) else (0, 0, 2)
-        self.pix = np.zeros(pix_shape, dtype=np.int32)
-        self.pix[..., 0] = -1
+        self.pix = np.empty(pix_shape, dtype=np.int64)
+        _init_pix(self.pix)
         self._clean = True  # all outputs zero
         self._touched: tuple[np.ndarray, np.ndarray] | None = None  # (x, y) of a sparse fill
 
@@ -430,7 +442,7 @@ class WindowScratch:
 
     @property
     def last(self) -> np.ndarray:
-        """Per-pixel scratch: position of the latest event (-1 between windows)."""
+        """Per-pixel scratch: the latest event, ``2 (t - t_start) + on`` (-1 between windows)."""
         return self.pix[..., 0]
 
     @property
