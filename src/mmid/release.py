@@ -54,7 +54,7 @@ DEFAULT_OPTIONS: dict = {
     "fractions": {"train": 0.7, "val": 0.15, "test": 0.15},
     "fractions_by_environment": {},
     "exclude": [],
-    "qa": {"min_sync_confidence": 0.5, "max_calibration_error_px": 1.0,
+    "qa": {"min_sync_confidence": 0.5, "max_calibration_error_px": 3.0,
            "min_valid_density": 0.3},
 }
 

@@ -75,7 +75,7 @@ properties:
   qa:
     type: object
     additionalProperties: false
-    default: {min_sync_confidence: 0.5, max_calibration_error_px: 1.0, min_valid_density: 0.3}
+    default: {min_sync_confidence: 0.5, max_calibration_error_px: 3.0, min_valid_density: 0.3}
     description: Bounds past which qa.md flags a recording.
     properties:
       min_sync_confidence:
@@ -84,8 +84,12 @@ properties:
         description: Flag a clock whose sync evidence confidence is below this.
       max_calibration_error_px:
         type: number
-        default: 1.0
-        description: Flag a camera whose calibration 'after' figure named *_px exceeds this.
+        default: 3.0
+        description: >-
+          Flag a camera whose calibration 'after' figure named *_px exceeds this. The figure is
+          the median distance from the depth edges projected into the camera to the nearest
+          observed edge (Canny on the grey frame or event image), a proxy that stays around
+          1-3 px on well-aligned synthetic recordings because the two edge maps differ in kind.
       min_valid_density:
         type: number
         default: 0.3
