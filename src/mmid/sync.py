@@ -53,7 +53,8 @@ DEFAULT_OPTIONS: dict = {
     "max_peak_width_ms": 1000.0,
     "max_residual_us": 10000.0,
     "max_offset_stderr_us": 1000.0,
-    "max_drift_ppm": 1000.0,
+    "max_drift_ppm": 200.0,
+    "max_error_stderr_us": 2000.0,
     "drift_prior_ppm": 100.0,
     "event_bin_us": 1000,
     "event_smooth_ms": 5.0,
@@ -616,24 +617,38 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
                          floor=0.05 * step)
         fit = raw
         prior = float(opts["drift_prior_ppm"]) * 1e-6
+        post_se = raw.slope_stderr
         if prior > 0 and np.isfinite(raw.slope_stderr):
             # A short recording pins the drift poorly; weighed against what clocks do (a
             # Gaussian prior of drift_prior_ppm), the drift shrinks towards 0 by how little
-            # the windows say. A long recording is left as measured.
+            # the windows say, and its stated uncertainty is the posterior's. A long
+            # recording is left as measured.
             k = prior ** 2 / (prior ** 2 + raw.slope_stderr ** 2)
             fit = dataclasses.replace(raw, slope=raw.slope * k)
+            post_se = float(np.sqrt(k) * raw.slope_stderr)
+        elif prior > 0:
+            fit = dataclasses.replace(raw, slope=0.0)
+            post_se = prior
         clock = fit.clock()
         good = win.offset_us[win.ok]
+        # How well the line pins the offset: the windows' spread over their square root.
+        stderr = fit.residual_us / np.sqrt(max(int(fit.inliers.sum()), 1))
+        # The mapping's uncertainty anywhere in the recording: the offset's at the middle
+        # plus the drift's over half the span (1 sigma).
+        half = 0.5 * float(win.t_sensor.max() - win.t_sensor.min() + win.length_us)
+        err_any = float(np.hypot(stderr, min(post_se, 1.0) * half))
         ev.update(window_spread_us=round(1.4826 * float(np.median(np.abs(good - np.median(good)))), 2),
                   residual_us=round(fit.residual_us, 2),
                   drift_ppm=round(fit.slope * 1e6, 4),
                   drift_fit_ppm=round(raw.slope * 1e6, 4),
-                  drift_stderr_ppm=round(min(fit.slope_stderr * 1e6, 1e9), 4),
+                  drift_fit_stderr_ppm=round(min(raw.slope_stderr * 1e6, 1e9), 4),
+                  drift_stderr_ppm=round(min(post_se * 1e6, 1e9), 4),
+                  drift_from="windows" if post_se < 0.5 * prior or prior <= 0 else "prior"
+                  if post_se > 0.9 * prior else "windows and prior",
                   t_mid_sensor_us=round(fit.t_mid, 1), offset_mid_us=round(fit.c0, 2),
-                  windows_inliers=int(fit.inliers.sum()))
-        # How well the line pins the offset: the windows' spread over their square root.
-        stderr = fit.residual_us / np.sqrt(max(int(fit.inliers.sum()), 1))
-        ev["offset_stderr_us"] = round(float(stderr), 2)
+                  windows_inliers=int(fit.inliers.sum()),
+                  offset_stderr_us=round(float(stderr), 2),
+                  error_anywhere_stderr_us=round(err_any, 2))
         if fit.inliers.sum() < n_min:
             failures.append(f"only {int(fit.inliers.sum())} consistent windows < {n_min} "
                             "(sync.min_windows)")
@@ -643,9 +658,19 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
         if stderr > float(opts["max_offset_stderr_us"]):
             failures.append(f"offset standard error {stderr:.0f} us > "
                             f"{opts['max_offset_stderr_us']} us (sync.max_offset_stderr_us)")
-        if abs(raw.slope) * 1e6 > float(opts["max_drift_ppm"]):
-            failures.append(f"drift {raw.slope * 1e6:.1f} ppm beyond +/- {opts['max_drift_ppm']} "
-                            "ppm (sync.max_drift_ppm)")
+        # A crystal clock drifts by tens of ppm: a fit that is beyond max_drift_ppm by more
+        # than twice its own uncertainty is a wrong alignment (a drifting lobe, windows
+        # locked on different features), not a clock; shrinking it would hide that.
+        excess = abs(raw.slope) - 2.0 * raw.slope_stderr if np.isfinite(raw.slope_stderr) \
+            else abs(raw.slope)
+        if excess * 1e6 > float(opts["max_drift_ppm"]):
+            failures.append(f"drift {raw.slope * 1e6:.1f} +/- {raw.slope_stderr * 1e6:.1f} ppm "
+                            f"beyond +/- {opts['max_drift_ppm']} ppm, implausible for a clock "
+                            "(sync.max_drift_ppm)")
+        if err_any > float(opts["max_error_stderr_us"]):
+            failures.append(f"mapping uncertainty {err_any:.0f} us (1 sigma, at the ends of the "
+                            f"recording) > {opts['max_error_stderr_us']} us "
+                            "(sync.max_error_stderr_us)")
     else:
         failures.append(f"only {int(win.ok.sum())} of {win.ok.size} windows with a clear peak "
                         f"(>= {min_window_peak}) < {n_min} (sync.min_windows)")

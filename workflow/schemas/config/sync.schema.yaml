@@ -94,8 +94,17 @@ properties:
   max_drift_ppm:
     type: number
     exclusiveMinimum: 0
-    default: 1000.0
-    description: Largest plausible clock drift (ppm); a fit beyond it is refused.
+    default: 200.0
+    description: >
+      Largest plausible clock drift (ppm; crystal clocks drift by tens of ppm). A fitted drift
+      beyond it by more than twice its standard error is refused as a wrong alignment.
+  max_error_stderr_us:
+    type: number
+    exclusiveMinimum: 0
+    default: 2000.0
+    description: >
+      Largest stated uncertainty (us, 1 sigma) of a mapping at the ends of the recording: the
+      offset's standard error combined with the drift's (after the prior) over half the span.
   drift_prior_ppm:
     type: number
     minimum: 0
@@ -103,7 +112,7 @@ properties:
     description: >
       Spread (ppm) of a Gaussian prior on the drift: the fitted drift is shrunk towards 0 by
       prior^2 / (prior^2 + stderr^2), which matters only when the recording is too short to pin
-      the drift. 0 = the fit as it is.
+      the drift; the stated drift_stderr_ppm is then the posterior's. 0 = the fit as it is.
   event_bin_us:
     type: integer
     minimum: 1
