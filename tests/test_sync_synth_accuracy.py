@@ -97,3 +97,42 @@ def test_davis_over_seeds(rig, duration_s, max_anywhere_us, max_drift_ppm) -> No
             assert abs(drift_err) <= max_drift_ppm, (seed, duration_s, drift_err)
         # The stated drift uncertainty is honest: the error lies within 3 of it.
         assert abs(drift_err) <= 3.0 * stated, (seed, duration_s, drift_err, stated)
+
+
+@pytest.fixture(scope="module")
+def rec20(rig):
+    """A 20 s make_arrays recording at tiny scales (about 10 s of CPU): events and IMUs."""
+    return make_arrays({"id": "t", "seed": 3, "duration_s": 20.0, "render_rate_hz": 200.0,
+                        "scale": TINY}, rig)
+
+
+def _sync(rec, evk4_t: np.ndarray | None = None):
+    imu = rec.imu
+    ref = Imu(imu["d435i_imu"].t.astype(np.float64), imu["d435i_imu"].samples.gyro)
+    dav = Imu(imu["davis_imu"].t.astype(np.float64), imu["davis_imu"].samples.gyro)
+    evk4 = rec.events["evk4"].t if evk4_t is None else evk4_t
+    return synchronize(ref, dav, EventStream.from_array(rec.events["davis"].t),
+                       EventStream.from_array(evk4), {})
+
+
+def test_evk4_on_a_20s_recording(rec20) -> None:
+    res = _sync(rec20)
+    assert not res.failures, res.failures
+    span = (float(rec20.t0_us), float(rec20.t1_us))
+    for name, tol in (("davis", 200.0), ("evk4", 1000.0)):
+        entry = res.doc["clocks"][name]
+        mid, anywhere, drift_err = errors_us(entry, rec20.clocks[name], span)
+        assert anywhere <= tol, (name, mid, anywhere, drift_err)
+        assert abs(drift_err) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (name, drift_err)
+    # The gyro route (EVK4 rate against |omega|) is a coarse check: the contrast threshold
+    # makes the rate trail the motion by a few ms (see the module docstring of mmid.sync).
+    assert res.doc["clocks"]["evk4"]["evidence"]["loop_closure_us"] < 10_000
+
+
+def test_implausible_evk4_drift_is_refused(rec20) -> None:
+    # The EVK4 stamps warped by 600 ppm: windows that agree on a drift no crystal clock has
+    # mean a wrong alignment, so the recording stops instead of shrinking it to a prior.
+    t = rec20.events["evk4"].t
+    warped = t[0] + np.rint((t - t[0]) * (1.0 + 600e-6)).astype(np.int64)
+    res = _sync(rec20, warped)
+    assert any("evk4" in f and "sync.max_drift_ppm" in f for f in res.failures), res.failures
