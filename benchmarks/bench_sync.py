@@ -1,6 +1,10 @@
 """Clock-sync accuracy over seeds on the generator of tests/test_sync_accuracy.py, and runtime.
 
-    .venv/bin/python benchmarks/bench_sync.py [--seeds 10]
+    .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth]
+
+With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
+own trajectory, IMU model and clock draws; tests/test_sync_synth_accuracy.py) over seeds
+1..N and recording lengths, instead of the in-test generator.
 
 Prints a markdown table: per case, the largest and RMS error over the seeds of the offset in
 the middle of the recording, of the mapping anywhere in the recording, and of the drift.
@@ -17,8 +21,36 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from test_sync_accuracy import make_recording, max_error_us, mid_error_us  # noqa: E402
+from test_sync_synth_accuracy import errors_us, synth_imus  # noqa: E402
 
-from mmid.sync import ClockMap, synchronize  # noqa: E402
+from mmid.rig import load_rig  # noqa: E402
+from mmid.sync import ClockMap, Imu, synchronize  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def synth_table(seeds: int) -> None:
+    rig = load_rig(ROOT / "calibration" / "rig.yaml")
+    print("| length | seeds ok | mid offset err max / rms (us) | err anywhere max (us) "
+          "| drift err max / rms (ppm) | stated drift stderr, median (ppm) "
+          "| max drift err / stated |")
+    print("|---|---|---|---|---|---|---|")
+    for dur in (5.0, 10.0, 20.0, 30.0, 40.0):
+        rows, stated, ok = [], [], 0
+        for seed in range(1, seeds + 1):
+            imus, clocks, span = synth_imus({"id": "b", "seed": seed, "duration_s": dur}, rig)
+            res = synchronize(Imu(imus["d435i_imu"][0].astype(float), imus["d435i_imu"][1]),
+                              Imu(imus["davis_imu"][0].astype(float), imus["davis_imu"][1]),
+                              None, None, {})
+            entry = res.doc["clocks"]["davis"]
+            ok += not [f for f in res.failures if f.startswith("davis")]
+            rows.append(errors_us(entry, clocks["davis"], span))
+            stated.append(entry["evidence"]["drift_stderr_ppm"])
+        e, st = np.array(rows), np.array(stated)
+        print(f"| {dur:.0f} s | {ok}/{seeds} | {np.abs(e[:, 0]).max():.0f} / "
+              f"{np.sqrt((e[:, 0] ** 2).mean()):.0f} | {e[:, 1].max():.0f} | "
+              f"{np.abs(e[:, 2]).max():.1f} / {np.sqrt((e[:, 2] ** 2).mean()):.1f} | "
+              f"{np.median(st):.1f} | {np.abs(e[:, 2] / st).max():.1f} |")
 
 CASES = [
     # name, duration (s), gyro noise density (rad/s/sqrt(Hz)), DAVIS events per rad, events?
@@ -33,7 +65,12 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, default=10)
     ap.add_argument("--first-seed", type=int, default=1000)
+    ap.add_argument("--synth", action="store_true",
+                    help="DAVIS on mmid.synth IMU streams, seeds 1..N, several lengths")
     args = ap.parse_args()
+    if args.synth:
+        synth_table(args.seeds)
+        return
     print("| case | clock | seeds ok | mid offset err max / rms (us) | err anywhere max (us) "
           "| drift err max / rms (ppm) | sync time / recording (s) |")
     print("|---|---|---|---|---|---|---|")
