@@ -3,7 +3,7 @@
 Offsets and drifts are the synth's own draws (``clocks``: up to +/-0.5 s, +/-100 ppm). What
 meets which target, measured (benchmarks/results/sync.md has the table):
 - DAVIS (gyro norms): 40 s recordings meet 0.2 ms anywhere and 5 ppm; 20 s meet 0.2 ms but
-  the drift only to ~5-6 ppm; 5 s (the demo) meet 0.2 ms but the drift only to ~40 ppm, which
+  the drift only to ~7 ppm; 5 s (the demo) meet 0.2 ms but the drift only to ~45 ppm, which
   the stated drift_stderr_ppm covers.
 - EVK4 (event rates against the DAVIS's): 1 ms anywhere in 20 s recordings at tiny
   resolution; its drift is not pinned to 5 ppm by event rates (stated stderr 50-100 ppm).
