@@ -298,3 +298,40 @@ def test_eros_interior_paths_match_reference(p, dtype, width):
     assert np.array_equal(s.frame(), np.rint(ref).astype(np.uint8))
     big = ref > 0.5
     assert np.array_equal(s.state[big], ref[big]) and not s.state[~big].any()
+
+
+@pytest.mark.parametrize("reprs", [["acc"], ["sae"], ["acc", "tencode"], ["voxel"]])
+def test_scratch_of_a_subset_matches_fresh_calls(reprs):
+    # Each subset keeps only the per-pixel scratch it needs (acc alone: the touched-pixel
+    # marks appear with the first sparse window); results must not depend on that.
+    rng = np.random.default_rng(13)
+    width, height = 7, 5
+    scratch = R.WindowScratch(width, height, reprs, 2)
+    funcs = {"acc": R.accumulated_polarity, "sae": R.sae, "tencode": R.tencode,
+             "voxel": lambda *a: R.voxel_grid(*a, bins=2)}
+    for n in (60, 2, 0, 90, 3):
+        x = rng.integers(0, width, n).astype(np.uint16)
+        y = rng.integers(0, height, n).astype(np.uint16)
+        t = np.sort(rng.integers(0, 40, n)).astype(np.int64)
+        p = rng.integers(0, 2, n).astype(np.uint8)
+        scratch.render(x, y, t, p, 0, 40)
+        for name in reprs:
+            got = scratch.voxel if name == "voxel" else getattr(scratch, name)
+            assert np.array_equal(got, funcs[name](x, y, t, p, width, height, 0, 40)), name
+
+
+def test_window_longer_than_int32_codes():
+    # Windows of 2**30 us or more keep the latest event in int64 (2 (t - t_start) + on would
+    # overflow int32); a reused scratch switches over and gives the definitions' values.
+    x = np.array([0, 1, 1], np.uint16)
+    y = np.zeros(3, np.uint16)
+    on = np.array([True, False, True])
+    t_start, t_end = -(2**31), 2**31 + 6
+    t = np.array([-(2**31) + 5, 7, 2**31 + 5], np.int64)
+    scratch = R.WindowScratch(2, 1, ["acc", "sae", "tencode"])
+    scratch.render(x[:1], y[:1], np.array([3], np.int64), on[:1].view(np.uint8), 0, 10)
+    scratch.render(x, y, t, on.view(np.uint8), t_start, t_end)
+    assert scratch.last.dtype == np.int64
+    acc, sae, _, tenc = reference(x, y, t, on, 2, 1, t_start, t_end)
+    assert np.array_equal(scratch.acc, acc) and np.array_equal(scratch.sae, sae)
+    assert np.array_equal(scratch.tencode, tenc)

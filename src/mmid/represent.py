@@ -61,15 +61,17 @@ _AHEAD = 32
 
 
 @intrinsic
-def _prefetch(typingctx, arr, flat):  # pragma: no cover - compiled
-    """Hint that element ``flat`` of C-contiguous ``arr`` will be written soon.
+def _prefetch(typingctx, arr, index):  # pragma: no cover - compiled
+    """Hint that ``arr[index]`` (``index`` a tuple, one entry per axis) will be written soon.
 
     Only a hint: an address outside the array is never dereferenced, so it cannot fault.
     """
     def codegen(context, builder, signature, args):
-        ary = context.make_array(signature.args[0])(context, builder, args[0])
-        idx = context.cast(builder, args[1], signature.args[1], types.intp)
-        ptr = builder.gep(ary.data, [idx])
+        aryty, idxty = signature.args
+        ary = context.make_array(aryty)(context, builder, args[0])
+        idx = [context.cast(builder, v, idxty[k], types.intp)
+               for k, v in enumerate(cgutils.unpack_tuple(builder, args[1]))]
+        ptr = cgutils.get_item_pointer(context, builder, aryty, ary, idx, wraparound=False)
         i8p = ir.IntType(8).as_pointer()
         i32 = ir.IntType(32)
         fn = cgutils.get_or_insert_function(
@@ -79,7 +81,7 @@ def _prefetch(typingctx, arr, flat):  # pragma: no cover - compiled
         builder.call(fn, [builder.bitcast(ptr, i8p), ir.Constant(i32, 1), ir.Constant(i32, 3),
                           ir.Constant(i32, 1)])
         return context.get_dummy_value()
-    return types.void(arr, flat), codegen
+    return types.void(arr, index), codegen
 
 
 class EventError(BagError):
@@ -206,21 +208,21 @@ def _tenc_green(age, span, inv_den):  # pragma: no cover - compiled
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
+def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
                    acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
 
-    ``pix`` (int64 (H, W, 2), left as found) is the per-pixel scratch: ``[..., 0]`` the
-    latest event as ``2 (t - t_start) + on`` (-1: none), ``[..., 1]`` the polarity sum. The
-    two share a cache line, so an event costs one scattered access for both, and the output
-    passes read the latest event from the record instead of gathering it from ``t`` and ``p``. With ``_SPARSE`` the outputs
+    Per-pixel scratch, left as found: ``code_of`` the latest event as ``2 (t - t_start) + on``
+    (-1: none), ``count`` the polarity sum. When both are needed they are interleaved views of
+    one buffer, so an event costs one scattered access for both; the output passes read the
+    latest event from ``code_of`` instead of gathering it from ``t`` and ``p``. With ``_SPARSE`` the outputs
     arrive all zero and only touched pixels are written; without it every pixel is written
     (and the voxel grid zeroed first under ``_ZERO_VOX``). The per-pixel code is written out
     twice on purpose: a call per pixel costs array refcounting.
     """
     n = t.size
-    height = pix.shape[0]
-    width = pix.shape[1]
+    height = max(code_of.shape[0], count.shape[0])
+    width = max(code_of.shape[1], count.shape[1])
     do_acc = (flags & _ACC) != 0
     sparse = (flags & _SPARSE) != 0
     need_last = (flags & (_SAE | _BEHI | _TENC)) != 0
@@ -228,21 +230,21 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
     keep_last = need_last or (sparse and do_acc)
     if (flags & _VOX) == 0:
         for i in range(n):
-            if keep_last or do_acc:
-                ia = min(i + _AHEAD, n - 1)
-                _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
+            ia = min(i + _AHEAD, n - 1)
+            if keep_last:
+                _prefetch(code_of, (y[ia], x[ia]))
+            elif do_acc:
+                _prefetch(count, (y[ia], x[ia]))
             r = np.int32(y[i])
             c = np.int32(x[i])
             on = p[i] != 0
             # Time-sorted input: the final write is the latest event (ties: the later).
             if keep_last:
-                pix[r, c, 0] = 2 * (t[i] - t_start) + (1 if on else 0)
+                code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
             if do_acc:
-                pix[r, c, 1] += 1 if on else -1
+                count[r, c] += 1 if on else -1
     else:
         bins = vox.shape[0]
-        height_v = vox.shape[1]
-        width_v = vox.shape[2]
         if (flags & _ZERO_VOX) != 0 and not sparse:
             vox[:] = 0.0
         t0 = t[0] if n > 0 else 0
@@ -258,34 +260,33 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
         i = 0
         prev_a = 0
         prev_b = 0
-        plane = np.int64(height_v) * width_v
         for b in range(bins):
             a = i
             fb = float(b)
-            off = b * plane
             while i < n:
                 ts = scale * float(t[i] - t0) / denom
                 if ts >= fb + 1.0:
                     break
                 ia = min(i + _AHEAD, n - 1)
-                pa = np.int64(y[ia]) * width_v + np.int64(x[ia])
-                _prefetch(vox, off + pa)
-                if keep_last or do_acc:
-                    _prefetch(pix, 2 * pa)
+                _prefetch(vox, (b, y[ia], x[ia]))
+                if keep_last:
+                    _prefetch(code_of, (y[ia], x[ia]))
+                elif do_acc:
+                    _prefetch(count, (y[ia], x[ia]))
                 r = np.int32(y[i])
                 c = np.int32(x[i])
                 on = p[i] != 0
                 w = 1.0 - (ts - fb)
                 vox[b, r, c] += w if on else -w
                 if keep_last:
-                    pix[r, c, 0] = 2 * (t[i] - t_start) + (1 if on else 0)
+                    code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
                 if do_acc:
-                    pix[r, c, 1] += 1 if on else -1
+                    count[r, c] += 1 if on else -1
                 i += 1
             fb1 = fb - 1.0
             for j in range(prev_a, prev_b):
                 ja = min(j + _AHEAD, prev_b - 1)
-                _prefetch(vox, off + np.int64(y[ja]) * width_v + np.int64(x[ja]))
+                _prefetch(vox, (b, y[ja], x[ja]))
                 ts = scale * float(t[j] - t0) / denom
                 w = ts - fb1
                 vox[b, np.int32(y[j]), np.int32(x[j])] += w if p[j] != 0 else -w
@@ -300,17 +301,17 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
         # Outputs arrive zeroed: visit each touched pixel once (its record is then cleared).
         for i in range(n):
             ia = min(i + _AHEAD, n - 1)
-            _prefetch(pix, 2 * (np.int64(y[ia]) * width + np.int64(x[ia])))
+            _prefetch(code_of, (y[ia], x[ia]))
             r = np.int32(y[i])
             c = np.int32(x[i])
-            code = pix[r, c, 0]
+            code = code_of[r, c]
             if code < 0:
                 continue
             age = code >> 1
             if do_acc:
-                s = pix[r, c, 1]
+                s = count[r, c]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-                pix[r, c, 1] = 0
+                count[r, c] = 0
             if (flags & _SAE) != 0:
                 sae[r, c] = float(age) / fspan
             if (flags & _BEHI) != 0:
@@ -323,17 +324,17 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                 else:
                     tenc[r, c, 0] = 255
                     tenc[r, c, 2] = 0
-            pix[r, c, 0] = -1
+            code_of[r, c] = -1
         return
     for r in range(height):
         for c in range(width):
             if do_acc:
-                s = pix[r, c, 1]
+                s = count[r, c]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
-                pix[r, c, 1] = 0
+                count[r, c] = 0
             if not need_last:
                 continue
-            code = pix[r, c, 0]
+            code = code_of[r, c]
             if code >= 0:
                 age = code >> 1
                 if (flags & _SAE) != 0:
@@ -348,7 +349,7 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, pix,
                     else:
                         tenc[r, c, 0] = 255
                         tenc[r, c, 2] = 0
-                pix[r, c, 0] = -1
+                code_of[r, c] = -1
                 continue
             if (flags & _SAE) != 0:
                 sae[r, c] = 0.0
@@ -381,15 +382,6 @@ def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover -
                 vox[b, r, c] = 0.0
 
 
-@numba.njit(cache=True, nogil=True)
-def _init_pix(pix):  # pragma: no cover - compiled
-    """No latest event, polarity sum 0: one pass, where numpy would take two."""
-    flat = pix.reshape(-1)
-    for i in range(0, flat.size, 2):
-        flat[i] = -1
-        flat[i + 1] = 0
-
-
 class WindowScratch:
     """Per-pixel scratch and output buffers of one sensor, reused from window to window."""
 
@@ -412,18 +404,39 @@ class WindowScratch:
         self.behi = buf("behi", _BEHI, shape, np.uint8)
         self.tencode = buf("tencode", _TENC, (height, width, 3), np.uint8)
         self.voxel = buf("voxel", _VOX, (bins, height, width), np.float32)
-        # Latest-event position and polarity sum side by side; the voxel grid needs neither.
-        pix_shape = (height, width, 2) if self.flags & (_ACC | _SAE | _BEHI | _TENC) else (0, 0, 2)
-        self.pix = np.empty(pix_shape, dtype=np.int64)
-        _init_pix(self.pix)
+        self._last_needed = bool(self.flags & (_SAE | _BEHI | _TENC))
+        self._alloc_scratch(np.int32)
         self._clean = True  # all outputs zero
         self._touched: tuple[np.ndarray, np.ndarray] | None = None  # (x, y) of a sparse fill
+
+    def _alloc_scratch(self, dtype: type) -> None:
+        """The per-pixel scratch: latest-event codes and polarity sums, only those needed.
+
+        Both needed: interleaved in one buffer (one cache line per event for both); one of
+        them: a plain array (the smaller footprint keeps more of it in cache).
+        """
+        shape = (self.height, self.width)
+        acc = bool(self.flags & _ACC)
+        # acc alone still needs the codes when a window is sparse (they mark touched pixels),
+        # but only then: those are allocated on first use.
+        if acc and self._last_needed:
+            both = np.empty((self.height, self.width, 2), dtype=dtype)
+            both[..., 0] = -1
+            both[..., 1] = 0
+            self._code, self._count = both[..., 0], both[..., 1]
+            return
+        self._code = (np.full(shape, -1, dtype=dtype) if self._last_needed
+                      else np.zeros((0, 0), dtype=dtype))
+        self._count = np.zeros(shape if acc else (0, 0), dtype=dtype)
 
     def render(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
                t_start: int, t_end: int) -> None:
         """Fill the buffers from canonical, checked events of exactly one window."""
         if t.size >= 2**31:
             raise ConfigError(f"{t.size} events in one window: at most 2**31 - 1 per call")
+        # Codes 2 (t - t_start) + on fit int32 for windows under 2**30 us (about 18 minutes).
+        if t_end - t_start >= 2**30 and self._code.dtype != np.int64:
+            self._alloc_scratch(np.int64)
         # Few events: clear what the last window touched and write only touched pixels, so a
         # window costs in proportion to its events, not to the sensor size.
         sparse = 4 * t.size < self.width * self.height
@@ -435,7 +448,10 @@ class WindowScratch:
                 for a in self.outputs().values():
                     a.fill(0)
         flags = self.flags | (_SPARSE if sparse else 0) | (0 if self._clean else _ZERO_VOX)
-        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), flags, self.pix,
+        if sparse and self.flags & _ACC and not self._last_needed and self._code.size == 0:
+            self._code = np.full((self.height, self.width), -1, dtype=self._count.dtype)
+        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), flags, self._code,
+                       self._count,
                        self.acc, self.sae, self.behi, self.tencode, self.voxel)
         self._clean = False
         self._touched = (x, y) if sparse else None
@@ -443,12 +459,12 @@ class WindowScratch:
     @property
     def last(self) -> np.ndarray:
         """Per-pixel scratch: the latest event, ``2 (t - t_start) + on`` (-1 between windows)."""
-        return self.pix[..., 0]
+        return self._code
 
     @property
     def count(self) -> np.ndarray:
         """Per-pixel scratch: polarity sum (0 between windows)."""
-        return self.pix[..., 1]
+        return self._count
 
     def outputs(self) -> dict[str, np.ndarray]:
         names = {"acc": _ACC, "sae": _SAE, "behi": _BEHI, "tencode": _TENC, "voxel": _VOX}
