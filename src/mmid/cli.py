@@ -1,4 +1,6 @@
-"""The ``mmid`` command line: one subcommand per stage, each defined next to its stage.
+"""mmid: each stage of the dataset pipeline as a command (the workflow runs the same code).
+
+Each subcommand is defined next to its stage.
 
 Every stage module exposes ``add_cli(subparsers)``, which registers its subcommand(s) and sets
 ``func`` to a callable taking the parsed arguments and returning an exit code.
