@@ -136,3 +136,13 @@ def test_implausible_evk4_drift_is_refused(rec20) -> None:
     warped = t[0] + np.rint((t - t[0]) * (1.0 + 600e-6)).astype(np.int64)
     res = _sync(rec20, warped)
     assert any("evk4" in f and "sync.max_drift_ppm" in f for f in res.failures), res.failures
+
+
+def test_evk4_clock_jump_is_refused(rec20) -> None:
+    # The EVK4 clock jumps by 40 ms half way through: the windows of one half find no peak
+    # near the offset, and a line through the other half must not pass for the recording.
+    t = rec20.events["evk4"].t
+    jumped = np.where(t >= t[t.size // 2], t + 40_000, t)
+    res = _sync(rec20, jumped)
+    assert any("evk4" in f and "sync.min_window_fraction" in f for f in res.failures), \
+        res.failures

@@ -46,6 +46,7 @@ DEFAULT_OPTIONS: dict = {
     "window_s": 0.5,
     "window_search_ms": 20.0,
     "min_windows": 4,
+    "min_window_fraction": 0.75,
     "min_motion_rad_s": 0.1,
     "min_gyro_peak": 0.7,
     "min_window_peak": 0.5,
@@ -652,6 +653,14 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
         if fit.inliers.sum() < n_min:
             failures.append(f"only {int(fit.inliers.sum())} consistent windows < {n_min} "
                             "(sync.min_windows)")
+        # Windows that found no peak near the global offset may be a clock that jumped part
+        # way through, not just rest: too many of them and the line describes only part of
+        # the recording.
+        used = float(fit.inliers.sum()) / max(win.ok.size, 1)
+        if used < float(opts["min_window_fraction"]):
+            failures.append(f"only {int(fit.inliers.sum())} of {win.ok.size} windows agree with "
+                            f"the offset ({used:.0%} < {float(opts['min_window_fraction']):.0%}; "
+                            "a clock jump or long rest; sync.min_window_fraction)")
         if fit.residual_us > float(opts["max_residual_us"]):
             failures.append(f"residual after the drift fit {fit.residual_us:.0f} us > "
                             f"{opts['max_residual_us']} us (sync.max_residual_us)")

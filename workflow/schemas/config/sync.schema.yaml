@@ -54,6 +54,14 @@ properties:
     minimum: 2
     default: 4
     description: Least number of consistent windows for an offset and drift to hold.
+  min_window_fraction:
+    type: number
+    minimum: 0
+    maximum: 1
+    default: 0.75
+    description: >
+      Least fraction of the windows that must agree with the offset and drift (clear peak,
+      inlier of the line); fewer means a clock that jumped part way through or a long rest.
   min_motion_rad_s:
     type: number
     minimum: 0
