@@ -125,7 +125,7 @@ def test_evk4_on_a_20s_recording(rec20) -> None:
         assert anywhere <= tol, (name, mid, anywhere, drift_err)
         assert abs(drift_err) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (name, drift_err)
     # The gyro route (EVK4 rate against |omega|) is a coarse check: the contrast threshold
-    # makes the rate trail the motion by a few ms (see the module docstring of mmid.sync).
+    # makes the rate trail the motion by a few ms (the module docstring of mmid.sync).
     assert res.doc["clocks"]["evk4"]["evidence"]["loop_closure_us"] < 10_000
 
 

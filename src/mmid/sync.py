@@ -12,6 +12,22 @@ window spread, residual, standard errors); weak evidence raises SyncError unless
 sheet gives a manual offset. Event rates are compared as log rates with their slow part
 removed, since the two cameras see different parts of the scene and so differ by a slowly
 changing gain.
+
+A mapping is refused rather than bent into shape when the windows say it is wrong: a fitted
+drift beyond ``max_drift_ppm`` by more than twice its standard error (no crystal clock drifts
+so far; a locked-on wrong feature or a warped stream does), fewer than
+``min_window_fraction`` of the windows agreeing (a clock jump part way through), or a stated
+uncertainty at the ends of the recording above ``max_error_stderr_us``. A drift the windows
+pin poorly (short recordings) is shrunk towards 0 by a Gaussian prior (``drift_prior_ppm``)
+and its evidence states the posterior: ``drift_stderr_ppm`` (after the prior; the raw fit is
+``drift_fit_ppm`` +/- ``drift_fit_stderr_ppm``), ``drift_from`` (windows, prior, or both) and
+``error_anywhere_stderr_us`` (1 sigma at the ends of the recording).
+
+The EVK4's gyro route is a check on the lobe only: an event rate trails the motion that
+causes it by a few ms (after the motion reverses, a pixel must change by one to two contrast
+thresholds before it fires again; the synthetic recordings show 4 ms at threshold 0.3 and
+1.6 ms at 0.1, whatever the render rate), which the event-rate route, where both cameras
+share the effect, does not see.
 """
 
 from __future__ import annotations
