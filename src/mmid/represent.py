@@ -230,11 +230,8 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
     keep_last = need_last or (sparse and do_acc)
     if (flags & _VOX) == 0:
         for i in range(n):
-            ia = min(i + _AHEAD, n - 1)
-            if keep_last:
-                _prefetch(code_of, (y[ia], x[ia]))
-            elif do_acc:
-                _prefetch(count, (y[ia], x[ia]))
+            # No prefetch here: this loop is short enough for the core to overlap the misses
+            # by itself, and on an idle box a prefetch made it slower (285 -> 232 Mev/s).
             r = np.int32(y[i])
             c = np.int32(x[i])
             on = p[i] != 0
