@@ -1,0 +1,120 @@
+"""The real workflow, end to end, on tiny synthetic recordings: `snakemake release` as typed.
+
+One build (module-scoped) serves every check here: each stage's outputs exist, the release
+verifies with `mmid verify` and `sha256sum -c`, and the baseline's tables are the last step.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mmid.release import verify_release
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+
+pytestmark = pytest.mark.slow
+
+TINY_CONFIG = f"""
+version: "0.0.1-tiny"
+sequences: sequences.tsv
+calibration: {ROOT}/calibration/rig.yaml
+cameras: [davis, evk4]
+synth:
+  duration_s: 3.0
+  render_rate_hz: 300
+  scale: {{d435i_color: 0.1, d435i_depth: 0.125, davis: 0.5, evk4: 0.125}}
+baseline:
+  epochs: 1
+  batch_size: 2
+  ngf: 4
+  ndf: 4
+  n_blocks: 1
+  width: 32
+  height: 24
+"""
+
+TINY_SHEET = (
+    "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\n"
+    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\n"
+    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\n"
+    "t_classroom\tsynth:db3\tclassroom\tdim\t14\tval\tmetavision_evt3\n"
+)
+
+
+def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
+    cmd = [str(BIN / "snakemake"), "--snakefile", str(ROOT / "Snakefile"),
+           "--directory", str(workdir), "--cores", "2", *args]
+    r = subprocess.run(cmd, capture_output=True, text=True)
+    if check and r.returncode != 0:
+        raise AssertionError(f"{' '.join(cmd)} failed:\n{r.stdout[-4000:]}\n{r.stderr[-8000:]}")
+    return r
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    workdir = tmp_path_factory.mktemp("tiny_release")
+    (workdir / "config.yaml").write_text(TINY_CONFIG)
+    (workdir / "sequences.tsv").write_text(TINY_SHEET)
+    snakemake(workdir, "release")
+    return workdir
+
+
+def test_every_stage_produced_its_outputs(built: Path):
+    for rec in ("t_corridor", "t_office", "t_classroom"):
+        assert (built / "data/synthetic" / rec / "truth.npz").exists()
+        assert (built / "work" / rec / "ingest/report.json").exists()
+        assert (built / "work" / rec / "sync.json").exists()
+        for cam in ("davis", "evk4"):
+            assert (built / "work" / rec / "aligned" / cam / "depth.npy").exists()
+            for rep in ("acc", "sae", "behi", "tencode", "eros", "voxel"):
+                assert (built / "work" / rec / "render" / cam / f"{rep}.npy").exists()
+
+
+def test_sync_matches_the_truth(built: Path):
+    # Mapping error over the whole recording, against the clocks the synthesis used.
+    for rec in ("t_corridor", "t_office", "t_classroom"):
+        truth = json.loads((built / "data/synthetic" / rec / "truth.json").read_text())
+        sync = json.loads((built / "work" / rec / "sync.json").read_text())
+        t = np.linspace(truth["t0_us"], truth["t1_us"], 7)
+        for cam, bound_us in (("davis", 200.0), ("evk4", 1000.0)):
+            est, true = sync["clocks"][cam], truth["clocks"][cam]
+            t_sensor = (t - true["offset_us"]) / (1 + true["drift"])
+            err = est["offset_us"] + (1 + est["drift"]) * t_sensor - t
+            assert np.abs(err).max() <= bound_us, (rec, cam, err)
+
+
+def test_release_verifies(built: Path):
+    release = built / "release/0.0.1-tiny"
+    assert verify_release(release) == []
+    if shutil.which("sha256sum"):
+        r = subprocess.run(["sha256sum", "-c", "--quiet", "SHA256SUMS"], cwd=release,
+                           capture_output=True, text=True)
+        assert r.returncode == 0, r.stdout + r.stderr
+    r = subprocess.run([str(BIN / "mmid"), "verify", str(release)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+
+
+def test_baseline_is_the_final_step(built: Path):
+    base = built / "release/0.0.1-tiny/baseline"
+    assert (base / "metrics.csv").exists()
+    assert (base / "tables.md").read_text().count("|") > 20
+    # nothing is left to do: the release target is complete
+    r = snakemake(built, "release", "--dry-run")
+    assert "Nothing to be done" in r.stdout + r.stderr
+
+
+def test_raw_recordings_untouched_and_rerun_is_a_no_op(built: Path):
+    bag = built / "data/synthetic/t_corridor/bag"
+    before = {p: p.stat().st_mtime_ns for p in bag.rglob("*") if p.is_file()}
+    r = snakemake(built, "data", "--dry-run")
+    assert "Nothing to be done" in r.stdout + r.stderr
+    after = {p: p.stat().st_mtime_ns for p in bag.rglob("*") if p.is_file()}
+    assert before == after
