@@ -257,11 +257,6 @@ def test_keep_going_with_a_bad_recording(tmp_path):
 
 
 def test_real_workflow_dry_run_lists_one_recordings_jobs(tmp_path):
-    needed = [ROOT / "workflow" / "rules" / f"{s}.smk" for s in
-              ("synth", "ingest", "sync", "calibrate", "reproject", "render", "baseline")]
-    missing = [p.name for p in needed if not p.exists()]
-    if missing:
-        pytest.skip(f"stage rule files not written yet: {', '.join(missing)}")
     sheet = (ROOT / "sequences.tsv").read_text().splitlines()
     header, rows = sheet[0], [s for s in sheet[1:] if s.strip()]
     cols = header.split("\t")
