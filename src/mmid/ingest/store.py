@@ -7,14 +7,16 @@ So any row up to ``window_us`` older than the newest is always put in place. A r
 arrives older than rows already released is *late*: dropped and counted, or an error, by
 policy.
 Memory is bounded by the window and the row-group size, not by the recording's length.
-Parquet compression runs on writer threads shared by all writers of a run (pyarrow releases
-the GIL), so decoding and compression overlap; at most one row group per writer is in
-flight, which keeps each file's row groups in order.
+Parquet encoding and compression run on writer threads shared by all writers of a run
+(pyarrow releases the GIL), so decoding and compression overlap: each row group is encoded
+on its own as a one-row-group file in memory, several at a time, and appended in order to
+the output by ``pqjoin.JoinedParquetFile`` (the same bytes one sequential writer produces).
 """
 
 from __future__ import annotations
 
 import ast
+import collections
 import concurrent.futures as cf
 from collections.abc import Callable
 from pathlib import Path
@@ -25,6 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mmid.errors import BagError
+from mmid.ingest.pqjoin import JoinedParquetFile
 
 # Decoded columns never hold nulls; required (non-nullable) fields spare the writer the
 # definition levels, which cost a third of its time.
@@ -61,6 +64,18 @@ def _arrow(values: np.ndarray, typ: pa.DataType) -> pa.Array:
     v = np.ascontiguousarray(values, dtype=_NUMPY[typ])
     return pa.Array.from_buffers(typ, len(v), [None, pa.py_buffer(v)])
 
+
+def encode_row_group(table: pa.Table, options: dict) -> pa.Buffer:
+    """``table`` as a one-row-group Parquet file in memory (runs on a writer thread)."""
+    sink = pa.BufferOutputStream()
+    with pq.ParquetWriter(sink, table.schema, **options) as w:
+        w.write_table(table, row_group_size=len(table))
+    return sink.getvalue()
+
+
+# row groups of one file being encoded at once: one per core of the 2-core target, so a
+# single camera's writer keeps both busy while the reader runs alongside
+IN_FLIGHT = 2
 
 _INT64_MIN = np.iinfo(np.int64).min
 
@@ -115,8 +130,8 @@ class SortedWriter:
         self.t1: int | None = None
         self.index_parts: list[np.ndarray] = []
         self.next_k = 0
-        self.writer: pq.ParquetWriter | None = None
-        self.future: cf.Future | None = None
+        self.writer: JoinedParquetFile | None = None
+        self.futures: collections.deque[cf.Future] = collections.deque()
         path.parent.mkdir(parents=True, exist_ok=True)
 
     # -- input
@@ -211,21 +226,31 @@ class SortedWriter:
         self._submit(pa.Table.from_batches(batches, schema=self.schema))
 
     def _submit(self, table: pa.Table) -> None:
-        if self.future is not None:
-            self.future.result()  # at most one group in flight; re-raises a write error
         if self.writer is None:
-            self.writer = pq.ParquetWriter(self.path, self.schema, **self.options)
-        self.future = self.executor.submit(self.writer.write_table, table,
-                                           row_group_size=len(table))
+            self.writer = JoinedParquetFile(self.path)
+        self.futures.append(self.executor.submit(encode_row_group, table, self.options))
+        while len(self.futures) > IN_FLIGHT or (self.futures and self.futures[0].done()):
+            self._append_oldest()
+
+    def _append_oldest(self) -> None:
+        piece = self.futures.popleft().result()  # re-raises a write error
+        self.writer.append(memoryview(piece))  # type: ignore[union-attr]
 
     # -- end
     def close(self) -> dict:
         """Flush everything; write the index if asked. Returns counts and the time span."""
-        self._release(final=True)
-        if self.out_rows:
-            self._write_group(self.out_rows)
-        if self.future is not None:
-            self.future.result()
+        try:
+            self._release(final=True)
+            if self.out_rows:
+                self._write_group(self.out_rows)
+            while self.futures:
+                self._append_oldest()
+        except BaseException:
+            for f in self.futures:
+                f.cancel()
+            if self.writer is not None:
+                self.writer.abort()
+            raise
         if self.writer is None:  # no rows at all: still an (empty) table
             pq.write_table(self.schema.empty_table(), self.path, **self.options)
         else:
