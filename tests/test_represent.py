@@ -250,6 +250,34 @@ def test_bad_events_name_the_event(over, words):
         assert w in str(err.value)
 
 
+WINDOWED = [R.accumulated_polarity, R.sae, R.behi, R.tencode, R.voxel_grid]
+
+
+@pytest.mark.parametrize("fn", WINDOWED, ids=lambda f: f.__name__)
+@pytest.mark.parametrize("field, value, words", [
+    ("x", 64, "x=64 is outside"), ("y", 48, "y=48 is outside"),
+    ("t", None, "back in time"), ("p", 2, "polarity 2"),
+])
+@pytest.mark.parametrize("where", [10, 400, 900])  # before, inside and after the window
+def test_first_bad_event_is_named_wherever_it_falls(fn, field, value, words, where):
+    """The window's events are checked by the kernel as it reads them, the others apart:
+    the message names the first bad event of the whole arrays, before anything is written
+    out of bounds (a second, later bad event is there to be ignored)."""
+    rng = np.random.default_rng(where)
+    n = 1000
+    ev = {"x": rng.integers(0, 64, n).astype(np.uint16),
+          "y": rng.integers(0, 48, n).astype(np.uint16),
+          "t": np.arange(n, dtype=np.int64) * 10, "p": rng.integers(0, 2, n).astype(np.uint8)}
+    for k in (where, where + 37):
+        if field == "t":
+            ev["t"][k] = ev["t"][k - 1] - 5
+        else:
+            ev[field][k] = value
+    with pytest.raises(R.EventError) as err:
+        fn(ev["x"], ev["y"], ev["t"], ev["p"], 64, 48, 2000, 8000)
+    assert f"event {where}:" in str(err.value) and words in str(err.value)
+
+
 def test_bad_window_and_bins():
     with pytest.raises(ConfigError):
         R.sae(*_ev(), 3, 2, 5, 5)

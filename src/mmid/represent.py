@@ -58,6 +58,11 @@ _T_MIN = np.iinfo(np.int64).min
 # the sensor, so nearly every update misses the cache; asking for the line early overlaps the
 # misses (measured 1.7x on the voxel grid; any distance from 16 to 64 does about as well).
 _AHEAD = 32
+# Unsigned loop counters and pixel indices: numba then drops the negative-index fix-up it
+# adds to every signed index, a third of the voxel loop's instructions (measured 1.3-1.6x).
+_U0 = np.uint64(0)
+_U1 = np.uint64(1)
+_UAHEAD = np.uint64(_AHEAD)
 
 
 @intrinsic
@@ -127,6 +132,15 @@ def canonical_events(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
 
     Arrays already in those dtypes are passed through without a copy (never written to).
     """
+    xs, ys, ts, ps = _canonical_dtypes(x, y, t, p, width, height)
+    check_events(xs, ys, ts, ps, width, height)
+    return xs, ys, ts, ps
+
+
+def _canonical_dtypes(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
+                      width: int, height: int) -> tuple[np.ndarray, ...]:
+    """``canonical_events`` without the final check of the canonical arrays (the values a
+    conversion could lose are checked here)."""
     if not (0 < width <= 65535 and 0 < height <= 65535):
         raise ConfigError(f"sensor size {width}x{height} is not in 1..65535")
     arrays = [np.asarray(a) for a in (x, y, t, p)]
@@ -139,7 +153,6 @@ def canonical_events(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
         raise EventError(f"t must be integer microseconds, got dtype {arrays[2].dtype}")
     ts = np.ascontiguousarray(arrays[2], dtype=np.int64)
     ps = _check_polarity(arrays[3])
-    check_events(xs, ys, ts, ps, width, height)
     return xs, ys, ts, ps
 
 
@@ -207,10 +220,115 @@ def _tenc_green(age, span, inv_den):  # pragma: no cover - compiled
     return q
 
 
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, check, keep_last,
+          do_acc):  # pragma: no cover - compiled
+    """The window kernel's pass without a voxel grid: latest event and polarity sum per pixel.
+
+    Returns -1, or (``check``) the position of the first bad event, before writing for it.
+    """
+    for i in range(np.uint64(t.size)):
+        # No prefetch here: this loop is short enough for the core to overlap the misses
+        # by itself, and on an idle box a prefetch made it slower (285 -> 232 Mev/s).
+        r = y[i]
+        c = x[i]
+        if check:
+            ti = t[i]
+            if c >= wlim or r >= hlim or p[i] > 1 or ti < prev:
+                return np.int64(i)
+            prev = ti
+        on = p[i] != 0
+        # Time-sorted input: the final write is the latest event (ties: the later).
+        if keep_last:
+            code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
+        if do_acc:
+            count[r, c] += 1 if on else -1
+    return np.int64(-1)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _run_starts(t, t0, scale, denom, bins):  # pragma: no cover - compiled
+    """``starts[b]``: the first event with ``t* >= b`` (``starts[bins]`` = all events).
+
+    ``t*`` is E2VID's ``(B - 1)(t - t0) / dT``, rounded as it rounds, so it never decreases
+    along sorted ``t`` and each bin's run is found by bisection. Kept non-decreasing for any
+    input, so the runs always cover every event once (out-of-order times are caught by the
+    checks the lefts pass makes).
+    """
+    n = np.uint64(t.size)
+    starts = np.empty(bins + 1, dtype=np.uint64)
+    starts[0] = _U0
+    for b in range(1, bins + 1):
+        lo = starts[b - 1]
+        hi = n
+        fb = float(b)
+        while lo < hi:
+            mid = lo + (hi - lo) // np.uint64(2)
+            if scale * float(t[mid] - t0) / denom >= fb:
+                hi = mid
+            else:
+                lo = mid + _U1
+        starts[b] = lo
+    starts[bins] = n
+    return starts
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale, denom, wlim,
+               hlim, prev, check, keep_last, do_acc):  # pragma: no cover - compiled
+    """Left shares of the events ``lo:hi`` (run ``b``) into bin ``b``, checking each event
+    first with ``check``, and the latest event / polarity sum per pixel where asked."""
+    fb = float(b)
+    last = hi - _U1
+    for i in range(lo, hi):
+        ia = min(i + _UAHEAD, last)
+        _prefetch(vox, (b, y[ia], x[ia]))
+        if keep_last:
+            _prefetch(code_of, (y[ia], x[ia]))
+        elif do_acc:
+            _prefetch(count, (y[ia], x[ia]))
+        r = y[i]
+        c = x[i]
+        if check:
+            ti = t[i]
+            if c >= wlim or r >= hlim or p[i] > 1 or ti < prev:
+                return np.int64(i)
+            prev = ti
+        on = p[i] != 0
+        ts = scale * float(t[i] - t0) / denom
+        w = 1.0 - (ts - fb)
+        vox[b, r, c] += w if on else -w
+        if keep_last:
+            code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
+        if do_acc:
+            count[r, c] += 1 if on else -1
+    return np.int64(-1)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vox_rights(x, y, t, p, vox, b, lo, hi, t0, scale, denom):  # pragma: no cover - compiled
+    """Right shares of the events ``lo:hi`` (run ``b - 1``, already checked) into bin ``b``."""
+    fb1 = float(b) - 1.0
+    last = hi - _U1
+    for j in range(lo, hi):
+        ja = min(j + _UAHEAD, last)
+        _prefetch(vox, (b, y[ja], x[ja]))
+        ts = scale * float(t[j] - t0) / denom
+        w = ts - fb1
+        vox[b, y[j], x[j]] += w if p[j] != 0 else -w
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
-                   acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
+                   acc, sae, behi, tenc, vox, sensor_w, sensor_h, check,
+                   t_prev):  # pragma: no cover - compiled
     """Fill the requested outputs from the events of one window (already cut to it).
+
+    With ``check``, every event is checked as it is read (inside the ``sensor_w x sensor_h``
+    sensor, polarity 0/1, times non-decreasing from ``t_prev``) before anything is written
+    for it: that costs a few compares, where a separate checking pass costs a second read of
+    every event from memory. Returns -1, or the position of the first bad event found, in
+    which case the scratch and outputs are left part-filled (the caller resets them).
 
     Per-pixel scratch, left as found: ``code_of`` the latest event as ``2 (t - t_start) + on``
     (-1: none), ``count`` the polarity sum. When both are needed they are interleaved views of
@@ -221,6 +339,10 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
     twice on purpose: a call per pixel costs array refcounting.
     """
     n = t.size
+    un = np.uint64(n)
+    wlim = np.uint64(sensor_w)
+    hlim = np.uint64(sensor_h)
+    prev = t_prev
     height = max(code_of.shape[0], count.shape[0])
     width = max(code_of.shape[1], count.shape[1])
     do_acc = (flags & _ACC) != 0
@@ -229,17 +351,26 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
     # The sparse output pass finds touched pixels through the latest-event record.
     keep_last = need_last or (sparse and do_acc)
     if (flags & _VOX) == 0:
-        for i in range(n):
-            # No prefetch here: this loop is short enough for the core to overlap the misses
-            # by itself, and on an idle box a prefetch made it slower (285 -> 232 Mev/s).
-            r = np.int32(y[i])
-            c = np.int32(x[i])
-            on = p[i] != 0
-            # Time-sorted input: the final write is the latest event (ties: the later).
-            if keep_last:
-                code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
-            if do_acc:
-                count[r, c] += 1 if on else -1
+        # Spelled out per case so that each loop carries only the work it needs: with the
+        # flags tested inside one loop, LLVM keeps them there (acc alone ran 1.5x slower).
+        if check:
+            if keep_last and do_acc:
+                bad = _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, True, True, True)
+            elif keep_last:
+                bad = _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, True, True, False)
+            elif do_acc:
+                bad = _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, True, False, True)
+            else:  # nothing to fill (EROS only): still check
+                bad = _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, True, False,
+                            False)
+            if bad >= 0:
+                return bad
+        elif keep_last and do_acc:
+            _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, False, True, True)
+        elif keep_last:
+            _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, False, True, False)
+        elif do_acc:
+            _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, False, False, True)
     else:
         bins = vox.shape[0]
         if (flags & _ZERO_VOX) != 0 and not sparse:
@@ -253,54 +384,42 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
         # shares only from those with floor(t*) = b - 1; in sorted input both are contiguous
         # runs, so bin by bin "lefts of run b, then rights of run b - 1" is E2VID's order
         # while touching one bin plane at a time. The lefts walk every event once, in order,
-        # so the per-pixel updates of the other representations ride along.
-        i = 0
-        prev_a = 0
-        prev_b = 0
-        for b in range(bins):
-            a = i
-            fb = float(b)
-            while i < n:
-                ts = scale * float(t[i] - t0) / denom
-                if ts >= fb + 1.0:
-                    break
-                ia = min(i + _AHEAD, n - 1)
-                _prefetch(vox, (b, y[ia], x[ia]))
-                if keep_last:
-                    _prefetch(code_of, (y[ia], x[ia]))
-                elif do_acc:
-                    _prefetch(count, (y[ia], x[ia]))
-                r = np.int32(y[i])
-                c = np.int32(x[i])
-                on = p[i] != 0
-                w = 1.0 - (ts - fb)
-                vox[b, r, c] += w if on else -w
-                if keep_last:
-                    code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
-                if do_acc:
-                    count[r, c] += 1 if on else -1
-                i += 1
-            fb1 = fb - 1.0
-            for j in range(prev_a, prev_b):
-                ja = min(j + _AHEAD, prev_b - 1)
-                _prefetch(vox, (b, y[ja], x[ja]))
-                ts = scale * float(t[j] - t0) / denom
-                w = ts - fb1
-                vox[b, np.int32(y[j]), np.int32(x[j])] += w if p[j] != 0 else -w
-            prev_a = a
-            prev_b = i
+        # so the checks and the per-pixel updates of the other representations ride along.
+        starts = _run_starts(t, t0, scale, denom, bins)
+        alone = not (keep_last or do_acc)
+        for b in range(np.uint64(bins)):
+            lo = starts[b]
+            hi = starts[b + 1]
+            p0 = t[lo - _U1] if lo > 0 else t_prev
+            # Literal flags: each loop carries only its own work (voxel alone: 1.05-1.1x).
+            if check and alone:
+                bad = _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale,
+                                 denom, wlim, hlim, p0, True, False, False)
+            elif check:
+                bad = _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale,
+                                 denom, wlim, hlim, p0, True, keep_last, do_acc)
+            elif alone:
+                bad = _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale,
+                                 denom, wlim, hlim, p0, False, False, False)
+            else:
+                bad = _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale,
+                                 denom, wlim, hlim, p0, False, keep_last, do_acc)
+            if bad >= 0:
+                return bad
+            if b > 0:
+                _vox_rights(x, y, t, p, vox, b, starts[b - _U1], lo, t0, scale, denom)
     if not (do_acc or need_last):
-        return
+        return np.int64(-1)
     span_w = t_end - t_start
     fspan = float(span_w)
     inv_den = 1.0 / float(2 * span_w)
     if sparse:
         # Outputs arrive zeroed: visit each touched pixel once (its record is then cleared).
-        for i in range(n):
-            ia = min(i + _AHEAD, n - 1)
+        for i in range(un):
+            ia = min(i + _UAHEAD, un - _U1)
             _prefetch(code_of, (y[ia], x[ia]))
-            r = np.int32(y[i])
-            c = np.int32(x[i])
+            r = y[i]
+            c = x[i]
             code = code_of[r, c]
             if code < 0:
                 continue
@@ -322,9 +441,9 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
                     tenc[r, c, 0] = 255
                     tenc[r, c, 2] = 0
             code_of[r, c] = -1
-        return
-    for r in range(height):
-        for c in range(width):
+        return np.int64(-1)
+    for r in range(np.uint64(height)):
+        for c in range(np.uint64(width)):
             if do_acc:
                 s = count[r, c]
                 acc[r, c] = 1 if s > 0 else (-1 if s < 0 else 0)
@@ -356,14 +475,15 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
                 tenc[r, c, 0] = 0
                 tenc[r, c, 1] = 0
                 tenc[r, c, 2] = 0
+    return np.int64(-1)
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
 def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover - compiled
     """Zero the output pixels these events touched (all voxel bins included)."""
-    for i in range(x.size):
-        r = np.int32(y[i])
-        c = np.int32(x[i])
+    for i in range(np.uint64(x.size)):
+        r = y[i]
+        c = x[i]
         if (flags & _ACC) != 0:
             acc[r, c] = 0
         if (flags & _SAE) != 0:
@@ -375,7 +495,7 @@ def _clear_kernel(x, y, flags, acc, sae, behi, tenc, vox):  # pragma: no cover -
             tenc[r, c, 1] = 0
             tenc[r, c, 2] = 0
         if (flags & _VOX) != 0:
-            for b in range(vox.shape[0]):
+            for b in range(np.uint64(vox.shape[0])):
                 vox[b, r, c] = 0.0
 
 
@@ -427,8 +547,14 @@ class WindowScratch:
         self._count = np.zeros(shape if acc else (0, 0), dtype=dtype)
 
     def render(self, x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
-               t_start: int, t_end: int) -> None:
-        """Fill the buffers from canonical, checked events of exactly one window."""
+               t_start: int, t_end: int, checked: bool = True,
+               t_prev: int = _T_MIN) -> None:
+        """Fill the buffers from canonical events of exactly one window.
+
+        ``checked=False``: the events are checked while they are read (``t_prev``: the time of
+        the event before them) and the first bad one raises :class:`EventError`, the buffers
+        then reset to their state between windows.
+        """
         if t.size >= 2**31:
             raise ConfigError(f"{t.size} events in one window: at most 2**31 - 1 per call")
         # Codes 2 (t - t_start) + on fit int32 for windows under 2**30 us (about 18 minutes).
@@ -447,11 +573,25 @@ class WindowScratch:
         flags = self.flags | (_SPARSE if sparse else 0) | (0 if self._clean else _ZERO_VOX)
         if sparse and self.flags & _ACC and not self._last_needed and self._code.size == 0:
             self._code = np.full((self.height, self.width), -1, dtype=self._count.dtype)
-        _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), flags, self._code,
-                       self._count,
-                       self.acc, self.sae, self.behi, self.tencode, self.voxel)
+        bad = _window_kernel(x, y, t, p, np.int64(t_start), np.int64(t_end), flags, self._code,
+                             self._count, self.acc, self.sae, self.behi, self.tencode,
+                             self.voxel, self.width, self.height, not checked,
+                             np.int64(t_prev))
         self._clean = False
         self._touched = (x, y) if sparse else None
+        if bad >= 0:
+            self._reset()
+            check_events(x, y, t, p, self.width, self.height, t_prev)
+            raise AssertionError(f"window kernel stopped at event {bad}, which checks clean")
+
+    def _reset(self) -> None:
+        """Back to the state between windows after a window was abandoned half-way."""
+        self._code.fill(-1)
+        self._count.fill(0)
+        for a in self.outputs().values():
+            a.fill(0)
+        self._clean = True
+        self._touched = None
 
     @property
     def last(self) -> np.ndarray:
@@ -477,10 +617,21 @@ def window_slice(t: np.ndarray, t_start: int, t_end: int) -> slice:
 
 def _one(name: str, x, y, t, p, width, height, t_start, t_end, bins=5) -> np.ndarray:
     _check_window(t_start, t_end)
-    xs, ys, ts, ps = canonical_events(x, y, t, p, width, height)
+    xs, ys, ts, ps = _canonical_dtypes(x, y, t, p, width, height)
     w = window_slice(ts, t_start, t_end)
+    # The window's events are checked by the kernel as it reads them; the rest here, in
+    # order, so the first bad event of the arrays is the one named.
+    a, b = w.start, w.stop
+    check_events(xs[:a], ys[:a], ts[:a], ps[:a], width, height)
     scratch = WindowScratch(width, height, (name,), bins)
-    scratch.render(xs[w], ys[w], ts[w], ps[w], t_start, t_end)
+    try:
+        scratch.render(xs[w], ys[w], ts[w], ps[w], t_start, t_end, checked=False,
+                       t_prev=int(ts[a - 1]) if a > 0 else _T_MIN)
+    except EventError:
+        check_events(xs, ys, ts, ps, width, height)  # names the event by its global position
+        raise
+    check_events(xs[b:], ys[b:], ts[b:], ps[b:], width, height,
+                 t_prev=int(ts[b - 1]) if b > 0 else _T_MIN, offset=b)
     return getattr(scratch, name)
 
 
