@@ -3,23 +3,33 @@
 rosbags' AnyReader opens the containers (ROS 1 chunks and index, sqlite3, mcap), lists the
 connections and deserializes the few non-event messages; the project's typestore supplies
 the event-camera types that bags without embedded definitions (real ROS 2 bags) lack. Raw
-messages come from the mcap package for mcap files and from a lean loop over rosbags' ROS 1
-chunk index for .bag files (rosbags' own iterator otherwise, e.g. sqlite3). Reader errors are
-re-raised as BagError naming the file and, while iterating, the last good position.
+messages come from the mcap package for mcap files, from rosbags' own iterator for sqlite3,
+and for ROS 1 .bag files from a chunk-at-a-time reader: the message index is read into numpy
+arrays (rosbags builds a Python object per message), and each decompressed chunk's records
+are located and checked by one compiled pass, which hands out *runs*: consecutive messages
+of one topic in one chunk, as offsets into the chunk (``MessageRun``), so per-message work
+can stay out of Python. Reader errors are re-raised as BagError naming the file and, while
+iterating, the last good position.
 """
 
 from __future__ import annotations
 
 import contextlib
-import heapq
 import logging
 import struct
+from collections import defaultdict
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
+import numba
+import numpy as np
 import yaml
 from rosbags.highlevel import AnyReader
+from rosbags.rosbag1 import Reader as Reader1
+from rosbags.rosbag1 import ReaderError as ReaderError1
+from rosbags.rosbag1.reader import IndexData
 
 from mmid.errors import BagError
 from mmid.rosmsgs import typestore
@@ -71,6 +81,19 @@ class Topic:
     count: int
 
 
+class MessageRun(NamedTuple):
+    """Consecutive messages of one topic stored in one ROS 1 chunk, in record-time order."""
+
+    topic: str
+    times: np.ndarray  # record time, ns (int64)
+    data: bytes  # the decompressed chunk
+    starts: np.ndarray  # message j is data[starts[j]:ends[j]] (int64)
+    ends: np.ndarray
+
+    def raw(self, j: int) -> memoryview:
+        return memoryview(self.data)[int(self.starts[j]):int(self.ends[j])]
+
+
 class Bag:
     """An open recording: its topics and a raw message stream."""
 
@@ -108,23 +131,53 @@ class Bag:
                 return []  # rosbags opened it; let rosbags read it
         return []
 
-    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
+    @property
+    def has_runs(self) -> bool:
+        """Whether ``message_runs`` can read this recording (a ROS 1 bag)."""
+        readers = getattr(self.reader, "readers", None)
+        return (self.format == "ros1" and readers is not None and len(readers) == 1
+                and isinstance(readers[0], LeanRos1Reader))
+
+    def message_runs(self, topics: set[str]) -> Iterator[MessageRun]:
+        """The messages of ``topics`` as runs (see MessageRun), in record-time order; ROS 1."""
+        conns = [c for c in self.reader.connections if c.topic in topics]
+        if not conns:
+            return
+        n = 0
+        last = None
+        it = _ros1_runs(self.reader.readers[0], conns)
+        while True:
+            try:
+                run = next(it)
+            except StopIteration:
+                return
+            except Exception as exc:  # rosbags raises several kinds for damaged storage
+                raise self._damaged(exc, n, last) from exc
+            n += len(run.times)
+            last = int(run.times[-1])
+            yield run
+
+    def _damaged(self, exc: Exception, n: int, last: int | None) -> BagError:
+        where = f"after message {n} (record time {last} ns)" if n else "before the first message"
+        return BagError(f"{self.path}: damaged or truncated recording, reading failed "
+                        f"{where}: {type(exc).__name__}: {exc}")
+
+    def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes | memoryview]]:
         """(topic, record time ns, raw bytes) in record-time order, for ``topics``.
 
-        mcap files are read with the mcap package, ROS 1 bags through rosbags' chunk index
-        with a leaner per-message loop (both faster than the generic path); the rest through
-        rosbags' iterator.
+        mcap files are read with the mcap package, ROS 1 bags chunk by chunk (both faster
+        than the generic path); the rest through rosbags' iterator.
         """
+        if self.has_runs:
+            for run in self.message_runs(topics):
+                for j in range(len(run.times)):
+                    yield run.topic, int(run.times[j]), run.raw(j)
+            return
         conns = [c for c in self.reader.connections if c.topic in topics]
         if not conns:
             return
         files = self.mcap_files()
-        if files:
-            it = self._mcap_messages(files, topics)
-        elif self.format == "ros1" and _ros1_fast_ok(self.reader):
-            it = _ros1_messages(self.reader.readers[0], conns)
-        else:
-            it = self._rosbags_messages(conns)
+        it = self._mcap_messages(files, topics) if files else self._rosbags_messages(conns)
         n = 0
         last = None
         while True:
@@ -133,10 +186,7 @@ class Bag:
             except StopIteration:
                 return
             except Exception as exc:  # rosbags raises several kinds for damaged storage
-                where = (f"after message {n} (record time {last} ns)" if n
-                         else "before the first message")
-                raise BagError(f"{self.path}: damaged or truncated recording, reading failed "
-                               f"{where}: {type(exc).__name__}: {exc}") from exc
+                raise self._damaged(exc, n, last) from exc
             topic, t, raw = item
             n += 1
             last = t
@@ -169,6 +219,8 @@ def open_bag(path: Path) -> Iterator[Bag]:
     ros2 = real.suffix != ".bag"
     try:
         reader = AnyReader([real], default_typestore=typestore(ros2))
+        if not ros2:
+            reader.readers = [LeanRos1Reader(real)]  # opened by AnyReader.open()
         reader.open()
     except BagError:
         raise
@@ -182,50 +234,170 @@ def open_bag(path: Path) -> Iterator[Bag]:
             reader.close()
 
 
-_U32 = struct.Struct("<I")
+# ---------------------------------------------------------------------------------------------
+# ROS 1: the index as arrays, chunks scanned by a compiled loop
+
+_INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 
 
-def _ros1_fast_ok(reader: AnyReader) -> bool:
-    """Whether rosbags' ROS 1 reader exposes the index this loop uses (else the generic one)."""
-    readers = getattr(reader, "readers", None)
-    if not readers or len(readers) != 1:
-        return False
-    r1 = readers[0]
-    return all(hasattr(r1, a) for a in ("indexes", "chunks", "bio", "connections"))
+def _header_fields(header: bytes) -> dict[bytes, bytes]:
+    """A ROS 1 record header: ``u32 length, name=value`` fields."""
+    fields, pos = {}, 0
+    while pos + 4 <= len(header):
+        (n,) = struct.unpack_from("<I", header, pos)
+        name, _, value = header[pos + 4:pos + 4 + n].partition(b"=")
+        fields[name] = value
+        pos += 4 + n
+    return fields
 
 
-def _ros1_messages(r1: object, conns: list) -> Iterator[tuple[str, int, memoryview]]:
-    """ROS 1 messages of ``conns`` in record-time order, from rosbags' parsed chunk index.
+class _LazyIndexes(dict):
+    """rosbags' per-connection IndexData lists, built only for a connection rosbags' own
+    iterator reads (that iterator serves none of ingest's ROS 1 reads)."""
 
-    rosbags parses every record header field by field; here a message record is located by
-    the index, its header only checked for op=0x02, and the data handed out as a view into
-    the decompressed chunk.
+    def __init__(self, arrays: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
+        super().__init__()
+        self.arrays = arrays
+
+    def __missing__(self, cid: int) -> list:
+        times, chunks, offsets = self.arrays[cid]
+        entries = [IndexData(int(t), int(c), int(o))
+                   for t, c, o in zip(times, chunks, offsets, strict=True)]
+        self[cid] = entries
+        return entries
+
+
+class LeanRos1Reader(Reader1):
+    """rosbags' ROS 1 reader, its message index read into numpy arrays.
+
+    ``index_arrays[conn id]`` = (record time ns int64, chunk position int64, offset in the
+    chunk uint32), sorted by time (stable, as rosbags sorts its index). rosbags' reader
+    builds and sorts a Python object per message at open: a third of the read cost of a bag
+    of 100 µs event packets.
     """
-    topic_of = {c.id: c.topic for c in conns}
-    streams = [[(e, cid) for e in r1.indexes[cid]] for cid in topic_of]  # type: ignore[attr-defined]
-    if len(streams) == 1:  # one connection: its index is already in time order
-        (cid,) = topic_of
-        entries = ((e, cid) for e in r1.indexes[cid])  # type: ignore[attr-defined]
-    else:
-        entries = heapq.merge(*streams, key=lambda item: item[0].time)
-    chunk_pos, data, chunk = None, b"", memoryview(b"")
-    unpack = _U32.unpack_from
-    for entry, cid in entries:
-        if entry.chunk_pos != chunk_pos:
-            info = r1.chunks[entry.chunk_pos]  # type: ignore[attr-defined]
-            r1.bio.seek(info.datapos)  # type: ignore[attr-defined]
-            raw = r1.bio.read(info.datasize)  # type: ignore[attr-defined]
-            if len(raw) != info.datasize:
-                raise OSError(f"chunk at byte {info.datapos} is cut short")
-            data = bytes(info.decompressor(raw))
-            chunk = memoryview(data)
-            chunk_pos = entry.chunk_pos
-        off = entry.offset
-        (hlen,) = unpack(data, off)
-        if data.find(b"op=\x02", off + 4, off + 4 + hlen) < 0:
-            raise OSError(f"no message record at chunk byte {off} (chunk at {chunk_pos})")
-        start = off + 8 + hlen
-        (dlen,) = unpack(data, start - 4)
-        if start + dlen > len(data):
-            raise OSError(f"message record at chunk byte {off} runs past its chunk")
-        yield topic_of[cid], entry.time, chunk[start:start + dlen]
+
+    def open(self) -> None:
+        self._index_parts: dict[int, list[tuple[int, np.ndarray]]] = defaultdict(list)
+        super().open()
+        arrays = {}
+        for c in self.connections:
+            parts = self._index_parts.get(c.id, [])
+            if parts:
+                e = np.concatenate([a for _, a in parts])
+                times = e["sec"].astype(np.int64) * 1_000_000_000 + e["nsec"]
+                chunks = np.repeat(np.array([p for p, _ in parts], dtype=np.int64),
+                                   [len(a) for _, a in parts])
+                offsets = np.ascontiguousarray(e["offset"])
+                order = np.argsort(times, kind="stable")
+                if (np.diff(order) != 1).any():
+                    times, chunks, offsets = times[order], chunks[order], offsets[order]
+            else:
+                times, chunks = np.zeros(0, np.int64), np.zeros(0, np.int64)
+                offsets = np.zeros(0, np.uint32)
+            arrays[c.id] = (times, chunks, offsets)
+        del self._index_parts
+        self.index_arrays = arrays
+        self.indexes = _LazyIndexes(arrays)
+        self.connections = [type(x)(*x[0:5], len(arrays[x.id][0]), *x[6:])
+                            for x in self.connections]
+
+    def read_index_data(self, pos: int, indexes: dict) -> None:
+        assert self.bio
+        head = self.bio.read(4)
+        (hlen,) = struct.unpack("<I", head) if len(head) == 4 else (None,)
+        header = self.bio.read(hlen or 0)
+        size_raw = self.bio.read(4)
+        if hlen is None or len(header) != hlen or len(size_raw) != 4:
+            raise ReaderError1(f"index data record at byte {pos} is cut short")
+        fields = _header_fields(header)
+        try:
+            ver, conn, count = (struct.unpack("<I", fields[k])[0]
+                                for k in (b"ver", b"conn", b"count"))
+        except (KeyError, struct.error):
+            raise ReaderError1(f"index data record after the chunk at byte {pos} is "
+                               "damaged") from None
+        if ver != 1:
+            raise ReaderError1(f"IDXDATA version {ver} is not supported.")
+        (size,) = struct.unpack("<I", size_raw)
+        data = self.bio.read(size)
+        if size != 12 * count or len(data) != size:
+            raise ReaderError1(f"index data of the chunk at byte {pos} is damaged")
+        self._index_parts[conn].append((pos, np.frombuffer(data, dtype=_INDEX_ENTRY)))
+
+
+@numba.njit(cache=True, nogil=True)
+def _locate_records(data, offsets, starts, ends):  # pragma: no cover
+    """Message records at ``offsets`` of a chunk: each one's data span; stops at the first
+    one that is not a message record or runs past the chunk: (its index, why) or (-1, 0)."""
+    size = data.shape[0]
+    for k in range(offsets.shape[0]):
+        off = np.int64(offsets[k])
+        if off + 4 > size:
+            return k, 1
+        hlen = (np.int64(data[off]) | (np.int64(data[off + 1]) << 8)
+                | (np.int64(data[off + 2]) << 16) | (np.int64(data[off + 3]) << 24))
+        head_end = off + 4 + hlen
+        if head_end + 4 > size:
+            return k, 1
+        found = False
+        for q in range(off + 4, head_end - 3):  # the header holds op=0x02
+            if (data[q] == 111 and data[q + 1] == 112 and data[q + 2] == 61
+                    and data[q + 3] == 2):
+                found = True
+                break
+        if not found:
+            return k, 2
+        dlen = (np.int64(data[head_end]) | (np.int64(data[head_end + 1]) << 8)
+                | (np.int64(data[head_end + 2]) << 16) | (np.int64(data[head_end + 3]) << 24))
+        start = head_end + 4
+        if start + dlen > size:
+            return k, 1
+        starts[k] = start
+        ends[k] = start + dlen
+    return -1, 0
+
+
+def _read_chunk(r1: LeanRos1Reader, chunk_pos: int) -> bytes:
+    info = r1.chunks[chunk_pos]
+    r1.bio.seek(info.datapos)  # type: ignore[union-attr]
+    raw = r1.bio.read(info.datasize)  # type: ignore[union-attr]
+    if len(raw) != info.datasize:
+        raise OSError(f"chunk at byte {info.datapos} is cut short")
+    return bytes(info.decompressor(raw))
+
+
+def _ros1_runs(r1: LeanRos1Reader, conns: list) -> Iterator[MessageRun]:
+    """Runs of ``conns``' messages in record-time order (ties: in ``conns`` order, as a merge
+    of the per-connection indexes gives them)."""
+    parts = [r1.index_arrays[c.id] for c in conns]
+    times = np.concatenate([p[0] for p in parts])
+    chunks = np.concatenate([p[1] for p in parts])
+    offsets = np.concatenate([p[2] for p in parts])
+    which = np.repeat(np.arange(len(conns)), [len(p[0]) for p in parts])
+    if len(conns) > 1:
+        order = np.argsort(times, kind="stable")
+        times, chunks, offsets, which = times[order], chunks[order], offsets[order], which[order]
+    # a new run wherever the chunk or the topic changes
+    cuts = np.flatnonzero((chunks[1:] != chunks[:-1]) | (which[1:] != which[:-1])) + 1
+    bounds = [0, *cuts.tolist(), len(times)]
+    chunk_pos, data, buf = None, b"", np.zeros(0, np.uint8)
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if a == b:
+            continue
+        if chunks[a] != chunk_pos:
+            chunk_pos = int(chunks[a])
+            data = _read_chunk(r1, chunk_pos)
+            buf = np.frombuffer(data, dtype=np.uint8)
+        starts = np.empty(b - a, np.int64)
+        ends = np.empty(b - a, np.int64)
+        bad, why = _locate_records(buf, offsets[a:b], starts, ends)
+        good = b - a if bad < 0 else int(bad)
+        if good:
+            yield MessageRun(conns[which[a]].topic, times[a:a + good], data, starts[:good],
+                             ends[:good])
+        if bad >= 0:
+            off = int(offsets[a + bad])
+            if why == 2:
+                raise OSError(f"no message record at chunk byte {off} (chunk at {chunk_pos})")
+            raise OSError(f"message record at chunk byte {off} runs past its chunk "
+                          f"(chunk at {chunk_pos})")

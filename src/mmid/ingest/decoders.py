@@ -239,13 +239,14 @@ def _u16(b, i):  # pragma: no cover
 
 
 @numba.njit(cache=True, nogil=True)
-def _array_messages_kernel(buf, starts, cdr, head, t, x, y, p):  # pragma: no cover
-    # head[m] = stamp_us, height, width, count, ok (1) -- the fixed layout of
-    # parse_event_array's fast path; ok = 0 where that path would not fit
-    n = 0
-    for m in range(starts.shape[0] - 1):
+def _array_spans_kernel(buf, w0, w1, w2, w3, h0, h1, starts, ends, cdr, head, t, x, y, p, n,
+                        hi):  # pragma: no cover
+    # head[m] = stamp_us, height, width, count, ok (1) of message m = buf[starts[m]:ends[m]]
+    # -- the fixed layout of parse_event_array's fast path; ok = 0 where that path would not
+    # fit. Events go to t/x/y/p from row n on; hi = (max x, max y) so far. Returns the new n.
+    for m in range(starts.shape[0]):
         a = starts[m]
-        end = starts[m + 1]
+        end = ends[m]
         head[m, 4] = 0
         if end - a < 16 or (cdr and buf[a + 1] != 1):
             continue
@@ -266,50 +267,119 @@ def _array_messages_kernel(buf, starts, cdr, head, t, x, y, p):  # pragma: no co
         head[m, 2] = _u32(buf, pos + 4)
         head[m, 3] = count
         head[m, 4] = 1
+        mx = hi[0]
+        my = hi[1]
         if not cdr:
             for k in range(count):
                 e = o + 13 * k
-                t[n + k] = _u32(buf, e + 4) * 1_000_000 + _u32(buf, e + 8) // 1000
-                x[n + k] = _u16(buf, e)
-                y[n + k] = _u16(buf, e + 2)
+                # sec, nsec: u32 at e+4, e+8; x, y: u16 at e, e+2. w_r / h_r are the buffer
+                # viewed from byte r on: one load per field instead of one per byte (a
+                # function per load costs ~50x: the views are passed by value)
+                q = (e >> 2) + 1
+                r = e & 3
+                if r == 0:
+                    sec_k, nsec_k = w0[q], w0[q + 1]
+                elif r == 1:
+                    sec_k, nsec_k = w1[q], w1[q + 1]
+                elif r == 2:
+                    sec_k, nsec_k = w2[q], w2[q + 1]
+                else:
+                    sec_k, nsec_k = w3[q], w3[q + 1]
+                hq = e >> 1
+                if e & 1:
+                    ex, ey = h1[hq], h1[hq + 1]
+                else:
+                    ex, ey = h0[hq], h0[hq + 1]
+                t[n + k] = np.int64(sec_k) * 1_000_000 + np.int64(nsec_k) // 1000
+                x[n + k] = ex
+                y[n + k] = ey
+                mx = max(mx, np.int64(ex))
+                my = max(my, np.int64(ey))
                 p[n + k] = 1 if buf[e + 12] != 0 else 0
         elif count:
             # CDR: the first event packed after the count, the others 16-byte aligned rows
             t[n] = _i32(buf, o + 4) * 1_000_000 + _u32(buf, o + 8) // 1000
             x[n] = _u16(buf, o)
             y[n] = _u16(buf, o + 2)
+            mx = max(mx, np.int64(x[n]))
+            my = max(my, np.int64(y[n]))
             p[n] = 1 if buf[o + 12] != 0 else 0
             for k in range(1, count):
                 e = o + 14 + 16 * (k - 1)
-                t[n + k] = _i32(buf, e + 6) * 1_000_000 + _u32(buf, e + 10) // 1000
-                x[n + k] = _u16(buf, e)
-                y[n + k] = _u16(buf, e + 2)
+                sec_k = np.int64(_u32(buf, e + 6))
+                if sec_k >= 1 << 31:
+                    sec_k -= 1 << 32
+                t[n + k] = sec_k * 1_000_000 + _u32(buf, e + 10) // 1000
+                ex = _u16(buf, e)
+                ey = _u16(buf, e + 2)
+                x[n + k] = ex
+                y[n + k] = ey
+                mx = max(mx, np.int64(ex))
+                my = max(my, np.int64(ey))
                 p[n + k] = 1 if buf[e + 14] != 0 else 0
+        hi[0] = mx
+        hi[1] = my
         n += count
     return n
 
 
-def decode_event_array_messages(raws: list, cdr: bool
-                                ) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
-    """Headers and events of many whole EventArray messages in one compiled pass.
+def _views(buf: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``buf`` (uint8) as u32 arrays starting at bytes 0..3 and u16 arrays at bytes 0..1."""
+    n = len(buf)
+    w = [buf[k:k + max(0, (n - k) // 4 * 4)].view("<u4") for k in range(4)]
+    h = [buf[k:k + max(0, (n - k) // 2 * 2)].view("<u2") for k in range(2)]
+    return (*w, *h)
 
-    Returns (head, columns): ``head[m]`` = (stamp µs, height, width, event count) of message
-    ``m``; or None when some message does not fit the fixed layout (the caller then parses
-    message by message, which names what is wrong).
+
+class ArrayBatch(NamedTuple):
+    """Decoded EventArray messages: ``head[m]`` = (stamp µs, height, width, event count),
+    the events' columns, and their largest x and y (-1 without events)."""
+
+    head: np.ndarray
+    cols: dict[str, np.ndarray]
+    max_x: int
+    max_y: int
+
+
+def decode_event_array_spans(spans: list[tuple[np.ndarray, np.ndarray, np.ndarray]],
+                             cdr: bool) -> ArrayBatch | None:
+    """Headers and events of many whole EventArray messages in one compiled pass each span.
+
+    ``spans``: (buffer uint8, starts, ends): message m of a span is buffer[starts[m]:ends[m]]
+    (a decompressed ROS 1 chunk and its messages' offsets, or joined raw messages). Returns
+    None when some message does not fit the fixed layout (the caller then parses message by
+    message, which names what is wrong).
     """
-    lens = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
-    starts = np.zeros(len(raws) + 1, dtype=np.int64)
-    np.cumsum(lens, out=starts[1:])
-    buf = np.frombuffer(b"".join(raws), dtype=np.uint8)
-    cap = int(starts[-1]) // 13 + 1
-    head = np.zeros((len(raws), 5), dtype=np.int64)
+    nmsg = sum(len(s) for _, s, _ in spans)
+    nbytes = sum(int((e - s).sum()) for _, s, e in spans)
+    cap = nbytes // 13 + 1  # an event takes at least 13 bytes
+    head = np.zeros((nmsg, 5), dtype=np.int64)
     cols = {"t": np.empty(cap, np.int64), "x": np.empty(cap, np.uint16),
             "y": np.empty(cap, np.uint16), "p": np.empty(cap, np.uint8)}
-    n = _array_messages_kernel(buf, starts, cdr, head, cols["t"], cols["x"], cols["y"],
-                               cols["p"])
+    hi = np.full(2, -1, dtype=np.int64)
+    n = m = 0
+    for buf, starts, ends in spans:
+        n = _array_spans_kernel(buf, *_views(buf), starts, ends, cdr, head[m:m + len(starts)],
+                                cols["t"], cols["x"], cols["y"], cols["p"], n, hi)
+        m += len(starts)
     if not head[:, 4].all():
         return None
-    return head[:, :4], {k: v[:n] for k, v in cols.items()}
+    return ArrayBatch(head[:, :4], {k: v[:n] for k, v in cols.items()}, int(hi[0]), int(hi[1]))
+
+
+def joined_span(raws: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Raw messages joined into one span for ``decode_event_array_spans``."""
+    lens = np.fromiter((len(r) for r in raws), dtype=np.int64, count=len(raws))
+    bounds = np.zeros(len(raws) + 1, dtype=np.int64)
+    np.cumsum(lens, out=bounds[1:])
+    return np.frombuffer(b"".join(raws), dtype=np.uint8), bounds[:-1], bounds[1:]
+
+
+def decode_event_array_messages(raws: list, cdr: bool
+                                ) -> tuple[np.ndarray, dict[str, np.ndarray]] | None:
+    """``decode_event_array_spans`` of raw messages: (head, columns) or None."""
+    res = decode_event_array_spans([joined_span(raws)], cdr)
+    return None if res is None else (res.head, res.cols)
 
 
 # ---------------------------------------------------------------------------------------------

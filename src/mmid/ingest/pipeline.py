@@ -14,6 +14,7 @@ import logging
 from pathlib import Path
 
 import cv2
+import numba
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
@@ -21,7 +22,7 @@ import yaml
 
 from mmid.errors import BagError
 from mmid.ingest import decoders as dec
-from mmid.ingest.bagio import Bag, open_bag
+from mmid.ingest.bagio import Bag, MessageRun, open_bag
 from mmid.ingest.report import Repairs, rate_hz
 from mmid.ingest.store import (
     EVENT_SCHEMA,
@@ -48,6 +49,7 @@ log = logging.getLogger(__name__)
 
 DUPLICATE_MEMORY = 16  # recent messages per topic a duplicate is looked for among
 DUPLICATE_BYTES = 8 << 20  # ... holding at most this many bytes of them
+RUN_MIN = 4  # shorter ROS 1 runs (topics interleaved in a chunk) go message by message
 
 
 @functools.cache
@@ -98,14 +100,23 @@ class EventHandler:
         self.size_fixed = size is not None
         self.width, self.height = (int(size[0]), int(size[1])) if size else (0, 0)
         self.encoding: str | None = None
-        self.batch: list = []  # segments (arrays) or payloads (packets)
+        self.batch: list = []  # payloads (packets)
         self.batch_bases: list[int] = []
         self.batch_msgs: list[tuple[int, int, int]] = []  # (message index, record ns, events)
         self.batch_events = 0
-        # event arrays: the batched messages' indices and record times, counts once decoded
-        self.batch_idx: list[int] = []
-        self.batch_trec: list[int] = []
+        # event arrays: whole messages as spans (buffer, starts, ends) of ROS 1 chunks or of
+        # joined raw messages, fed one at a time (raws) or as runs; the batched messages'
+        # indices and record times (arrays once decoded), event counts once decoded
+        self.spans: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
+        self.raws: list = []
+        self.raw_idx: list[int] = []
+        self.raw_trec: list[int] = []
+        self.idx_parts: list[np.ndarray] = []
+        self.trec_parts: list[np.ndarray] = []
+        self.batch_idx = np.zeros(0, dtype=np.int64)
+        self.batch_trec = np.zeros(0, dtype=np.int64)
         self.batch_counts = np.zeros(0, dtype=np.int64)
+        self.batch_hi: tuple[int, int] | None = None  # largest x, y of the batch if known
         self.batch_bytes = 0
         self.array_flush_bytes = opts["decode_batch_events"] * (16 if self.cdr else 13)
         self.messages = 0
@@ -131,9 +142,9 @@ class EventHandler:
         self.messages += 1
         if self.is_array:
             # whole messages are batched; headers and events are parsed in one compiled pass
-            self.batch.append(raw)
-            self.batch_idx.append(i)
-            self.batch_trec.append(t_rec)
+            self.raws.append(raw)
+            self.raw_idx.append(i)
+            self.raw_trec.append(t_rec)
             self.batch_bytes += len(raw)
             if self.batch_bytes >= self.array_flush_bytes:
                 self.flush()
@@ -159,15 +170,52 @@ class EventHandler:
         if self.batch_events >= limit:
             self.flush()
 
+    takes_runs = property(lambda self: self.is_array)
+
+    def feed_run(self, run: MessageRun, i0: int) -> None:
+        """Messages ``i0``.. of the topic as one run: batched as feed() batches them one by
+        one (a batch ends at the same message), with no Python work per message."""
+        buf = np.frombuffer(run.data, dtype=np.uint8)
+        ends_at = np.cumsum(run.ends - run.starts)  # bytes of the run up to each message
+        pos, n = 0, len(ends_at)
+        while pos < n:
+            before = int(ends_at[pos - 1]) if pos else 0
+            # the first message that takes the batch to the flush size ends this part
+            k = int(np.searchsorted(ends_at, self.array_flush_bytes - self.batch_bytes + before))
+            end = min(n, k + 1)
+            self._seal()
+            self.spans.append((buf, run.starts[pos:end], run.ends[pos:end]))
+            self.idx_parts.append(np.arange(i0 + pos, i0 + end, dtype=np.int64))
+            self.trec_parts.append(run.times[pos:end])
+            self.batch_bytes += int(ends_at[end - 1]) - before
+            self.messages += end - pos
+            if self.batch_bytes >= self.array_flush_bytes:
+                self.flush()
+            pos = end
+
+    def _seal(self) -> None:
+        """Messages fed one by one become a span of their own (keeps the batch in order)."""
+        if self.raws:
+            self.spans.append(dec.joined_span(self.raws))
+            self.idx_parts.append(np.array(self.raw_idx, dtype=np.int64))
+            self.trec_parts.append(np.array(self.raw_trec, dtype=np.int64))
+            self.raws, self.raw_idx, self.raw_trec = [], [], []
+
     def _invalid(self, i: int, t_rec: int, exc: Exception) -> str:
         return f"{self.where(i)} (record time {t_rec} ns): not a valid {self.msgtype}: {exc}"
 
     def _decode_arrays(self) -> dict[str, np.ndarray]:
         """Decode the batched event-array messages; checks geometry, counts empty messages."""
-        res = dec.decode_event_array_messages(self.batch, self.cdr)
+        self._seal()
+        self.batch_idx = np.concatenate(self.idx_parts)
+        self.batch_trec = np.concatenate(self.trec_parts)
+        res = dec.decode_event_array_spans(self.spans, self.cdr)
         if res is None:  # some message off the fixed layout: parse one by one (names it)
-            res = self._decode_arrays_one_by_one()
-        head, cols = res
+            head, cols = self._decode_arrays_one_by_one()
+            self.batch_hi = None
+        else:
+            head, cols = res.head, res.cols
+            self.batch_hi = (res.max_x, res.max_y)
         if self.first_stamp_us is None:
             self.first_stamp_us = int(head[0, 0])
         counts = head[:, 3]
@@ -182,18 +230,20 @@ class EventHandler:
             bad = has & ((w != self.width) | (h != self.height))
             if bad.any():
                 j = int(np.argmax(bad))
-                self._geometry(int(w[j]), int(h[j]), self.batch_idx[j])
+                self._geometry(int(w[j]), int(h[j]), int(self.batch_idx[j]))
         return cols
 
     def _decode_arrays_one_by_one(self) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-        head = np.zeros((len(self.batch), 4), dtype=np.int64)
+        raws = [memoryview(buf)[s:e] for buf, starts, ends in self.spans
+                for s, e in zip(starts.tolist(), ends.tolist(), strict=True)]
+        head = np.zeros((len(raws), 4), dtype=np.int64)
         segments: list = []
-        for j, raw in enumerate(self.batch):
-            i = self.batch_idx[j]
+        for j, raw in enumerate(raws):
+            i = int(self.batch_idx[j])
             try:
                 h = dec.parse_event_array(raw, self.cdr)
             except dec.DecodeError as exc:
-                raise BagError(self._invalid(i, self.batch_trec[j], exc)) from None
+                raise BagError(self._invalid(i, int(self.batch_trec[j]), exc)) from None
             self._geometry(h.width, h.height, i)
             head[j] = (h.stamp_us, h.height, h.width, h.count)
             segments.extend(dec.event_array_segments(raw, h, self.cdr))
@@ -227,8 +277,8 @@ class EventHandler:
 
     def _batch_where(self) -> str:
         if self.is_array:
-            i0, r0, i1, r1 = (self.batch_idx[0], self.batch_trec[0], self.batch_idx[-1],
-                              self.batch_trec[-1])
+            i0, r0, i1, r1 = (int(self.batch_idx[0]), int(self.batch_trec[0]),
+                              int(self.batch_idx[-1]), int(self.batch_trec[-1]))
         else:
             (i0, r0, _), (i1, r1, _) = self.batch_msgs[0], self.batch_msgs[-1]
         return (f"{self.bag.path}: topic {self.topic}: messages {i0}..{i1} "
@@ -244,12 +294,12 @@ class EventHandler:
         j = int(np.searchsorted(ends, row, side="right"))  # empty messages hold no row
         if j < len(ends):
             start = int(ends[j] - self.batch_counts[j])
-            return (f"{self.where(self.batch_idx[j])} (record time {self.batch_trec[j]} ns), "
-                    f"event {row - start}")
+            return (f"{self.where(int(self.batch_idx[j]))} (record time "
+                    f"{int(self.batch_trec[j])} ns), event {row - start}")
         return self._batch_where()
 
     def flush(self) -> None:
-        if not (self.batch if self.is_array else self.batch_msgs):
+        if not ((self.spans or self.raws) if self.is_array else self.batch_msgs):
             return
         trig = None
         if self.is_array:
@@ -280,7 +330,8 @@ class EventHandler:
                                              **self._trigger_common)
             self.triggers.add(trig, lambda _row: self._batch_where())
         self.batch, self.batch_bases, self.batch_msgs, self.batch_events = [], [], [], 0
-        self.batch_idx, self.batch_trec, self.batch_bytes = [], [], 0
+        self.spans, self.idx_parts, self.trec_parts, self.batch_bytes = [], [], [], 0
+        self.batch_hi = None
 
     def _evt3_checks(self, before: np.ndarray) -> None:
         delta = self.evt3.counters - before
@@ -298,6 +349,9 @@ class EventHandler:
     def _inside_sensor(self, cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
         if self.width == 0:
             return cols  # no geometry from messages or config: close() refuses the stream
+        hi = self.batch_hi
+        if hi is not None and hi[0] < self.width and hi[1] < self.height:
+            return cols  # the decoder's maxima: nothing outside
         bad = (cols["x"] >= self.width) | (cols["y"] >= self.height)
         if not bad.any():
             return cols
@@ -680,18 +734,19 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
     total = sum(b.topics[t].count for t in wanted)
     progress = Progress(f"ingest {b.path.name}", total=total, logger=log)
     dup_policy = opts["policies"]["duplicates"]
-    since = 0
-    for topic, t_rec, raw in b.messages(wanted):
+    since = [0]
+
+    def one(topic: str, t_rec: int, raw: bytes | memoryview) -> None:
         pt = counts[topic]
         i = pt[0]
         pt[0] = i + 1
         if pt[2] is None:
             pt[2] = t_rec
         pt[3] = t_rec
-        since += 1
-        if since == 256:
-            progress.update(since)
-            since = 0
+        since[0] += 1
+        if since[0] == 256:
+            progress.update(since[0])
+            since[0] = 0
         if recent[topic].seen(raw):
             where = f"{b.path}: topic {topic}: message {i} (record time {t_rec} ns)"
             if dup_policy == "error":
@@ -699,7 +754,7 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
             pt[1] += 1
             name = _stream_of(topic, handlers, split, info_topics, unit_topics)
             repairs.add(name, topic, "duplicate_messages", dup_policy, 1, where)
-            continue
+            return
         h = handlers.get(topic)
         if h is not None:
             h.feed(raw, t_rec, i)
@@ -712,7 +767,32 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
         elif topic in unit_topics:
             msg = b.deserialize(raw, b.topics[topic].msgtype)
             depth_units.setdefault(unit_topics[topic], float(f"{float(msg.data):.7g}"))
-    progress.update(since)
+
+    if b.has_runs:
+        # ROS 1: event-array runs go to their handler whole (nothing per message in Python)
+        # when none of their messages repeats a recent one; anything else message by message,
+        # in the same order, so results and errors are those of the one-by-one loop
+        for run in b.message_runs(wanted):
+            topic = run.topic
+            h = handlers.get(topic)
+            n = len(run.times)
+            if (n >= RUN_MIN and getattr(h, "takes_runs", False)
+                    and recent[topic].take_run(run)):
+                pt = counts[topic]
+                i0 = pt[0]
+                pt[0] = i0 + n
+                if pt[2] is None:
+                    pt[2] = int(run.times[0])
+                pt[3] = int(run.times[-1])
+                progress.update(n)
+                h.feed_run(run, i0)  # type: ignore[union-attr]
+            else:
+                for j in range(n):
+                    one(topic, int(run.times[j]), run.raw(j))
+    else:
+        for topic, t_rec, raw in b.messages(wanted):
+            one(topic, t_rec, raw)
+    progress.update(since[0])
     per_topic = {t: {"messages": c[0], "duplicates": c[1], "t_record_first_ns": c[2],
                      "t_record_last_ns": c[3]} for t, c in counts.items()}
     progress.close()
@@ -739,13 +819,17 @@ class RecentMessages:
         self.by_key: dict[tuple, bytes] = {}  # insertion ordered: oldest first
         self.held = 0
 
-    def seen(self, raw: bytes) -> bool:
+    @staticmethod
+    def _key(raw: bytes | memoryview) -> tuple:
         # a cheap key (size and the first/last bytes); full bytes compared on a key match only
         n = len(raw)
         if n <= 256:  # small: the bytes are the key
-            key: tuple = (n, bytes(raw))
-        else:
-            key = (n, bytes(raw[:64]), bytes(raw[-64:]))
+            return (n, bytes(raw))
+        return (n, bytes(raw[:64]), bytes(raw[-64:]))
+
+    def seen(self, raw: bytes | memoryview) -> bool:
+        n = len(raw)
+        key = self._key(raw)
         by_key = self.by_key
         prev = by_key.get(key)
         if prev is not None:
@@ -761,6 +845,52 @@ class RecentMessages:
             del by_key[old]
             self.held -= old[0]
         return False
+
+    def take_run(self, run: MessageRun) -> bool:
+        """True when no message of ``run`` has the key of a message held before it, so none
+        is a duplicate; the run's messages are then held as seen() one by one would leave
+        them. False (nothing changed): the caller checks the run message by message.
+
+        The messages held before message j are among the DUPLICATE_MEMORY messages before
+        it, so j is compared with those: the keys held now for the run's first ones, a
+        compiled hash of the keys within the run (a hash match only sends the run down the
+        exact path).
+        """
+        n = len(run.times)
+        if _repeats_within(np.frombuffer(run.data, dtype=np.uint8), run.starts, run.ends,
+                           DUPLICATE_MEMORY):
+            return False
+        if any(self._key(run.raw(j)) in self.by_key for j in range(min(n, DUPLICATE_MEMORY))):
+            return False
+        if n >= DUPLICATE_MEMORY:  # what is held then comes from the run alone
+            self.by_key.clear()
+            self.held = 0
+        for j in range(max(0, n - DUPLICATE_MEMORY), n):
+            self.seen(run.raw(j))
+        return True
+
+
+@numba.njit(cache=True, nogil=True)
+def _repeats_within(buf, starts, ends, window):  # pragma: no cover
+    """Whether two messages at most ``window`` apart have the same hash of RecentMessages'
+    key (size, first and last 64 bytes)."""
+    n = starts.shape[0]
+    h = np.empty(n, dtype=np.uint64)
+    for j in range(n):
+        a = starts[j]
+        e = ends[j]
+        size = e - a
+        v = np.uint64(14695981039346656037) ^ np.uint64(size)
+        k = min(size, 64)
+        for q in range(a, a + k):
+            v = (v ^ np.uint64(buf[q])) * np.uint64(1099511628211)
+        for q in range(e - k, e):
+            v = (v ^ np.uint64(buf[q])) * np.uint64(1099511628211)
+        h[j] = v
+        for q in range(max(0, j - window), j):
+            if h[q] == v:
+                return True
+    return False
 
 
 def resolve_ambiguous_streams(b: Bag, plan: Plan) -> None:
