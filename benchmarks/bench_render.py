@@ -45,11 +45,13 @@ ROWS = [  # (representation, implementations)
     ("behi", ["mmid", "numpy", "tonic"]),
     ("tencode", ["mmid", "numpy"]),
     ("voxel", ["mmid", "numpy", "tonic"]),
+    ("voxel, 2 threads", ["mmid", "tonic"]),
     ("eros", ["mmid", "numpy"]),
     ("all six, one pass", ["mmid"]),
 ]
 TONIC_WHAT = {"acc": "to_frame (1 bin)", "behi": "to_frame (1 bin)",
-              "sae": "to_timesurface (1 surface)", "voxel": "to_voxel_grid"}
+              "sae": "to_timesurface (1 surface)", "voxel": "to_voxel_grid",
+              "voxel, 2 threads": "to_voxel_grid (1 thread: numpy has no other)"}
 NUMPY_EROS_EVENTS = 100_000  # a Python loop per event: measured on a slice, rate reported
 
 
@@ -193,6 +195,9 @@ def prepare(impl: str, rep: str, events: tuple[np.ndarray, ...]):
                 s = R.ErosSurface(W, H)
                 s.update(xx, yy)
                 return s.frame()
+        elif rep == "voxel, 2 threads":
+            def run(xx, yy, tt, pp):
+                return R.voxel_grid(xx, yy, tt, pp, W, H, 0, SPAN_US, threads=2)
         elif rep == "all six, one pass":
             def run(xx, yy, tt, pp):
                 xs, ys, ts, ps = R.canonical_events(xx, yy, tt, pp, W, H)
@@ -378,7 +383,8 @@ def main() -> None:
     for rep, impls in ROWS:
         common = ["--events", str(a.events), "--scene", a.scene,
                   *(["--baseline", a.baseline] if a.baseline else [])]
-        timed = [*impls[:1], *(["before"] if a.baseline else []), *impls[1:]]
+        with_before = a.baseline and "threads" not in rep  # the old code had one thread
+        timed = [*impls[:1], *(["before"] if with_before else []), *impls[1:]]
         res = child([*common, "--child-time", rep, *timed])
         for i in impls:
             res[i].update(child([*common, "--child-mem", i, rep]))

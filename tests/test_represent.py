@@ -138,6 +138,36 @@ def test_voxel_grid_is_e2vid(ev, bins):
     assert np.array_equal(got, want)  # bit for bit, accumulation order included
 
 
+@settings(max_examples=40, deadline=None)
+@given(event_sets(), st.integers(1, 6), st.integers(2, 4))
+def test_voxel_grid_on_threads_is_bit_identical(ev, bins, threads):
+    x, y, t, p, on, width, height, t_start, t_end = ev
+    inside = (t >= t_start) & (t < t_end)
+    old = R.PARALLEL_MIN_EVENTS
+    R.PARALLEL_MIN_EVENTS = 1  # every window goes to the threads
+    try:
+        got = R.voxel_grid(x, y, t, p, width, height, t_start, t_end, bins=bins,
+                           threads=threads)
+    finally:
+        R.PARALLEL_MIN_EVENTS = old
+    if not inside.any():
+        assert not got.any()
+        return
+    want = e2vid_voxel(x[inside], y[inside], t[inside], on[inside], bins, width, height)
+    assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("where", [10, 400, 900])
+def test_voxel_grid_on_threads_names_the_first_bad_event(where, monkeypatch):
+    monkeypatch.setattr(R, "PARALLEL_MIN_EVENTS", 1)
+    n = 1000
+    x = np.zeros(n, np.uint16)
+    t = np.arange(n, dtype=np.int64)
+    x[[where, where + 50]] = 9
+    with pytest.raises(R.EventError, match=f"event {where}: x=9 is outside"):
+        R.voxel_grid(x, x * 0, t, t % 2, 8, 4, 200, 800, threads=2)
+
+
 def test_voxel_grid_bilinear_weights_by_hand():
     # t* = 4 (t - 0) / 8: the event at t=3 has t* = 1.5, half in bin 1, half in bin 2.
     x = np.array([0, 1, 0], np.uint16)

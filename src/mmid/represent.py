@@ -670,9 +670,93 @@ def tencode(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
 
 
 def voxel_grid(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray,
-               width: int, height: int, t_start: int, t_end: int, bins: int = 5) -> np.ndarray:
-    """E2VID/E2Depth voxel grid of the window's events: float32 (bins, H, W), not normalized."""
-    return _one("voxel", x, y, t, p, width, height, t_start, t_end, bins)
+               width: int, height: int, t_start: int, t_end: int, bins: int = 5,
+               threads: int = 1) -> np.ndarray:
+    """E2VID/E2Depth voxel grid of the window's events: float32 (bins, H, W), not normalized.
+
+    ``threads > 1`` fills the bin planes on that many threads (windows of at least
+    ``PARALLEL_MIN_EVENTS`` events): each plane is still summed in E2VID's order by one
+    thread, so the grid is bit-identical to the single-threaded one.
+    """
+    if threads < 1:
+        raise ConfigError(f"threads={threads!r} must be at least 1")
+    if threads == 1 or bins < 2:
+        return _one("voxel", x, y, t, p, width, height, t_start, t_end, bins)
+    _check_window(t_start, t_end)
+    xs, ys, ts, ps = _canonical_dtypes(x, y, t, p, width, height)
+    w = window_slice(ts, t_start, t_end)
+    if w.stop - w.start < PARALLEL_MIN_EVENTS:
+        return _one("voxel", xs, ys, ts, ps, width, height, t_start, t_end, bins)
+    _check_parallel(xs, ys, ts, ps, width, height, threads)
+    return _voxel_parallel(xs[w], ys[w], ts[w], ps[w], width, height, bins, threads)
+
+
+# Below this many events a window is not worth handing to threads.
+PARALLEL_MIN_EVENTS = 1 << 20
+_POOL: dict[int, object] = {}
+
+
+def _pool(threads: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if threads not in _POOL:
+        _POOL[threads] = ThreadPoolExecutor(threads, thread_name_prefix="mmid-voxel")
+    return _POOL[threads]
+
+
+def _check_parallel(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, width: int,
+                    height: int, threads: int) -> None:
+    """``check_events`` on ``threads`` slices at once (the kernel releases the GIL)."""
+    n = t.size
+    cuts = [n * k // threads for k in range(threads + 1)]
+    jobs = [_pool(threads).submit(_check_kernel, x[a:b], y[a:b], t[a:b], p[a:b], width, height,
+                                  int(t[a - 1]) if a > 0 else _T_MIN)
+            for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    if any(job.result()[0] != 0 for job in jobs):
+        check_events(x, y, t, p, width, height)  # names the first bad event
+
+
+def _voxel_parallel(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, width: int,
+                    height: int, bins: int, threads: int) -> np.ndarray:
+    """The voxel grid of one window's checked events, its planes shared among threads.
+
+    Plane b takes the left shares of run b and the right shares of run b - 1; planes go to
+    the least loaded thread, largest first, so the threads finish close together.
+    """
+    vox = np.zeros((bins, height, width), dtype=np.float32)
+    n = t.size
+    t0 = t[0]
+    span = int(t[n - 1] - t0)
+    denom = float(span) if span != 0 else 1.0
+    scale = float(bins - 1)
+    starts = _run_starts(t, t0, scale, denom, bins)
+    runs = np.diff(starts.astype(np.int64))
+    work = runs + np.concatenate([[0], runs[:-1]])
+    loads = [0] * threads
+    planes: list[list[int]] = [[] for _ in range(threads)]
+    for b in sorted(range(bins), key=lambda b: (-int(work[b]), b)):
+        k = loads.index(min(loads))
+        planes[k].append(b)
+        loads[k] += int(work[b])
+    jobs = [_pool(threads).submit(_vox_planes, x, y, t, p, vox, starts,
+                                  np.array(sorted(bs), dtype=np.uint64), t0, scale, denom)
+            for bs in planes if bs]
+    for job in jobs:
+        job.result()
+    return vox
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False)
+def _vox_planes(x, y, t, p, vox, starts, planes, t0, scale, denom):  # pragma: no cover
+    """Fill the voxel-grid planes ``planes`` (each alone, in E2VID's order)."""
+    for k in range(planes.size):
+        b = planes[k]
+        lo = starts[b]
+        hi = starts[b + _U1]
+        _vox_lefts(x, y, t, p, np.int64(0), vox, vox[0], vox[0], b, lo, hi, t0, scale, denom,
+                   _U0, _U0, np.int64(0), False, False, False)
+        if b > 0:
+            _vox_rights(x, y, t, p, vox, b, starts[b - _U1], lo, t0, scale, denom)
 
 
 def normalize_voxel_grid(grid: np.ndarray) -> np.ndarray:
