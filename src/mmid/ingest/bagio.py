@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import logging
+import mmap
 import struct
 from collections import defaultdict
 from collections.abc import Iterator
@@ -29,7 +30,7 @@ import yaml
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as ReaderError1
-from rosbags.rosbag1.reader import IndexData
+from rosbags.rosbag1.reader import IndexData, decompressors
 
 from mmid.errors import BagError
 from mmid.rosmsgs import typestore
@@ -86,7 +87,7 @@ class MessageRun(NamedTuple):
 
     topic: str
     times: np.ndarray  # record time, ns (int64)
-    data: bytes  # the decompressed chunk
+    data: bytes | memoryview  # the decompressed chunk
     starts: np.ndarray  # message j is data[starts[j]:ends[j]] (int64)
     ends: np.ndarray
 
@@ -296,10 +297,19 @@ class LeanRos1Reader(Reader1):
                 offsets = np.zeros(0, np.uint32)
             arrays[c.id] = (times, chunks, offsets)
         del self._index_parts
+        # uncompressed chunks are read in place, no copy (and madvise reads ahead)
+        self.map = mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ)  # type: ignore[union-attr]
+        with contextlib.suppress(AttributeError, OSError):
+            self.map.madvise(mmap.MADV_SEQUENTIAL)
         self.index_arrays = arrays
         self.indexes = _LazyIndexes(arrays)
         self.connections = [type(x)(*x[0:5], len(arrays[x.id][0]), *x[6:])
                             for x in self.connections]
+
+    def close(self) -> None:
+        super().close()
+        with contextlib.suppress(AttributeError, BufferError):  # views left: closed when freed
+            self.map.close()
 
     def read_index_data(self, pos: int, indexes: dict) -> None:
         assert self.bio
@@ -357,13 +367,14 @@ def _locate_records(data, offsets, starts, ends):  # pragma: no cover
     return -1, 0
 
 
-def _read_chunk(r1: LeanRos1Reader, chunk_pos: int) -> bytes:
+def _read_chunk(r1: LeanRos1Reader, chunk_pos: int) -> bytes | memoryview:
     info = r1.chunks[chunk_pos]
-    r1.bio.seek(info.datapos)  # type: ignore[union-attr]
-    raw = r1.bio.read(info.datasize)  # type: ignore[union-attr]
+    raw = memoryview(r1.map)[info.datapos:info.datapos + info.datasize]
     if len(raw) != info.datasize:
         raise OSError(f"chunk at byte {info.datapos} is cut short")
-    return bytes(info.decompressor(raw))
+    if info.decompressor is decompressors["none"]:
+        return raw
+    return bytes(info.decompressor(bytes(raw)))
 
 
 def _ros1_runs(r1: LeanRos1Reader, conns: list) -> Iterator[MessageRun]:

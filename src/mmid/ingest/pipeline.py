@@ -860,8 +860,10 @@ class RecentMessages:
         if _repeats_within(np.frombuffer(run.data, dtype=np.uint8), run.starts, run.ends,
                            DUPLICATE_MEMORY):
             return False
-        if any(self._key(run.raw(j)) in self.by_key for j in range(min(n, DUPLICATE_MEMORY))):
-            return False
+        sizes = {k[0] for k in self.by_key}  # a key starts with the size: most runs stop here
+        for j in range(min(n, DUPLICATE_MEMORY)):
+            if int(run.ends[j] - run.starts[j]) in sizes and self._key(run.raw(j)) in self.by_key:
+                return False
         if n >= DUPLICATE_MEMORY:  # what is held then comes from the run alone
             self.by_key.clear()
             self.held = 0
@@ -872,20 +874,19 @@ class RecentMessages:
 
 @numba.njit(cache=True, nogil=True)
 def _repeats_within(buf, starts, ends, window):  # pragma: no cover
-    """Whether two messages at most ``window`` apart have the same hash of RecentMessages'
-    key (size, first and last 64 bytes)."""
+    """Whether two messages at most ``window`` apart have the same hash of (size, first 16
+    and last 16 bytes): a function of RecentMessages' key (size, first and last 64 bytes),
+    so equal keys always match; a match of different keys only costs the exact path."""
     n = starts.shape[0]
     h = np.empty(n, dtype=np.uint64)
     for j in range(n):
         a = starts[j]
         e = ends[j]
         size = e - a
-        v = np.uint64(14695981039346656037) ^ np.uint64(size)
-        k = min(size, 64)
-        for q in range(a, a + k):
-            v = (v ^ np.uint64(buf[q])) * np.uint64(1099511628211)
-        for q in range(e - k, e):
-            v = (v ^ np.uint64(buf[q])) * np.uint64(1099511628211)
+        v = np.uint64(size) * np.uint64(0x9E3779B97F4A7C15)
+        k = min(size, 16)
+        for q in range(k):
+            v = v * np.uint64(31) + np.uint64(buf[a + q]) + (np.uint64(buf[e - k + q]) << 8)
         h[j] = v
         for q in range(max(0, j - window), j):
             if h[q] == v:
