@@ -220,6 +220,41 @@ def _tenc_green(age, span, inv_den):  # pragma: no cover - compiled
     return q
 
 
+# Events are checked a block at a time, in a loop with no early exit that the compiler
+# vectorizes, then filled in from cache: cheaper than a check per event in the fill loop.
+_BLOCK = np.uint64(256)
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _block_bad(x, y, t, p, lo, hi, wlim, hlim, prev):  # pragma: no cover - compiled
+    """Whether any of the events ``lo:hi`` (lo < hi) is outside the sensor, has a polarity
+    above 1 or goes back in time (``prev``: the time of the event before ``lo``)."""
+    mx = np.uint16(0)
+    my = np.uint16(0)
+    mp = np.uint8(0)
+    for i in range(lo, hi):
+        xi = x[i]
+        yi = y[i]
+        pi = p[i]
+        mx = xi if xi > mx else mx
+        my = yi if yi > my else my
+        mp = pi if pi > mp else mp
+    back = t[lo] < prev
+    for i in range(lo + _U1, hi):
+        back |= t[i] < t[i - _U1]
+    return back or np.uint64(mx) >= wlim or np.uint64(my) >= hlim or mp > 1
+
+
+@numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
+def _first_bad(x, y, t, p, lo, hi, wlim, hlim, prev):  # pragma: no cover - compiled
+    """The position of the first bad event of ``lo:hi``, or -1."""
+    for i in range(lo, hi):
+        if x[i] >= wlim or y[i] >= hlim or p[i] > 1 or t[i] < prev:
+            return np.int64(i)
+        prev = t[i]
+    return np.int64(-1)
+
+
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
 def _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, check, keep_last,
           do_acc):  # pragma: no cover - compiled
@@ -227,22 +262,26 @@ def _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, check, keep_las
 
     Returns -1, or (``check``) the position of the first bad event, before writing for it.
     """
-    for i in range(np.uint64(t.size)):
-        # No prefetch here: this loop is short enough for the core to overlap the misses
-        # by itself, and on an idle box a prefetch made it slower (285 -> 232 Mev/s).
-        r = y[i]
-        c = x[i]
+    n = np.uint64(t.size)
+    lo = _U0
+    while lo < n:
+        hi = min(lo + _BLOCK, n)
         if check:
-            ti = t[i]
-            if c >= wlim or r >= hlim or p[i] > 1 or ti < prev:
-                return np.int64(i)
-            prev = ti
-        on = p[i] != 0
-        # Time-sorted input: the final write is the latest event (ties: the later).
-        if keep_last:
-            code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
-        if do_acc:
-            count[r, c] += 1 if on else -1
+            if _block_bad(x, y, t, p, lo, hi, wlim, hlim, prev):
+                return _first_bad(x, y, t, p, lo, hi, wlim, hlim, prev)
+            prev = t[hi - _U1]
+        for i in range(lo, hi):
+            # No prefetch here: this loop is short enough for the core to overlap the misses
+            # by itself, and on an idle box a prefetch made it slower (285 -> 232 Mev/s).
+            r = y[i]
+            c = x[i]
+            on = p[i] != 0
+            # Time-sorted input: the final write is the latest event (ties: the later).
+            if keep_last:
+                code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
+            if do_acc:
+                count[r, c] += 1 if on else -1
+        lo = hi
     return np.int64(-1)
 
 
@@ -280,28 +319,31 @@ def _vox_lefts(x, y, t, p, t_start, vox, code_of, count, b, lo, hi, t0, scale, d
     first with ``check``, and the latest event / polarity sum per pixel where asked."""
     fb = float(b)
     last = hi - _U1
-    for i in range(lo, hi):
-        ia = min(i + _UAHEAD, last)
-        _prefetch(vox, (b, y[ia], x[ia]))
-        if keep_last:
-            _prefetch(code_of, (y[ia], x[ia]))
-        elif do_acc:
-            _prefetch(count, (y[ia], x[ia]))
-        r = y[i]
-        c = x[i]
+    b0 = lo
+    while b0 < hi:
+        b1 = min(b0 + _BLOCK, hi)
         if check:
-            ti = t[i]
-            if c >= wlim or r >= hlim or p[i] > 1 or ti < prev:
-                return np.int64(i)
-            prev = ti
-        on = p[i] != 0
-        ts = scale * float(t[i] - t0) / denom
-        w = 1.0 - (ts - fb)
-        vox[b, r, c] += w if on else -w
-        if keep_last:
-            code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
-        if do_acc:
-            count[r, c] += 1 if on else -1
+            if _block_bad(x, y, t, p, b0, b1, wlim, hlim, prev):
+                return _first_bad(x, y, t, p, b0, b1, wlim, hlim, prev)
+            prev = t[b1 - _U1]
+        for i in range(b0, b1):
+            ia = min(i + _UAHEAD, last)
+            _prefetch(vox, (b, y[ia], x[ia]))
+            if keep_last:
+                _prefetch(code_of, (y[ia], x[ia]))
+            elif do_acc:
+                _prefetch(count, (y[ia], x[ia]))
+            r = y[i]
+            c = x[i]
+            on = p[i] != 0
+            ts = scale * float(t[i] - t0) / denom
+            w = 1.0 - (ts - fb)
+            vox[b, r, c] += w if on else -w
+            if keep_last:
+                code_of[r, c] = 2 * (t[i] - t_start) + (1 if on else 0)
+            if do_acc:
+                count[r, c] += 1 if on else -1
+        b0 = b1
     return np.int64(-1)
 
 
