@@ -197,3 +197,40 @@ def test_libcaer_cmp_matches_reference():
     got = list(zip(cols["t"].tolist(), cols["x"].tolist(), cols["y"].tolist(), cols["p"].tolist(),
                    strict=True))
     assert got == _caer_reference(payloads, bases)
+
+
+@pytest.mark.parametrize("ros2", [False, True])
+def test_span_decoder_reads_messages_in_place_at_any_alignment(ros2):
+    # messages inside bigger buffers (a ROS 1 chunk: record headers between them), at every
+    # byte offset modulo 4: the decoder's word views must land on each field
+    ts = store(ros2)
+    rng = np.random.default_rng(5)
+    mt = "prophesee_event_msgs/msg/EventArray"
+    spans, raws = [], []
+    for _ in range(2):
+        parts, starts, ends, pos = [], [], [], 0
+        for n in (5, 0, 1, 64, 7, 300, 2):
+            gap = bytes(int(rng.integers(0, 9)))
+            t = np.sort(rng.integers(0, 10**12, n))
+            msg = event_array(ts, "prophesee_event_msgs", t, rng.integers(0, 1280, n),
+                              rng.integers(0, 720, n), rng.integers(0, 2, n), 1280, 720)
+            raw = ts.serialize_cdr(msg, mt) if ros2 else ts.serialize_ros1(msg, mt)
+            parts += [gap, raw]
+            starts.append(pos + len(gap))
+            ends.append(pos + len(gap) + len(raw))
+            pos = ends[-1]
+            raws.append(raw)
+        spans.append((np.frombuffer(b"".join(parts), np.uint8), np.array(starts), np.array(ends)))
+    assert {int(s) % 4 for _, st, _ in spans for s in st} == {0, 1, 2, 3}
+    res = dec.decode_event_array_spans(spans, ros2)
+    head, cols = dec.decode_event_array_messages(raws, ros2)  # joined: the reference layout
+    segments = []
+    for raw in raws:
+        segments += dec.event_array_segments(raw, dec.parse_event_array(raw, ros2), ros2)
+    ref = dec.decode_event_array_batch(segments, ros2)
+    assert (res.head == head).all()
+    for c in "txyp":
+        assert res.cols[c].tolist() == cols[c].tolist() == ref[c].tolist()
+    assert (res.max_x, res.max_y) == (int(ref["x"].max()), int(ref["y"].max()))
+    assert dec.decode_event_array_spans([(spans[0][0], spans[0][1][:1], spans[0][1][:1])],
+                                        ros2) is None  # an empty span is no message

@@ -278,16 +278,19 @@ def test_inspect_reports_span_rates_and_plan(tmp_path):
 
 @pytest.mark.parametrize("compression", [None, "lz4", "bz2"])
 def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path, compression):
+    from rosbags.highlevel import AnyReader
+
     from mmid.ingest.bagio import open_bag
+    from mmid.rosmsgs import typestore
 
     bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True, compression=compression)
-    with open_bag(bag) as b:
+    with open_bag(bag) as b, AnyReader([bag], default_typestore=typestore(False)) as r:
         topics = set(b.topics)
         fast = [(t, ts, bytes(raw)) for t, ts, raw in b.messages(topics)]
-        conns = [c for c in b.reader.connections if c.topic in topics]
-        generic = [(t, ts, bytes(raw)) for t, ts, raw in b._rosbags_messages(conns)]
+        conns = [c for c in r.connections if c.topic in topics]  # rosbags' own reader
+        generic = [(c.topic, ts, bytes(raw)) for c, ts, raw in r.messages(connections=conns)]
     assert len(fast) == len(generic) > 300
-    assert sorted(fast) == sorted(generic)
+    assert fast == generic  # the same order too
     assert [m[1] for m in fast] == sorted(m[1] for m in fast)  # record-time order
 
 

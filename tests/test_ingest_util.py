@@ -84,15 +84,18 @@ def camera_info(ts, width: int, height: int, stamp_us: int = 0):
 
 
 def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]],
-              compression: str | None = None) -> Path:
+              compression: str | None = None, chunk_bytes: int | None = None) -> Path:
     """messages: (topic, msgtype, record time ns, message object | raw bytes). fmt ros1/mcap/db3;
-    ``compression`` (ROS 1 only): None, 'lz4' or 'bz2' chunks."""
+    ``compression`` (ROS 1 only): None, 'lz4' or 'bz2' chunks; ``chunk_bytes`` (ROS 1): the
+    chunk size (rosbags' default 1 MiB)."""
     ros2 = fmt != "ros1"
     ts = store(ros2)
     if fmt == "ros1":
         w = Writer1(path)
         if compression:
             w.set_compression(Writer1.CompressionFormat[compression.upper()])
+        if chunk_bytes:
+            w.chunk_threshold = chunk_bytes
     else:
         plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
         w = Writer2(path, version=9, storage_plugin=plugin)
