@@ -3,7 +3,9 @@
     .venv/bin/python benchmarks/bench_render.py [--events N] [--scene S] [--stream]
 
 For every representation: mmid (numba), a plain numpy version written here, and tonic where
-tonic has an equivalent (frame, time surface, voxel grid). 10M events at 1280x720 over one
+tonic has an equivalent (frame, time surface, voxel grid). The voxel grid is also timed with
+``threads=2`` (this machine's two cores; tonic's numpy code has one thread, and its figure
+in that row is its own single-threaded one, timed again in the same turns). 10M events at 1280x720 over one
 second by default, from sweeping edges (``--scene edges``) or uniform over the sensor
 (``--scene uniform``, the worst case for caches). Each row's times come from one child
 process that builds the events once (every implementation gets the same arrays), warms up
