@@ -14,9 +14,10 @@ each case runs, in a fresh subprocess each:
 
 Once-per-process costs (imports, typestores, loading the numba kernels) are paid before the
 clock starts. Each rate is given per second of wall time and per CPU-second of the process;
-the ``2-core bound`` divides the events by the larger of the reading/decoding thread's and
-the Parquet writer threads' CPU time: what two otherwise idle cores would reach with the two
-overlapping fully (the box this runs on is shared, so wall rates mostly measure the load).
+the ``2-core bound`` divides the events by the larger of the reading/decoding thread's CPU
+time and half the process's (the Parquet row groups are encoded on two threads): what two
+otherwise idle cores would reach with everything overlapping fully (the box this runs on is
+shared, so under load wall rates mostly measure the load).
 
 Cases: ROS 1 dvs_msgs/EventArray with 50k events a message; ROS 1 prophesee_event_msgs
 EventArray in 100 µs packets at 10 Mev/s (a fast head turn: 1000 events a packet) and at the
@@ -156,6 +157,12 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
     dec.decode_event_array_batch([bytes(13)], False)
     if hasattr(store, "_scan_times"):
         store._scan_times(np.zeros(1, np.int64), 0, 0)
+    from mmid.ingest import bagio, pipeline
+
+    if hasattr(bagio, "_locate_records"):
+        one = np.zeros(1, np.int64)
+        bagio._locate_records(np.zeros(8, np.uint8), np.zeros(1, np.uint32), one, one)
+        pipeline._repeats_within(np.zeros(8, np.uint8), one, one, 16)
     t_start = time.perf_counter()
     cpu_start = time.process_time()  # all threads of the process
     main_start = time.thread_time()  # this (the reading and decoding) thread only
@@ -189,6 +196,17 @@ def _decode_only(bag: Path) -> int:
         cdr = b.ros2
         evt3 = dec.Evt3Decoder()
         batch, events = [], 0
+        if getattr(b, "has_runs", False) and not msgtype.endswith("EventPacket"):
+            # ROS 1 event arrays, as ingest reads them: whole chunks' runs, decoded in place
+            for run in b.message_runs({topic}):
+                batch.append((np.frombuffer(run.data, np.uint8), run.starts, run.ends))
+                events += int((run.ends - run.starts).sum()) // 13
+                if events >= 262_144:
+                    n += len(dec.decode_event_array_spans(batch, cdr).cols["t"])
+                    batch, events = [], 0
+            if batch:
+                n += len(dec.decode_event_array_spans(batch, cdr).cols["t"])
+            return n
         for _, _, raw in b.messages({topic}):
             if msgtype.endswith("EventPacket"):
                 h = dec.parse_packet(raw, cdr)
@@ -340,9 +358,9 @@ def main() -> None:
 
 
 def _bound(res: dict) -> float:
-    """Mev/s on two idle cores if reading/decoding and Parquet writing overlap fully."""
-    main = res["main_cpu_seconds"]
-    return res["events"] / max(main, res["cpu_seconds"] - main) / 1e6
+    """Mev/s on two idle cores if reading/decoding and Parquet writing overlap fully: the
+    reading thread is serial, the rest (row groups on two writer threads) spreads."""
+    return res["events"] / max(res["main_cpu_seconds"], res["cpu_seconds"] / 2) / 1e6
 
 
 def _remove(p: Path) -> None:

@@ -238,6 +238,11 @@ def open_bag(path: Path) -> Iterator[Bag]:
 # ---------------------------------------------------------------------------------------------
 # ROS 1: the index as arrays, chunks scanned by a compiled loop
 
+# chunks are read in place from a memory map; the pages more than this far behind the chunk
+# being read are unmapped (the messages a decode batch or the duplicate check still holds
+# lie within it, or are faulted in again)
+RELEASE_LAG = 32 << 20
+
 _INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
 
 
@@ -301,10 +306,21 @@ class LeanRos1Reader(Reader1):
         self.map = mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ)  # type: ignore[union-attr]
         with contextlib.suppress(AttributeError, OSError):
             self.map.madvise(mmap.MADV_SEQUENTIAL)
+        self.released = 0
         self.index_arrays = arrays
         self.indexes = _LazyIndexes(arrays)
         self.connections = [type(x)(*x[0:5], len(arrays[x.id][0]), *x[6:])
                             for x in self.connections]
+
+    def release_before(self, pos: int) -> None:
+        """Unmap the bag's pages before byte ``pos`` (they stay valid: a later read faults
+        them in again from the page cache), so resident memory does not grow with the bag."""
+        end = pos - pos % mmap.PAGESIZE
+        if end - self.released < RELEASE_LAG // 2:
+            return
+        with contextlib.suppress(AttributeError, OSError, ValueError):
+            self.map.madvise(mmap.MADV_DONTNEED, 0, end)
+        self.released = end
 
     def close(self) -> None:
         super().close()
@@ -398,6 +414,7 @@ def _ros1_runs(r1: LeanRos1Reader, conns: list) -> Iterator[MessageRun]:
         if chunks[a] != chunk_pos:
             chunk_pos = int(chunks[a])
             data = _read_chunk(r1, chunk_pos)
+            r1.release_before(r1.chunks[chunk_pos].datapos - RELEASE_LAG)
             buf = np.frombuffer(data, dtype=np.uint8)
         starts = np.empty(b - a, np.int64)
         ends = np.empty(b - a, np.int64)
