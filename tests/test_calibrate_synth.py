@@ -15,7 +15,7 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import ndimage
 
-from mmid.calibrate import depth_edges, run_calibrate
+from mmid.calibrate import depth_edges, rotation_between_rays, run_calibrate
 from mmid.reproject import run_reproject
 from mmid.rig import load_rig, rotation_angle_deg
 
@@ -89,11 +89,29 @@ def _edge_error_px(rec, cam, t_est):
     return float(np.mean(np.concatenate(errs)))
 
 
+def _rotation_only_floor_deg(rec, cam, t_prior):
+    """Rotation error of the best rotation-only correction of the prior: the rotation that
+    best maps the depth points seen with the prior onto the truth (Kabsch over every third
+    depth frame). A perturbed translation the estimate cannot see leaves about t/z of it."""
+    dcam, t_ref_depth, t_true = (rec.cameras["d435i_depth"], rec.T_rig_sensor["d435i_depth"],
+                                 rec.T_cam_ref(cam))
+    a, b = [], []
+    for d_mm in rec.frames["d435i_depth"].images[::3]:
+        d = d_mm.astype(np.float64) * 0.001
+        p = dcam.rays()[d > 0] * d[d > 0, None] @ t_ref_depth[:3, :3].T + t_ref_depth[:3, 3]
+        a.append(p @ t_prior[:3, :3].T + t_prior[:3, 3])
+        b.append(p @ t_true[:3, :3].T + t_true[:3, 3])
+    r = rotation_between_rays(np.concatenate(a), np.concatenate(b))
+    return rotation_angle_deg(r @ t_prior[:3, :3] @ t_true[:3, :3].T)
+
+
 # Issue 4's targets: rotation error <= 0.1 deg, depth-edge reprojection error <= 0.5 px (DAVIS)
-# and <= 1 px (EVK4). The EVK4 meets its edge target but not yet the rotation one on this clip
-# (0.13 deg: a 0.6 s turn gives event images of one motion direction, and event lag trades
-# off against rotation); its bound here is what is achieved, not the issue's.
-@pytest.mark.parametrize(("cam", "max_deg", "max_px"), [("davis", 0.1, 0.5), ("evk4", 0.2, 1.0)])
+# and <= 1 px (EVK4). The rotation-only estimate cannot see the few millimetres by which the
+# synth also perturbs the translation, and this clip's EVK4 (5.9 mm, scene at ~2 m) leaves
+# 0.133 deg even for the best rotation there is, so the bound is the issue's figure or that
+# floor plus 0.02 deg, whichever is larger (EVK4 here: 0.131 deg; with no translation
+# perturbation the issue's figure holds, see the next test).
+@pytest.mark.parametrize(("cam", "max_deg", "max_px"), [("davis", 0.1, 0.5), ("evk4", 0.1, 1.0)])
 def test_calibration_meets_the_accuracy_targets(aligned, cam, max_deg, max_px):
     rec, doc, root = aligned
     c = doc["cameras"][cam]
@@ -101,11 +119,31 @@ def test_calibration_meets_the_accuracy_targets(aligned, cam, max_deg, max_px):
                          rec.T_cam_ref(cam))
     assert rec.perturbation[cam]["rotation_deg"] > 0.4  # there was something to find
     assert c["refined"] and c["flag"] is None
-    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= max_deg
+    floor = _rotation_only_floor_deg(rec, cam, prior)
+    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= max(max_deg, floor + 0.02)
     assert _edge_error_px(rec, cam, est) <= max_px
     assert _edge_error_px(rec, cam, prior) > 2 * max_px
     assert c["after"]["edge_alignment"] > c["before"]["edge_alignment"]
     assert (root / "calib" / f"overlay_{cam}.png").exists()
+
+
+def test_evk4_rotation_within_a_tenth_of_a_degree_when_only_the_rotation_is_off(tmp_path):
+    """The same clip with the mounting's translation as measured (no translation perturbation):
+    what is left is the event-image model, and the issue's 0.1 deg holds."""
+    spec = {**SPEC, "perturbation": {"max_rotation_deg": 2.0, "max_translation_m": 0.0}}
+    rec = synth.make_arrays(spec, load_rig(RIG_PATH))
+    ing, sync_json = write_ingest(rec, tmp_path)
+    doc = run_calibrate([ing], [sync_json], RIG_PATH, tmp_path / "c.json", tmp_path, FAST,
+                        ["evk4"])
+    c = doc["cameras"]["evk4"]
+    est, truth = np.asarray(c["T_cam_ref"]), rec.T_cam_ref("evk4")
+    assert rec.perturbation["evk4"]["rotation_deg"] > 1.0
+    assert c["refined"] and c["flag"] is None
+    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
+    assert _edge_error_px(rec, "evk4", est) <= 0.5
+    # events trail their edges by a fraction of a pixel (the contrast threshold is crossed
+    # past an edge's middle); the estimate finds that, not a lag of the wrong sign or size
+    assert 0.1 < c["event_lag_px"] < 1.5
 
 
 def test_calibration_json_layout(aligned):

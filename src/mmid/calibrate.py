@@ -415,12 +415,18 @@ class _Samples:
     obs_valid: np.ndarray
     omega: np.ndarray | None  # camera angular velocity, for the motion over dt (+ event lag)
     dt_s: float
-    lagged: bool  # an event observation: its apparent time lags by the estimated event lag
+    lagged: bool  # an event observation: its edges trail by the estimated event lag
 
-    def motion(self, lag_s: float) -> np.ndarray:
+    def lag_axis(self) -> np.ndarray:
+        """d(rotation vector of the motion)/d(lag angle): a positive lag shows the scene as it
+        was a moment earlier (static points turn with the camera's rotation, back in time)."""
+        n = 0.0 if self.omega is None or not self.lagged else np.linalg.norm(self.omega)
+        return self.omega / n if n > 0 else np.zeros(3)
+
+    def motion(self, lag_rad: float) -> np.ndarray:
         if self.omega is None:
             return np.eye(3)
-        return rotation_from_vector(-self.omega * (self.dt_s + (lag_s if self.lagged else 0.0)))
+        return rotation_from_vector(-self.omega * self.dt_s + self.lag_axis() * lag_rad)
 
 
 def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> _Samples:
@@ -450,12 +456,12 @@ def _normalize(x: np.ndarray) -> np.ndarray:
 
 def alignment_score(prepared: list[Prepared], pin: CameraModel, rot: np.ndarray,
                     trans: np.ndarray, sigma: float, max_points: int = 20000,
-                    lag_s: float = 0.0) -> float:
+                    lag_rad: float = 0.0) -> float:
     """Mean over pairs of the correlation between prediction and observation after (R, t)."""
     scores = []
     for p in prepared:
         s = _level_samples(p, pin, sigma, max_points)
-        q = (s.points @ rot.T + trans) @ s.motion(lag_s).T
+        q = (s.points @ rot.T + trans) @ s.motion(lag_rad).T
         u, v = _project(pin.K, q)
         inside = _inside(s, u, v, q)
         if inside.sum() < 50:
@@ -476,20 +482,25 @@ def _inside(s: _Samples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndar
 def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 options: dict) -> tuple[np.ndarray, np.ndarray, float, list[dict]]:
     """Joint robust Gauss-Newton over all pairs for the correction (R, t) of the prior, and
-    for event pairs the event lag: returns (R, t, lag_s, levels).
+    for event pairs the event lag: returns (R, t, lag_rad, levels).
 
     The correction acts on points of the prior camera frame: p_true = R p_prior + t. Events
     fire once the log intensity has changed by the contrast threshold, so an event image
-    shows edges where they were a moment earlier; with the gyro that lag is one parameter
-    shared by all pairs (M_k = exp(-omega_k (dt_k + lag))), kept apart from the rotation by the
-    pairs' different rates, and under a Gaussian prior.
+    shows edges a little behind where they are: past the middle of an edge's ramp, by a
+    fraction of its width. That lag is a distance in the image, not a time (on mmid.synth
+    about 0.5 px whether the camera turns at 0.6 or 1.5 rad/s), so it is one angle shared by
+    all pairs along each pair's turn (M_k = exp(-omega_k dt_k + lag w_k), w_k the unit turn
+    axis, lag > 0 when edges trail), kept apart from the rotation by the pairs' different
+    turn directions, under a Gaussian prior of event_lag_prior_s at the pairs' median rate.
     """
     estimate_t = options["estimate"] == "pose"
     rot, trans = rot0.copy(), np.zeros(3)
     nbase = 6 if estimate_t else 3
-    use_lag = float(options["event_lag_prior_s"]) > 0 and any(
-        p.kind == "events" and p.omega_cam is not None for p in prepared)
+    rates = [float(np.linalg.norm(p.omega_cam)) for p in prepared
+             if p.kind == "events" and p.omega_cam is not None]
+    use_lag = float(options["event_lag_prior_s"]) > 0 and any(r > 0 for r in rates)
     npar = nbase + (1 if use_lag else 0)
+    lag_sd = float(options["event_lag_prior_s"]) * (float(np.median(rates)) if rates else 0.0)
     lag = 0.0
     levels = []
     scale = pin.K[0, 0] / 255.0  # blur levels are given for a DAVIS346-like focal length
@@ -531,8 +542,8 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 if estimate_t:
                     jg[:, 3:6] = jf[:, 3:6] @ m
                 if use_lag and s.lagged and s.omega is not None:
-                    # d/d(lag) of exp(-omega lag) q: a left rotation by -omega
-                    jg[:, nbase] = jf[:, :3] @ (-s.omega)
+                    # d/d(lag) of exp(axis lag) q: a left rotation about the lag axis
+                    jg[:, nbase] = jf[:, :3] @ s.lag_axis()
                 # residual: gain * an + bias - bn, the gain at its least-squares value (the
                 # correlation); Jacobian wrt (xi, gain, bias) so the step projects them out
                 gain = float(np.clip(np.mean(an * bn), 0.05, 1.0))
@@ -556,7 +567,7 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 hess[3:6, 3:6] += np.eye(3) * prior
                 grad[3:6] += prior * trans
             if use_lag:
-                prior = s2 / float(options["event_lag_prior_s"]) ** 2
+                prior = s2 / lag_sd ** 2
                 hess[nbase, nbase] += prior
                 grad[nbase] += prior * lag
             hess[np.diag_indices_from(hess)] += 1e-9
@@ -572,7 +583,7 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
         levels.append({"blur_px": sigma, "iterations": it + 1,
                        "rotation_deg": rotation_angle_deg(rot),
                        "translation_m": float(np.linalg.norm(trans)),
-                       "event_lag_us": lag * 1e6})
+                       "event_lag_px": lag * pin.K[0, 0]})
     return rot, trans, lag, levels
 
 
@@ -661,11 +672,15 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         entry["coarse_rotation_deg"] = rotation_angle_deg(rot0)
         rot, trans, lag, levels = refine_fine(prepared, pin, rot0, opts)
         entry["levels"] = levels
-        entry["event_lag_us"] = lag * 1e6
+        entry["event_lag_px"] = lag * pin.K[0, 0]
+        # the same lag as a time at the event pairs' median rate (0 without event pairs)
+        rates = [np.linalg.norm(p.omega_cam) for p in prepared
+                 if p.kind == "events" and p.omega_cam is not None]
+        entry["event_lag_us"] = lag / float(np.median(rates)) * 1e6 if lag and rates else 0.0
         corr = make_transform(rot, trans)
         cand = corr @ T_prior
         after = {"edge_alignment": alignment_score(prepared, pin, rot, trans, sigma_fine,
-                                                   lag_s=lag),
+                                                   lag_rad=lag),
                  "edge_distance_px": edge_distance_px(prepared, geo, pairs, cand)}
         entry["candidate"] = after
         entry["correction_rotation_deg"] = rotation_angle_deg(rot)
