@@ -1,10 +1,12 @@
 """Clock-sync accuracy over seeds on the generator of tests/test_sync_accuracy.py, and runtime.
 
-    .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth]
+    .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
 own trajectory, IMU model and clock draws; tests/test_sync_synth_accuracy.py) over seeds
-1..N and recording lengths, instead of the in-test generator.
+1..N and recording lengths, instead of the in-test generator. With ``--synth-evk4 S``: both
+mappings on whole ``make_arrays`` recordings of S seconds at tiny scales (rendered events;
+about half a CPU second per recorded second), one row per seed 1..N.
 
 Prints a markdown table: per case, the largest and RMS error over the seeds of the offset in
 the middle of the recording, of the mapping anywhere in the recording, and of the drift.
@@ -52,12 +54,53 @@ def synth_table(seeds: int) -> None:
               f"{np.abs(e[:, 2]).max():.1f} / {np.sqrt((e[:, 2] ** 2).mean()):.1f} | "
               f"{np.median(st):.1f} | {np.abs(e[:, 2] / st).max():.1f} |")
 
+def synth_evk4_rows(seeds: int, duration_s: float, speed_mps: float) -> None:
+    from test_sync_synth_accuracy import TINY
+
+    from mmid.sync import EventStream
+    from mmid.synth import make_arrays
+
+    rig = load_rig(ROOT / "calibration" / "rig.yaml")
+    print("| seed | DAVIS anywhere (us), drift err (ppm) | EVK4 mid / anywhere (us) "
+          "| EVK4 drift err, stated (ppm) | event-rate route, gyro route (ppm, err +/- stated) "
+          "| routes (sigma) | sync CPU (s) |")
+    print("|---|---|---|---|---|---|---|")
+    for seed in range(1, seeds + 1):
+        # A slow walk: the corridor is 25 m long, and at the default 0.4 m/s a recording
+        # longer than about a minute walks out of its far end.
+        rec = make_arrays({"id": "b", "seed": seed, "duration_s": duration_s,
+                           "environment": "corridor", "render_rate_hz": 200.0, "scale": TINY,
+                           "trajectory": {"speed_mps": speed_mps, "yaw_rate_peak": 1.5,
+                                          "pitch_rate_peak": 0.6}}, rig)
+        imu = rec.imu
+        t = time.process_time()
+        res = synchronize(Imu(imu["d435i_imu"].t.astype(float), imu["d435i_imu"].samples.gyro),
+                          Imu(imu["davis_imu"].t.astype(float), imu["davis_imu"].samples.gyro),
+                          EventStream.from_array(rec.events["davis"].t),
+                          EventStream.from_array(rec.events["evk4"].t), {})
+        cpu = time.process_time() - t
+        span = (float(rec.t0_us), float(rec.t1_us))
+        _, d_any, d_drift = errors_us(res.doc["clocks"]["davis"], rec.clocks["davis"], span)
+        e = res.doc["clocks"]["evk4"]
+        mid, anywhere, drift = errors_us(e, rec.clocks["evk4"], span)
+        ev, true_ppm = e["evidence"], rec.clocks["evk4"].drift * 1e6
+        g = ev.get("gyro_drift_route", {})
+        print(f"| {seed}{' (refused)' if res.failures else ''} | {d_any:.0f}, {d_drift:+.1f} "
+              f"| {mid:+.0f} / {anywhere:.0f} | {drift:+.1f}, {ev.get('drift_stderr_ppm')} "
+              f"| {ev.get('drift_windows_ppm', float('nan')) - true_ppm:+.1f} +/- "
+              f"{ev.get('drift_windows_stderr_ppm')}, "
+              f"{g.get('drift_fit_ppm', float('nan')) - true_ppm:+.1f} +/- "
+              f"{g.get('drift_fit_stderr_ppm')}{'' if g.get('used_for_drift') else ' (unused)'} "
+              f"| {ev.get('drift_routes_sigma')} | {cpu:.2f} |", flush=True)
+
+
 CASES = [
     # name, duration (s), gyro noise density (rad/s/sqrt(Hz)), DAVIS events per rad, events?
     ("40 s, gyro 3e-4 (datasheet-like), IMU only", 40.0, 3e-4, 0.0, False),
     ("12 s, gyro 3e-4, events 300k/900k per rad", 12.0, 3e-4, 300_000.0, True),
     ("5 s, gyro 3e-4, events 300k/900k per rad", 5.0, 3e-4, 300_000.0, True),
     ("12 s, gyro 4e-3 (13x datasheet), IMU only", 12.0, 4e-3, 0.0, False),
+    ("120 s, gyro 3e-4, events 300k/900k per rad", 120.0, 3e-4, 300_000.0, True),
 ]
 
 
@@ -67,7 +110,14 @@ def main() -> None:
     ap.add_argument("--first-seed", type=int, default=1000)
     ap.add_argument("--synth", action="store_true",
                     help="DAVIS on mmid.synth IMU streams, seeds 1..N, several lengths")
+    ap.add_argument("--synth-evk4", type=float, metavar="SECONDS",
+                    help="both mappings on make_arrays recordings of this length, seeds 1..N")
+    ap.add_argument("--speed-mps", type=float, default=0.15,
+                    help="walking speed of --synth-evk4 (default 0.15)")
     args = ap.parse_args()
+    if args.synth_evk4:
+        synth_evk4_rows(args.seeds, args.synth_evk4, args.speed_mps)
+        return
     if args.synth:
         synth_table(args.seeds)
         return
@@ -80,7 +130,8 @@ def main() -> None:
         times = []
         for seed in range(args.first_seed, args.first_seed + args.seeds):
             rec = make_recording(seed, dur, gyro_density=nd, davis_k=max(k, 1.0),
-                                 evk4_k=3 * max(k, 1.0), with_events=with_events)
+                                 evk4_k=3 * max(k, 1.0), with_events=with_events,
+                                 lazy=dur > 40)
             t = time.process_time()
             res = synchronize(rec["ref"], rec["davis"], rec.get("davis_events"),
                               rec.get("evk4_events"), {})

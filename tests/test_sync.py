@@ -17,6 +17,7 @@ from mmid.sync import (
     bin_events,
     find_peak,
     huber_line,
+    join_drift,
     load_sync,
     ncc_lags,
     ncc_window,
@@ -143,6 +144,43 @@ def test_resample_and_bin_events() -> None:
                     (995.0, 1015.0), clock)
     # Bins centred at 1000, 1010, 1020 (reference clock), each [c - 5, c + 5).
     assert ev.values.tolist() == [2.0, 4.0, 0.0] and ev.valid.tolist() == [True, True, False]
+
+
+def test_bin_events_matches_per_event_binning() -> None:
+    # Counting by positions in sorted chunks gives what binning every event gives, across
+    # chunk borders and with times outside the grid; unsorted input is refused.
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.integers(-3000, 103_000, 20_000))
+    clock = ClockMap(250.5, 80e-6)
+    ev = bin_events([t[:7000], t[7000:7001], t[7001:]], 1000.0, 1000.0, 100,
+                    (0.0, 1e6), clock)
+    k = np.floor((clock.offset_us + (1 + clock.drift) * t.astype(float) - 500.0) / 1000.0)
+    k = k[(k >= 0) & (k < 100)].astype(np.int64)
+    assert ev.values.tolist() == np.bincount(k, minlength=100).astype(float).tolist()
+    with pytest.raises(SyncError, match="chunk 1: timestamps are not sorted"):
+        bin_events([t[:10], t[10:20][::-1]], 1000.0, 1000.0, 100, (0.0, 1e6))
+
+
+def test_join_drift_weighs_and_owns_up_to_disagreement() -> None:
+    x = np.linspace(0.0, 1e8, 50)
+    fit = huber_line(x, 100.0 + 20e-6 * x + np.random.default_rng(0).normal(0, 50, x.size))
+    se = fit.slope_stderr
+    # Alone, the windows keep their slope but inherit the reference clock's uncertainty.
+    alone, ev = join_drift(fit, 3 * se, None)
+    assert alone.slope == fit.slope and alone.slope_stderr == pytest.approx(np.sqrt(10) * se)
+    assert ev["drift_windows_stderr_ppm"] == pytest.approx(np.sqrt(10) * se * 1e6, rel=1e-3)
+    # An agreeing measurement as good as the windows: the mean, sqrt(2) more precise.
+    both, ev = join_drift(fit, 0.0, (fit.slope + 0.5 * se, se))
+    assert both.slope == pytest.approx(fit.slope + 0.25 * se)
+    assert both.slope_stderr == pytest.approx(se / np.sqrt(2))
+    assert ev["drift_routes_sigma"] == pytest.approx(0.5 / np.sqrt(2), abs=1e-3)
+    # Disagreeing by 4 sigma: the joint error grows by that ratio.
+    far, ev = join_drift(fit, 0.0, (fit.slope + 4 * np.sqrt(2) * se, se))
+    assert ev["drift_routes_sigma"] == pytest.approx(4.0, abs=1e-3)
+    assert far.slope_stderr == pytest.approx(4.0 * se / np.sqrt(2))
+    # A much better measurement dominates.
+    good, _ = join_drift(fit, 0.0, (fit.slope + 0.1 * se, se / 10))
+    assert good.slope == pytest.approx(fit.slope + 0.1 * se * 100 / 101)
 
 
 def test_schema_defaults_mirror_the_module() -> None:

@@ -40,16 +40,21 @@ class Motion:
 
     def omega(self, tau: np.ndarray) -> np.ndarray:
         w = self.sway * np.sin(2 * np.pi * self.sway_f * tau[:, None] + self.sway_p)
+        # Each turn touches only its own stretch of the sorted times (a long recording has
+        # a hundred turns and millions of times).
+        order = np.argsort(tau, kind="stable")
+        ts = tau[order]
         for s, d, ax, pk in zip(self.start, self.dur, self.axis, self.peak, strict=True):
-            sel = (tau >= s) & (tau < s + d)
+            sel = order[np.searchsorted(ts, s, "left"):np.searchsorted(ts, s + d, "left")]
             w[sel] += (pk * np.sin(np.pi * (tau[sel] - s) / d) ** 2)[:, None] * ax
         return w
 
 
 def make_recording(seed: int, duration_s: float = 20.0, gyro_density: float = 3e-4,
                    davis_k: float = 100_000.0, evk4_k: float = 300_000.0,
-                   with_events: bool = True) -> dict:
-    """IMUs and event streams of one recording, with its true clocks."""
+                   with_events: bool = True, lazy: bool = False) -> dict:
+    """IMUs and event streams of one recording, with its true clocks. With ``lazy`` the
+    events are drawn whenever a stream is read (other draws than without it)."""
     rng = np.random.default_rng(seed)
     motion = Motion(rng, duration_s)
     clocks = {name: ClockMap(float(rng.uniform(-5e5, 5e5)), float(rng.uniform(-1e-4, 1e-4)))
@@ -89,8 +94,23 @@ def make_recording(seed: int, duration_s: float = 20.0, gyro_density: float = 3e
                 - np.interp(heading - fov_rad / 2, phi, cum)) / fov_rad
         rate = k * speed * gain + 2000.0
         counts = rng.poisson(np.clip(rate, 0, None) * dt * 1e-6)
-        t_true = np.repeat(tb, counts) + rng.uniform(0, dt, counts.sum())
-        return EventStream.from_array(np.sort(clock.to_sensor(t_true)))
+        if not lazy:
+            t_true = np.repeat(tb, counts) + rng.uniform(0, dt, counts.sum())
+            return EventStream.from_array(np.sort(clock.to_sensor(t_true)))
+        # Drawn a block at a time from fixed seeds, whenever the stream is read: a long
+        # recording holds tens of millions of events, which need never sit in memory.
+        per = 10_000  # fine-grid bins per block (1 s)
+        seeds = rng.integers(0, 2**63, size=-(-tb.size // per))
+
+        def block(j: int) -> np.ndarray:
+            r = np.random.default_rng(seeds[j])
+            c = counts[j * per:(j + 1) * per]
+            t_true = np.repeat(tb[j * per:(j + 1) * per], c) + r.uniform(0, dt, int(c.sum()))
+            return clock.to_sensor(np.sort(t_true))
+
+        nonempty = np.flatnonzero(np.add.reduceat(counts, np.arange(0, tb.size, per)))
+        span = (float(block(nonempty[0])[0]), float(block(nonempty[-1])[-1]))
+        return EventStream(lambda: (block(j) for j in nonempty), span, int(counts.sum()))
 
     return {"ref": ref, "davis": davis, "davis_events": events(davis_k, 1.1, clocks["davis"]),
             "evk4_events": events(evk4_k, 1.2, clocks["evk4"]), "clocks": clocks,
@@ -141,6 +161,28 @@ def test_evk4_accuracy_over_seeds() -> None:
         assert ev["peak"] > 0.5 and ev["gyro_route"]["peak"] > 0.3
         assert abs(mid_error_us(_clock(res.doc, "davis"), rec["clocks"]["davis"],
                                 rec["span"])) <= 200.0
+
+
+def test_evk4_accuracy_long_recordings() -> None:
+    """The issue's EVK4 figures, 1 ms anywhere and 5 ppm, over five seeds of 120 s: the
+    cameras' views differ, so each window's offset scatters by ~1.5 ms and the drift needs
+    the length (its precision grows with duration^1.5; benchmarks/results/sync.md). The
+    drift joins the event-rate route (on a DAVIS clock good to ~0.3 ppm) and the gyro route."""
+    for seed in range(1000, 1005):
+        rec = make_recording(seed, duration_s=120.0, davis_k=300_000.0, evk4_k=900_000.0,
+                             lazy=True)
+        res = synchronize(rec["ref"], rec["davis"], rec["davis_events"], rec["evk4_events"], {})
+        assert res.failures == [], (seed, res.failures)
+        for name, tol in (("davis", 200.0), ("evk4", 1000.0)):
+            est, true = _clock(res.doc, name), rec["clocks"][name]
+            drift_err = abs(est.drift - true.drift)
+            assert max_error_us(est, true, rec["span"]) <= tol, (seed, name, est, true)
+            assert drift_err <= 5e-6, (seed, name, drift_err)
+            stated = res.doc["clocks"][name]["evidence"]["drift_stderr_ppm"] * 1e-6
+            assert drift_err <= 3.0 * stated, (seed, name, drift_err, stated)
+        ev = res.doc["clocks"]["evk4"]["evidence"]
+        assert ev["gyro_drift_route"]["used_for_drift"] is True
+        assert ev["drift_routes_sigma"] >= 0.0
 
 
 def test_record_time_centres_a_far_offset() -> None:

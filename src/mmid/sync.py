@@ -304,19 +304,27 @@ def bin_events(chunks: Iterable[np.ndarray], t0: float, step: float, n: int, spa
                clock: ClockMap | None = None) -> Series:
     """Event counts in bins of width ``step`` centred on the grid ``t0 + k * step``.
 
-    ``chunks`` yields arrays of timestamps; with ``clock`` they are first mapped to the
-    reference clock (float64, unrounded). Bins inside ``span`` (the stream's first and last
-    event, in the grid's clock) are valid, with zero counts meaning no events.
+    ``chunks`` yields arrays of timestamps, each sorted; with ``clock`` they are first mapped
+    to the reference clock (float64, unrounded). Bins inside ``span`` (the stream's first and
+    last event, in the grid's clock) are valid, with zero counts meaning no events.
     """
     counts = np.zeros(n, dtype=np.float64)
     lo = t0 - step / 2.0
-    for t in chunks:
+    for c, t in enumerate(chunks):
         tf = np.asarray(t, dtype=np.float64)
+        if tf.size == 0:
+            continue
         if clock is not None:
             tf = clock.offset_us + (1.0 + clock.drift) * tf
-        k = np.floor((tf - lo) / step).astype(np.int64)
-        k = k[(k >= 0) & (k < n)]
-        counts += np.bincount(k, minlength=n)[:n]
+        if not np.all(tf[1:] >= tf[:-1]):
+            raise SyncError(f"event chunk {c}: timestamps are not sorted")
+        # Sorted times: a bin's count is the difference of two positions, which is several
+        # times faster than binning every event (tens of millions per EVK4 recording).
+        j0 = max(int(np.floor((tf[0] - lo) / step)), 0)
+        j1 = min(int(np.floor((tf[-1] - lo) / step)) + 1, n)
+        if j1 > j0:
+            pos = np.searchsorted(tf, lo + step * np.arange(j0, j1 + 1), side="left")
+            counts[j0:j1] += np.diff(pos)
     centres = t0 + step * np.arange(n)
     valid = (centres - step / 2.0 >= span[0]) & (centres + step / 2.0 <= span[1])
     return Series(np.where(valid, counts, 0.0), valid, t0, step)
@@ -573,13 +581,17 @@ class Estimate:
 
 
 def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict,
-                   min_peak: float, min_window_peak: float, windows: bool = True) -> Estimate:
+                   min_peak: float, min_window_peak: float, windows: bool = True,
+                   combine: Callable[[LineFit], tuple[LineFit, dict]] | None = None
+                   ) -> Estimate:
     """Mapping of b's clock onto a's clock from the correlation of the two signals.
 
     The global correlation over ``centre_us +/- lag_range_s`` finds the offset; windows
     along the recording then give local offsets and a robust line through them the drift.
     ``failures`` lists every evidence figure below its threshold (empty: the mapping holds).
-    Without ``windows`` only the offset is estimated (drift 0).
+    Without ``windows`` only the offset is estimated (drift 0). ``combine`` turns the
+    windows' line into the one to use, before the prior, and adds evidence (the EVK4 joins
+    an independent measurement of its drift: ``join_drift``).
     """
     step = a.step
     base = a.t0 - b.t0
@@ -632,6 +644,9 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     if win.ok.sum() >= max(n_min, 2):
         raw = huber_line(win.t_sensor[win.ok], win.offset_us[win.ok], win.info[win.ok],
                          floor=0.05 * step)
+        if combine is not None:
+            raw, extra = combine(raw)
+            ev.update(extra)
         fit = raw
         prior = float(opts["drift_prior_ppm"]) * 1e-6
         post_se = raw.slope_stderr
@@ -846,11 +861,56 @@ def _event_counts(stream: EventStream, step: float, clock: ClockMap | None = Non
     return bin_events(stream.chunks(), g0, step, n, (lo, hi), clock)
 
 
+# The EVK4's drift route against the gyro norm: both signals as square roots (an event count
+# is Poisson, and its square root has the same noise at any rate, so quiet and busy stretches
+# weigh by what they say) with everything slower than this removed (the texture in view
+# changes the rate's gain far more than it changes the motion's timing). Measured on the
+# synthetic recordings (benchmarks/results/sync.md); module constants, not config options.
+GYRO_DRIFT_HIGHPASS_MS = 30.0
+GYRO_DRIFT_TRANSFORM = "sqrt"
+# Failures of the gyro drift route that concern only its offset (it has no prior and a
+# contrast-threshold lag of its own), not its drift: the route is still used for the drift.
+_OFFSET_ONLY_FAILURES = ("mapping uncertainty", "offset standard error", "residual after")
+
+
+def join_drift(fit: LineFit, base_stderr: float,
+               other: tuple[float, float] | None) -> tuple[LineFit, dict]:
+    """The windows' drift joined with an independent measurement of the same drift.
+
+    ``base_stderr`` is what the windows inherit from the clock their reference signal was
+    mapped with (the EVK4's event-rate route compares with DAVIS events in the reference
+    clock, so the DAVIS drift's error passes on unchanged); ``other`` is (slope, stderr), or
+    None. Inverse-variance weights; where the two disagree by more than their errors allow,
+    the joint error grows by the Birge ratio (the disagreement in sigmas), so a disagreement
+    is never hidden behind a small error. Returns the joined line and its evidence.
+    """
+    own = float(np.hypot(fit.slope_stderr, base_stderr))
+    ev: dict = {"drift_windows_ppm": round(fit.slope * 1e6, 4),
+                "drift_windows_stderr_ppm": round(min(own * 1e6, 1e9), 4)}
+    if other is None or not (np.isfinite(other[1]) and other[1] > 0):
+        return dataclasses.replace(fit, slope_stderr=own), ev
+    s2, se2 = float(other[0]), float(other[1])
+    w1 = 1.0 / own ** 2 if np.isfinite(own) and own > 0 else 0.0
+    w2 = 1.0 / se2 ** 2
+    slope = (w1 * fit.slope + w2 * s2) / (w1 + w2)
+    se = 1.0 / np.sqrt(w1 + w2)
+    z = abs(fit.slope - s2) / float(np.hypot(own, se2)) if w1 > 0 else 0.0
+    se *= max(1.0, z)
+    ev.update(drift_routes_sigma=round(z, 3))
+    return dataclasses.replace(fit, slope=float(slope), slope_stderr=float(se)), ev
+
+
 def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
-                  davis_clock: ClockMap, opts: dict) -> tuple[Estimate, Estimate, float | None]:
+                  davis_clock: ClockMap, opts: dict, davis_drift_stderr: float = 0.0
+                  ) -> tuple[Estimate, Estimate, Estimate | None, float | None]:
     """EVK4 clock by two routes: its event rate against the DAVIS event rate (mapped to the
-    reference by the DAVIS clock), and against the reference gyro norm. Returns both and
-    their disagreement over the EVK4's span (the loop closure, µs)."""
+    reference by the DAVIS clock, whose drift is known to ``davis_drift_stderr``), and
+    against the reference gyro norm. The offset is the first route's (both cameras share the
+    contrast-threshold lag); the drift joins both routes' windows (``join_drift``).
+
+    Returns the event-rate route (the mapping), the gyro route's offset check, the gyro
+    route's windows (None without a first offset) and the two routes' offset disagreement
+    over the EVK4's span (the loop closure, µs)."""
     step = float(opts["event_bin_us"])
     sig = float(opts["event_smooth_ms"]) * 1000.0
     counts = _event_counts(evk4_events, step)
@@ -858,8 +918,9 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
     tf = str(opts["event_transform"])
     b = highpass(smooth(counts, sig), hp, tf)
     a_events = highpass(smooth(_event_counts(davis_events, step, davis_clock), sig), hp, tf)
-    route_a = estimate_clock(a_events, b, "evk4: event rate vs DAVIS event rate", 0.0, opts,
-                             float(opts["min_event_peak"]), float(opts["min_event_window_peak"]))
+    name_a = "evk4: event rate vs DAVIS event rate"
+    min_peak, min_win = float(opts["min_event_peak"]), float(opts["min_event_window_peak"])
+    route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win)
     gap = float(opts["max_imu_gap_ms"]) * 1000.0
     g0, n = grid(ref.t[0], ref.t[-1], step)
     span = None
@@ -868,19 +929,41 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
         span = (max(ref.t[0], evk4_events.span[0] + o), min(ref.t[-1], evk4_events.span[1] + o))
     # The gyro norm knows nothing of the texture that modulates the event rate; smoothing the
     # rate like the gyro leaves the motion both share. The route is a check on the offset
-    # (is it the same lobe?), too weak for a drift of its own.
+    # (is it the same lobe?).
     gsig = float(opts["gyro_smooth_ms"]) * 1000.0
     a_gyro = gyro_series(ref.t, ref.gyro, g0, step, n, gap, gsig, span)
     b_gyro = smooth(counts, max(gsig, sig))
     route_b = estimate_clock(a_gyro, b_gyro, "evk4: event rate vs gyro |omega|", 0.0, opts,
                              float(opts["min_gyro_event_peak"]), 0.0, windows=False)
+    route_g = None
+    other = None
+    if route_a.peak is not None:
+        # Its drift, windowed near the first route's offset (the lag range only has to
+        # cover the contrast-threshold lag) and without the prior, which is applied once,
+        # to the joint drift.
+        hpg = GYRO_DRIFT_HIGHPASS_MS * 1000.0
+        ga = highpass(gyro_series(ref.t, ref.gyro, g0, step, n, gap, sig, span), hpg,
+                      GYRO_DRIFT_TRANSFORM)
+        gb = highpass(smooth(counts, sig), hpg, GYRO_DRIFT_TRANSFORM)
+        g_opts = {**opts, "lag_range_s": 2.0 * float(opts["window_search_ms"]) / 1000.0,
+                  "drift_prior_ppm": 0.0}
+        route_g = estimate_clock(ga, gb, "evk4: event rate vs gyro |omega|, windows (drift)",
+                                 route_a.peak.offset_us, g_opts,
+                                 float(opts["min_gyro_event_peak"]), min_win)
+        usable = route_g.fit is not None and not [
+            f for f in route_g.failures if not f.startswith(_OFFSET_ONLY_FAILURES)]
+        route_g.evidence["used_for_drift"] = bool(usable)
+        if usable:
+            other = (route_g.fit.slope, route_g.fit.slope_stderr)
+        route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win,
+                                 combine=lambda fit: join_drift(fit, davis_drift_stderr, other))
     loop = None
     if route_a.clock is not None and route_b.clock is not None:
         # Route b's offset holds for the middle of the recording (no drift of its own).
         mid = 0.5 * (evk4_events.span[0] + evk4_events.span[1])
         loop = float(abs(route_a.clock.offset_us + route_a.clock.drift * mid
                          - route_b.clock.offset_us))
-    return route_a, route_b, loop
+    return route_a, route_b, route_g, loop
 
 
 def _clock_entry(clock: ClockMap, method: str, evidence: dict) -> dict:
@@ -963,7 +1046,7 @@ def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
 
     if evk4_events is not None and evk4_events.count:
         m_evk4 = manual.get("evk4")
-        est_a = est_b = None
+        est_a = est_b = est_g = None
         loop = None
         if davis_events is None or not davis_events.count:
             if m_evk4 is None:
@@ -973,9 +1056,20 @@ def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
             dav = clock_d or (ClockMap(est_d.peak.offset_us, 0.0)
                               if est_d is not None and est_d.peak is not None
                               else ClockMap.identity())
-            est_a, est_b, loop = estimate_evk4(ref, davis_events, evk4_events, dav, opts)
-            estimates += [est_a, est_b]
+            # The DAVIS drift's uncertainty passes on to the EVK4's event-rate route; a
+            # manual offset without a drift leaves only the prior's.
+            dav_se = float(opts["drift_prior_ppm"]) * 1e-6
+            if est_d is not None and clock_d is not None and clock_d.drift != 0.0:
+                dav_se = float(est_d.evidence.get("drift_stderr_ppm", dav_se * 1e6)) * 1e-6
+            est_a, est_b, est_g, loop = estimate_evk4(ref, davis_events, evk4_events, dav,
+                                                      opts, dav_se)
+            estimates += [est_a, est_b] + ([est_g] if est_g is not None else [])
         ev: dict = {} if est_a is None else dict(est_a.evidence)
+        if est_g is not None:
+            ev["gyro_drift_route"] = {k: est_g.evidence[k] for k in (
+                "peak", "peak_offset_us", "windows_total", "windows_used", "windows_inliers",
+                "drift_fit_ppm", "drift_fit_stderr_ppm", "used_for_drift")
+                if k in est_g.evidence}
         if est_b is not None:
             ev["gyro_route"] = dict(est_b.evidence)
             if est_b.clock is not None:
