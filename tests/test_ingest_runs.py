@@ -175,3 +175,17 @@ def test_take_run_leaves_what_seen_one_by_one_leaves():
                 [(k, bytes(v)) for k, v in ref.by_key.items()]
             assert runs.held == ref.held
     assert taken > 20
+
+
+def test_bag_that_cannot_be_mapped_is_read_with_read(tmp_path, monkeypatch):
+    import mmap
+
+    bag = _mixed_bag(tmp_path / "m.bag")
+    run_ingest(bag, tmp_path / "mapped", {})
+
+    def refuse(*_args, **_kwargs):
+        raise OSError("no mmap here")
+
+    monkeypatch.setattr(mmap, "mmap", refuse)
+    run_ingest(bag, tmp_path / "read", {})
+    assert _outputs(tmp_path / "read") == _outputs(tmp_path / "mapped")

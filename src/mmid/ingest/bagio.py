@@ -301,11 +301,18 @@ class LeanRos1Reader(Reader1):
                 times, chunks = np.zeros(0, np.int64), np.zeros(0, np.int64)
                 offsets = np.zeros(0, np.uint32)
             arrays[c.id] = (times, chunks, offsets)
+            # the chunk infos count each connection's messages too: a check of the index
+            listed = sum(i.connection_counts.get(c.id, 0) for i in self.chunk_infos)
+            if listed != len(times):
+                raise ReaderError1(f"the index lists {len(times)} messages of connection "
+                                   f"{c.id}, the chunk infos {listed}")
         del self._index_parts
         # uncompressed chunks are read in place, no copy (and madvise reads ahead)
-        self.map = mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ)  # type: ignore[union-attr]
+        self.map: mmap.mmap | None = None
+        with contextlib.suppress(OSError, ValueError):  # a file that cannot be mapped: read()
+            self.map = mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ)  # type: ignore[union-attr]
         with contextlib.suppress(AttributeError, OSError):
-            self.map.madvise(mmap.MADV_SEQUENTIAL)
+            self.map.madvise(mmap.MADV_SEQUENTIAL)  # type: ignore[union-attr]
         self.released = 0
         self.index_arrays = arrays
         self.indexes = _LazyIndexes(arrays)
@@ -385,7 +392,11 @@ def _locate_records(data, offsets, starts, ends):  # pragma: no cover
 
 def _read_chunk(r1: LeanRos1Reader, chunk_pos: int) -> bytes | memoryview:
     info = r1.chunks[chunk_pos]
-    raw = memoryview(r1.map)[info.datapos:info.datapos + info.datasize]
+    if r1.map is None:
+        r1.bio.seek(info.datapos)  # type: ignore[union-attr]
+        raw: bytes | memoryview = r1.bio.read(info.datasize)  # type: ignore[union-attr]
+    else:
+        raw = memoryview(r1.map)[info.datapos:info.datapos + info.datasize]
     if len(raw) != info.datasize:
         raise OSError(f"chunk at byte {info.datapos} is cut short")
     if info.decompressor is decompressors["none"]:
