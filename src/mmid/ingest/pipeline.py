@@ -4,6 +4,12 @@ Handlers stream: events are decoded in batches of consecutive messages and hande
 sorting Parquet writer, frames go straight into a memmapped ``.npy`` sized from the topic's
 message count, IMU samples are sorted and written in chunks. Every repair is counted by a
 ``Repairs`` record that ends up in report.json.
+
+ROS 1 bags are read as runs (``bagio.MessageRun``: a chunk's consecutive messages of one
+topic): an event-array run whose messages repeat no recent one goes to its handler whole,
+which batches it exactly as it would batch the messages one by one; everything else goes
+message by message, in the same order, so the results, the report and the errors are those
+of the one-by-one loop (tests/test_ingest_runs.py compares the two).
 """
 
 from __future__ import annotations
