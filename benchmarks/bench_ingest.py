@@ -1,7 +1,7 @@
 """Ingest throughput and peak memory, side by side with rosbags' generic deserialize.
 
     .venv/bin/python benchmarks/bench_ingest.py [--events 20e6] [--big 100e6] [--out DIR]
-        [--before OLD/src]
+        [--before OLD/src] [--repeat N]
 
 Writes synthetic bags made of numpy-built raw messages (no Python object per event), then for
 each case runs, in a fresh subprocess each:
@@ -280,6 +280,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--events", type=float, default=20e6, help="events per throughput case")
     ap.add_argument("--big", type=float, default=100e6, help="events of the memory case (0: skip)")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs of each measurement; the fastest (wall) is reported")
     ap.add_argument("--generic-events", type=float, default=300_000,
                     help="events the generic deserializer is timed over")
     ap.add_argument("--out", type=Path, default=None, help="scratch directory")
@@ -298,7 +300,8 @@ def main() -> None:
     scratch = Path(args.out or tempfile.mkdtemp(prefix="bench_ingest_"))
     scratch.mkdir(parents=True, exist_ok=True)
     print(f"# ingest benchmark, {platform.node()}, {os.cpu_count()} cores, "
-          f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}")
+          f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}, "
+          f"best of {args.repeat}")
     print()
     print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
           "(all threads; much less sensitive to other load on a shared box). `2-core bound`: "
@@ -314,12 +317,15 @@ def main() -> None:
         bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
         desc = write_case(bag, case, int(args.events))
         out = scratch / (case + "_out")
-        ing = run_child("ingest", bag, out)
-        decode = run_child("decode", bag, out)
-        gen = run_child("generic", bag, out, int(args.generic_events))
+        ing = decode = gen = old = None
+        for _ in range(args.repeat):  # interleaved, so a burst of other load hits all alike
+            ing = _best(ing, run_child("ingest", bag, out))
+            decode = _best(decode, run_child("decode", bag, out))
+            gen = _best(gen, run_child("generic", bag, out, int(args.generic_events)))
+            if args.before:
+                shutil.rmtree(out, ignore_errors=True)
+                old = _best(old, run_child("ingest", bag, out, src=args.before))
         if args.before:
-            shutil.rmtree(out, ignore_errors=True)
-            old = run_child("ingest", bag, out, src=args.before)
             before.append(f"| {case} | {old['events'] / old['seconds'] / 1e6:.1f} "
                           f"({old['events'] / old['cpu_seconds'] / 1e6:.1f}) | {_bound(old):.1f} "
                           f"| {old['peak_rss'] / 2**20:.0f} |")
@@ -355,6 +361,10 @@ def main() -> None:
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
     if args.out is None:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _best(a: dict | None, b: dict) -> dict:
+    return b if a is None or b["seconds"] < a["seconds"] else a
 
 
 def _bound(res: dict) -> float:
