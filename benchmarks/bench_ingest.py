@@ -305,8 +305,9 @@ def main() -> None:
     print()
     print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
           "(all threads; much less sensitive to other load on a shared box). `2-core bound`: "
-          "events / max(CPU-seconds of the reading/decoding thread, of the Parquet writer "
-          "threads), the wall rate on two otherwise idle cores if the two overlap fully.")
+          "events / max(CPU-seconds of the reading/decoding thread, half the process's "
+          "CPU-seconds), the wall rate on two otherwise idle cores if the reading thread and "
+          "the two Parquet writer threads overlap fully.")
     print()
     print("| case | events | ev/msg | ingest Mev/s | ingest 2-core bound | decode Mev/s "
           "| generic Mev/s | ingest / generic | 2-core bound / generic (CPU) "
