@@ -23,11 +23,16 @@ and its evidence states the posterior: ``drift_stderr_ppm`` (after the prior; th
 ``drift_fit_ppm`` +/- ``drift_fit_stderr_ppm``), ``drift_from`` (windows, prior, or both) and
 ``error_anywhere_stderr_us`` (1 sigma at the ends of the recording).
 
-The EVK4's gyro route is a check on the lobe only: an event rate trails the motion that
-causes it by a few ms (after the motion reverses, a pixel must change by one to two contrast
-thresholds before it fires again; the synthetic recordings show 4 ms at threshold 0.3 and
-1.6 ms at 0.1, whatever the render rate), which the event-rate route, where both cameras
-share the effect, does not see.
+The EVK4's gyro route gives no offset of its own, only a check on the lobe: an event rate
+trails the motion that causes it by a few ms (after the motion reverses, a pixel must change
+by one to two contrast thresholds before it fires again; the synthetic recordings show 4 ms
+at threshold 0.3 and 1.6 ms at 0.1, whatever the render rate), which the event-rate route,
+where both cameras share the effect, does not see. That lag is steady along a recording, so
+the gyro route's windows do measure the drift: the EVK4's drift joins them with the
+event-rate route's (``join_drift``; that route's drift inherits the DAVIS drift's error), and
+``drift_fit_ppm`` is then the joint drift before the prior (``drift_windows_ppm``: the
+event-rate route alone; ``gyro_drift_route``: the other; ``drift_routes_sigma``: how far
+apart they are).
 """
 
 from __future__ import annotations
@@ -644,6 +649,7 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     if win.ok.sum() >= max(n_min, 2):
         raw = huber_line(win.t_sensor[win.ok], win.offset_us[win.ok], win.info[win.ok],
                          floor=0.05 * step)
+        own = raw
         if combine is not None:
             raw, extra = combine(raw)
             ev.update(extra)
@@ -700,13 +706,18 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
                             f"{opts['max_offset_stderr_us']} us (sync.max_offset_stderr_us)")
         # A crystal clock drifts by tens of ppm: a fit that is beyond max_drift_ppm by more
         # than twice its own uncertainty is a wrong alignment (a drifting lobe, windows
-        # locked on different features), not a clock; shrinking it would hide that.
-        excess = abs(raw.slope) - 2.0 * raw.slope_stderr if np.isfinite(raw.slope_stderr) \
-            else abs(raw.slope)
-        if excess * 1e6 > float(opts["max_drift_ppm"]):
-            failures.append(f"drift {raw.slope * 1e6:.1f} +/- {raw.slope_stderr * 1e6:.1f} ppm "
-                            f"beyond +/- {opts['max_drift_ppm']} ppm, implausible for a clock "
-                            "(sync.max_drift_ppm)")
+        # locked on different features), not a clock; shrinking it would hide that. The
+        # windows' own line is judged too: a joint error grown by a disagreement must not
+        # let an implausible line pass.
+        for line, which in ((raw, ""), (own, " (these windows alone)")):
+            excess = abs(line.slope) - 2.0 * line.slope_stderr \
+                if np.isfinite(line.slope_stderr) else abs(line.slope)
+            if excess * 1e6 > float(opts["max_drift_ppm"]):
+                failures.append(f"drift {line.slope * 1e6:.1f} +/- "
+                                f"{line.slope_stderr * 1e6:.1f} ppm{which} beyond +/- "
+                                f"{opts['max_drift_ppm']} ppm, implausible for a clock "
+                                "(sync.max_drift_ppm)")
+                break
         if err_any > float(opts["max_error_stderr_us"]):
             failures.append(f"mapping uncertainty {err_any:.0f} us (1 sigma, at the ends of the "
                             f"recording) > {opts['max_error_stderr_us']} us "
