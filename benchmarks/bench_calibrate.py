@@ -4,9 +4,10 @@ Each synthetic row of the sheet is synthesised with the synth defaults (5 s, EVK
 DAVIS 346x260), written in the ingest layout with its true sync.json, and calibrated with
 the pipeline's entry point and defaults (rotation only; ``--pose`` also runs
 ``estimate: pose``). Per row and camera it prints, side by side with two references, the
-prior's rotation error and the *rotation-only floor* (the error of the best rotation-only
-correction given the translation perturbation the estimate cannot see, ~t/z), the estimate's
-rotation error, its depth-edge reprojection error against the truth, and the event lag found.
+prior's rotation error and the *rotation-only floor* (rotation and depth-edge error of the best
+rotation-only correction, given the translation perturbation it cannot see: ~t/z), the
+estimate's rotation error, its distance from that best rotation, its depth-edge reprojection
+error against the truth, and the event lag found.
 
     .venv/bin/python benchmarks/bench_calibrate.py [--rows syn_office_bright ...]
         [--duration 5.0] [--pose] [--no-translation]
@@ -28,7 +29,7 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from test_calibrate_synth import _edge_error_px, _rotation_only_floor_deg, write_ingest  # noqa: E402
+from test_calibrate_synth import _edge_error_px, rotation_only_best, write_ingest  # noqa: E402
 
 from mmid.calibrate import run_calibrate  # noqa: E402
 from mmid.config import load_sequences  # noqa: E402
@@ -55,8 +56,9 @@ def main() -> None:
     estimates = ["rotation", "pose"] if args.pose else ["rotation"]
     print(f"load average at start: {load_average()}\n")
     print("| row | camera | estimate | perturbation deg / mm | prior err deg "
-          "| rotation-only floor deg | rotation err deg | edge err px | event lag px | s |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+          "| rotation-only floor deg / px | rotation err deg | from the floor deg "
+          "| edge err px | event lag px | s |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
     rig = load_rig(RIG)
     for rid in ids:
         spec = dict(rows[rid])
@@ -76,14 +78,17 @@ def main() -> None:
                     c = doc["cameras"][cam]
                     prior, got = np.asarray(c["T_cam_ref_prior"]), np.asarray(c["T_cam_ref"])
                     truth = rec.T_cam_ref(cam)
+                    best = rotation_only_best(rec, cam, prior)
                     pert = rec.perturbation[cam]
                     lag = c.get("event_lag_px")
                     print(f"| {rid} | {cam} | {est} | {pert['rotation_deg']:.2f} / "
                           f"{pert['translation_m'] * 1000:.1f} | "
                           f"{rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T):.3f} | "
-                          f"{_rotation_only_floor_deg(rec, cam, prior):.3f} | "
+                          f"{rotation_angle_deg(best[:3, :3] @ truth[:3, :3].T):.3f} / "
+                          f"{_edge_error_px(rec, cam, best):.2f} | "
                           f"{rotation_angle_deg(got[:3, :3] @ truth[:3, :3].T):.3f}"
                           f"{'' if c['refined'] else ' (refused)'} | "
+                          f"{rotation_angle_deg(got[:3, :3] @ best[:3, :3].T):.3f} | "
                           f"{_edge_error_px(rec, cam, got):.2f} | "
                           f"{'-' if lag is None or cam == 'davis' else f'{lag:.2f}'} | "
                           f"{wall:.0f} |", flush=True)

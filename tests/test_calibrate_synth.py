@@ -17,7 +17,7 @@ from scipy import ndimage
 
 from mmid.calibrate import depth_edges, rotation_between_rays, run_calibrate
 from mmid.reproject import run_reproject
-from mmid.rig import load_rig, rotation_angle_deg
+from mmid.rig import load_rig, make_transform, rotation_angle_deg
 
 synth = pytest.importorskip("mmid.synth.recording")
 
@@ -89,10 +89,10 @@ def _edge_error_px(rec, cam, t_est):
     return float(np.mean(np.concatenate(errs)))
 
 
-def _rotation_only_floor_deg(rec, cam, t_prior):
-    """Rotation error of the best rotation-only correction of the prior: the rotation that
-    best maps the depth points seen with the prior onto the truth (Kabsch over every third
-    depth frame). A perturbed translation the estimate cannot see leaves about t/z of it."""
+def rotation_only_best(rec, cam, t_prior):
+    """The best rotation-only correction of the prior, as a T_cam_ref: the rotation about the
+    camera centre that best maps the depth points seen with the prior onto the truth (Kabsch
+    over every third depth frame). A perturbed translation it cannot see leaves about t/z."""
     dcam, t_ref_depth, t_true = (rec.cameras["d435i_depth"], rec.T_rig_sensor["d435i_depth"],
                                  rec.T_cam_ref(cam))
     a, b = [], []
@@ -102,7 +102,12 @@ def _rotation_only_floor_deg(rec, cam, t_prior):
         a.append(p @ t_prior[:3, :3].T + t_prior[:3, 3])
         b.append(p @ t_true[:3, :3].T + t_true[:3, 3])
     r = rotation_between_rays(np.concatenate(a), np.concatenate(b))
-    return rotation_angle_deg(r @ t_prior[:3, :3] @ t_true[:3, :3].T)
+    return make_transform(r, np.zeros(3)) @ t_prior
+
+
+def _rotation_only_floor_deg(rec, cam, t_prior):
+    best = rotation_only_best(rec, cam, t_prior)
+    return rotation_angle_deg(best[:3, :3] @ rec.T_cam_ref(cam)[:3, :3].T)
 
 
 # Issue 4's targets: rotation error <= 0.1 deg, depth-edge reprojection error <= 0.5 px (DAVIS)
