@@ -270,32 +270,26 @@ def _array_spans_kernel(buf, w0, w1, w2, w3, h0, h1, starts, ends, cdr, head, t,
         mx = hi[0]
         my = hi[1]
         if not cdr:
-            for k in range(count):
-                e = o + 13 * k
-                # sec, nsec: u32 at e+4, e+8; x, y: u16 at e, e+2. w_r / h_r are the buffer
-                # viewed from byte r on: one load per field instead of one per byte (a
-                # function per load costs ~50x: the views are passed by value)
-                q = (e >> 2) + 1
-                r = e & 3
-                if r == 0:
-                    sec_k, nsec_k = w0[q], w0[q + 1]
-                elif r == 1:
-                    sec_k, nsec_k = w1[q], w1[q + 1]
-                elif r == 2:
-                    sec_k, nsec_k = w2[q], w2[q + 1]
-                else:
-                    sec_k, nsec_k = w3[q], w3[q + 1]
-                hq = e >> 1
-                if e & 1:
-                    ex, ey = h1[hq], h1[hq + 1]
-                else:
-                    ex, ey = h0[hq], h0[hq + 1]
-                t[n + k] = np.int64(sec_k) * 1_000_000 + np.int64(nsec_k) // 1000
-                x[n + k] = ex
-                y[n + k] = ey
-                mx = max(mx, np.int64(ex))
-                my = max(my, np.int64(ey))
-                p[n + k] = 1 if buf[e + 12] != 0 else 0
+            # sec, nsec: u32 at e+4, e+8 and x, y: u16 at e, e+2 of event k at e = o + 13k,
+            # read from the buffer's views at byte offsets 0..3 (w) and 0..1 (h): one load a
+            # field instead of one a byte. e = o + k (mod 4), so the events k = i (mod 4)
+            # all read from the same views (a function per load would cost ~50x: the views
+            # are passed by value)
+            for i in range(4):
+                r = (o + i) & 3
+                w = w0 if r == 0 else (w1 if r == 1 else (w2 if r == 2 else w3))
+                hv = h0 if (o + i) & 1 == 0 else h1
+                for k in range(i, count, 4):
+                    e = o + 13 * k
+                    q = (e >> 2) + 1
+                    t[n + k] = np.int64(w[q]) * 1_000_000 + np.int64(w[q + 1]) // 1000
+                    ex = hv[e >> 1]
+                    ey = hv[(e >> 1) + 1]
+                    x[n + k] = ex
+                    y[n + k] = ey
+                    mx = max(mx, np.int64(ex))
+                    my = max(my, np.int64(ey))
+                    p[n + k] = 1 if buf[e + 12] != 0 else 0
         elif count:
             # CDR: the first event packed after the count, the others 16-byte aligned rows
             t[n] = _i32(buf, o + 4) * 1_000_000 + _u32(buf, o + 8) // 1000
