@@ -5,8 +5,11 @@ meets which target, measured (benchmarks/results/sync.md has the table):
 - DAVIS (gyro norms): 40 s recordings meet 0.2 ms anywhere and 5 ppm; 20 s meet 0.2 ms but
   the drift only to ~7 ppm; 5 s (the demo) meet 0.2 ms but the drift only to ~45 ppm, which
   the stated drift_stderr_ppm covers.
-- EVK4 (event rates against the DAVIS's): 1 ms anywhere in 20 s recordings at tiny
-  resolution; its drift is not pinned to 5 ppm by event rates (stated stderr 50-100 ppm).
+- EVK4 (offset: event rates against the DAVIS's; drift: joined with its event rate against
+  the gyro norm): 1 ms anywhere in 20 s recordings at tiny resolution, the drift to 30-50 ppm
+  (stated). The 5 ppm needs about 120 s (met on five seeds of a slow walk down the corridor
+  in benchmarks/bench_sync.py --synth-evk4 120, too slow to render here; the in-test
+  generator's 120 s recordings test it in tests/test_sync_accuracy.py).
 The DAVIS needs only the IMUs, so its long recordings are built from the synth's own pieces
 with make_arrays' random streams (a test checks that they equal make_arrays' IMU streams);
 the EVK4 needs rendered events, so it gets whole make_arrays recordings at tiny scales.
