@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from mmid.errors import ConfigError
 from mmid.io import Progress
 from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
@@ -235,7 +236,11 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
         pert_rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
     poses, pert = true_extrinsics(pert_rng, rig, spec["perturbation"])
     cams = scaled_cameras(rig, spec["scale"])
-    traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]), spec["trajectory"])
+    try:
+        traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
+                               spec["trajectory"])
+    except ConfigError as exc:
+        raise ConfigError(f"synthetic recording {spec['id']}: {exc}") from exc
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),
                        float(spec["events"]["texture_contrast"]))
     rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene)

@@ -169,18 +169,22 @@ def _floor_boxes(rng: np.random.Generator, boxes: list, attrs: list, n: int,
         n -= 1
 
 
+# The far wall of each room (z, m), as make_scene builds it; the walk must stop short of it.
+FAR_WALL_Z = {"corridor": 25.0, "classroom": 7.5, "office": 5.0}
+
+
 def make_scene(rng: np.random.Generator, environment: str, illumination: float,
                texture_contrast: float) -> Scene:
     """The room of ``environment`` with furniture drawn from ``rng``."""
     boxes: list = []
     attrs: list = []
     if environment == "corridor":
-        room = np.array([-1.1, 1.1, FLOOR_Y - 2.6, FLOOR_Y, -1.0, 25.0])
+        room = np.array([-1.1, 1.1, FLOOR_Y - 2.6, FLOOR_Y, -1.0, FAR_WALL_Z["corridor"]])
         _wall_items(rng, boxes, attrs, room, 0.0, 24.0, 2.5)
         _floor_boxes(rng, boxes, attrs, 5, (-1.1, 1.1), (2.0, 24.0), (-0.55, 0.55),
                      (0.3, 0.5), (0.3, 0.7), CARDBOARD)
     elif environment == "classroom":
-        room = np.array([-3.5, 4.0, FLOOR_Y - 3.0, FLOOR_Y, -1.0, 7.5])
+        room = np.array([-3.5, 4.0, FLOOR_Y - 3.0, FLOOR_Y, -1.0, FAR_WALL_Z["classroom"]])
         for row in range(4):
             z = 0.8 + 1.4 * row
             for x in (-3.0, -1.6, 1.6, 2.8):
@@ -191,7 +195,7 @@ def make_scene(rng: np.random.Generator, environment: str, illumination: float,
              0.75, (1.0, 1.0, 1.0), 0.006)
         _wall_items(rng, boxes, attrs, room, 0.0, 7.0, 1.5)
     else:
-        room = np.array([-2.2, 2.5, FLOOR_Y - 2.7, FLOOR_Y, -0.8, 5.0])
+        room = np.array([-2.2, 2.5, FLOOR_Y - 2.7, FLOOR_Y, -0.8, FAR_WALL_Z["office"]])
         _floor_boxes(rng, boxes, attrs, 3, (-2.2, 2.5), (0.5, 5.0), (-0.8, 0.5),
                      (0.6, 1.2), (0.7, 0.78), WOOD)
         _floor_boxes(rng, boxes, attrs, 3, (-2.2, 2.5), (0.5, 5.0), (-0.8, 0.5),

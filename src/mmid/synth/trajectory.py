@@ -14,6 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mmid.errors import ConfigError
+from mmid.synth.scene import FAR_WALL_Z
+
 GRAVITY_W = np.array([0.0, 9.80665, 0.0])
 
 
@@ -162,10 +165,25 @@ def make_trajectory(rng: np.random.Generator, environment: str, duration_s: floa
     yaw = _draw_angle(rng, duration_s, peak_yaw, 2, 0.7)
     pitch = _draw_angle(rng, duration_s, peak_pitch, 1, 0.25)
     roll = _draw_angle(rng, duration_s, 0.15 * peak_pitch, 1, 0.05)
-    return Trajectory(
+    traj = Trajectory(
         start=np.array(_START[environment], dtype=np.float64),
         speed=float(traj_spec["speed_mps"]) * rng.uniform(0.8, 1.2),
         yaw=yaw, pitch=pitch, roll=roll,
         sway_amp=rng.uniform(0.02, 0.06), sway_freq=rng.uniform(0.2, 0.5),
         bob_amp=rng.uniform(0.003, 0.01), bob_freq=rng.uniform(1.2, 2.0),
     )
+    # The walk goes straight ahead; past the far wall the cameras would render the room from
+    # outside (or from inside the wall), so such a spec is refused rather than rendered.
+    end_z = float(traj.position(np.array([duration_s]))[0, 2])
+    limit = FAR_WALL_Z[environment] - WALL_CLEARANCE_M
+    if end_z > limit:
+        raise ConfigError(
+            f"a {duration_s:g} s walk in the {environment} at {traj.speed:.2f} m/s (this seed's "
+            f"draw from trajectory.speed_mps={traj_spec['speed_mps']}) ends at z={end_z:.1f} m, "
+            f"past {limit:.1f} m ({WALL_CLEARANCE_M} m before the far wall); lower "
+            f"trajectory.speed_mps or duration_s")
+    return traj
+
+
+# How close to the far wall a walk may end (m).
+WALL_CLEARANCE_M = 1.0
