@@ -808,8 +808,7 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
     one with the shortest gap between the RGB and the APS frame (weighted by the gyro rate;
     the gyro compensates rotation over the gap, not translation), for the EVK4 the fastest
     rotation among windows with enough events (rotational flow then dominates, which the
-    predicted event image models), about the vertical axis (pan) in even spans and the
-    horizontal one (tilt) in odd ones. ``r_ref_imu`` rotates D435i gyro readings into the
+    predicted event image models). ``r_ref_imu`` rotates D435i gyro readings into the
     reference frame.
     """
     from mmid import sync
@@ -836,7 +835,7 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         dt = np.where(ok, d_ref[np.maximum(pos, 0)] - t_rgb, 0)
         # the gyro compensates rotation over the gap, not translation: prefer short gaps,
         # then slow turns (the compensation's error grows with the rate)
-        costs = [np.abs(dt) * (1.0 + rate)]
+        cost = np.abs(dt) * (1.0 + rate)
         extra = np.where(ok, d_index[np.maximum(pos, 0)], -1)
     else:
         t_cam = clocks[cam].to_sensor(t_rgb)
@@ -844,19 +843,15 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         ok = counts >= int(options["min_events"])
         extra = t_cam
         dt = np.zeros(t_rgb.size)
-        costs = [-rate]
-        if gyro is not None:
-            # alternate spans between the fastest pan and the fastest tilt: an event image
-            # shows only the edges across its motion, so pairs that all pan leave the
-            # horizontal edges, and the tilt and vertical offset they pin down, unobserved
-            w = np.abs(gyro @ r_ref_imu.T)
-            costs = [-w[:, 1], -w[:, 0]]
+        # the fastest turn, whatever its axis: choosing pan and tilt in turn (so that both
+        # edge directions show) helped estimate: pose but left the dim corridor's EVK4 edge
+        # error at 1.0 px instead of 0.76 (benchmarks/results/calibrate.md)
+        cost = -rate
     spans = np.array_split(np.arange(t_rgb.size), max(1, n_pairs))
     chosen = []
-    for k, span in enumerate(spans):
+    for span in spans:
         span = span[ok[span]]
         if span.size:
-            cost = costs[k % len(costs)]
             chosen.append(int(span[np.argmin(cost[span])]))  # first of equal costs
     size = _camera_size(ingest_dir, cam)
     depth = np.load(ingest_dir / "frames" / "d435i_depth.npy", mmap_mode="r")
