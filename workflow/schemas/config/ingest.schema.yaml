@@ -156,9 +156,9 @@ properties:
     maximum: 22
     default: 1
     description: >
-      zstd level of every Parquet output (events, triggers, IMU, frame tables). 1 keeps the
-      Parquet writer near 40M events per CPU-second; negative levels are ~7% faster and ~4%
-      larger, higher levels smaller and slower (benchmarks/results/ingest.md).
+      zstd level of every Parquet output (events, triggers, IMU, frame tables). At 1 the
+      Parquet encoding costs ~25 ns an event (two writer threads); negative levels are no
+      faster and ~6% larger, higher levels smaller and slower (benchmarks/results/ingest.md).
   decode_batch_events:
     type: integer
     minimum: 1
