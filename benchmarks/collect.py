@@ -8,7 +8,7 @@ import re
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-ORDER = ["synth", "ingest", "sync", "reproject", "render", "release", "baseline"]
+ORDER = ["synth", "ingest", "sync", "calibrate", "reproject", "render", "release", "baseline"]
 
 
 def main() -> None:
