@@ -19,7 +19,7 @@ import logging
 import mmap
 import struct
 from collections import defaultdict
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import NamedTuple
@@ -144,24 +144,27 @@ class Bag:
         conns = [c for c in self.reader.connections if c.topic in topics]
         if not conns:
             return
+        yield from self._guarded(_ros1_runs(self.reader.readers[0], conns),
+                                 lambda run: (len(run.times), int(run.times[-1])))
+
+    def _guarded(self, it: Iterator, position: Callable) -> Iterator:
+        """The items of ``it``; a reader error becomes a BagError naming the last good
+        position (``position(item)``: messages in the item, record time of its last)."""
         n = 0
         last = None
-        it = _ros1_runs(self.reader.readers[0], conns)
         while True:
             try:
-                run = next(it)
+                item = next(it)
             except StopIteration:
                 return
             except Exception as exc:  # rosbags raises several kinds for damaged storage
-                raise self._damaged(exc, n, last) from exc
-            n += len(run.times)
-            last = int(run.times[-1])
-            yield run
-
-    def _damaged(self, exc: Exception, n: int, last: int | None) -> BagError:
-        where = f"after message {n} (record time {last} ns)" if n else "before the first message"
-        return BagError(f"{self.path}: damaged or truncated recording, reading failed "
-                        f"{where}: {type(exc).__name__}: {exc}")
+                where = (f"after message {n} (record time {last} ns)" if n
+                         else "before the first message")
+                raise BagError(f"{self.path}: damaged or truncated recording, reading failed "
+                               f"{where}: {type(exc).__name__}: {exc}") from exc
+            k, last = position(item)
+            n += k
+            yield item
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes | memoryview]]:
         """(topic, record time ns, raw bytes) in record-time order, for ``topics``.
@@ -179,19 +182,7 @@ class Bag:
             return
         files = self.mcap_files()
         it = self._mcap_messages(files, topics) if files else self._rosbags_messages(conns)
-        n = 0
-        last = None
-        while True:
-            try:
-                item = next(it)
-            except StopIteration:
-                return
-            except Exception as exc:  # rosbags raises several kinds for damaged storage
-                raise self._damaged(exc, n, last) from exc
-            topic, t, raw = item
-            n += 1
-            last = t
-            yield topic, t, raw
+        yield from self._guarded(it, lambda item: (1, item[1]))
 
     def _rosbags_messages(self, conns: list) -> Iterator[tuple[str, int, bytes]]:
         for conn, t, raw in self.reader.messages(connections=conns):
