@@ -51,6 +51,7 @@ DEFAULTS: dict = {
     "intrinsics": "rig",
     "pairs": 8,
     "estimate": "rotation",
+    "estimate_by_camera": {"davis": "pose"},
     "max_rotation_deg": 3.0,
     "max_translation_m": 0.03,
     "translation_prior_m": 0.01,
@@ -640,6 +641,7 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     (without intrinsics) plus ``_prepared`` for the figures.
     """
     opts = {**DEFAULTS, **options}
+    opts["estimate"] = opts["estimate_by_camera"].get(name, opts["estimate"])
     pin = pinhole(geo.cam)
     prepared = [prepare_pair(p, geo, T_prior) for p in pairs]
     entry: dict = {"T_cam_ref_prior": T_prior.tolist(), "refined": False, "flag": None,

@@ -29,6 +29,16 @@ properties:
       recording (mounting perturbed by up to 2 deg and 1 cm) rotation-only recovers the
       rotation better (DAVIS 0.016 vs 0.073 deg, EVK4 0.13 vs 0.20 deg) at similar depth-edge
       error; pose pays off when the translation error is large against the scene depth.
+  estimate_by_camera:
+    type: object
+    additionalProperties: {enum: [pose, rotation]}
+    default: {davis: pose}
+    description: >
+      Per-camera override of `estimate`. The DAVIS's grey frames show edges in every
+      direction, so its pose is observable: on the demo rows (translation perturbed by up to
+      1 cm) pose brings it within 0.016-0.061 deg where rotation-only reaches up to 0.101
+      (benchmarks/results/calibrate.md). The EVK4's event images show only the edges across
+      the motion, and pose makes it worse (0.07-0.27 against 0.09-0.18 deg).
   max_rotation_deg:
     type: number
     exclusiveMinimum: 0
