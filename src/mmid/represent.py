@@ -286,18 +286,24 @@ def _scan(x, y, t, p, t_start, code_of, count, wlim, hlim, prev, check, keep_las
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False)
-def _run_starts(t, t0, scale, denom, bins):  # pragma: no cover - compiled
-    """``starts[b]``: the first event with ``t* >= b`` (``starts[bins]`` = all events).
+def _voxel_runs(t, bins):  # pragma: no cover - compiled
+    """E2VID's time scaling of one window's events and each bin's run of them.
 
-    ``t*`` is E2VID's ``(B - 1)(t - t0) / dT``, rounded as it rounds, so it never decreases
-    along sorted ``t`` and each bin's run is found by bisection. Kept non-decreasing for any
-    input, so the runs always cover every event once (out-of-order times are caught by the
-    checks the lefts pass makes).
+    Returns ``(starts, t0, scale, denom)``: ``t* = scale (t - t0) / denom`` is E2VID's
+    ``(B - 1)(t - t0) / dT`` (``dT = 1`` when all events share one time), computed as it
+    computes it, and ``starts[b]`` the first event with ``t* >= b`` (``starts[bins]`` = all
+    events). ``t*`` never decreases along sorted ``t``, so each run is found by bisection;
+    ``starts`` is kept non-decreasing for any input, so the runs always cover every event once
+    (out-of-order times are caught by the checks the lefts pass makes).
     """
     n = np.uint64(t.size)
+    t0 = t[0] if n > 0 else np.int64(0)
+    span = t[n - _U1] - t0 if n > 0 else np.int64(0)
+    denom = float(span) if span != 0 else 1.0
+    scale = float(bins - 1)
     starts = np.empty(bins + 1, dtype=np.uint64)
     starts[0] = _U0
-    for b in range(1, bins + 1):
+    for b in range(1, bins):
         lo = starts[b - 1]
         hi = n
         fb = float(b)
@@ -309,7 +315,7 @@ def _run_starts(t, t0, scale, denom, bins):  # pragma: no cover - compiled
                 lo = mid + _U1
         starts[b] = lo
     starts[bins] = n
-    return starts
+    return starts, t0, scale, denom
 
 
 @numba.njit(cache=True, nogil=True, boundscheck=False, inline="always")
@@ -417,17 +423,13 @@ def _window_kernel(x, y, t, p, t_start, t_end, flags, code_of, count,
         bins = vox.shape[0]
         if (flags & _ZERO_VOX) != 0 and not sparse:
             vox[:] = 0.0
-        t0 = t[0] if n > 0 else 0
-        span = t[n - 1] - t0 if n > 0 else 0
-        denom = float(span) if span != 0 else 1.0
-        scale = float(bins - 1)
         # E2VID adds every left share before any right share, and float32 sums depend on
         # order. Bin b gets left shares only from the events with floor(t*) = b and right
         # shares only from those with floor(t*) = b - 1; in sorted input both are contiguous
         # runs, so bin by bin "lefts of run b, then rights of run b - 1" is E2VID's order
         # while touching one bin plane at a time. The lefts walk every event once, in order,
         # so the checks and the per-pixel updates of the other representations ride along.
-        starts = _run_starts(t, t0, scale, denom, bins)
+        starts, t0, scale, denom = _voxel_runs(t, bins)
         alone = not (keep_last or do_acc)
         for b in range(np.uint64(bins)):
             lo = starts[b]
@@ -766,12 +768,7 @@ def _voxel_parallel(x: np.ndarray, y: np.ndarray, t: np.ndarray, p: np.ndarray, 
     the least loaded thread, largest first, so the threads finish close together.
     """
     vox = np.zeros((bins, height, width), dtype=np.float32)
-    n = t.size
-    t0 = t[0]
-    span = int(t[n - 1] - t0)
-    denom = float(span) if span != 0 else 1.0
-    scale = float(bins - 1)
-    starts = _run_starts(t, t0, scale, denom, bins)
+    starts, t0, scale, denom = _voxel_runs(t, bins)
     runs = np.diff(starts.astype(np.int64))
     work = runs + np.concatenate([[0], runs[:-1]])
     loads = [0] * threads
