@@ -44,6 +44,14 @@ def test_event_density_follows_texture(rig, textured):
         assert 0.5 < _rate(textured, cam) < 60  # events per pixel per second
 
 
+def test_a_camera_threshold_sets_that_cameras_rate_only(rig, textured):
+    # the scale benchmark sets the EVK4's bias this way to reach the rig's real event rate
+    high = make_arrays(_spec(events={"camera_thresholds": {"evk4": 0.6}}), rig)
+    assert _rate(high, "evk4") < 0.7 * _rate(textured, "evk4")
+    d0, d1 = textured.events["davis"], high.events["davis"]
+    assert np.array_equal(d0.t, d1.t) and np.array_equal(d0.x, d1.x)
+
+
 def test_event_rate_follows_head_turns(textured):
     rec = textured
     for cam in ("davis", "evk4"):

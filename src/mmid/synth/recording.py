@@ -192,8 +192,8 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Trajectory, ca
         return li + rng.normal(0, sigma, li.shape) if sigma > 0 else li
 
     l_prev = frame(times[0])
-    state = ev.init_state(rng, l_prev, float(evs["contrast_threshold"]),
-                          float(evs["threshold_sigma"]))
+    threshold = evs["camera_thresholds"].get(name) or evs["contrast_threshold"]
+    state = ev.init_state(rng, l_prev, float(threshold), float(evs["threshold_sigma"]))
     ts, idx, pol = [], [], []
     prog = Progress(f"synth events {name}", total=n_steps, logger=log)
     for k in range(n_steps):

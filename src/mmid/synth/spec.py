@@ -25,7 +25,9 @@ DEFAULTS: dict = {
               "davis_imu_hz": 1000.0},
     "trajectory": {"speed_mps": 0.4, "yaw_rate_peak": 1.5, "pitch_rate_peak": 0.6},
     "events": {"contrast_threshold": 0.3, "threshold_sigma": 0.03, "refractory_us": 100,
-               "texture_contrast": 0.7},
+               "texture_contrast": 0.7,
+               # a camera's own mean threshold (its bias setting), else contrast_threshold
+               "camera_thresholds": {"davis": None, "evk4": None}},
     "lighting_presets": {
         "bright": {"illumination": 1.0, "log_noise_sigma": 0.005, "background_rate_hz": 0.05,
                    "image_noise_sigma": 1.5},

@@ -70,6 +70,13 @@ properties:
       threshold_sigma: {type: number, minimum: 0, default: 0.03, description: "Per-pixel threshold mismatch (std of C across pixels)."}
       refractory_us: {type: number, minimum: 0, default: 100, description: "Refractory period (µs): crossings sooner after a pixel's last event are lost."}
       texture_contrast: {type: number, minimum: 0, default: 0.7, description: "Scale of the surface textures (0 = flat surfaces, only edges and shading)."}
+      camera_thresholds:
+        type: object
+        additionalProperties: false
+        description: "A camera's own mean threshold, as its bias setting would set it (null: contrast_threshold). Raising it lowers that camera's event rate."
+        properties:
+          davis: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "DAVIS mean threshold."}
+          evk4: {type: [number, "null"], exclusiveMinimum: 0, default: null, description: "EVK4 mean threshold."}
   lighting_presets:
     type: object
     additionalProperties: false
