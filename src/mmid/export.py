@@ -30,7 +30,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mmid.errors import ReleaseError
-from mmid.io import Progress, atomic_path, dumps_json, read_json, write_json
+from mmid.io import NpyRows, Progress, atomic_path, dumps_json, read_json, write_json
 
 log = logging.getLogger(__name__)
 
@@ -330,36 +330,6 @@ def export_frames(ingest_dir: Path, stream: str, out: Path, clock, options: dict
             "time_base": "reference clock (d435i), microseconds (header stamp)"}
     (out / f"{stream}.json").write_text(dumps_json(desc))
     return desc
-
-
-class NpyRows:
-    """Rows of a C-ordered .npy read one at a time with plain reads.
-
-    A memmap would do, but its pages count as the process's memory until unmapped, so a
-    long recording would look (and, under pressure, behave) like it needs its whole size.
-    """
-
-    def __init__(self, path: Path) -> None:
-        self.path = path
-        self.f = open(path, "rb")  # noqa: SIM115 - closed by close()
-        version = np.lib.format.read_magic(self.f)
-        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                else np.lib.format.read_array_header_2_0)
-        self.shape, fortran, self.dtype = read(self.f)
-        if fortran or not self.shape:
-            raise ReleaseError(f"{path}: expected a C-ordered array with a sample axis")
-        self.offset = self.f.tell()
-        self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
-
-    def row(self, i: int) -> np.ndarray:
-        self.f.seek(self.offset + i * self.row_items * self.dtype.itemsize)
-        out = np.fromfile(self.f, dtype=self.dtype, count=self.row_items)
-        if out.size != self.row_items:
-            raise ReleaseError(f"{self.path}: truncated at sample {i}")
-        return out.reshape(self.shape[1:])
-
-    def close(self) -> None:
-        self.f.close()
 
 
 def _cast(name: str, arr: np.ndarray, dtypes: dict, source: Path) -> np.ndarray:

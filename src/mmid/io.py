@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mmid.errors import MmidError
+
 log = logging.getLogger(__name__)
 
 
@@ -72,6 +74,68 @@ def write_json(path: str | Path, obj: object) -> None:
 
 def read_json(path: str | Path) -> dict:
     return json.loads(Path(path).read_text())
+
+
+# .npy files of many frames, streamed: memmaps would do, but their pages count as the
+# process's memory until unmapped, so a long recording would look (and under a cluster's
+# memory limit, behave) as if it needed its whole size.
+
+class NpyOut:
+    """A ``.npy`` file of ``(N, *frame)`` filled one sample at a time.
+
+    The file is laid out by ``np.lib.format.open_memmap``; frames go in with ``os.pwrite`` from
+    reused buffers, which keeps resident memory flat however many samples there are.
+    """
+
+    def __init__(self, path: Path, dtype: type, shape: tuple[int, ...]) -> None:
+        self.path = path
+        self.frame_bytes = int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
+        if shape[0] == 0:
+            np.save(path, np.zeros(shape, dtype=dtype))
+            self.fd = None
+            return
+        mm = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
+        self.offset = int(mm.offset)
+        del mm
+        self.fd = os.open(path, os.O_WRONLY)
+
+    def write(self, i: int, frame: np.ndarray) -> None:
+        buf = np.ascontiguousarray(frame)
+        if buf.nbytes != self.frame_bytes:
+            raise ValueError(f"{self.path}: frame of {buf.nbytes} bytes, expected "
+                             f"{self.frame_bytes}")
+        os.pwrite(self.fd, memoryview(buf).cast("B"), self.offset + i * self.frame_bytes)
+
+    def close(self) -> None:
+        if self.fd is not None:
+            os.close(self.fd)
+            self.fd = None
+
+
+class NpyRows:
+    """Rows of a C-ordered .npy (``(N, *row)``) read one at a time with plain reads."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.f = open(path, "rb")  # noqa: SIM115 - closed by close()
+        version = np.lib.format.read_magic(self.f)
+        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                else np.lib.format.read_array_header_2_0)
+        self.shape, fortran, self.dtype = read(self.f)
+        if fortran or not self.shape:
+            raise MmidError(f"{path}: expected a C-ordered array with a sample axis")
+        self.offset = self.f.tell()
+        self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
+
+    def row(self, i: int) -> np.ndarray:
+        self.f.seek(self.offset + i * self.row_items * self.dtype.itemsize)
+        out = np.fromfile(self.f, dtype=self.dtype, count=self.row_items)
+        if out.size != self.row_items:
+            raise MmidError(f"{self.path}: truncated at sample {i}")
+        return out.reshape(self.shape[1:])
+
+    def close(self) -> None:
+        self.f.close()
 
 
 class Progress:

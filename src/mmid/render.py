@@ -20,7 +20,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import os
 from pathlib import Path
 
 import numpy as np
@@ -28,7 +27,7 @@ import pyarrow.parquet as pq
 
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, SyncError
-from mmid.io import Progress, atomic_path, read_json, write_json
+from mmid.io import NpyOut, Progress, atomic_path, read_json, write_json
 
 log = logging.getLogger(__name__)
 
@@ -187,38 +186,6 @@ class EventStore:
 
 # ---------------------------------------------------------------------------------------------
 # Outputs
-
-
-class NpyOut:
-    """A ``.npy`` file of ``(N, *frame)`` filled one sample at a time.
-
-    The file is laid out by ``np.lib.format.open_memmap``; frames go in with ``os.pwrite`` from
-    reused buffers, which keeps resident memory flat however many samples there are.
-    """
-
-    def __init__(self, path: Path, dtype: type, shape: tuple[int, ...]) -> None:
-        self.path = path
-        self.frame_bytes = int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
-        if shape[0] == 0:
-            np.save(path, np.zeros(shape, dtype=dtype))
-            self.fd = None
-            return
-        mm = np.lib.format.open_memmap(path, mode="w+", dtype=dtype, shape=shape)
-        self.offset = int(mm.offset)
-        del mm
-        self.fd = os.open(path, os.O_WRONLY)
-
-    def write(self, i: int, frame: np.ndarray) -> None:
-        buf = np.ascontiguousarray(frame)
-        if buf.nbytes != self.frame_bytes:
-            raise ValueError(f"{self.path}: frame of {buf.nbytes} bytes, expected "
-                             f"{self.frame_bytes}")
-        os.pwrite(self.fd, memoryview(buf).cast("B"), self.offset + i * self.frame_bytes)
-
-    def close(self) -> None:
-        if self.fd is not None:
-            os.close(self.fd)
-            self.fd = None
 
 
 def _frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ...]:

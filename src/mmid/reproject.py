@@ -25,7 +25,7 @@ import pyarrow.parquet as pq
 
 from mmid import _zbuffer
 from mmid.errors import ConfigError, MmidError
-from mmid.io import Progress, atomic_path, read_json, write_json
+from mmid.io import NpyOut, NpyRows, Progress, atomic_path, read_json, write_json
 from mmid.rig import CameraModel, invert_transform
 
 log = logging.getLogger(__name__)
@@ -222,10 +222,10 @@ def _depth_scale(ingest_dir: Path, calib: dict) -> float:
     return float(calib.get("depth_scale_m", 0.001))
 
 
-def _load_frames(ingest_dir: Path, stream: str) -> np.ndarray:
+def _load_frames(ingest_dir: Path, stream: str) -> NpyRows:
     path = ingest_dir / "frames" / f"{stream}.npy"
     try:
-        return np.load(path, mmap_mode="r")
+        return NpyRows(path)
     except (OSError, ValueError) as exc:
         raise MmidError(f"{path}: cannot read the {stream} frames: {exc}") from exc
 
@@ -317,21 +317,21 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
                 "model": model,
                 "depth": DepthReprojector(depth_cam, model, T_cam_ref @ T_ref_depth,
                                           opts["splat_margin"]),
-                "depth_out": np.lib.format.open_memmap(
-                    tmp / cam / "depth.npy", "w+", np.float32, (n, model.height, model.width)),
+                "depth_out": NpyOut(tmp / cam / "depth.npy", np.float32,
+                                    (n, model.height, model.width)),
                 "valid": np.zeros(n, np.float64),
             }
             if do_rgb:
                 entry["rgb"] = RgbReprojector(color_cam, model,
                                               T_color_ref @ invert_transform(T_cam_ref),
                                               opts["occlusion_rel"], opts["occlusion_abs_m"])
-                entry["rgb_out"] = np.lib.format.open_memmap(
-                    tmp / cam / "rgb.npy", "w+", np.uint8, (n, model.height, model.width, 3))
+                entry["rgb_out"] = NpyOut(tmp / cam / "rgb.npy", np.uint8,
+                                          (n, model.height, model.width, 3))
             cam_setup[cam] = entry
         prog = Progress(f"reproject {ingest_dir.parent.name}", total=n, logger=log)
         for k in range(n):
             fi = int(samples["depth_frame"][k])
-            d = np.asarray(depth[fi])
+            d = depth.row(fi)
             occ = None
             rgb_i = int(samples["rgb_frame"][k]) if "rgb_frame" in samples else -1
             if do_rgb and rgb_i >= 0:
@@ -339,21 +339,22 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
             for e in cam_setup.values():
                 dd = e["depth"](d, scale, out=np.empty((e["model"].height, e["model"].width),
                                                       np.float32))
-                e["depth_out"][k] = dd
+                e["depth_out"].write(k, dd)
                 e["valid"][k] = float(np.count_nonzero(dd)) / dd.size
                 if do_rgb:
                     if rgb_i >= 0:
-                        e["rgb_out"][k] = e["rgb"](np.asarray(rgb[rgb_i]), dd, occ)
+                        e["rgb_out"].write(k, e["rgb"](rgb.row(rgb_i), dd, occ))
                     else:
-                        e["rgb_out"][k] = 0
+                        e["rgb_out"].write(k, np.zeros((*dd.shape, 3), np.uint8))
             prog.update()
         prog.close()
+        depth.close()
+        if rgb is not None:
+            rgb.close()
         for cam, e in cam_setup.items():
-            e["depth_out"].flush()
-            del e["depth_out"]
+            e["depth_out"].close()
             if do_rgb:
-                e["rgb_out"].flush()
-                del e["rgb_out"]
+                e["rgb_out"].close()
             t_cam_key = f"t_{cam}"
             if t_cam_key not in samples:
                 raise MmidError(f"sample_times for {ingest_dir} gave no {t_cam_key}")

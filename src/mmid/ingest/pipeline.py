@@ -1,9 +1,9 @@
 """The ingest run: one pass over a bag's messages, each routed to its stream's handler.
 
 Handlers stream: events are decoded in batches of consecutive messages and handed to the
-sorting Parquet writer, frames go straight into a memmapped ``.npy`` sized from the topic's
-message count, IMU samples are sorted and written in chunks. Every repair is counted by a
-``Repairs`` record that ends up in report.json.
+sorting Parquet writer, frames are written one at a time into a ``.npy`` sized from the topic's
+message count (``mmid.io.NpyOut``), IMU samples are sorted and written in chunks. Every repair
+is counted by a ``Repairs`` record that ends up in report.json.
 
 ROS 1 bags are read as runs (``bagio.MessageRun``: a chunk's consecutive messages of one
 topic): an event-array run whose messages repeat no recent one goes to its handler whole,
@@ -48,7 +48,7 @@ from mmid.ingest.streams import (
     plan_streams,
     resolve_ambiguous,
 )
-from mmid.io import Progress, atomic_path, write_json
+from mmid.io import NpyOut, Progress, atomic_path, write_json
 from mmid.rosmsgs import EVENT_ARRAY_TYPES
 
 log = logging.getLogger(__name__)
@@ -470,7 +470,9 @@ class FrameHandler:
         self.name, self.topic, self.msgtype, self.capacity = name, topic, msgtype, count
         self.bag, self.out, self.opts, self.repairs = bag, out, opts, repairs
         self.path = out / "frames" / f"{name}.npy"
-        self.array: np.ndarray | None = None
+        self.out_npy: NpyOut | None = None
+        self.shape: tuple[int, ...] = ()
+        self.dtype: np.dtype | None = None
         self.t: list[int] = []
         self.t_rec: list[int] = []
 
@@ -482,26 +484,25 @@ class FrameHandler:
         except Exception as exc:
             raise BagError(f"{where}: cannot read the image: {exc}") from None
         n = len(self.t)
-        if self.array is None:
+        if self.out_npy is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.array = np.lib.format.open_memmap(self.path, mode="w+", dtype=img.dtype,
-                                                   shape=(self.capacity, *img.shape))
-        elif img.shape != self.array.shape[1:] or img.dtype != self.array.dtype:
+            self.shape, self.dtype = img.shape, img.dtype
+            self.out_npy = NpyOut(self.path, img.dtype, (self.capacity, *img.shape))
+        elif img.shape != self.shape or img.dtype != self.dtype:
             raise BagError(f"{where}: frame {img.shape} {img.dtype} differs from the first "
-                           f"frame's {self.array.shape[1:]} {self.array.dtype}")
+                           f"frame's {self.shape} {self.dtype}")
         if n >= self.capacity:
             raise BagError(f"{where}: more frames than the {self.capacity} the index lists")
-        self.array[n] = img
+        self.out_npy.write(n, img)
         self.t.append(_stamp_us(msg.header))  # type: ignore[attr-defined]
         self.t_rec.append(t_rec // 1000)
 
     def close(self) -> dict:
         n = len(self.t)
-        if self.array is not None:
-            self.array.flush()
-            shape = list(self.array.shape[1:])
-            dtype = str(self.array.dtype)
-            del self.array
+        if self.out_npy is not None:
+            self.out_npy.close()
+            shape = list(self.shape)
+            dtype = str(self.dtype)
             shrink_npy(self.path, n)
         else:
             shape, dtype = [], None

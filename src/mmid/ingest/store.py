@@ -1,4 +1,4 @@
-"""Writers of the ingest outputs: time-sorted zstd Parquet with a time index, memmapped frames.
+"""Writers of the ingest outputs: time-sorted zstd Parquet with a time index; .npy helpers.
 
 ``SortedWriter`` takes nearly sorted rows in arrival order and writes them sorted by ``t``
 with a bounded reorder window: once a row group's worth is held, the rows the newest time
@@ -274,7 +274,7 @@ def save_npy(path: Path, array: np.ndarray) -> None:
 def shrink_npy(path: Path, n: int) -> None:
     """Cut a C-ordered ``.npy`` on disk to its first ``n`` rows (header rewritten in place).
 
-    Frames are memmapped for the connection's message count; dropped duplicates leave rows
+    Frame files are laid out for the connection's message count; dropped duplicates leave rows
     unused at the end, which this removes without copying the rest.
     """
     with open(path, "r+b") as f:
