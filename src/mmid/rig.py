@@ -130,13 +130,23 @@ class CameraModel:
         return out.reshape(-1, 2)
 
     def rays(self) -> np.ndarray:
-        """(H, W, 3) unit-z rays (x, y, 1) through every pixel centre, distortion removed."""
+        """(H, W, 3) unit-z rays (x, y, 1) through every pixel centre, distortion removed.
+
+        Computed once per camera object and returned read-only: undistorting every pixel of
+        a 1280x720 camera takes tens of ms, and calibration asks for the same rays ~100 times.
+        """
+        cached = self.__dict__.get("_rays")
+        if cached is not None:
+            return cached
         u, v = np.meshgrid(np.arange(self.width, dtype=np.float64),
                            np.arange(self.height, dtype=np.float64))
         n = self.undistort_points(np.stack([u.ravel(), v.ravel()], axis=1))
         rays = np.ones((self.height * self.width, 3))
         rays[:, :2] = n
-        return rays.reshape(self.height, self.width, 3)
+        rays = rays.reshape(self.height, self.width, 3)
+        rays.flags.writeable = False
+        object.__setattr__(self, "_rays", rays)  # a cache, not a field: eq and hash ignore it
+        return rays
 
     def to_dict(self) -> dict:
         return {"width": self.width, "height": self.height,
