@@ -50,7 +50,11 @@ def main() -> None:
     ap.add_argument("--pose", action="store_true", help="also run estimate: pose")
     ap.add_argument("--no-translation", action="store_true",
                     help="perturb the rotation only (perturbation.max_translation_m = 0)")
+    ap.add_argument("--scale", nargs="*", default=[], metavar="SENSOR=S",
+                    help="render scales over the synth defaults, e.g. evk4=1 (the EVK4's "
+                         "native 1280x720) d435i_color=0.5")
     args = ap.parse_args()
+    scale = {k: float(v) for k, v in (a.split("=", 1) for a in args.scale)}
     rows = load_sequences(ROOT / "sequences.tsv")
     ids = args.rows or [k for k, r in rows.items() if str(r["source"]).startswith("synth:")]
     estimates = ["rotation", "pose"] if args.pose else ["rotation"]
@@ -64,6 +68,8 @@ def main() -> None:
         spec = dict(rows[rid])
         if args.duration:
             spec["duration_s"] = args.duration
+        if scale:
+            spec["scale"] = {**spec.get("scale", {}), **scale}
         if args.no_translation:
             spec["perturbation"] = {"max_rotation_deg": 2.0, "max_translation_m": 0.0}
         rec = make_arrays(spec, rig)

@@ -12,10 +12,12 @@ from mmid.calibrate import (
     Geometry,
     Pair,
     calibrate_camera,
+    choose_estimate,
     depth_edges,
     grey,
     homography_to_rotation,
     rotation_from_vector,
+    top_indices,
 )
 from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
 
@@ -94,14 +96,30 @@ def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
     truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
     assert rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T) > 1.5
     # translation matters at this scene's depths: the pose estimate, not rotation only
-    entry = calibrate_camera(pairs, _geometry(name), prior, {"estimate": "pose"}, name)
-    assert entry["refined"] and entry["flag"] is None
+    entry = calibrate_camera(pairs, _geometry(name), prior,
+                             {"estimate": "pose", "estimate_by_camera": {}}, name)
+    assert entry["refined"] and entry["flag"] is None and entry["estimate"] == "pose"
     est = np.asarray(entry["T_cam_ref"])
     assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
     assert depth_edge_error_px(name, depths, est, truth) <= max_edge_px
     assert depth_edge_error_px(name, depths, prior, truth) > 3 * max_edge_px
     assert entry["after"]["edge_alignment"] > entry["before"]["edge_alignment"]
     assert entry["after"]["edge_distance_px"] < entry["before"]["edge_distance_px"]
+
+
+def test_auto_estimates_the_pose_from_the_focal_length_on():
+    assert choose_estimate("auto", 1000.0, 500.0) == "pose"  # the EVK4 at 1280x720
+    assert choose_estimate("auto", 500.0, 500.0) == "pose"
+    assert choose_estimate("auto", 250.0, 500.0) == "rotation"  # the demo's 320x180
+    assert choose_estimate("rotation", 1000.0, 500.0) == "rotation"
+    assert choose_estimate("pose", 250.0, 500.0) == "pose"
+    pairs, _ = _pairs("evk4", 2, seed=3)
+    prior = invert_transform(RIG.T_rig_sensor("evk4"))
+    focal = _geometry("evk4").cam.K[0, 0]
+    for bound, want in ((focal, "pose"), (focal + 1, "rotation")):
+        entry = calibrate_camera(pairs, _geometry("evk4"), prior,
+                                 {**CHEAP, "pose_min_focal_px": bound}, "evk4")
+        assert entry["estimate"] == want and f"({want})" in entry["method"]
 
 
 def test_a_correction_beyond_the_bound_is_refused_and_flagged(caplog):
@@ -143,3 +161,12 @@ def test_config_schema_defaults_are_the_library_defaults():
     from mmid.config import config_schema, validate
 
     assert validate({}, config_schema(), "config")["calibrate"] == DEFAULTS
+
+
+def test_top_indices_is_the_stable_argsort_head():
+    rng = np.random.default_rng(0)
+    for n, k in ((100, 10), (1000, 999), (50, 50), (10, 20), (1000, 300)):
+        for values in (rng.random(n).astype(np.float32),
+                       rng.integers(0, 5, n).astype(np.float32)):  # many ties
+            np.testing.assert_array_equal(top_indices(values, k),
+                                          np.argsort(-values, kind="stable")[:k])

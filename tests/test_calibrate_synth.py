@@ -151,6 +151,32 @@ def test_evk4_rotation_within_a_tenth_of_a_degree_when_only_the_rotation_is_off(
     assert 0.1 < c["event_lag_px"] < 1.5
 
 
+def test_evk4_at_its_native_resolution_meets_the_targets_with_the_translation_perturbed(
+        tmp_path):
+    """The EVK4 at 1280x720, the mounting perturbed in rotation and translation as in the
+    module's clip, 5 s (a 1.5 s clip gives too few distinct turns to find the translation).
+    The default `auto` estimates the pose here (f = 1000 px), and the issue's 0.1 deg holds
+    where no rotation-only estimate could reach it (its floor is the best rotation there is)."""
+    spec = {**SPEC, "duration_s": 5.0, "scale": {"evk4": 1.0, "davis": 0.25}}
+    rec = synth.make_arrays(spec, load_rig(RIG_PATH))
+    assert rec.cameras["evk4"].width == 1280
+    ing, sync_json = write_ingest(rec, tmp_path)
+    doc = run_calibrate([ing], [sync_json], RIG_PATH, tmp_path / "c.json", tmp_path, FAST,
+                        ["evk4"])
+    c = doc["cameras"]["evk4"]
+    assert c["estimate"] == "pose" and c["refined"] and c["flag"] is None
+    prior, est, truth = (np.asarray(c["T_cam_ref_prior"]), np.asarray(c["T_cam_ref"]),
+                         rec.T_cam_ref("evk4"))
+    assert rec.perturbation["evk4"]["rotation_deg"] > 1.0
+    assert rec.perturbation["evk4"]["translation_m"] > 0.004
+    assert _rotation_only_floor_deg(rec, "evk4", prior) > 0.1
+    assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
+    assert _edge_error_px(rec, "evk4", est) <= 1.0
+    # the translation is found, not just absorbed: closer to the truth than the prior
+    assert (np.linalg.norm(est[:3, 3] - truth[:3, 3])
+            < 0.6 * np.linalg.norm(prior[:3, 3] - truth[:3, 3]))
+
+
 def test_calibration_json_layout(aligned):
     rec, doc, root = aligned
     on_disk = json.loads((root / "calib" / "calibration.json").read_text())

@@ -51,7 +51,8 @@ DEFAULTS: dict = {
     "intrinsics": "rig",
     "pairs": 8,
     "estimate": "rotation",
-    "estimate_by_camera": {"davis": "pose"},
+    "estimate_by_camera": {"davis": "pose", "evk4": "auto"},
+    "pose_min_focal_px": 500.0,
     "max_rotation_deg": 3.0,
     "max_translation_m": 0.03,
     "translation_prior_m": 0.01,
@@ -439,7 +440,7 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     if iv.size > max_points:
         # keep the most informative pixels: strong predicted gradients
         gmag = np.hypot(cv2.Sobel(pred, cv2.CV_32F, 1, 0), cv2.Sobel(pred, cv2.CV_32F, 0, 1))
-        order = np.argsort(-gmag[iv, iu], kind="stable")[:max_points]
+        order = top_indices(gmag[iv, iu], max_points)
         iv, iu = iv[order], iu[order]
     rays = pin.rays()[iv, iu]
     pts = rays * p.depth[iv, iu, None].astype(np.float64)
@@ -448,6 +449,16 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
     return _Samples(pts, a, obs, gx, gy, p.obs_valid, p.omega_cam, p.dt_s,
                     p.kind == "events")
+
+
+def top_indices(values: np.ndarray, k: int) -> np.ndarray:
+    """Indices of the ``k`` largest values, largest first, ties in index order: what
+    ``np.argsort(-values, kind="stable")[:k]`` gives, sorting only the candidates."""
+    if k >= values.size:
+        return np.argsort(-values, kind="stable")
+    kth = np.partition(values, values.size - k)[values.size - k]
+    cand = np.flatnonzero(values >= kth)
+    return cand[np.argsort(-values[cand], kind="stable")][:k]
 
 
 def _normalize(x: np.ndarray) -> np.ndarray:
@@ -634,6 +645,22 @@ def _observed_edges(p: Prepared) -> np.ndarray:
 # --- the whole estimate for one camera ---------------------------------------------------
 
 
+def choose_estimate(estimate: str, focal_px: float, pose_min_focal_px: float) -> str:
+    """``pose`` or ``rotation``; ``auto`` is pose where the camera's focal length (pixels)
+    reaches ``pose_min_focal_px``, rotation below it.
+
+    Why: a translation error of the mounting shows as parallax of about f * dt / z between
+    near and far structure, and only where that is well above what the event image locates
+    (a fraction of a pixel) does the pose fit find the translation instead of absorbing model
+    error into it. Measured on the four demo rows (benchmarks/results/calibrate.md): the EVK4
+    at f = 250 px (320x180) is worse in pose (0.07-0.27 deg) than rotation-only (0.09-0.18);
+    at its native f = 1000 px pose reaches 0.017-0.077 deg, rotation-only 0.054-0.149.
+    """
+    if estimate == "auto":
+        return "pose" if focal_px >= pose_min_focal_px else "rotation"
+    return estimate
+
+
 def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # noqa: N803
                      options: dict, name: str = "camera") -> dict:
     """Refine ``T_cam_ref`` from the prior on ``pairs``; the prior is kept (and flagged) when
@@ -641,11 +668,13 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     (without intrinsics) plus ``_prepared`` for the figures.
     """
     opts = {**DEFAULTS, **options}
-    opts["estimate"] = opts["estimate_by_camera"].get(name, opts["estimate"])
     pin = pinhole(geo.cam)
+    opts["estimate"] = choose_estimate(opts["estimate_by_camera"].get(name, opts["estimate"]),
+                                       float(pin.K[0, 0]), float(opts["pose_min_focal_px"]))
     prepared = [prepare_pair(p, geo, T_prior) for p in pairs]
     entry: dict = {"T_cam_ref_prior": T_prior.tolist(), "refined": False, "flag": None,
-                   "pairs": [], "method": "homography (coarse) + depth-aware photometric "
+                   "estimate": opts["estimate"], "pairs": [],
+                   "method": "homography (coarse) + depth-aware photometric "
                    f"alignment ({opts['estimate']})"}
     coarse = []
     for p in prepared:

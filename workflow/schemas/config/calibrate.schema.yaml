@@ -21,24 +21,33 @@ properties:
     default: 8
     description: Frame pairs per camera and rig session, spread over its recordings and time.
   estimate:
-    enum: [pose, rotation]
+    enum: [pose, rotation, auto]
     default: rotation
     description: >
       Refine the rotation only, about the camera centre (translation kept from the rig), or
-      rotation and translation (translation under a Gaussian prior). On the synthetic test
-      recording (mounting perturbed by up to 2 deg and 1 cm) rotation-only recovers the
-      rotation better (DAVIS 0.016 vs 0.073 deg, EVK4 0.13 vs 0.20 deg) at similar depth-edge
-      error; pose pays off when the translation error is large against the scene depth.
+      rotation and translation (translation under a Gaussian prior), or `auto`: pose where the
+      camera's focal length reaches `pose_min_focal_px`, rotation below it. The choice made is
+      recorded per camera in calibration.json (`estimate`).
   estimate_by_camera:
     type: object
-    additionalProperties: {enum: [pose, rotation]}
-    default: {davis: pose}
+    additionalProperties: {enum: [pose, rotation, auto]}
+    default: {davis: pose, evk4: auto}
     description: >
       Per-camera override of `estimate`. The DAVIS's grey frames show edges in every
       direction, so its pose is observable: on the demo rows (translation perturbed by up to
       1 cm) pose brings it within 0.016-0.061 deg where rotation-only reaches up to 0.101
       (benchmarks/results/calibrate.md). The EVK4's event images show only the edges across
-      the motion, and pose makes it worse (0.07-0.27 against 0.09-0.18 deg).
+      the motion: at the demo's 320x180 pose makes it worse (0.07-0.27 against 0.09-0.18
+      deg), at its native 1280x720 pose is what reaches 0.1 deg (0.017-0.077 against
+      0.054-0.149), hence `auto`.
+  pose_min_focal_px:
+    type: number
+    exclusiveMinimum: 0
+    default: 500.0
+    description: >
+      Focal length (pixels) from which `auto` estimates the pose: the parallax a translation
+      error makes (about f * dt / z) must stand well above the event image's localisation
+      error. The EVK4 has f = 1000 px at 1280x720, 250 px at the demo's 320x180.
   max_rotation_deg:
     type: number
     exclusiveMinimum: 0
