@@ -90,20 +90,21 @@ def _child(name: str, d: str, spec: dict, config: dict, q) -> None:
         err = None
     except Exception as exc:  # report, the parent prints it
         err = f"{type(exc).__name__}: {exc}"
-    q.put((time.perf_counter() - t0, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-           err))
+    ru = resource.getrusage(resource.RUSAGE_SELF)
+    q.put((time.perf_counter() - t0, ru.ru_maxrss / 1024, ru.ru_utime + ru.ru_stime, err))
 
 
-def run_stage(name: str, d: Path, spec: dict, config: dict) -> tuple[float, float]:
+def run_stage(name: str, d: Path, spec: dict, config: dict) -> tuple[float, float, float]:
+    """(wall s, peak RSS MB, CPU s) of one stage in a fresh process (CPU includes imports)."""
     ctx = mp.get_context("spawn")
     q = ctx.Queue()
     p = ctx.Process(target=_child, args=(name, str(d), spec, config, q))
     p.start()
-    wall, rss_mb, err = q.get()
+    wall, rss_mb, cpu, err = q.get()
     p.join()
     if err:
         raise SystemExit(f"stage {name} failed ({d}): {err}")
-    return wall, rss_mb
+    return wall, rss_mb, cpu
 
 
 def counts(d: Path, rec: str) -> dict:
@@ -183,11 +184,20 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--lengths", type=float, nargs=2, default=[2.0, 4.0])
     ap.add_argument("--out", type=Path, default=Path("/tmp/mmid-bench"))
-    ap.add_argument("--evk4-scale", type=float, default=0.5)
-    ap.add_argument("--depth-scale", type=float, default=0.5)
+    ap.add_argument("--evk4-scale", type=float, default=1.0,
+                    help="EVK4 render scale (1: its native 1280x720)")
+    ap.add_argument("--depth-scale", type=float, default=1.0,
+                    help="D435i colour and depth render scale (1: 1920x1080 and 1280x720)")
     ap.add_argument("--background-hz", type=float, default=None,
-                    help="background events per pixel per second (default: chosen to reach "
-                         "the EVK4's real event rate)")
+                    help="background events per pixel per second (default: 0.2 with the "
+                         "camera thresholds, else chosen to reach the EVK4's real event rate)")
+    # At the native resolutions the synthetic corridor gives the EVK4 about 8M motion events/s
+    # at the common threshold 0.3; these biases bring both cameras to the rig's real rates
+    # (2.65M and 0.53M events/s, measured on seed 1: 0.6 gives 1.3M, 0.3 gives 7.9M).
+    ap.add_argument("--evk4-threshold", type=float, default=0.5,
+                    help="EVK4 mean contrast threshold (0: the synth's common threshold)")
+    ap.add_argument("--davis-threshold", type=float, default=0.27,
+                    help="DAVIS mean contrast threshold (0: the synth's common threshold)")
     ap.add_argument("--results", type=Path, default=None, help="write the markdown table here")
     ap.add_argument("--sessions", type=int, default=5,
                     help="rig sessions assumed for the projection's second figure")
@@ -208,8 +218,14 @@ def main(argv: list[str] | None = None) -> int:
 
     config = load_config(ROOT / "config.yaml")
     evk4_px = 1280 * 720 * args.evk4_scale ** 2
-    bg = args.background_hz if args.background_hz is not None else \
-        0.8 * TARGET_EVK4_EPS / evk4_px
+    thresholds = {"evk4": args.evk4_threshold or None, "davis": args.davis_threshold or None}
+    if args.background_hz is not None:
+        bg = args.background_hz
+    elif thresholds["evk4"]:
+        bg = 0.2
+    else:
+        bg = 0.8 * TARGET_EVK4_EPS / evk4_px
+    args._bg = bg
     runs = []
     for length in args.lengths:
         d = args.out / f"len_{length:g}"
@@ -222,18 +238,21 @@ def main(argv: list[str] | None = None) -> int:
         synth["scale"].update(evk4=args.evk4_scale, d435i_depth=args.depth_scale,
                               d435i_color=args.depth_scale)
         synth["lighting_presets"]["bright"]["background_rate_hz"] = bg
+        synth.setdefault("events", {})["camera_thresholds"] = thresholds
         spec = {**synth, "id": "bench", "seed": 1, "environment": "corridor",
                 "lighting": "bright", "source": "synth:ros1"}
         row = {"length_s": length, "stages": {}}
         for name in STAGES:
             if name == "synth" and reuse:
-                row["stages"][name] = {"wall_s": float("nan"), "peak_mb": float("nan")}
+                row["stages"][name] = {"wall_s": float("nan"), "peak_mb": float("nan"),
+                                       "cpu_s": float("nan")}
                 continue
             if name != "synth" and (d / "work").exists() and name == "ingest":
                 shutil.rmtree(d / "work")
-            wall, rss = run_stage(name, d, spec, config)
-            row["stages"][name] = {"wall_s": wall, "peak_mb": rss}
-            print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB", flush=True)
+            wall, rss, cpu = run_stage(name, d, spec, config)
+            row["stages"][name] = {"wall_s": wall, "peak_mb": rss, "cpu_s": cpu}
+            print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB  {cpu:8.1f} CPU s",
+                  flush=True)
             if name == "ingest":
                 row.update(counts(d, "bench"))
         row["sample_load_ms"] = {c: sample_load_ms(d, "bench", c) for c in config["cameras"]}
@@ -246,37 +265,49 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
+def _projection(ta: float, tb: float, la: float, lb: float, scale_slope: float) -> float:
+    """Seconds for the full release from two lengths: time = fixed + slope * length."""
+    slope = max((tb - ta) / (lb - la), 0.0)
+    fixed = max(ta - slope * la, 0.0)
+    return fixed * FULL["recordings"] + slope * scale_slope * FULL_SECONDS
+
+
 def summarize(runs: list[dict], args: argparse.Namespace) -> str:
     a, b = runs
     la, lb = a["length_s"], b["length_s"]
     ev_rate = sum(b["events"].values()) / lb
-    lines = ["| stage | " + f"{la:g} s: wall | peak MB | {lb:g} s: wall | peak MB | "
-             "projected full release |", "|---|---:|---:|---:|---:|---:|"]
-    total_proj = 0.0
-    calib_proj = 0.0
+    lines = ["| stage | " + f"{la:g} s: wall | CPU | peak MB | {lb:g} s: wall | CPU | peak MB | "
+             "projected: wall | CPU |", "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    proj = {}
     pipeline = [s for s in STAGES if s != "synth"]
     for s in STAGES:
-        ta, tb = a["stages"][s]["wall_s"], b["stages"][s]["wall_s"]
-        slope = max((tb - ta) / (lb - la), 0.0)
-        fixed = max(ta - slope * la, 0.0)
-        if s in EVENT_STAGES:
-            slope *= (FULL["events"] / FULL_SECONDS) / ev_rate
-        proj = fixed * FULL["recordings"] + slope * FULL_SECONDS
-        if s in pipeline:
-            total_proj += proj
-        if s == "calibrate":
-            calib_proj = proj
-        lines.append(f"| {s} | {ta:.1f} s | {a['stages'][s]['peak_mb']:.0f} | {tb:.1f} s | "
-                     f"{b['stages'][s]['peak_mb']:.0f} | "
-                     f"{'(not part of a build)' if s == 'synth' else f'{proj / 60:.1f} min'} |")
+        sa, sb = a["stages"][s], b["stages"][s]
+        rate = (FULL["events"] / FULL_SECONDS) / ev_rate if s in EVENT_STAGES else 1.0
+        proj[s] = {k: _projection(sa[k], sb[k], la, lb, rate) for k in ("wall_s", "cpu_s")}
+        cells = ("(not part of a build) | |" if s == "synth" else
+                 f"{proj[s]['wall_s'] / 60:.1f} min | {proj[s]['cpu_s'] / 60:.1f} min |")
+        lines.append(f"| {s} | {sa['wall_s']:.1f} s | {sa['cpu_s']:.1f} s | {sa['peak_mb']:.0f} | "
+                     f"{sb['wall_s']:.1f} s | {sb['cpu_s']:.1f} s | {sb['peak_mb']:.0f} | {cells}")
+
+    def total(key: str, sessions: int) -> float:
+        calib = proj["calibrate"][key] * (1 - sessions / FULL["recordings"])
+        return (sum(proj[s][key] for s in pipeline) - calib) / 60
+
+    def two_jobs(sessions: int) -> float:
+        # snakemake --cores 2 runs two recordings' single-threaded jobs at once: the build
+        # takes the CPU time over two cores, and never less than half the one-at-a-time wall
+        return max(total("cpu_s", sessions) / 2, total("wall_s", sessions) / 2)
+
+    n, k = FULL["recordings"], args.sessions
     e2e = sum(b["stages"][s]["wall_s"] for s in pipeline)
     peak = max(b["stages"][s]["peak_mb"] for s in pipeline)
     lines += [
         "",
         f"- recording rates measured ({lb:g} s run): "
-        + ", ".join(f"{c} {n / lb / 1e6:.2f} M events/s" for c, n in b["events"].items())
+        + ", ".join(f"{c} {m / lb / 1e6:.2f} M events/s" for c, m in b["events"].items())
         + f" (targets: evk4 {TARGET_EVK4_EPS / 1e6:.2f}, davis {TARGET_DAVIS_EPS / 1e6:.2f}); "
-        f"{b['depth_frames'] / lb:.1f} depth frames/s",
+        f"{b['depth_frames'] / lb:.1f} depth frames/s; event stages' slopes scaled by "
+        f"{(FULL['events'] / FULL_SECONDS) / ev_rate:.2f} (the paper's rate / this one)",
         f"- end to end (ingest..export, {lb:g} s run): {e2e:.1f} s = "
         f"{sum(b['events'].values()) / e2e / 1e6:.2f} M events/s, "
         f"{b['depth_frames'] / e2e:.1f} depth frames/s",
@@ -284,18 +315,21 @@ def summarize(runs: list[dict], args: argparse.Namespace) -> str:
         f"{max(a['stages'][s]['peak_mb'] for s in pipeline):.0f} MB; the synthesis is "
         "not part of a build)",
         f"- projected full release (50 recordings, 1.697B events, 15.98K depth frames), "
-        f"without the baseline: {total_proj / 60:.1f} min (target <= 30 min), of which "
-        f"calibration {calib_proj / 60:.1f} min at one calibration per recording; with "
-        f"recordings grouped into {args.sessions} rig sessions (sequences.tsv rig_session): "
-        f"{(total_proj - calib_proj * (1 - args.sessions / FULL['recordings'])) / 60:.1f} min",
+        f"without the baseline, one job at a time: {total('wall_s', n):.1f} min "
+        f"({total('wall_s', k):.1f} min with the recordings in {k} rig sessions, "
+        "sequences.tsv rig_session: one calibration per session); CPU "
+        f"{total('cpu_s', n):.1f} min ({total('cpu_s', k):.1f})",
+        f"- on 2 cores (`--cores 2`, two recordings' jobs at once): **{two_jobs(n):.1f} min** "
+        f"(**{two_jobs(k):.1f} min** in {k} rig sessions); target <= 30 min, peak memory "
+        f"of two jobs <= {2 * peak / 1024:.1f} GiB (target 4 GiB)",
         "- one sample (all members) loads in "
         + ", ".join(f"{c} {ms:.1f} ms" for c, ms in b["sample_load_ms"].items())
         + " (median; target well under 50 ms)",
         f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
-        "DAVIS native 346x260",
+        f"DAVIS native 346x260; thresholds evk4 {args.evk4_threshold or 'common'}, davis "
+        f"{args.davis_threshold or 'common'}; background {args._bg:g} events/px/s",
     ]
     return "\n".join(lines) + "\n"
-
 
 if __name__ == "__main__":
     sys.exit(main())
