@@ -7,6 +7,11 @@ frames/s, and the projected time of the dataset paper's full release on this mac
 
     .venv/bin/python benchmarks/bench_scale.py --lengths 2 4 --out /tmp/mmid-bench
 
+By default every sensor is rendered at its native resolution (EVK4 1280x720, D435i 1920x1080
+colour and 1280x720 depth, DAVIS 346x260) with per-camera thresholds that give the rig's real
+event rates: about 7 min of synthesis and 16 GB under ``--out`` for the two default lengths
+(``--reuse`` keeps the bags for a re-run of the stages, ~2 min).
+
 The projection fits, per stage, time = fixed + slope * seconds of recording from the two
 lengths (so per-recording overheads are not scaled up) and applies it to the paper's release:
 50 recordings, 15.98K depth frames at 30 Hz (532.7 s), 1.697B events. Event-driven stages'
