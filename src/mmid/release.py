@@ -470,7 +470,7 @@ fractions; the sequence sheet's `split` column pins a recording):
 | `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` float32 `(H, W)` metres (0 invalid), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; member dtypes and shapes in `samples/{{cam}}.json` |
 | `samples/{{cam}}.json` | member dtypes/shapes, the camera model (`K`, `D`, size), `T_cam_ref`, render parameters |
 | `sync.json` | clock mappings with their evidence (method, correlation peak figures, residuals, override) |
-| `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, before/after error figures, flags |
+| `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, the fit used (`estimate`: pose or rotation), before/after error figures, flags |
 | `ingest_report.json` | per topic message counts, spans, rates, and every drop or repair |
 | `meta.json` | sheet row, environment, lighting, rig session, clocks, overrides, counts, raw bag size and sha256, export options |
 | `files.json` | size, sha256 and rows/shape of every other file of the recording |
