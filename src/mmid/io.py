@@ -83,8 +83,8 @@ def read_json(path: str | Path) -> dict:
 class NpyOut:
     """A ``.npy`` file of ``(N, *frame)`` filled one sample at a time.
 
-    The file is laid out by ``np.lib.format.open_memmap``; frames go in with ``os.pwrite`` from
-    reused buffers, which keeps resident memory flat however many samples there are.
+    The file is laid out by ``np.lib.format.open_memmap`` (header, then a sparse body); frames
+    go in with ``os.pwrite``, which keeps resident memory flat however many samples there are.
     """
 
     def __init__(self, path: Path, dtype: type, shape: tuple[int, ...]) -> None:
@@ -104,7 +104,11 @@ class NpyOut:
         if buf.nbytes != self.frame_bytes:
             raise ValueError(f"{self.path}: frame of {buf.nbytes} bytes, expected "
                              f"{self.frame_bytes}")
-        os.pwrite(self.fd, memoryview(buf).cast("B"), self.offset + i * self.frame_bytes)
+        view = memoryview(buf).cast("B")
+        pos = self.offset + i * self.frame_bytes
+        while view:  # pwrite may write less than asked (a signal, a very large frame)
+            n = os.pwrite(self.fd, view, pos)
+            view, pos = view[n:], pos + n
 
     def close(self) -> None:
         if self.fd is not None:
