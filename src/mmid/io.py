@@ -88,8 +88,8 @@ class NpyOut:
     """
 
     def __init__(self, path: Path, dtype: type, shape: tuple[int, ...]) -> None:
-        self.path = path
-        self.frame_bytes = int(np.prod(shape[1:], dtype=np.int64)) * np.dtype(dtype).itemsize
+        self.path, self.shape, self.dtype = path, tuple(shape), np.dtype(dtype)
+        self.frame_bytes = int(np.prod(shape[1:], dtype=np.int64)) * self.dtype.itemsize
         if shape[0] == 0:
             np.save(path, np.zeros(shape, dtype=dtype))
             self.fd = None

@@ -471,8 +471,6 @@ class FrameHandler:
         self.bag, self.out, self.opts, self.repairs = bag, out, opts, repairs
         self.path = out / "frames" / f"{name}.npy"
         self.out_npy: NpyOut | None = None
-        self.shape: tuple[int, ...] = ()
-        self.dtype: np.dtype | None = None
         self.t: list[int] = []
         self.t_rec: list[int] = []
 
@@ -486,11 +484,10 @@ class FrameHandler:
         n = len(self.t)
         if self.out_npy is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.shape, self.dtype = img.shape, img.dtype
             self.out_npy = NpyOut(self.path, img.dtype, (self.capacity, *img.shape))
-        elif img.shape != self.shape or img.dtype != self.dtype:
+        elif img.shape != self.out_npy.shape[1:] or img.dtype != self.out_npy.dtype:
             raise BagError(f"{where}: frame {img.shape} {img.dtype} differs from the first "
-                           f"frame's {self.shape} {self.dtype}")
+                           f"frame's {self.out_npy.shape[1:]} {self.out_npy.dtype}")
         if n >= self.capacity:
             raise BagError(f"{where}: more frames than the {self.capacity} the index lists")
         self.out_npy.write(n, img)
@@ -501,8 +498,8 @@ class FrameHandler:
         n = len(self.t)
         if self.out_npy is not None:
             self.out_npy.close()
-            shape = list(self.shape)
-            dtype = str(self.dtype)
+            shape = list(self.out_npy.shape[1:])
+            dtype = str(self.out_npy.dtype)
             shrink_npy(self.path, n)
         else:
             shape, dtype = [], None
