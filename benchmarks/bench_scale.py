@@ -230,7 +230,6 @@ def main(argv: list[str] | None = None) -> int:
         bg = 0.2
     else:
         bg = 0.8 * TARGET_EVK4_EPS / evk4_px
-    args._bg = bg
     runs = []
     for length in args.lengths:
         d = args.out / f"len_{length:g}"
@@ -263,7 +262,7 @@ def main(argv: list[str] | None = None) -> int:
         row["sample_load_ms"] = {c: sample_load_ms(d, "bench", c) for c in config["cameras"]}
         runs.append(row)
     (args.out / "runs.json").write_text(json.dumps(runs, indent=1))
-    report = summarize(runs, args)
+    report = summarize(runs, args, bg)
     print(report)
     if args.results:
         args.results.write_text(report)
@@ -277,7 +276,7 @@ def _projection(ta: float, tb: float, la: float, lb: float, scale_slope: float) 
     return fixed * FULL["recordings"] + slope * scale_slope * FULL_SECONDS
 
 
-def summarize(runs: list[dict], args: argparse.Namespace) -> str:
+def summarize(runs: list[dict], args: argparse.Namespace, background_hz: float) -> str:
     a, b = runs
     la, lb = a["length_s"], b["length_s"]
     ev_rate = sum(b["events"].values()) / lb
@@ -332,7 +331,7 @@ def summarize(runs: list[dict], args: argparse.Namespace) -> str:
         + " (median; target well under 50 ms)",
         f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
         f"DAVIS native 346x260; thresholds evk4 {args.evk4_threshold or 'common'}, davis "
-        f"{args.davis_threshold or 'common'}; background {args._bg:g} events/px/s",
+        f"{args.davis_threshold or 'common'}; background {background_hz:g} events/px/s",
     ]
     return "\n".join(lines) + "\n"
 
