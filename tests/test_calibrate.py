@@ -107,7 +107,7 @@ def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
     assert entry["after"]["edge_distance_px"] < entry["before"]["edge_distance_px"]
 
 
-def test_auto_estimates_the_pose_from_the_focal_length_on():
+def test_auto_estimates_the_pose_from_a_focal_length_up():
     assert choose_estimate("auto", 1000.0, 500.0) == "pose"  # the EVK4 at 1280x720
     assert choose_estimate("auto", 500.0, 500.0) == "pose"
     assert choose_estimate("auto", 250.0, 500.0) == "rotation"  # the demo's 320x180
