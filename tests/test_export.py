@@ -18,6 +18,7 @@ from mmid.export import (
     normalize_polarity,
     npz_bytes,
     raw_digest,
+    write_sample,
 )
 from mmid.io import read_json
 
@@ -143,6 +144,26 @@ def test_npz_bytes_deterministic_and_loadable(tmp_path):
         with np.load(p) as z:
             np.testing.assert_array_equal(z["a"], arrays["a"])
         assert describe_file(p, p.name)["members"] == {"a": "float32[3, 4]", "b": "uint8[5]"}
+
+
+def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
+    # The one-pass writer must give zipfile's bytes (so samples stay identical and every npz
+    # reader takes them) and the entry describe_file would compute from the file.
+    import mmid.export as export
+
+    monkeypatch.setattr(export, "_HASH_BLOCK", 7)  # many blocks per member, a partial last
+    rng = np.random.default_rng(3)
+    arrays = {"depth": rng.random((5, 6), dtype=np.float32),
+              "rgb": rng.integers(0, 255, (5, 6, 3), dtype=np.uint8),
+              "empty": np.zeros((0, 4), np.float32), "scalar": np.float64(2.5)}
+    for comp in ("stored", "deflate"):
+        p = tmp_path / f"{comp}.npz"
+        entry = write_sample(p, arrays, comp)
+        assert p.read_bytes() == npz_bytes(arrays, comp)
+        assert entry == describe_file(p, p.name)
+        with np.load(p) as z:
+            for name, a in arrays.items():
+                np.testing.assert_array_equal(z[name], a)
 
 
 def test_polarity_conventions():

@@ -22,7 +22,9 @@ import io
 import logging
 import os
 import shutil
+import struct
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -127,6 +129,76 @@ def write_npz(f, arrays: dict[str, np.ndarray], compression: str = "stored",
                 m.write(header.getvalue())
                 if arr.nbytes:
                     m.write(memoryview(arr.reshape(-1).view(np.uint8)))
+
+
+# The records of a zip whose members are stored, packed field by field as zipfile packs them
+# (local header, central directory entry, end record), so write_sample's bytes are
+# write_npz's: a test holds them equal.
+_LOCAL_HEADER = struct.Struct("<4s2B4HL2L2H")
+_CENTRAL_ENTRY = struct.Struct("<4s4B4HL2L5H2L")
+_END_RECORD = struct.Struct("<4s4H2LH")
+_ZIP_VERSION = 20  # what zipfile records for stored members without zip64
+_ZIP_SMALL = 0xFFFFFFFF // 2  # comfortably below zip64's limits; larger falls back to zipfile
+_HASH_BLOCK = 1 << 20  # hashed then written while it is still in the cache
+
+
+def _dos_date_time(dt: tuple[int, ...]) -> tuple[int, int]:
+    return ((dt[0] - 1980) << 9 | dt[1] << 5 | dt[2], dt[3] << 11 | dt[4] << 5 | dt[5] // 2)
+
+
+def _write_all(f, data: memoryview) -> None:
+    while data:  # a raw file may take less than asked
+        data = data[f.write(data):]
+
+
+def write_sample(path: Path, arrays: dict[str, np.ndarray], compression: str = "stored",
+                 level: int = 1) -> dict:
+    """Write one sample's .npz (``write_npz``'s bytes) and return its files.json entry.
+
+    For stored members the file is written in one pass that also checksums it (CRC-32 of each
+    member first, as its header needs it; then SHA-256 and the write block by block), so the
+    sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
+    a third of export. Compressed samples go through zipfile and are hashed after.
+    """
+    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
+    members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
+    if compression != "stored" or sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL:
+        with open(path, "wb") as f:
+            write_npz(f, arrays, compression, level)
+        return {**describe_file(path, path.name), "members": members}
+    date, time_ = _dos_date_time(_ZIP_DATE)
+    sha = hashlib.sha256()
+    central = []
+    offset = 0
+    with open(path, "wb", buffering=0) as f:
+        for name, arr in arrays.items():
+            npy = io.BytesIO()
+            np.lib.format.write_array_header_1_0(
+                npy, np.lib.format.header_data_from_array_1_0(arr))
+            npy_header = npy.getvalue()
+            data = memoryview(arr.reshape(-1).view(np.uint8)) if arr.nbytes else memoryview(b"")
+            crc = zlib.crc32(data, zlib.crc32(npy_header))
+            size = len(npy_header) + arr.nbytes
+            fname = f"{name}.npy".encode("ascii")
+            local = _LOCAL_HEADER.pack(b"PK\x03\x04", _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED,
+                                       time_, date, crc, size, size, len(fname), 0) + fname
+            for piece in (local, npy_header):
+                sha.update(piece)
+                _write_all(f, memoryview(piece))
+            for start in range(0, len(data), _HASH_BLOCK):
+                block = data[start:start + _HASH_BLOCK]
+                sha.update(block)
+                _write_all(f, block)
+            central.append(_CENTRAL_ENTRY.pack(
+                b"PK\x01\x02", _ZIP_VERSION, 3, _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED, time_,
+                date, crc, size, size, len(fname), 0, 0, 0, 0, 0o644 << 16, offset) + fname)
+            offset += len(local) + size
+        directory = b"".join(central)
+        tail = directory + _END_RECORD.pack(b"PK\x05\x06", 0, 0, len(central), len(central),
+                                            len(directory), offset, 0)
+        sha.update(tail)
+        _write_all(f, memoryview(tail))
+    return {"size": offset + len(tail), "sha256": sha.hexdigest(), "members": members}
 
 
 def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
@@ -343,8 +415,12 @@ def _cast(name: str, arr: np.ndarray, dtypes: dict, source: Path) -> np.ndarray:
 
 
 def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict,
-                   options: dict) -> dict:
-    """One .npz per sample with the aligned and rendered arrays; the index as Parquet."""
+                   options: dict) -> tuple[dict, dict[str, dict]]:
+    """One .npz per sample with the aligned and rendered arrays; the index as Parquet.
+
+    Returns the camera's description and the sample files' files.json entries (by path
+    relative to the recording folder), checksummed as they were written.
+    """
     samples_pq = aligned / "samples.parquet"
     if not samples_pq.exists():
         raise ReleaseError(f"{samples_pq}: aligned samples missing for camera {cam!r}")
@@ -366,13 +442,15 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     sample_dir = out / cam
     sample_dir.mkdir(parents=True)
     files = []
+    entries: dict[str, dict] = {}
+    buffers = {name: np.empty(arr.shape[1:], arr.dtype) for name, arr in arrays.items()}
     prog = Progress(f"export samples {cam}", n)
     for i in range(n):
         rel = f"samples/{cam}/{i:06d}.npz"
-        member = {name: _cast(name, arr.row(i), options["dtypes"], sources[name])
+        member = {name: _cast(name, arr.row(i, buffers[name]), options["dtypes"], sources[name])
                   for name, arr in arrays.items()}
-        with open(sample_dir / f"{i:06d}.npz", "wb") as f:
-            write_npz(f, member, options["compression"], int(options["compress_level"]))
+        entries[rel] = write_sample(sample_dir / f"{i:06d}.npz", member,
+                                    options["compression"], int(options["compress_level"]))
         files.append(rel)
         prog.update()
     prog.close()
@@ -401,7 +479,7 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
                                          else {}, options["representations"]),
             "time_base": "t_ref: window end, reference clock (d435i), microseconds"}
     (out / f"{cam}.json").write_text(dumps_json(desc))
-    return desc
+    return desc, entries
 
 
 def render_description(meta: dict, representations: list[str]) -> dict:
@@ -478,13 +556,15 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
                                      _clock(clocks, stream, sync_json), opts)
                 counts["frames"][stream] = desc["count"]
         (tmp / "samples").mkdir()
+        described: dict[str, dict] = {}  # files.json entries made while writing
         for cam in cameras:
             cam_calib = (calib_doc.get("cameras") or calib_doc).get(cam)
             if cam_calib is None:
                 raise ReleaseError(f"{calib_json}: no calibration for camera {cam!r}")
-            desc = export_samples(cam, aligned_dir / cam, render_dir / cam, tmp / "samples",
-                                  cam_calib, opts)
+            desc, entries = export_samples(cam, aligned_dir / cam, render_dir / cam,
+                                           tmp / "samples", cam_calib, opts)
             counts["samples"][cam] = desc["count"]
+            described.update(entries)
         (tmp / "sync.json").write_text(dumps_json(sync_doc))
         (tmp / "calibration.json").write_text(dumps_json(calib_doc))
         report = ingest_dir / "report.json"
@@ -492,8 +572,10 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
             (tmp / "ingest_report.json").write_text(dumps_json(read_json(report)))
         meta = recording_meta(rec_id, row, sync_doc, raw, bag, counts, opts, cameras)
         (tmp / "meta.json").write_text(dumps_json(meta))
-        files = {p.relative_to(tmp).as_posix(): describe_file(p, p.relative_to(tmp).as_posix())
-                 for p in _files_under(tmp)}
+        files = {}
+        for p in _files_under(tmp):
+            rel = p.relative_to(tmp).as_posix()
+            files[rel] = described.get(rel) or describe_file(p, rel)
         (tmp / "files.json").write_text(dumps_json(files))
     log.info("exported %s: %d files into %s", rec_id, len(files) + 1, out_dir)
     return meta

@@ -131,12 +131,27 @@ class NpyRows:
         self.offset = self.f.tell()
         self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
 
-    def row(self, i: int) -> np.ndarray:
+    def row(self, i: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Row ``i``; read into ``out`` (C-contiguous, the row's shape and dtype) if given.
+
+        Reading into the same buffer every time spares the page faults of a fresh tens-of-MB
+        array per row, which cost as much as the read itself.
+        """
+        if out is None:
+            out = np.empty(self.shape[1:], self.dtype)
+        elif out.shape != tuple(self.shape[1:]) or out.dtype != self.dtype \
+                or not out.flags.c_contiguous:
+            raise ValueError(f"{self.path}: buffer {out.dtype}{list(out.shape)} does not hold "
+                             f"a row of {self.dtype}{list(self.shape[1:])}")
+        view = memoryview(out.reshape(-1)).cast("B")
         self.f.seek(self.offset + i * self.row_items * self.dtype.itemsize)
-        out = np.fromfile(self.f, dtype=self.dtype, count=self.row_items)
-        if out.size != self.row_items:
-            raise MmidError(f"{self.path}: truncated at sample {i}")
-        return out.reshape(self.shape[1:])
+        got = 0
+        while got < len(view):
+            n = self.f.readinto(view[got:])
+            if not n:
+                raise MmidError(f"{self.path}: truncated at sample {i}")
+            got += n
+        return out
 
     def close(self) -> None:
         self.f.close()
