@@ -82,6 +82,47 @@ def test_zbuffer_does_not_depend_on_write_order():
     np.testing.assert_array_equal(outs[0], outs[2])
 
 
+def _splat_reference(depth, rays, trans, k, d, half_x, half_y, shape):
+    """splat_depth's footprints, one source pixel at a time in plain Python."""
+    out = np.full(shape, np.inf)
+    k1, k2, p1, p2, k3 = d
+    for (i, j), z in np.ndenumerate(depth.astype(np.float64)):
+        if not z > 0:
+            continue
+        x, y, zc = rays[i, j].astype(np.float64) * z + trans
+        xn, yn = x / zc, y / zc
+        r2 = xn * xn + yn * yn
+        radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+        xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+        yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+        u, v = k[0, 0] * xd + k[0, 1] * yd + k[0, 2], k[1, 1] * yd + k[1, 2]
+        hx, hy = half_x * z / zc, half_y * z / zc
+        us = range(int(np.ceil(u - hx)), int(np.floor(u + hx)) + 1) or [int(np.floor(u + .5))]
+        vs = range(int(np.ceil(v - hy)), int(np.floor(v + hy)) + 1) or [int(np.floor(v + .5))]
+        for vv in vs:
+            for uu in us:
+                if 0 <= uu < shape[1] and 0 <= vv < shape[0]:
+                    out[vv, uu] = min(out[vv, uu], np.float32(zc))
+    out[np.isinf(out)] = 0
+    return out.astype(np.float32)
+
+
+@pytest.mark.parametrize("target_width", [48, 112])  # footprints up to 2x2 px; 3x3 and more
+def test_splat_footprints_match_a_plain_reference_up_to_the_image_border(target_width):
+    src, dst = camera("d435i_depth", 48), camera("evk4", target_width)
+    depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
+    t = invert_transform(pose("evk4")) @ pose("d435i_depth")
+    rp = DepthReprojector(src, dst, t)
+    assert (0.5 < rp._half_x < 1) == (target_width == 48)
+    got = rp(depth_src.astype(np.float32))
+    want = _splat_reference(depth_src.astype(np.float32), rp._rays, rp._trans, dst.K, dst.D,
+                            rp._half_x, rp._half_y, got.shape)
+    edge = np.zeros(got.shape, bool)
+    edge[[0, -1], :] = edge[:, [0, -1]] = True
+    assert (got[edge] > 0).mean() > 0.5  # the border is written, so it is tested
+    np.testing.assert_array_equal(got, want)
+
+
 def test_numba_kernel_agrees_with_numpy_reference_without_splatting():
     src, dst = camera("d435i_depth", 640), camera("davis")  # 0.8 target px per source px
     depth_src, _ = render(src, WORLD @ pose("d435i_depth"))

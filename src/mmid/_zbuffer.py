@@ -94,6 +94,23 @@ def splat_depth(depth, scale, rays, trans, k, d, r2max, half_x, half_y, out):
                 v1 = v0
             if u1 < 0 or v1 < 0 or u0 > wt - 1 or v0 > ht - 1:
                 continue
+            if hx < 1.0 and hy < 1.0:
+                # at most 2x2 pixels (the case of a target a little finer than the source):
+                # four writes, no loop, where the footprint's edge inside the image stands in
+                # for one outside it (min() makes writing a pixel twice harmless)
+                if u0 < 0:
+                    u0 = u1
+                elif u1 > wt - 1:
+                    u1 = u0
+                if v0 < 0:
+                    v0 = v1
+                elif v1 > ht - 1:
+                    v1 = v0
+                out[v0, u0] = min(out[v0, u0], zc32)
+                out[v0, u1] = min(out[v0, u1], zc32)
+                out[v1, u0] = min(out[v1, u0], zc32)
+                out[v1, u1] = min(out[v1, u1], zc32)
+                continue
             u0 = max(u0, 0)
             v0 = max(v0, 0)
             u1 = min(u1, wt - 1)
@@ -121,6 +138,7 @@ def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_s
     hs, ws = rgb.shape[0], rgb.shape[1]
     ho, wo = occ.shape
     fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
+    k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
     for i in range(ht):
         for j in range(wt):
             for c in range(3):
@@ -135,11 +153,16 @@ def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_s
             zs = rot[2, 0] * xt + rot[2, 1] * yt + rot[2, 2] * z + trans[2]
             if zs <= 1e-6:
                 continue
-            xn = x / zs
-            yn = y / zs
-            if xn * xn + yn * yn > r2max:
+            inv = 1.0 / zs
+            xn = x * inv
+            yn = y * inv
+            r2 = xn * xn + yn * yn
+            if r2 > r2max:
                 continue
-            xd, yd = _distort(xn, yn, d)
+            # plumb_bob written out, as in splat_depth
+            radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
+            xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
+            yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
             u = fx * xd + skew * yd + cx
             v = fy * yd + cy
             if not (u >= 0.0 and v >= 0.0 and u <= ws - 1 and v <= hs - 1):
@@ -157,7 +180,13 @@ def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_s
             av = v - v0
             u1 = min(u0 + 1, ws - 1)
             v1 = min(v0 + 1, hs - 1)
+            # the four weights once for all channels; a convex combination of uint8 values
+            # stays within 0..255, so rounding needs no clamp
+            w00 = (1.0 - au) * (1.0 - av)
+            w01 = au * (1.0 - av)
+            w10 = (1.0 - au) * av
+            w11 = au * av
             for c in range(3):
-                val = ((1.0 - au) * (1.0 - av) * rgb[v0, u0, c] + au * (1.0 - av) * rgb[v0, u1, c]
-                       + (1.0 - au) * av * rgb[v1, u0, c] + au * av * rgb[v1, u1, c])
-                out[i, j, c] = min(255, max(0, int(val + 0.5)))
+                val = (w00 * rgb[v0, u0, c] + w01 * rgb[v0, u1, c] + w10 * rgb[v1, u0, c]
+                       + w11 * rgb[v1, u1, c])
+                out[i, j, c] = min(255, int(val + 0.5))
