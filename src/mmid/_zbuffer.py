@@ -1,4 +1,5 @@
-"""Numba kernels of the reprojection: forward z-buffered depth splatting, backward RGB sampling.
+"""Numba kernels of the reprojection: forward z-buffered depth splatting, and the map that
+samples RGB backwards (the bilinear sampling itself is OpenCV's remap).
 
 Both kernels loop over pixels once, in float64 arithmetic, and touch no Python object per pixel.
 The z-buffer keeps the smallest depth written to a pixel, so the result does not depend on the
@@ -11,17 +12,6 @@ import math
 
 import numpy as np
 from numba import njit
-
-
-@njit(cache=True, nogil=True, error_model="numpy")
-def _distort(xn, yn, d):
-    k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
-    r2 = xn * xn + yn * yn
-    radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
-    xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
-    yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
-    return xd, yd
-
 
 # FMA contraction and reciprocal division only: no assumption about NaN or infinity, which
 # the validity tests rely on.
@@ -125,32 +115,40 @@ def splat_depth(depth, scale, rays, trans, k, d, r2max, half_x, half_y, out):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_sy,
-               occ_rel, occ_abs, out):
-    """Backward-sample ``rgb`` (source camera) at the points seen by the target's valid pixels.
+def rgb_source_map(depth_dst, rays, rot, trans, k, d, r2max, ws, hs, occ, occ_sx, occ_sy,
+                   occ_rel, occ_abs, map_u, map_v):
+    """Where in the source (colour) image each target pixel's 3D point lies, for cv2.remap.
 
     depth_dst: (Ht, Wt) target depth in metres; rays: (Ht, Wt, 2) target rays; rot, trans:
-    target -> source; k, d: source intrinsics. occ: depth seen by the source camera (any size
-    proportional to the RGB image, (0, 0) to skip the test); a point further than that depth
-    by more than occ_rel * depth + occ_abs is hidden from the RGB camera and stays 0.
+    target -> source; k, d: source intrinsics; ws, hs: source size. occ: depth seen by the
+    source camera (any size proportional to the RGB image, (0, 0) to skip the test); a point
+    further than that depth by more than occ_rel * depth + occ_abs is hidden from the RGB
+    camera. map_u, map_v (float32): source pixel coordinates, or -2 where the target pixel has
+    no depth, falls outside the source image or is hidden: bilinear sampling there reads only
+    remap's constant border, black.
     """
     ht, wt = depth_dst.shape
-    hs, ws = rgb.shape[0], rgb.shape[1]
     ho, wo = occ.shape
     fx, skew, cx, fy, cy = k[0, 0], k[0, 1], k[0, 2], k[1, 1], k[1, 2]
     k1, k2, p1, p2, k3 = d[0], d[1], d[2], d[3], d[4]
+    r00, r01, r02 = rot[0, 0], rot[0, 1], rot[0, 2]
+    r10, r11, r12 = rot[1, 0], rot[1, 1], rot[1, 2]
+    r20, r21, r22 = rot[2, 0], rot[2, 1], rot[2, 2]
+    t0, t1, t2 = trans[0], trans[1], trans[2]
+    u_max = ws - 1.0
+    v_max = hs - 1.0
     for i in range(ht):
         for j in range(wt):
-            for c in range(3):
-                out[i, j, c] = 0
+            map_u[i, j] = -2.0
+            map_v[i, j] = -2.0
             z = depth_dst[i, j]
             if not (z > 0.0):
                 continue
             xt = rays[i, j, 0] * z
             yt = rays[i, j, 1] * z
-            x = rot[0, 0] * xt + rot[0, 1] * yt + rot[0, 2] * z + trans[0]
-            y = rot[1, 0] * xt + rot[1, 1] * yt + rot[1, 2] * z + trans[1]
-            zs = rot[2, 0] * xt + rot[2, 1] * yt + rot[2, 2] * z + trans[2]
+            x = r00 * xt + r01 * yt + r02 * z + t0
+            y = r10 * xt + r11 * yt + r12 * z + t1
+            zs = r20 * xt + r21 * yt + r22 * z + t2
             if zs <= 1e-6:
                 continue
             inv = 1.0 / zs
@@ -159,13 +157,13 @@ def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_s
             r2 = xn * xn + yn * yn
             if r2 > r2max:
                 continue
-            # plumb_bob written out, as in splat_depth
             radial = 1.0 + r2 * (k1 + r2 * (k2 + r2 * k3))
             xd = xn * radial + 2.0 * p1 * xn * yn + p2 * (r2 + 2.0 * xn * xn)
             yd = yn * radial + p1 * (r2 + 2.0 * yn * yn) + 2.0 * p2 * xn * yn
             u = fx * xd + skew * yd + cx
             v = fy * yd + cy
-            if not (u >= 0.0 and v >= 0.0 and u <= ws - 1 and v <= hs - 1):
+            # inside the outermost pixel centres: bilinear sampling never reaches the border
+            if not (u >= 0.0 and v >= 0.0 and u <= u_max and v <= v_max):
                 continue
             if ho > 0:
                 uo = math.floor((u + 0.5) * occ_sx)
@@ -174,19 +172,5 @@ def sample_rgb(rgb, depth_dst, rays, rot, trans, k, d, r2max, occ, occ_sx, occ_s
                     zo = occ[vo, uo]
                     if zo > 0.0 and zs > zo * (1.0 + occ_rel) + occ_abs:
                         continue
-            u0 = min(int(u), ws - 2) if ws > 1 else 0
-            v0 = min(int(v), hs - 2) if hs > 1 else 0
-            au = u - u0
-            av = v - v0
-            u1 = min(u0 + 1, ws - 1)
-            v1 = min(v0 + 1, hs - 1)
-            # the four weights once for all channels; a convex combination of uint8 values
-            # stays within 0..255, so rounding needs no clamp
-            w00 = (1.0 - au) * (1.0 - av)
-            w01 = au * (1.0 - av)
-            w10 = (1.0 - au) * av
-            w11 = au * av
-            for c in range(3):
-                val = (w00 * rgb[v0, u0, c] + w01 * rgb[v0, u1, c] + w10 * rgb[v1, u0, c]
-                       + w11 * rgb[v1, u1, c])
-                out[i, j, c] = min(255, int(val + 0.5))
+            map_u[i, j] = u
+            map_v[i, j] = v
