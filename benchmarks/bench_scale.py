@@ -42,9 +42,10 @@ STAGES = ("synth", "ingest", "sync", "calibrate", "reproject", "render", "export
 
 def _stage(name: str, d: str, spec: dict, config: dict) -> None:
     """Run one stage (in a child process)."""
-    from mmid.io import setup_logging
+    from mmid.io import limit_threads, setup_logging
 
     setup_logging(Path(d) / "logs" / f"{name}.log")
+    limit_threads(1)  # as the workflow's single-threaded rules run
     d = Path(d)
     rig = ROOT / "calibration" / "rig.yaml"
     rec = spec["id"]

@@ -196,3 +196,14 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
         handlers.append(logging.FileHandler(log_file, mode="w"))
     logging.basicConfig(level=level, handlers=handlers, force=True,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+
+
+def limit_threads(n: int) -> None:
+    """Hold OpenCV's thread pool to ``n`` threads: a rule's declared ``threads``.
+
+    OpenCV otherwise starts one thread per core in every job, so two single-threaded jobs on
+    a two-core machine (or a cluster slot of one core) would each run several.
+    """
+    import cv2
+
+    cv2.setNumThreads(max(1, int(n)))
