@@ -199,11 +199,15 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
 
 
 def limit_threads(n: int) -> None:
-    """Hold OpenCV's thread pool to ``n`` threads: a rule's declared ``threads``.
+    """Hold OpenCV and the BLAS under numpy to ``n`` threads: a rule's declared ``threads``.
 
-    OpenCV otherwise starts one thread per core in every job, so two single-threaded jobs on
-    a two-core machine (or a cluster slot of one core) would each run several.
+    Both otherwise start a thread per core in every job, so two single-threaded jobs on a
+    two-core machine (or a one-core cluster slot) would each run several; OpenBLAS's idle
+    threads also spin: calibration spent 10 of its 35 CPU-seconds that way.
     """
     import cv2
+    from threadpoolctl import threadpool_limits
 
-    cv2.setNumThreads(max(1, int(n)))
+    n = max(1, int(n))
+    cv2.setNumThreads(n)
+    threadpool_limits(limits=n)
