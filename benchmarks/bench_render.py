@@ -313,17 +313,20 @@ def measure_stream(n: int) -> dict:
             "evk4": {"offset_us": 0, "drift": 0.0}}}))
         del x, y, t, p
         # Warm the numba cache on a tiny run, then time the real one.
-        run_render(tmp / "ingest", tmp / "sync.json", tmp / "warm", tmp / "qa_warm",
+        # (no aligned arrays: the sample files hold the representations only)
+        run_render(tmp / "ingest", tmp / "sync.json", None, tmp / "warm", tmp / "qa_warm",
                    {"preview_sample": 0, "window_us": 10}, ["evk4"])
         rss0 = rss_bytes()
         t0 = time.perf_counter()
-        run_render(tmp / "ingest", tmp / "sync.json", tmp / "render", tmp / "qa", {}, ["evk4"])
+        run_render(tmp / "ingest", tmp / "sync.json", None, tmp / "render", tmp / "qa", {},
+                   ["evk4"])
         dt = time.perf_counter() - t0
         out_mb = sum(f.stat().st_size for f in (tmp / "render" / "evk4").iterdir()) / 2**20
-        # The streaming pass alone (no sample table, meta or preview figure).
+        # The streaming pass alone (rendering only: no files, meta or preview figure).
         opts = _options({})
         t1 = time.perf_counter()
-        render_camera(EventStore(tmp / "ingest", "evk4"), depth_t, 33_333, tmp / "pass", opts)
+        render_camera(EventStore(tmp / "ingest", "evk4"), depth_t, 33_333,
+                      lambda i, frames: None, opts)
         dt_pass = time.perf_counter() - t1
         return {"events": n, "seconds": dt, "pass_seconds": dt_pass,
                 "peak_mb": (peak_rss_bytes() - rss0) / 2**20, "samples": int(depth_t.size),

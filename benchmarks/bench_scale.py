@@ -79,8 +79,8 @@ def _stage(name: str, d: str, spec: dict, config: dict) -> None:
                       w / "qa" / "valid_density.png", config["reproject"], cams)
     elif name == "render":
         from mmid.render import run_render
-        run_render(w / "ingest", w / "sync.json", w / "render", w / "qa", config["render"],
-                   cams)
+        run_render(w / "ingest", w / "sync.json", w / "aligned", w / "render", w / "qa",
+                   config["render"], cams, config["export"])
     elif name == "export":
         from mmid.export import export_recording
         export_recording(rec, {"id": rec, "source": "synth:ros1", "environment": "corridor",
@@ -154,7 +154,7 @@ def full_res_sample_ms(d: Path, n: int = 15) -> dict:
     import numpy as np
 
     from mmid.dataset import read_npz
-    from mmid.export import npz_bytes
+    from mmid.npz import npz_bytes
 
     out = {}
     for cam, (w, h) in {"evk4": (1280, 720), "davis": (346, 260)}.items():

@@ -12,13 +12,10 @@ from test_export_fixtures import CLOCKS, make_intermediates
 
 from mmid.errors import ReleaseError
 from mmid.export import (
-    describe_file,
     export_recording,
     ms_index,
     normalize_polarity,
-    npz_bytes,
     raw_digest,
-    write_sample,
 )
 from mmid.io import read_json
 
@@ -73,9 +70,12 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
         assert sorted(z.files) == sorted(["depth", "rgb", "acc", "sae", "behi", "tencode",
                                           "eros", "voxel"])
         np.testing.assert_array_equal(
-            z["voxel"], np.load(kw["render_dir"] / "evk4" / "voxel.npy")[2])
+            z["voxel"], np.load(kw["render_dir"].parent / "render_frames" / "evk4" / "voxel.npy")[2])
         np.testing.assert_array_equal(
             z["depth"], np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])
+    # the render stage's files themselves: hard links, never a second copy
+    rendered = kw["render_dir"] / "evk4" / "000002.npz"
+    assert (out / "samples" / "evk4" / "000002.npz").stat().st_ino == rendered.stat().st_ino
 
     bag_sha = hashlib.sha256(kw["bag"].read_bytes()).hexdigest()
     assert meta["raw"] == {"name": "rec_a.bag", "size": 4096, "sha256": bag_sha}
@@ -103,9 +103,11 @@ def test_export_is_byte_reproducible(tmp_path):
 
 
 def test_export_options_select_and_cast(tmp_path):
-    kw = make_intermediates(tmp_path, "rec_c", seed=3, cameras=("davis",))
-    kw["options"] = {"representations": ["acc", "sae"], "aligned": ["depth"],
-                     "dtypes": {"sae": "float16"}, "compression": "deflate", "frames": []}
+    sample_opts = {"representations": ["acc", "sae"], "aligned": ["depth"],
+                   "dtypes": {"sae": "float16"}, "compression": "deflate"}
+    kw = make_intermediates(tmp_path, "rec_c", seed=3, cameras=("davis",),
+                            sample_opts=sample_opts)
+    kw["options"] = {**sample_opts, "frames": []}
     export_recording(**kw)
     out = kw["out_dir"]
     with np.load(out / "samples" / "davis" / "000001.npz") as z:
@@ -117,53 +119,24 @@ def test_export_options_select_and_cast(tmp_path):
 
 def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
     kw = make_intermediates(tmp_path, "rec_d", seed=4)
-    os.remove(kw["render_dir"] / "evk4" / "eros.npy")
-    with pytest.raises(ReleaseError, match=r"evk4/eros\.npy"):
+    os.remove(kw["render_dir"] / "evk4" / "000001.npz")
+    with pytest.raises(ReleaseError, match=r"evk4/000001\.npz: missing"):
         export_recording(**kw)
     assert not kw["out_dir"].exists()
     assert not list(kw["out_dir"].parent.glob(".export.tmp*"))
 
     kw = make_intermediates(tmp_path / "b", "rec_e", seed=5)
-    np.save(kw["aligned_dir"] / "davis" / "depth.npy", np.zeros((2, 16, 20), np.float32))
-    with pytest.raises(ReleaseError, match=r"davis/depth\.npy: 2 samples"):
+    samples = kw["aligned_dir"] / "davis" / "samples.parquet"
+    pq.write_table(pq.read_table(samples).slice(0, 2), samples)
+    with pytest.raises(ReleaseError, match=r"davis/files\.json: lists 3 sample files"):
         export_recording(**kw)
 
+    # sample files rendered under other export options are refused, not relabelled
     kw = make_intermediates(tmp_path / "c", "rec_f", seed=6)
-    kw["options"] = {"dtypes": {"acc": "float16"}}
-    with pytest.raises(ReleaseError, match="only floating-point"):
+    kw["options"] = {"dtypes": {"sae": "float16"}}
+    with pytest.raises(ReleaseError, match="render again"):
         export_recording(**kw)
-
-
-def test_npz_bytes_deterministic_and_loadable(tmp_path):
-    arrays = {"a": np.arange(12, dtype=np.float32).reshape(3, 4), "b": np.ones(5, np.uint8)}
-    for comp in ("stored", "deflate"):
-        b1, b2 = npz_bytes(arrays, comp), npz_bytes(arrays, comp)
-        assert b1 == b2
-        p = tmp_path / f"{comp}.npz"
-        p.write_bytes(b1)
-        with np.load(p) as z:
-            np.testing.assert_array_equal(z["a"], arrays["a"])
-        assert describe_file(p, p.name)["members"] == {"a": "float32[3, 4]", "b": "uint8[5]"}
-
-
-def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
-    # The one-pass writer must give zipfile's bytes (so samples stay identical and every npz
-    # reader takes them) and the entry describe_file would compute from the file.
-    import mmid.export as export
-
-    monkeypatch.setattr(export, "_HASH_BLOCK", 7)  # many blocks per member, a partial last
-    rng = np.random.default_rng(3)
-    arrays = {"depth": rng.random((5, 6), dtype=np.float32),
-              "rgb": rng.integers(0, 255, (5, 6, 3), dtype=np.uint8),
-              "empty": np.zeros((0, 4), np.float32), "scalar": np.float64(2.5)}
-    for comp in ("stored", "deflate"):
-        p = tmp_path / f"{comp}.npz"
-        entry = write_sample(p, arrays, comp)
-        assert p.read_bytes() == npz_bytes(arrays, comp)
-        assert entry == describe_file(p, p.name)
-        with np.load(p) as z:
-            for name, a in arrays.items():
-                np.testing.assert_array_equal(z[name], a)
+    assert not kw["out_dir"].exists()
 
 
 def test_polarity_conventions():

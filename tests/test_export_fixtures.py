@@ -10,6 +10,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mmid.render import SampleWriter, open_aligned, sample_members, sample_options
+
 CAM_SIZE = {"davis": (20, 16), "evk4": (24, 18)}  # (W, H), tiny stand-ins for speed
 CLOCKS = {"d435i": (0.0, 0.0), "davis": (1234.0, 2e-5), "evk4": (-5678.0, -3e-5)}
 REPRS = {"acc": np.int8, "sae": np.float32, "behi": np.uint8, "tencode": np.uint8,
@@ -24,8 +26,13 @@ def _pq(path: Path, cols: dict) -> None:
 def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
                        cameras: tuple[str, ...] = ("davis", "evk4"), n_events: int = 4000,
                        polarity_pm1: bool = False, valid: float = 0.8,
-                       session: str | None = None, write_bag: bool = True) -> dict:
-    """Write work-style intermediates for one recording; return the export_recording kwargs."""
+                       session: str | None = None, write_bag: bool = True,
+                       sample_opts: dict | None = None) -> dict:
+    """Write work-style intermediates for one recording; return the export_recording kwargs.
+
+    ``sample_opts``: the export options the render stage's sample files follow (defaults: all
+    members, float32, stored); pass the same as the kwargs' ``options`` to export them.
+    """
     rng = np.random.default_rng(seed)
     w = root / "work" / rec
     ingest = w / "ingest"
@@ -106,22 +113,35 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
              "t_cam": t_ref - 1000, "depth_frame": np.arange(1, n_samples + 1),
              "rgb_frame": np.arange(1, n_samples + 1),
              "valid_fraction": (depth > 0).mean(axis=(1, 2)).astype(np.float64)})
-        r = w / "render" / cam
+        # the render stage's sample files, written by its SampleWriter from random frames
+        # (kept in render_frames/ for the tests to compare against)
+        opts = sample_options(sample_opts, list(REPRS))
+        r, truth = w / "render" / cam, w / "render_frames" / cam
         r.mkdir(parents=True)
+        truth.mkdir(parents=True)
+        stacks = {}
         for name, dt in REPRS.items():
             shape = {"tencode": (n_samples, H, W, 3), "voxel": (n_samples, 5, H, W)}.get(
                 name, (n_samples, H, W))
             if name == "acc":
-                arr = rng.integers(-1, 2, shape).astype(dt)
+                stacks[name] = rng.integers(-1, 2, shape).astype(dt)
             elif np.dtype(dt).kind == "f":
-                arr = rng.random(shape).astype(dt)
+                stacks[name] = rng.random(shape).astype(dt)
             else:
-                arr = rng.integers(0, 255, shape).astype(dt)
-            np.save(r / f"{name}.npy", arr)
+                stacks[name] = rng.integers(0, 255, shape).astype(dt)
+            np.save(truth / f"{name}.npy", stacks[name])
+        aligned = open_aligned(a, opts["aligned"], n_samples)
+        writer = SampleWriter(r, aligned, opts)
+        for i in range(n_samples):
+            writer(i, {name: st[i] for name, st in stacks.items()})
+        members = sample_members(aligned, W, H, 5, opts)
+        for rows in aligned.values():
+            rows.close()
+        (r / "files.json").write_text(json.dumps(writer.entries))
         (r / "meta.json").write_text(json.dumps(
             {"window_us": 33333, "bins": 5, "t_end_us": (t_ref - 1000).tolist(),
-             "representations": {n: {"convention": f"{n} convention", "file": f"{n}.npy"}
-                                 for n in REPRS}}))
+             "members": members, "sample_options": opts,
+             "representations": {n: {"convention": f"{n} convention"} for n in REPRS}}))
     bag = root / "raw" / f"{rec}.bag"
     if write_bag:
         bag.parent.mkdir(parents=True, exist_ok=True)
@@ -130,4 +150,5 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
         seed % 3], "lighting": "bright", "split": None}
     return {"rec_id": rec, "row": row, "ingest_dir": ingest, "sync_json": w / "sync.json",
             "calib_json": calib_json, "aligned_dir": w / "aligned", "render_dir": w / "render",
-            "bag": bag, "out_dir": w / "export", "options": {}, "cameras": list(cameras)}
+            "bag": bag, "out_dir": w / "export", "options": dict(sample_opts or {}),
+            "cameras": list(cameras)}

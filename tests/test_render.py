@@ -12,7 +12,8 @@ from hypothesis import strategies as st
 
 from mmid import represent as R
 from mmid.cli import main as cli_main
-from mmid.errors import BagError, ConfigError
+from mmid.errors import BagError, ConfigError, MmidError
+from mmid.export import describe_file
 from mmid.render import run_render
 
 W, H = 9, 7  # small, so every window has events on the border
@@ -68,6 +69,15 @@ def write_ingest(root: Path, events: dict, depth_t: np.ndarray, row_group: int =
     return ingest, sync
 
 
+def _stack(cam_dir, name, n):
+    """Member ``name`` of a camera's sample files, stacked over the samples."""
+    frames = []
+    for i in range(n):
+        with np.load(cam_dir / f"{i:06d}.npz") as z:
+            frames.append(z[name])
+    return np.stack(frames)
+
+
 def expected(x, y, t, p, t_end, window_us, opts):
     """Each window from the pure functions on the whole arrays; EROS from the recording start."""
     out = {r: [] for r in R.REPRESENTATIONS}
@@ -106,7 +116,7 @@ def test_streamed_equals_whole_array(tmp_path_factory, seed, period, window, row
     ingest, sync = write_ingest(tmp, ev, depth_t, row_group=row_group)
     opts = {"window_us": window, "eros_k": k, "voxel_bins": 3}
     out, figs = tmp / "render", tmp / "qa"
-    summary = run_render(ingest, sync, out, figs, opts, ["davis", "evk4"])
+    summary = run_render(ingest, sync, None, out, figs, opts, ["davis", "evk4"])
     for cam, (x, y, t, p) in ev.items():
         t_end = to_sensor(depth_t, cam)
         L = window if window is not None else int(np.median(np.diff(depth_t)))
@@ -114,7 +124,7 @@ def test_streamed_equals_whole_array(tmp_path_factory, seed, period, window, row
         meta = json.loads((out / cam / "meta.json").read_text())
         assert meta["window_us"] == L and meta["t_end_us"] == t_end.tolist()
         for r in R.REPRESENTATIONS:
-            got = np.load(out / cam / f"{r}.npy")
+            got = _stack(out / cam, r, depth_t.size)
             assert got.dtype == want[r].dtype and np.array_equal(got, want[r]), (cam, r)
         assert summary[cam]["samples"] == depth_t.size
         assert (figs / f"preview_{cam}.png").stat().st_size > 0
@@ -128,16 +138,22 @@ def test_outputs_are_deterministic_and_documented(tmp_path):
     digests = []
     for run in ("a", "b"):
         out = tmp_path / run / "render"
-        run_render(ingest, sync, out, tmp_path / run / "qa",
-                   {"representations": ["voxel", "sae"]}, ["davis"])
+        run_render(ingest, sync, None, out, tmp_path / run / "qa",
+                   {"representations": ["voxel", "sae"]}, ["davis"],
+                   {"representations": ["sae", "voxel"], "aligned": []})
         assert sorted(p.name for p in (out / "davis").iterdir()) == \
-            ["meta.json", "sae.npy", "voxel.npy"]
+            [*(f"{i:06d}.npz" for i in range(5)), "files.json", "meta.json"]
         digests.append({p.name: p.read_bytes() for p in (out / "davis").iterdir()}
                        | {"png": (tmp_path / run / "qa" / "preview_davis.png").read_bytes()})
     assert digests[0] == digests[1]
     meta = json.loads((tmp_path / "a" / "render" / "davis" / "meta.json").read_text())
     assert meta["window_us"] == 1000 and meta["tencode_channels"] == "RGB"
     assert meta["representations"]["voxel"]["shape"] == [5, 5, H, W]
+    # members in the configured order; files.json is what the files are
+    assert list(meta["members"]) == ["sae", "voxel"]
+    files = json.loads((tmp_path / "a" / "render" / "davis" / "files.json").read_text())
+    for name, entry in files.items():
+        assert entry == describe_file(tmp_path / "a" / "render" / "davis" / name, name)
     assert meta["parameters"]["eros_decay"] == pytest.approx(0.3 ** (1 / 7))
     assert "half-open" in meta["conventions"]["window"]
     assert not list(tmp_path.glob("a/.*tmp*"))
@@ -149,7 +165,7 @@ def test_bad_event_names_file_and_row_and_leaves_nothing(tmp_path):
     x[37] = W  # outside the sensor
     ingest, sync = write_ingest(tmp_path, {"evk4": (x, y, t, p)}, 1000 + 1000 * np.arange(4))
     with pytest.raises(BagError, match=r"evk4\.parquet row 37: x=9"):
-        run_render(ingest, sync, tmp_path / "render", tmp_path / "qa", {}, ["evk4"])
+        run_render(ingest, sync, None, tmp_path / "render", tmp_path / "qa", {}, ["evk4"])
     assert not (tmp_path / "render").exists() and not (tmp_path / "qa").exists()
     assert not list(tmp_path.glob(".render*"))
 
@@ -161,7 +177,44 @@ def test_bad_options(tmp_path):
     for opts in ({"representations": ["nope"]}, {"eros_k": 4}, {"window_us": 0},
                  {"preview_sample": 7}, {"wat": 1}):
         with pytest.raises(ConfigError):
-            run_render(ingest, sync, tmp_path / "render", tmp_path / "qa", opts, ["evk4"])
+            run_render(ingest, sync, None, tmp_path / "render", tmp_path / "qa", opts, ["evk4"])
+    # the export options a sample file follows: stored members must be rendered, and only
+    # floating-point members change dtype
+    for opts, samples, match in (
+            ({"representations": ["acc"]}, {"representations": ["acc", "sae"]}, "not rendered"),
+            ({}, {"dtypes": {"acc": "float16"}}, "only floating-point"),
+            ({}, {"dtypes": {"nope": "float16"}}, "not a sample member")):
+        with pytest.raises(ConfigError, match=match):
+            run_render(ingest, sync, None, tmp_path / "render", tmp_path / "qa", opts, ["evk4"],
+                       samples)
+    assert not (tmp_path / "render").exists()
+
+
+def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
+    rng = np.random.default_rng(7)
+    depth_t = np.array([1000, 2000, 3000])
+    ingest, sync = write_ingest(tmp_path, {"evk4": random_events(rng, 60, 0, 3500)}, depth_t)
+    aligned = tmp_path / "aligned" / "evk4"
+    aligned.mkdir(parents=True)
+    depth = rng.random((3, H, W), dtype=np.float32)
+    rgb = rng.integers(0, 255, (3, H, W, 3), dtype=np.uint8)
+    np.save(aligned / "depth.npy", depth)
+    np.save(aligned / "rgb.npy", rgb)
+    out = tmp_path / "render"
+    run_render(ingest, sync, tmp_path / "aligned", out, tmp_path / "qa", {}, ["evk4"],
+               {"dtypes": {"depth": "float16"}})
+    for i in range(3):
+        with np.load(out / "evk4" / f"{i:06d}.npz") as z:
+            assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
+            np.testing.assert_array_equal(z["depth"], depth[i].astype(np.float16))
+            np.testing.assert_array_equal(z["rgb"], rgb[i])
+    meta = json.loads((out / "evk4" / "meta.json").read_text())
+    assert meta["members"]["depth"] == {"dtype": "float16", "shape": [H, W]}
+    assert meta["sample_options"]["dtypes"] == {"depth": "float16"}
+    np.save(aligned / "rgb.npy", rgb[:2])
+    with pytest.raises(MmidError, match=r"evk4/rgb\.npy: 2 samples"):
+        run_render(ingest, sync, tmp_path / "aligned", tmp_path / "r2", tmp_path / "qa2", {},
+                   ["evk4"])
 
 
 def test_cli(tmp_path, capsys):
@@ -169,9 +222,10 @@ def test_cli(tmp_path, capsys):
     ingest, sync = write_ingest(tmp_path, {"evk4": random_events(rng, 40, 0, 4000)},
                                 np.array([1000, 2000, 3000]))
     cfg = tmp_path / "config.yaml"
-    cfg.write_text("cameras: [evk4]\nrender:\n  voxel_bins: 2\n  representations: [acc, eros]\n")
+    cfg.write_text("cameras: [evk4]\nrender:\n  voxel_bins: 2\n  representations: [acc, eros]\n"
+                   "export:\n  representations: [acc, eros]\n")
     out = tmp_path / "w" / "render"
     assert cli_main(["render", str(ingest), str(sync), str(out), "--config", str(cfg)]) == 0
-    assert np.load(out / "evk4" / "acc.npy").shape == (3, H, W)
+    assert _stack(out / "evk4", "acc", 3).shape == (3, H, W)
     assert (tmp_path / "w" / "qa" / "preview_evk4.png").exists()
     assert "evk4: 3 samples" in capsys.readouterr().out

@@ -74,8 +74,11 @@ def test_every_stage_produced_its_outputs(built: Path):
         assert (built / "work" / rec / "sync.json").exists()
         for cam in ("davis", "evk4"):
             assert (built / "work" / rec / "aligned" / cam / "depth.npy").exists()
-            for rep in ("acc", "sae", "behi", "tencode", "eros", "voxel"):
-                assert (built / "work" / rec / "render" / cam / f"{rep}.npy").exists()
+            rendered = built / "work" / rec / "render" / cam
+            assert (rendered / "files.json").exists()
+            with np.load(rendered / "000000.npz") as z:
+                assert z.files == ["depth", "rgb", "acc", "sae", "behi", "tencode", "eros",
+                                   "voxel"]
 
 
 def test_sync_matches_the_truth(built: Path):

@@ -6,7 +6,8 @@ timestamp mapped into the reference clock (the D435i's):
 - ``events/{cam}.parquet`` (t, x, y, p) with a millisecond-to-row index, ``imu/{imu}.parquet``,
   ``frames/{stream}.npy`` + ``.parquet`` + ``.json`` (native streams);
 - ``samples/{cam}.parquet`` (the sample index) and ``samples/{cam}/{i:06d}.npz`` (one small zip
-  per sample holding reprojected depth, reprojected RGB and every representation);
+  per sample holding reprojected depth, reprojected RGB and every representation: the render
+  stage's files, hard-linked);
 - ``sync.json``, ``calibration.json``, ``ingest_report.json`` (evidence), ``meta.json``;
 - ``files.json``: size, sha256 and rows or shape of every other file, so release-wide
   aggregates never have to rehash the data.
@@ -18,13 +19,9 @@ from __future__ import annotations
 
 import argparse
 import hashlib
-import io
 import logging
 import os
 import shutil
-import struct
-import zipfile
-import zlib
 from pathlib import Path
 
 import numpy as np
@@ -32,7 +29,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mmid.errors import ReleaseError
-from mmid.io import NpyRows, Progress, atomic_path, dumps_json, read_json, write_json
+from mmid.io import Progress, atomic_path, dumps_json, read_json, sha256_file, write_json
+from mmid.render import SAMPLE_DEFAULTS, sample_options
 
 log = logging.getLogger(__name__)
 
@@ -43,8 +41,6 @@ INDEX_STEP_US = 1000
 CLOCK_OF = {"d435i_color": "d435i", "d435i_depth": "d435i", "d435i_imu": "d435i",
             "davis": "davis", "davis_imu": "davis", "evk4": "evk4"}
 IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
-# A fixed zip timestamp (the earliest zip can store) keeps sample files byte-identical.
-_ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 DEFAULT_OPTIONS: dict = {
     "representations": list(REPRESENTATIONS),
@@ -102,119 +98,6 @@ def ms_index(t: np.ndarray, t0_us: int, step_us: int = INDEX_STEP_US) -> np.ndar
 def normalize_polarity(p: np.ndarray) -> np.ndarray:
     """0/1, -1/+1 or bool polarity to the release's uint8 1 = ON, 0 = OFF."""
     return (np.asarray(p) > 0).astype(np.uint8)
-
-
-def write_npz(f, arrays: dict[str, np.ndarray], compression: str = "stored",
-              level: int = 1) -> None:
-    """Write a numpy-readable .npz to the binary file ``f``: fixed member order, dates and
-    attributes, so the same arrays always give the same bytes.
-
-    Each member's .npy header and data stream straight into the zip (no in-memory copy of
-    the dense arrays, which are tens of MB per sample at the EVK4's resolution).
-    """
-    method = zipfile.ZIP_DEFLATED if compression == "deflate" else zipfile.ZIP_STORED
-    with zipfile.ZipFile(f, "w", compression=method, allowZip64=True,
-                         compresslevel=level if method == zipfile.ZIP_DEFLATED else None) as zf:
-        for name in arrays:
-            arr = np.ascontiguousarray(arrays[name])
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = method
-            info.create_system = 3
-            info.external_attr = 0o644 << 16
-            header = io.BytesIO()
-            np.lib.format.write_array_header_1_0(
-                header, np.lib.format.header_data_from_array_1_0(arr))
-            info.file_size = header.tell() + arr.nbytes
-            with zf.open(info, "w") as m:
-                m.write(header.getvalue())
-                if arr.nbytes:
-                    m.write(memoryview(arr.reshape(-1).view(np.uint8)))
-
-
-# The records of a zip whose members are stored, packed field by field as zipfile packs them
-# (local header, central directory entry, end record), so write_sample's bytes are
-# write_npz's: a test holds them equal.
-_LOCAL_HEADER = struct.Struct("<4s2B4HL2L2H")
-_CENTRAL_ENTRY = struct.Struct("<4s4B4HL2L5H2L")
-_END_RECORD = struct.Struct("<4s4H2LH")
-_ZIP_VERSION = 20  # what zipfile records for stored members without zip64
-_ZIP_SMALL = 0xFFFFFFFF // 2  # comfortably below zip64's limits; larger falls back to zipfile
-_HASH_BLOCK = 1 << 20  # hashed then written while it is still in the cache
-
-
-def _dos_date_time(dt: tuple[int, ...]) -> tuple[int, int]:
-    return ((dt[0] - 1980) << 9 | dt[1] << 5 | dt[2], dt[3] << 11 | dt[4] << 5 | dt[5] // 2)
-
-
-def _write_all(f, data: memoryview) -> None:
-    while data:  # a raw file may take less than asked
-        data = data[f.write(data):]
-
-
-def write_sample(path: Path, arrays: dict[str, np.ndarray], compression: str = "stored",
-                 level: int = 1) -> dict:
-    """Write one sample's .npz (``write_npz``'s bytes) and return its files.json entry.
-
-    For stored members the file is written in one pass that also checksums it (CRC-32 of each
-    member first, as its header needs it; then SHA-256 and the write block by block), so the
-    sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
-    a third of export. Compressed samples go through zipfile and are hashed after.
-    """
-    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
-    members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
-    if compression != "stored" or sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL:
-        with open(path, "wb") as f:
-            write_npz(f, arrays, compression, level)
-        return {**describe_file(path, path.name), "members": members}
-    date, time_ = _dos_date_time(_ZIP_DATE)
-    sha = hashlib.sha256()
-    central = []
-    offset = 0
-    with open(path, "wb", buffering=0) as f:
-        for name, arr in arrays.items():
-            npy = io.BytesIO()
-            np.lib.format.write_array_header_1_0(
-                npy, np.lib.format.header_data_from_array_1_0(arr))
-            npy_header = npy.getvalue()
-            data = memoryview(arr.reshape(-1).view(np.uint8)) if arr.nbytes else memoryview(b"")
-            crc = zlib.crc32(data, zlib.crc32(npy_header))
-            size = len(npy_header) + arr.nbytes
-            fname = f"{name}.npy".encode("ascii")
-            local = _LOCAL_HEADER.pack(b"PK\x03\x04", _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED,
-                                       time_, date, crc, size, size, len(fname), 0) + fname
-            for piece in (local, npy_header):
-                sha.update(piece)
-                _write_all(f, memoryview(piece))
-            for start in range(0, len(data), _HASH_BLOCK):
-                block = data[start:start + _HASH_BLOCK]
-                sha.update(block)
-                _write_all(f, block)
-            central.append(_CENTRAL_ENTRY.pack(
-                b"PK\x01\x02", _ZIP_VERSION, 3, _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED, time_,
-                date, crc, size, size, len(fname), 0, 0, 0, 0, 0o644 << 16, offset) + fname)
-            offset += len(local) + size
-        directory = b"".join(central)
-        tail = directory + _END_RECORD.pack(b"PK\x05\x06", 0, 0, len(central), len(central),
-                                            len(directory), offset, 0)
-        sha.update(tail)
-        _write_all(f, memoryview(tail))
-    return {"size": offset + len(tail), "sha256": sha.hexdigest(), "members": members}
-
-
-def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
-              level: int = 1) -> bytes:
-    """``write_npz`` into memory."""
-    buf = io.BytesIO()
-    write_npz(buf, arrays, compression, level)
-    return buf.getvalue()
-
-
-def sha256_file(path: Path, chunk: int = 1 << 22) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        while block := f.read(chunk):
-            h.update(block)
-    return h.hexdigest()
 
 
 def _files_under(root: Path) -> list[Path]:
@@ -404,56 +287,42 @@ def export_frames(ingest_dir: Path, stream: str, out: Path, clock, options: dict
     return desc
 
 
-def _cast(name: str, arr: np.ndarray, dtypes: dict, source: Path) -> np.ndarray:
-    want = dtypes.get(name)
-    if want is None or np.dtype(want) == arr.dtype:
-        return arr
-    if arr.dtype.kind != "f":
-        raise ReleaseError(f"{source}: cannot export {name!r} ({arr.dtype}) as {want}; "
-                           "only floating-point arrays may change dtype")
-    return arr.astype(want)
-
-
 def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict,
                    options: dict) -> tuple[dict, dict[str, dict]]:
-    """One .npz per sample with the aligned and rendered arrays; the index as Parquet.
+    """The render stage's sample files, hard-linked in; their index as Parquet.
 
     Returns the camera's description and the sample files' files.json entries (by path
-    relative to the recording folder), checksummed as they were written.
+    relative to the recording folder), as render computed them while writing.
     """
     samples_pq = aligned / "samples.parquet"
     if not samples_pq.exists():
         raise ReleaseError(f"{samples_pq}: aligned samples missing for camera {cam!r}")
     table = pq.read_table(samples_pq)
     n = table.num_rows
-    sources: dict[str, Path] = {}
-    for name in options["aligned"]:
-        sources[name] = aligned / f"{name}.npy"
-    for name in options["representations"]:
-        sources[name] = render / f"{name}.npy"
-    arrays = {}
-    for name, path in sources.items():
+    meta_path, files_path = render / "meta.json", render / "files.json"
+    for path in (meta_path, files_path):
         if not path.exists():
-            raise ReleaseError(f"{path}: {name!r} is configured for export but missing")
-        arr = NpyRows(path)
-        if arr.shape[0] != n:
-            raise ReleaseError(f"{path}: {arr.shape[0]} samples but {samples_pq} lists {n}")
-        arrays[name] = arr
+            raise ReleaseError(f"{path}: missing (the render stage's sample files of {cam!r})")
+    meta = read_json(meta_path)
+    want = {k: options[k] for k in SAMPLE_DEFAULTS}
+    if meta.get("sample_options") != sample_options(want, list(want["representations"])):
+        raise ReleaseError(f"{render}: rendered with sample options "
+                           f"{meta.get('sample_options')}, the export's are {want}: "
+                           "render again with these export options")
+    rendered = read_json(files_path)
+    names = [f"{i:06d}.npz" for i in range(n)]
+    if sorted(rendered) != names:
+        raise ReleaseError(f"{files_path}: lists {len(rendered)} sample files, {samples_pq} "
+                           f"lists {n} samples")
     sample_dir = out / cam
     sample_dir.mkdir(parents=True)
-    files = []
     entries: dict[str, dict] = {}
-    buffers = {name: np.empty(arr.shape[1:], arr.dtype) for name, arr in arrays.items()}
-    prog = Progress(f"export samples {cam}", n)
-    for i in range(n):
-        rel = f"samples/{cam}/{i:06d}.npz"
-        member = {name: _cast(name, arr.row(i, buffers[name]), options["dtypes"], sources[name])
-                  for name, arr in arrays.items()}
-        entries[rel] = write_sample(sample_dir / f"{i:06d}.npz", member,
-                                    options["compression"], int(options["compress_level"]))
-        files.append(rel)
-        prog.update()
-    prog.close()
+    for name in names:
+        src = render / name
+        if not src.is_file() or src.stat().st_size != rendered[name]["size"]:
+            raise ReleaseError(f"{src}: missing or not the size {files_path} records")
+        _link_or_copy(src, sample_dir / name)
+        entries[f"samples/{cam}/{name}"] = rendered[name]
     col = {c: table.column(c).to_numpy() for c in
            ("sample", "t_ref", "depth_frame", "rgb_frame", "valid_fraction")}
     index = pa.table({
@@ -462,21 +331,14 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
         "depth_frame": pa.array(col["depth_frame"].astype(np.int64)),
         "rgb_frame": pa.array(col["rgb_frame"].astype(np.int64)),
         "valid_fraction": pa.array(col["valid_fraction"].astype(np.float64)),
-        "file": pa.array(files, pa.string()),
+        "file": pa.array([f"samples/{cam}/{name}" for name in names], pa.string()),
     }, schema=SAMPLE_SCHEMA)
     _write_table(out / f"{cam}.parquet", index, options)
-    render_meta = render / "meta.json"
-    members = {name: {"dtype": str(_cast(name, np.zeros(0, arr.dtype), options["dtypes"],
-                                         sources[name]).dtype),
-                      "shape": list(arr.shape[1:])} for name, arr in arrays.items()}
-    for arr in arrays.values():
-        arr.close()
-    desc = {"camera": cam, "count": n, "members": members,
+    desc = {"camera": cam, "count": n, "members": meta["members"],
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
             "T_cam_ref": calib.get("T_cam_ref"),
-            "render": render_description(read_json(render_meta) if render_meta.exists()
-                                         else {}, options["representations"]),
+            "render": render_description(meta, options["representations"]),
             "time_base": "t_ref: window end, reference clock (d435i), microseconds"}
     (out / f"{cam}.json").write_text(dumps_json(desc))
     return desc, entries
@@ -489,7 +351,8 @@ def render_description(meta: dict, representations: list[str]) -> dict:
     time; they are ``to_sensor(t_ref)``), and its file names/shapes describe work/ files.
     """
     out = {k: v for k, v in meta.items()
-           if k not in ("t_end_us", "representations", "events_read", "samples")}
+           if k not in ("t_end_us", "representations", "events_read", "samples", "members",
+                        "sample_options")}
     reps = meta.get("representations") or {}
     out["representation_conventions"] = {name: reps[name].get("convention")
                                          for name in representations

@@ -11,23 +11,29 @@ Windows are half-open, ``[t_end - L, t_end)``, ``t_end`` the sample's depth time
 clock (``mmid.sync.sample_times``), ``L`` the configured length or one depth period (the median
 step of ``t_ref``). Windows of consecutive samples may overlap or leave gaps.
 
-Outputs, ``out_dir/{cam}/``: ``{repr}.npy`` with the sample on the first axis (dtypes in
-docs/ARCHITECTURE.md), ``meta.json`` (window, conventions, parameters); and the preview
-``figure_dir/preview_{cam}.png``. Everything is written aside and moved into place.
+Outputs, ``out_dir/{cam}/``: the sample files themselves, ``{i:06d}.npz`` (mmid.npz), each
+holding the sample's reprojected arrays (read from reproject's ``aligned/{cam}/``) and its
+representations (dtypes in docs/ARCHITECTURE.md), as the export options ask; ``files.json``
+(size, sha256 and members of each, computed while writing); ``meta.json`` (window,
+conventions, parameters, members); and the preview ``figure_dir/preview_{cam}.png``. Export
+hard-links the sample files into the release, so the largest bytes of a release are written
+once. Everything is written aside and moved into place.
 """
 
 from __future__ import annotations
 
 import argparse
 import logging
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 import pyarrow.parquet as pq
 
 from mmid import represent as R
-from mmid.errors import BagError, ConfigError, SyncError
-from mmid.io import NpyOut, Progress, atomic_path, read_json, write_json
+from mmid.errors import BagError, ConfigError, MmidError, SyncError
+from mmid.io import NpyRows, Progress, atomic_path, read_json, write_json
+from mmid.npz import cast_member, check_cast, write_sample
 
 log = logging.getLogger(__name__)
 
@@ -39,6 +45,16 @@ DEFAULT_OPTIONS = {
     "eros_p": 0.3,
     "preview_sample": None,
 }
+
+# What a sample file holds: the export options that decide it (render writes the files).
+SAMPLE_DEFAULTS: dict = {
+    "aligned": ["depth", "rgb"],
+    "representations": list(R.REPRESENTATIONS),
+    "dtypes": {},
+    "compression": "stored",
+    "compress_level": 1,
+}
+ALIGNED_DTYPES = {"depth": np.float32, "rgb": np.uint8}
 
 DTYPES = {"acc": np.int8, "sae": np.float32, "behi": np.uint8, "tencode": np.uint8,
           "eros": np.uint8, "voxel": np.float32}
@@ -79,6 +95,77 @@ def _options(options: dict | None) -> dict:
         raise ConfigError(f"render.voxel_bins: {opts['voxel_bins']!r} must be >= 1")
     R.eros_decay(int(opts["eros_k"]), float(opts["eros_p"]))
     return opts
+
+
+def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
+    """The sample-file part of the export options, checked against what is rendered."""
+    opts = {k: (export_options or {}).get(k, v) for k, v in SAMPLE_DEFAULTS.items()}
+    missing = [r for r in opts["representations"] if r not in rendered]
+    if missing:
+        raise ConfigError(f"export.representations: {missing} are not rendered "
+                          f"(render.representations: {rendered})")
+    bad = [a for a in opts["aligned"] if a not in ALIGNED_DTYPES]
+    if bad:
+        raise ConfigError(f"export.aligned: unknown {bad} (choose from {list(ALIGNED_DTYPES)})")
+    if opts["compression"] not in ("stored", "deflate"):
+        raise ConfigError(f"export.compression: {opts['compression']!r} is not stored/deflate")
+    have = {**ALIGNED_DTYPES, **DTYPES}
+    for name, want in opts["dtypes"].items():
+        if name not in have:
+            raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
+        check_cast(name, np.dtype(have[name]), want)
+    return {**opts, "aligned": list(opts["aligned"]),
+            "representations": list(opts["representations"]), "dtypes": dict(opts["dtypes"]),
+            "compress_level": int(opts["compress_level"])}
+
+
+class SampleWriter:
+    """One camera's sample files, written as the streaming pass finishes each window.
+
+    ``aligned``: the reprojected arrays by member name (one row per sample), read row by row
+    into reused buffers. Calling it with a sample's rendered frames writes ``{i:06d}.npz``.
+    """
+
+    def __init__(self, cam_dir: Path, aligned: dict[str, NpyRows], opts: dict) -> None:
+        self.cam_dir, self.aligned, self.opts = cam_dir, aligned, opts
+        self.buffers = {name: np.empty(rows.shape[1:], rows.dtype)
+                        for name, rows in aligned.items()}
+        self.entries: dict[str, dict] = {}
+
+    def __call__(self, i: int, frames: dict[str, np.ndarray]) -> None:
+        members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
+        members.update((r, frames[r]) for r in self.opts["representations"])
+        members = {name: cast_member(name, a, self.opts["dtypes"])
+                   for name, a in members.items()}
+        name = f"{i:06d}.npz"
+        self.entries[name] = write_sample(self.cam_dir / name, members,
+                                          self.opts["compression"], self.opts["compress_level"])
+
+
+def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: int,
+                   opts: dict) -> dict[str, dict]:
+    """The dtype and shape of every member of a camera's sample files, in file order."""
+    kinds = {a: (rows.dtype, rows.shape[1:]) for a, rows in aligned.items()}
+    kinds.update((r, (DTYPES[r], _frame_shape(r, width, height, bins)))
+                 for r in opts["representations"])
+    return {name: {"dtype": np.dtype(opts["dtypes"].get(name, dt)).name,
+                   "shape": [int(v) for v in shape]} for name, (dt, shape) in kinds.items()}
+
+
+def open_aligned(aligned_dir: Path | None, names: list[str], n: int) -> dict[str, NpyRows]:
+    """The reprojected arrays of one camera, checked to hold ``n`` samples."""
+    if aligned_dir is None:
+        return {}
+    rows = {}
+    for name in names:
+        path = Path(aligned_dir) / f"{name}.npy"
+        if not path.exists():
+            raise MmidError(f"{path}: {name!r} is configured for the sample files but missing")
+        rows[name] = NpyRows(path)
+        if rows[name].shape[0] != n:
+            raise MmidError(f"{path}: {rows[name].shape[0]} samples, the sync's sample times "
+                            f"give {n}")
+    return rows
 
 
 def window_length(t_ref: np.ndarray, window_us: int | None, where: str) -> int:
@@ -200,12 +287,14 @@ def _frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ..
 # The streaming pass
 
 
-def render_camera(store: EventStore, t_end: np.ndarray, window_us: int, out_dir: Path,
-                  opts: dict, cam: str = "") -> dict:
-    """Stream one camera's events once and write every representation for every window.
+def render_camera(store: EventStore, t_end: np.ndarray, window_us: int,
+                  emit: Callable[[int, dict[str, np.ndarray]], None], opts: dict,
+                  cam: str = "") -> dict:
+    """Stream one camera's events once and render every representation for every window.
 
-    ``t_end`` (int64, non-decreasing) are the window ends in the camera's clock. Returns a
-    summary with the event count of every window.
+    ``t_end`` (int64, non-decreasing) are the window ends in the camera's clock. Each window's
+    frames go to ``emit(i, {repr: frame})`` in window order (the frames are reused buffers:
+    copy what must outlive the call). Returns a summary with the event count of every window.
     """
     t_end = np.asarray(t_end, dtype=np.int64)
     if np.any(np.diff(t_end) < 0):
@@ -217,28 +306,21 @@ def render_camera(store: EventStore, t_end: np.ndarray, window_us: int, out_dir:
     reprs = opts["representations"]
     bins = int(opts["voxel_bins"])
     w, h = store.width, store.height
-    out_dir.mkdir(parents=True, exist_ok=True)
-    outs = {r: NpyOut(out_dir / f"{r}.npy", DTYPES[r], (n, *_frame_shape(r, w, h, bins)))
-            for r in reprs}
     scratch = R.WindowScratch(w, h, [r for r in reprs if r != "eros"], bins)
     windowed = scratch.outputs()
     surface = R.ErosSurface(w, h, int(opts["eros_k"]), float(opts["eros_p"])) \
         if "eros" in reprs else None
     eros_frame = np.zeros((h, w), dtype=np.uint8)
     counts = np.zeros(n, dtype=np.int64)
-    try:
-        rows_read = _stream(store, t_start, t_end, scratch, windowed, surface, eros_frame,
-                            outs, counts, cam)
-    finally:
-        for o in outs.values():
-            o.close()
+    rows_read = _stream(store, t_start, t_end, scratch, windowed, surface, eros_frame, emit,
+                        counts, cam)
     return {"samples": n, "window_us": window_us, "events_read": rows_read,
             "window_events": counts}
 
 
 def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
             scratch: R.WindowScratch, windowed: dict, surface: R.ErosSurface | None,
-            eros_frame: np.ndarray, outs: dict, counts: np.ndarray, cam: str) -> int:
+            eros_frame: np.ndarray, emit: Callable, counts: np.ndarray, cam: str) -> int:
     n = t_end.size
     empty = (np.zeros(0, np.int64), np.zeros(0, np.uint16), np.zeros(0, np.uint16),
              np.zeros(0, np.uint8))
@@ -275,17 +357,17 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
             a = int(np.searchsorted(bt, t_start[wi], side="left"))
             b = int(np.searchsorted(bt, t_end[wi], side="left"))
             b = max(a, b)
+            frames = {}
             if surface is not None:
                 e = max(eros_pos, b)
                 surface.update_checked(bx[eros_pos:e], by[eros_pos:e])
                 eros_pos = e
-                surface.frame(out=eros_frame)
-                outs["eros"].write(wi, eros_frame)
+                frames["eros"] = surface.frame(out=eros_frame)
             if windowed:
                 scratch.render(bx[a:b], by[a:b], bt[a:b], bp[a:b], int(t_start[wi]),
                                int(t_end[wi]))
-                for name, arr in windowed.items():
-                    outs[name].write(wi, arr)
+                frames.update(windowed)
+            emit(wi, frames)
             counts[wi] = b - a
             wi += 1
             prog.update()
@@ -347,38 +429,63 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
 
 
 def _preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:
-    return {r: np.array(np.load(cam_dir / f"{r}.npy", mmap_mode="r")[i]) for r in reprs}
+    with np.load(cam_dir / f"{i:06d}.npz") as z:
+        return {r: z[r] for r in reprs}
 
 
 # ---------------------------------------------------------------------------------------------
 # Entry point
 
 
-def run_render(ingest_dir: Path, sync_json: Path, out_dir: Path, figure_dir: Path,
-               options: dict, cameras: list[str]) -> dict:
-    """Render every configured representation for every sample of every camera.
+def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_dir: Path,
+               figure_dir: Path, options: dict, cameras: list[str],
+               samples: dict | None = None) -> dict:
+    """Render every configured representation for every sample of every camera, and write
+    each sample's file.
 
-    Writes ``out_dir/{cam}/{repr}.npy`` and ``meta.json`` (the whole ``out_dir`` appears at
-    once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.
+    ``aligned_dir``: reproject's output (``{cam}/{depth,rgb}.npy``), whose arrays the sample
+    files hold beside the representations; None for representation-only files. ``samples``:
+    the export options deciding the files (``SAMPLE_DEFAULTS``' keys; None: the rendered
+    representations, float32, stored). Writes
+    ``out_dir/{cam}/{i:06d}.npz``, ``files.json`` and ``meta.json`` (the whole ``out_dir``
+    appears at once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.
     """
     from mmid import sync  # the single definition of a sample, shared with reproject, export
 
     ingest_dir, out_dir, figure_dir = Path(ingest_dir), Path(out_dir), Path(figure_dir)
     opts = _options(options)
+    if samples is None:  # no export options: the files hold what is rendered
+        samples = {"representations": opts["representations"]}
+    sample_opts = sample_options(samples, opts["representations"])
+    if aligned_dir is None:
+        sample_opts["aligned"] = []
+    # only what the sample files store is rendered
+    opts["representations"] = [r for r in opts["representations"]
+                               if r in sample_opts["representations"]]
     clocks = sync.load_sync(sync_json)
-    samples = sync.sample_times(ingest_dir, clocks, list(cameras))
-    window_us = window_length(samples["t_ref"], opts["window_us"], str(ingest_dir))
+    samples_t = sync.sample_times(ingest_dir, clocks, list(cameras))
+    window_us = window_length(samples_t["t_ref"], opts["window_us"], str(ingest_dir))
+    bins = int(opts["voxel_bins"])
     summary: dict = {}
     previews: list[tuple[Path, dict, str]] = []
     with atomic_path(out_dir) as tmp:
         tmp.mkdir(parents=True)
         for cam in cameras:
             store = EventStore(ingest_dir, cam)
-            t_end = samples[f"t_{cam}"]
+            t_end = samples_t[f"t_{cam}"]
             log.info("render %s: %d samples, window %d us, %d x %d, %d events", cam, t_end.size,
                      window_us, store.width, store.height, store.count)
-            res = render_camera(store, t_end, window_us, tmp / cam, opts, cam)
+            aligned = open_aligned(None if aligned_dir is None else Path(aligned_dir) / cam,
+                                   sample_opts["aligned"], int(t_end.size))
+            (tmp / cam).mkdir()
+            writer = SampleWriter(tmp / cam, aligned, sample_opts)
+            try:
+                res = render_camera(store, t_end, window_us, writer, opts, cam)
+            finally:
+                for rows in aligned.values():
+                    rows.close()
             counts = res.pop("window_events")
+            members = sample_members(aligned, store.width, store.height, bins, sample_opts)
             meta = {
                 "camera": cam,
                 "width": store.width,
@@ -387,17 +494,16 @@ def run_render(ingest_dir: Path, sync_json: Path, out_dir: Path, figure_dir: Pat
                 "window_us": window_us,
                 "window_us_configured": opts["window_us"],
                 "representations": {
-                    r: {"file": f"{r}.npy", "dtype": np.dtype(DTYPES[r]).name,
-                        "shape": [int(t_end.size),
-                                  *_frame_shape(r, store.width, store.height,
-                                                int(opts["voxel_bins"]))],
+                    r: {**members[r], "shape": [int(t_end.size), *members[r]["shape"]],
                         "convention": CONVENTIONS[r]}
                     for r in opts["representations"]},
+                "members": members,
+                "sample_options": sample_opts,
                 "conventions": {k: CONVENTIONS[k] for k in ("window", "polarity",
                                                             "latest_event")},
                 "tencode_channels": "RGB",
                 "parameters": {
-                    "voxel_bins": int(opts["voxel_bins"]),
+                    "voxel_bins": bins,
                     "eros_k": int(opts["eros_k"]),
                     "eros_p": float(opts["eros_p"]),
                     "eros_decay": R.eros_decay(int(opts["eros_k"]), float(opts["eros_p"])),
@@ -407,6 +513,7 @@ def run_render(ingest_dir: Path, sync_json: Path, out_dir: Path, figure_dir: Pat
                 "events_read": int(res["events_read"]),
             }
             write_json(tmp / cam / "meta.json", meta)
+            write_json(tmp / cam / "files.json", writer.entries)
             if t_end.size:
                 pick = opts["preview_sample"]
                 i = int(np.argmax(counts)) if pick is None else int(pick)
@@ -432,8 +539,9 @@ def _cmd(args: argparse.Namespace) -> int:
     cameras = args.cameras or config["cameras"]
     out = Path(args.out_dir)
     figure_dir = Path(args.figure_dir) if args.figure_dir else out.parent / "qa"
-    summary = run_render(Path(args.ingest_dir), Path(args.sync_json), out, figure_dir,
-                         config.get("render", {}), cameras)
+    summary = run_render(Path(args.ingest_dir), Path(args.sync_json),
+                         Path(args.aligned) if args.aligned else None, out, figure_dir,
+                         config.get("render", {}), cameras, config.get("export", {}))
     for cam, s in summary.items():
         print(f"{cam}: {s['samples']} samples, window {s['window_us']} us, "
               f"{s['events_read']} events read -> {out / cam}")
@@ -450,4 +558,7 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--cameras", nargs="+", choices=["davis", "evk4"],
                    help="cameras to render (default: the config's)")
     p.add_argument("--figure-dir", help="where previews go (default: OUT_DIR/../qa)")
+    p.add_argument("--aligned", metavar="ALIGNED_DIR",
+                   help="reproject's output: its depth and RGB go into the sample files "
+                        "(without it they hold the representations only)")
     p.set_defaults(func=_cmd)

@@ -3,6 +3,9 @@ from pathlib import Path
 
 from mmid.config import is_synthetic, load_config, load_sequences
 from mmid.export import raw_digest
+from mmid.render import SAMPLE_DEFAULTS
+
+SAMPLE_KEYS = list(SAMPLE_DEFAULTS)
 
 CONFIG = load_config(config)
 # Raw bag paths are relative to the working directory, like every other path of the workflow.

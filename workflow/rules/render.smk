@@ -1,17 +1,22 @@
-# render: event representations for every sample window, per recording and event camera.
+# render: event representations for every sample window, per recording and event camera,
+# written with the reprojected depth and RGB as the release's sample files.
 
 
 rule render:
-    """work/{rec}/render/{cam}/: acc, sae, behi, tencode, eros, voxel .npy + meta.json."""
+    """work/{rec}/render/{cam}/: {i:06d}.npz sample files + files.json + meta.json."""
     input:
         ingest=f"{WORK}/{{rec}}/ingest",
         sync=f"{WORK}/{{rec}}/sync.json",
+        aligned=f"{WORK}/{{rec}}/aligned",
     output:
         render=directory(f"{WORK}/{{rec}}/render"),
         # gathered into the workflow's report by the release rules (qa_figures)
         previews=expand(f"{WORK}/{{{{rec}}}}/qa/preview_{{cam}}.png", cam=CAMERAS),
     params:
         options=CONFIG["render"],
+        # the export options that decide what a sample file holds (not the others: changing
+        # the events' zstd level must not render again)
+        samples={k: CONFIG["export"][k] for k in SAMPLE_KEYS},
         cameras=CAMERAS,
     log:
         "logs/render/{rec}.log",

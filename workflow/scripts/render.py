@@ -10,5 +10,6 @@ from mmid.render import run_render  # noqa: E402
 
 sm = snakemake  # noqa: F821
 figure_dir = Path(sm.output.previews[0]).parent if sm.output.previews else Path(sm.output.render)
-run_render(Path(sm.input.ingest), Path(sm.input.sync), Path(sm.output.render), figure_dir,
-           dict(sm.params.options), list(sm.params.cameras))
+run_render(Path(sm.input.ingest), Path(sm.input.sync), Path(sm.input.aligned),
+           Path(sm.output.render), figure_dir, dict(sm.params.options), list(sm.params.cameras),
+           dict(sm.params.samples))

@@ -2,7 +2,9 @@ title: export section of config.yaml
 description: >
   What each recording's release folder (work/{rec}/export/, published as
   release/{version}/recordings/{rec}/) contains and how it is stored. Per recording; changing it
-  re-exports every recording.
+  re-exports every recording. The sample-file keys (representations, aligned, dtypes,
+  compression, compress_level) are applied by the render stage, which writes the sample files:
+  changing one of them renders again.
 type: object
 additionalProperties: false
 properties:
@@ -11,13 +13,13 @@ properties:
     items: {enum: [acc, sae, behi, tencode, eros, voxel]}
     uniqueItems: true
     default: [acc, sae, behi, tencode, eros, voxel]
-    description: Event representations stored in every sample's .npz (from work/{rec}/render/{cam}/).
+    description: Event representations stored in every sample's .npz; each must be rendered (render.representations).
   aligned:
     type: array
     items: {enum: [depth, rgb]}
     uniqueItems: true
     default: [depth, rgb]
-    description: Reprojected arrays stored in every sample's .npz (from work/{rec}/aligned/{cam}/).
+    description: Reprojected arrays stored in every sample's .npz (read from work/{rec}/aligned/{cam}/).
   frames:
     type: array
     items: {enum: [d435i_color, d435i_depth, davis]}

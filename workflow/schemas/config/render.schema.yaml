@@ -1,8 +1,9 @@
 title: render section of config.yaml
 description: >
-  Event representations rendered for every sample window of every event camera
-  (work/{rec}/render/{cam}/). Windows are half-open [t_end - L, t_end), t_end the sample's
-  depth time in the camera's clock.
+  Event representations rendered for every sample window of every event camera, written with
+  the reprojected arrays as the sample files (work/{rec}/render/{cam}/{i:06d}.npz; what they
+  hold is the export section's choice). Windows are half-open [t_end - L, t_end), t_end the
+  sample's depth time in the camera's clock.
 type: object
 additionalProperties: false
 properties:
@@ -12,7 +13,7 @@ properties:
     uniqueItems: true
     minItems: 1
     default: [acc, sae, behi, tencode, eros, voxel]
-    description: Representations to render, all in one pass over each camera's events.
+    description: Representations to render, all in one pass over each camera's events (of them, those export.representations names are stored).
   window_us:
     type: [integer, "null"]
     minimum: 1
