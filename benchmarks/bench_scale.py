@@ -207,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=None, help="write the markdown table here")
     ap.add_argument("--sessions", type=int, default=5,
                     help="rig sessions assumed for the projection's second figure")
+    ap.add_argument("--repeat", type=int, default=1,
+                    help="runs of every pipeline stage; the median wall and CPU are reported")
     ap.add_argument("--reuse", action="store_true",
                     help="keep an existing synthetic bag of the same length (synth not timed)")
     ap.add_argument("--samples-only", action="store_true",
@@ -252,12 +254,18 @@ def main(argv: list[str] | None = None) -> int:
                 row["stages"][name] = {"wall_s": float("nan"), "peak_mb": float("nan"),
                                        "cpu_s": float("nan")}
                 continue
-            if name != "synth" and (d / "work").exists() and name == "ingest":
-                shutil.rmtree(d / "work")
-            wall, rss, cpu = run_stage(name, d, spec, config)
-            row["stages"][name] = {"wall_s": wall, "peak_mb": rss, "cpu_s": cpu}
-            print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB  {cpu:8.1f} CPU s",
-                  flush=True)
+            times = []
+            for _ in range(1 if name == "synth" else args.repeat):
+                if name != "synth" and (d / "work").exists() and name == "ingest":
+                    shutil.rmtree(d / "work")
+                times.append(run_stage(name, d, spec, config))
+                wall, rss, cpu = times[-1]
+                print(f"  {length:g} s  {name:<10} {wall:8.1f} s  {rss:8.0f} MB  "
+                      f"{cpu:8.1f} CPU s", flush=True)
+            # medians of the repeats: one run's figures move with the page cache's state
+            row["stages"][name] = {"wall_s": statistics.median(t[0] for t in times),
+                                   "peak_mb": max(t[1] for t in times),
+                                   "cpu_s": statistics.median(t[2] for t in times)}
             if name == "ingest":
                 row.update(counts(d, "bench"))
         row["sample_load_ms"] = {c: sample_load_ms(d, "bench", c) for c in config["cameras"]}
@@ -332,7 +340,8 @@ def summarize(runs: list[dict], args: argparse.Namespace, background_hz: float) 
         + " (median; target well under 50 ms)",
         f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
         f"DAVIS native 346x260; thresholds evk4 {args.evk4_threshold or 'common'}, davis "
-        f"{args.davis_threshold or 'common'}; background {background_hz:g} events/px/s",
+        f"{args.davis_threshold or 'common'}; background {background_hz:g} events/px/s; "
+        f"every stage run {args.repeat} time(s), medians",
     ]
     return "\n".join(lines) + "\n"
 
