@@ -410,7 +410,7 @@ def main() -> None:
     if a.stream:
         r = child(["--events", str(a.events), "--scene", a.scene, "--child-stream"])
         print(f"\nrender stage (run_render, all six, {r['samples']} windows of 33 ms, Parquet "
-              f"in, .npy out): {r['events'] / r['seconds'] / 1e6:.1f} Mev/s, "
+              f"in, .npz sample files out): {r['events'] / r['seconds'] / 1e6:.1f} Mev/s, "
               f"{r['seconds']:.2f} s with the preview figure; the streaming pass alone "
               f"{r['events'] / r['pass_seconds'] / 1e6:.1f} Mev/s, {r['pass_seconds']:.2f} s; "
               f"peak RSS growth {r['peak_mb']:.0f} MB; output {r['output_mb']:.0f} MB")
