@@ -31,10 +31,10 @@ import pyarrow.parquet as pq
 from mmid.errors import ReleaseError
 from mmid.io import Progress, atomic_path, dumps_json, read_json, sha256_file, write_json
 from mmid.render import SAMPLE_DEFAULTS, sample_options
+from mmid.represent import REPRESENTATIONS
 
 log = logging.getLogger(__name__)
 
-REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
 FRAME_STREAMS = ("d435i_color", "d435i_depth", "davis")
 INDEX_STEP_US = 1000
 # Which clock stamps each stream (names from docs/ARCHITECTURE.md).
@@ -43,14 +43,10 @@ CLOCK_OF = {"d435i_color": "d435i", "d435i_depth": "d435i", "d435i_imu": "d435i"
 IMU_COLUMNS = ("gx", "gy", "gz", "ax", "ay", "az")
 
 DEFAULT_OPTIONS: dict = {
-    "representations": list(REPRESENTATIONS),
-    "aligned": ["depth", "rgb"],
+    **SAMPLE_DEFAULTS,  # what a sample file holds: the render stage writes them
     "frames": list(FRAME_STREAMS),
     "imu": True,
     "events": True,
-    "dtypes": {},
-    "compression": "stored",
-    "compress_level": 1,
     "events_row_group": 1 << 20,
     "zstd_level": 3,
 }
