@@ -207,6 +207,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--results", type=Path, default=None, help="write the markdown table here")
     ap.add_argument("--sessions", type=int, default=5,
                     help="rig sessions assumed for the projection's second figure")
+    ap.add_argument("--dtypes", nargs="*", default=[], metavar="MEMBER=DTYPE",
+                    help="export.dtypes for the sample files, e.g. voxel=float16")
     ap.add_argument("--repeat", type=int, default=1,
                     help="runs of every pipeline stage; the median wall and CPU are reported")
     ap.add_argument("--reuse", action="store_true",
@@ -225,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     from mmid.config import load_config
 
     config = load_config(ROOT / "config.yaml")
+    for item in args.dtypes:
+        name, _, dtype = item.partition("=")
+        config["export"]["dtypes"][name] = dtype
     evk4_px = 1280 * 720 * args.evk4_scale ** 2
     thresholds = {"evk4": args.evk4_threshold or None, "davis": args.davis_threshold or None}
     if args.background_hz is not None:
@@ -341,7 +346,8 @@ def summarize(runs: list[dict], args: argparse.Namespace, background_hz: float) 
         f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
         f"DAVIS native 346x260; thresholds evk4 {args.evk4_threshold or 'common'}, davis "
         f"{args.davis_threshold or 'common'}; background {background_hz:g} events/px/s; "
-        f"every stage run {args.repeat} time(s), medians",
+        f"every stage run {args.repeat} time(s), medians; sample dtypes "
+        f"{dict(i.partition('=')[::2] for i in args.dtypes) or 'as configured'}",
     ]
     return "\n".join(lines) + "\n"
 
