@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 
 import numpy as np
@@ -126,9 +127,18 @@ def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
     assert not list(kw["out_dir"].parent.glob(".export.tmp*"))
 
     kw = make_intermediates(tmp_path / "b", "rec_e", seed=5)
-    samples = kw["aligned_dir"] / "davis" / "samples.parquet"
+    listing = kw["render_dir"] / "davis" / "files.json"
+    entries = read_json(listing)
+    del entries["000002.npz"]
+    listing.write_text(json.dumps(entries))
+    with pytest.raises(ReleaseError, match=r"davis/files\.json: lists 2 sample files"):
+        export_recording(**kw)
+
+    # reprojected again after rendering: the files hold the old depth and RGB
+    kw = make_intermediates(tmp_path / "g", "rec_g", seed=7)
+    samples = kw["aligned_dir"] / "evk4" / "samples.parquet"
     pq.write_table(pq.read_table(samples).slice(0, 2), samples)
-    with pytest.raises(ReleaseError, match=r"davis/files\.json: lists 3 sample files"):
+    with pytest.raises(ReleaseError, match=r"evk4: rendered from other aligned samples"):
         export_recording(**kw)
 
     # sample files rendered under other export options are refused, not relabelled

@@ -10,6 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mmid.io import sha256_file
 from mmid.render import SampleWriter, open_aligned, sample_members, sample_options
 
 CAM_SIZE = {"davis": (20, 16), "evk4": (24, 18)}  # (W, H), tiny stand-ins for speed
@@ -141,6 +142,7 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
         (r / "meta.json").write_text(json.dumps(
             {"window_us": 33333, "bins": 5, "t_end_us": (t_ref - 1000).tolist(),
              "members": members, "sample_options": opts,
+             "aligned_index_sha256": sha256_file(a / "samples.parquet"),
              "representations": {n: {"convention": f"{n} convention"} for n in REPRS}}))
     bag = root / "raw" / f"{rec}.bag"
     if write_bag:

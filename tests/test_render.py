@@ -14,7 +14,7 @@ from mmid import represent as R
 from mmid.cli import main as cli_main
 from mmid.errors import BagError, ConfigError, MmidError
 from mmid.export import describe_file
-from mmid.render import run_render
+from mmid.render import run_render, sample_options
 
 W, H = 9, 7  # small, so every window has events on the border
 OFFSETS = {"davis": (-1500.0, 2e-4), "evk4": (700.0, -1e-4)}  # (offset_us, drift)
@@ -190,6 +190,15 @@ def test_bad_options(tmp_path):
     assert not (tmp_path / "render").exists()
 
 
+def test_sample_options_normalise_and_check():
+    base = sample_options({}, list(R.REPRESENTATIONS))
+    assert base["compress_level"] is None  # stored files: the level changes nothing
+    assert sample_options({"compress_level": 7}, list(R.REPRESENTATIONS)) == base
+    assert sample_options({"compression": "deflate", "compress_level": 7},
+                          list(R.REPRESENTATIONS))["compress_level"] == 7
+    assert sample_options(base, list(R.REPRESENTATIONS)) == base  # idempotent
+
+
 def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
     rng = np.random.default_rng(7)
     depth_t = np.array([1000, 2000, 3000])
@@ -202,7 +211,7 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
     np.save(aligned / "rgb.npy", rgb)
     out = tmp_path / "render"
     run_render(ingest, sync, tmp_path / "aligned", out, tmp_path / "qa", {}, ["evk4"],
-               {"dtypes": {"depth": "float16"}})
+               {"dtypes": {"depth": "float16", "sae": "float16"}})
     for i in range(3):
         with np.load(out / "evk4" / f"{i:06d}.npz") as z:
             assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
@@ -210,7 +219,10 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
             np.testing.assert_array_equal(z["rgb"], rgb[i])
     meta = json.loads((out / "evk4" / "meta.json").read_text())
     assert meta["members"]["depth"] == {"dtype": "float16", "shape": [H, W]}
-    assert meta["sample_options"]["dtypes"] == {"depth": "float16"}
+    assert meta["sample_options"]["dtypes"] == {"depth": "float16", "sae": "float16"}
+    assert meta["representations"]["sae"]["dtype"] == "float16"
+    assert "stored as float16" in meta["representations"]["sae"]["convention"]
+    assert "stored as" not in meta["representations"]["voxel"]["convention"]
     np.save(aligned / "rgb.npy", rgb[:2])
     with pytest.raises(MmidError, match=r"evk4/rgb\.npy: 2 samples"):
         run_render(ingest, sync, tmp_path / "aligned", tmp_path / "r2", tmp_path / "qa2", {},

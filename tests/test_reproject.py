@@ -8,8 +8,10 @@ import pytest
 from test_reproject_scene import boundary_mask, camera, pose, render, write_ingest
 
 from mmid import _zbuffer
+from mmid.errors import MmidError
 from mmid.reproject import (
     DepthReprojector,
+    RgbReprojector,
     reproject_depth,
     reproject_depth_numpy,
     reproject_rgb,
@@ -162,6 +164,19 @@ def test_rgb_is_pixel_aligned_and_hidden_points_stay_black():
 
     assert wrong(out) < 0.005  # what is left lies on texture seams (room corners)
     assert wrong(out) < 0.5 * wrong(plain)
+
+
+def test_rgb_refuses_what_remap_would_not_sample_into_its_buffer():
+    ccam, dst = camera("d435i_color", 48), camera("evk4", 32)
+    rp = RgbReprojector(ccam, dst, np.eye(4))
+    depth = np.ones((dst.height, dst.width), np.float32)
+    good = np.zeros((ccam.height, ccam.width, 3), np.uint8)
+    for bad in (good.astype(np.uint16), np.zeros((ccam.height, ccam.width, 4), np.uint8)):
+        with pytest.raises(MmidError, match="needs uint8"):
+            rp(bad, depth)
+    with pytest.raises(ValueError, match="out is"):
+        rp(good, depth, out=np.zeros((dst.height, dst.width, 3), np.float32))
+    assert rp(good, depth).shape == (dst.height, dst.width, 3)
 
 
 def test_run_reproject_writes_the_aligned_layout(tmp_path):

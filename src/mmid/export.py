@@ -305,9 +305,12 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
         raise ReleaseError(f"{render}: rendered with sample options "
                            f"{meta.get('sample_options')}, the export's are {want}: "
                            "render again with these export options")
+    if meta.get("aligned_index_sha256") not in (None, sha256_file(samples_pq)):
+        raise ReleaseError(f"{render}: rendered from other aligned samples than {samples_pq} "
+                           "(reprojected again since): render again")
     rendered = read_json(files_path)
     names = [f"{i:06d}.npz" for i in range(n)]
-    if sorted(rendered) != names:
+    if set(rendered) != set(names):
         raise ReleaseError(f"{files_path}: lists {len(rendered)} sample files, {samples_pq} "
                            f"lists {n} samples")
     sample_dir = out / cam
@@ -344,11 +347,12 @@ def render_description(meta: dict, representations: list[str]) -> dict:
     """The render stage's meta.json as released: parameters and conventions.
 
     Its per-sample ``t_end_us`` are in the camera's clock (the release keeps only reference
-    time; they are ``to_sensor(t_ref)``), and its file names/shapes describe work/ files.
+    time; they are ``to_sensor(t_ref)``); members and sample options are described beside it,
+    and the aligned index's checksum concerns work/ files only.
     """
     out = {k: v for k, v in meta.items()
            if k not in ("t_end_us", "representations", "events_read", "samples", "members",
-                        "sample_options")}
+                        "sample_options", "aligned_index_sha256")}
     reps = meta.get("representations") or {}
     out["representation_conventions"] = {name: reps[name].get("convention")
                                          for name in representations

@@ -58,7 +58,9 @@ _LOCAL_HEADER = struct.Struct("<4s2B4HL2L2H")
 _CENTRAL_ENTRY = struct.Struct("<4s4B4HL2L5H2L")
 _END_RECORD = struct.Struct("<4s4H2LH")
 _ZIP_VERSION = 20  # what zipfile records for stored members without zip64
-_ZIP_SMALL = 0xFFFFFFFF // 2  # comfortably below zip64's limits; larger falls back to zipfile
+# zipfile turns a member zip64 from 1/1.05 of its 4 GiB limit on; stay clear of that, larger
+# samples go through zipfile itself
+_ZIP_SMALL = int(zipfile.ZIP64_LIMIT / 1.05) - (1 << 20)
 _HASH_BLOCK = 1 << 20  # hashed then written while it is still in the cache
 
 
@@ -72,7 +74,7 @@ def _write_all(f, data: memoryview) -> None:
 
 
 def write_sample(path: Path, arrays: dict[str, np.ndarray], compression: str = "stored",
-                 level: int = 1) -> dict:
+                 level: int | None = 1) -> dict:
     """Write one sample's .npz (``write_npz``'s bytes); return its size, sha256 and members.
 
     For stored members the file is written in one pass that also checksums it (CRC-32 of each

@@ -32,7 +32,7 @@ import pyarrow.parquet as pq
 
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, MmidError, SyncError
-from mmid.io import NpyRows, Progress, atomic_path, read_json, write_json
+from mmid.io import NpyRows, Progress, atomic_path, read_json, sha256_file, write_json
 from mmid.npz import cast_member, check_cast, write_sample
 
 log = logging.getLogger(__name__)
@@ -114,9 +114,11 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
         if name not in have:
             raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
         check_cast(name, np.dtype(have[name]), want)
+    # the level means nothing to stored files: changing it must not make them differ
+    level = int(opts["compress_level"]) if opts["compression"] == "deflate" else None
     return {**opts, "aligned": list(opts["aligned"]),
             "representations": list(opts["representations"]), "dtypes": dict(opts["dtypes"]),
-            "compress_level": int(opts["compress_level"])}
+            "compress_level": level}
 
 
 class SampleWriter:
@@ -142,6 +144,13 @@ class SampleWriter:
                                           self.opts["compression"], self.opts["compress_level"])
 
 
+def _stored_convention(name: str, dtype: str) -> str:
+    if dtype == np.dtype(DTYPES[name]).name:
+        return CONVENTIONS[name]
+    return (f"{CONVENTIONS[name]}; stored as {dtype} (export.dtypes), so values are rounded "
+            "to it (a value just below 1 may read as 1.0)")
+
+
 def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: int,
                    opts: dict) -> dict[str, dict]:
     """The dtype and shape of every member of a camera's sample files, in file order."""
@@ -156,15 +165,21 @@ def open_aligned(aligned_dir: Path | None, names: list[str], n: int) -> dict[str
     """The reprojected arrays of one camera, checked to hold ``n`` samples."""
     if aligned_dir is None:
         return {}
-    rows = {}
-    for name in names:
-        path = Path(aligned_dir) / f"{name}.npy"
-        if not path.exists():
-            raise MmidError(f"{path}: {name!r} is configured for the sample files but missing")
-        rows[name] = NpyRows(path)
-        if rows[name].shape[0] != n:
-            raise MmidError(f"{path}: {rows[name].shape[0]} samples, the sync's sample times "
-                            f"give {n}")
+    rows: dict[str, NpyRows] = {}
+    try:
+        for name in names:
+            path = Path(aligned_dir) / f"{name}.npy"
+            if not path.exists():
+                raise MmidError(f"{path}: {name!r} is configured for the sample files but "
+                                "missing")
+            rows[name] = NpyRows(path)
+            if rows[name].shape[0] != n:
+                raise MmidError(f"{path}: {rows[name].shape[0]} samples, the sync's sample "
+                                f"times give {n}")
+    except BaseException:
+        for r in rows.values():
+            r.close()
+        raise
     return rows
 
 
@@ -446,7 +461,8 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
     ``aligned_dir``: reproject's output (``{cam}/{depth,rgb}.npy``), whose arrays the sample
     files hold beside the representations; None for representation-only files. ``samples``:
     the export options deciding the files (``SAMPLE_DEFAULTS``' keys; None: the rendered
-    representations, float32, stored). Writes
+    representations in their own dtypes, stored). Only the representations the files store
+    are rendered. Writes
     ``out_dir/{cam}/{i:06d}.npz``, ``files.json`` and ``meta.json`` (the whole ``out_dir``
     appears at once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.
     """
@@ -475,15 +491,16 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
             t_end = samples_t[f"t_{cam}"]
             log.info("render %s: %d samples, window %d us, %d x %d, %d events", cam, t_end.size,
                      window_us, store.width, store.height, store.count)
-            aligned = open_aligned(None if aligned_dir is None else Path(aligned_dir) / cam,
-                                   sample_opts["aligned"], int(t_end.size))
-            (tmp / cam).mkdir()
-            writer = SampleWriter(tmp / cam, aligned, sample_opts)
+            cam_aligned = None if aligned_dir is None else Path(aligned_dir) / cam
+            aligned = open_aligned(cam_aligned, sample_opts["aligned"], int(t_end.size))
             try:
+                (tmp / cam).mkdir()
+                writer = SampleWriter(tmp / cam, aligned, sample_opts)
                 res = render_camera(store, t_end, window_us, writer, opts, cam)
             finally:
                 for rows in aligned.values():
                     rows.close()
+            index = None if cam_aligned is None else cam_aligned / "samples.parquet"
             counts = res.pop("window_events")
             members = sample_members(aligned, store.width, store.height, bins, sample_opts)
             meta = {
@@ -495,10 +512,12 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
                 "window_us_configured": opts["window_us"],
                 "representations": {
                     r: {**members[r], "shape": [int(t_end.size), *members[r]["shape"]],
-                        "convention": CONVENTIONS[r]}
+                        "convention": _stored_convention(r, members[r]["dtype"])}
                     for r in opts["representations"]},
                 "members": members,
                 "sample_options": sample_opts,
+                # which reprojection the files hold: export checks it against its own
+                "aligned_index_sha256": sha256_file(index) if index and index.exists() else None,
                 "conventions": {k: CONVENTIONS[k] for k in ("window", "polarity",
                                                             "latest_event")},
                 "tencode_channels": "RGB",
@@ -539,9 +558,12 @@ def _cmd(args: argparse.Namespace) -> int:
     cameras = args.cameras or config["cameras"]
     out = Path(args.out_dir)
     figure_dir = Path(args.figure_dir) if args.figure_dir else out.parent / "qa"
+    # with the aligned arrays the files are the workflow's, so the export options decide
+    # them; without, they hold what is rendered
     summary = run_render(Path(args.ingest_dir), Path(args.sync_json),
                          Path(args.aligned) if args.aligned else None, out, figure_dir,
-                         config.get("render", {}), cameras, config.get("export", {}))
+                         config.get("render", {}), cameras,
+                         config.get("export", {}) if args.aligned else None)
     for cam, s in summary.items():
         print(f"{cam}: {s['samples']} samples, window {s['window_us']} us, "
               f"{s['events_read']} events read -> {out / cam}")

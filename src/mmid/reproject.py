@@ -138,9 +138,10 @@ class RgbReprojector:
                  depth_src: np.ndarray | None = None,
                  out: np.ndarray | None = None) -> np.ndarray:
         rgb = np.asarray(rgb)
-        if rgb.shape[:2] != (self.src.height, self.src.width) or rgb.ndim != 3:
-            raise MmidError(f"RGB image has shape {rgb.shape}, the colour camera is "
-                            f"{self.src.width}x{self.src.height}x3")
+        if rgb.ndim != 3 or rgb.shape != (self.src.height, self.src.width, 3) \
+                or rgb.dtype != np.uint8:
+            raise MmidError(f"RGB image is {rgb.dtype}{list(rgb.shape)}, the colour camera "
+                            f"needs uint8[{self.src.height}, {self.src.width}, 3]")
         if depth_src is None:
             occ = np.zeros((0, 0), np.float32)
             sx = sy = 1.0
@@ -155,8 +156,12 @@ class RgbReprojector:
                                 self._rot, self._trans, self.src.K, self.src.D, self._r2max,
                                 float(self.src.width), float(self.src.height), occ, sx, sy,
                                 self.occlusion_rel, self.occlusion_abs_m, map_u, map_v)
+        shape = (self.dst.height, self.dst.width, 3)
         if out is None:
-            out = np.empty((self.dst.height, self.dst.width, 3), np.uint8)
+            out = np.empty(shape, np.uint8)
+        elif out.shape != shape or out.dtype != np.uint8 or not out.flags.c_contiguous:
+            # cv2.remap would quietly write a new array and leave this one as it was
+            raise ValueError(f"out is {out.dtype}{list(out.shape)}, needs uint8{list(shape)}")
         # OpenCV's bilinear remap (vectorised, 1/32-pixel steps) samples in a third of the
         # time of the scalar loop it replaced (EVK4 at 1280x720: 33 -> 21 ms with the map).
         cv2.remap(np.ascontiguousarray(rgb), map_u, map_v, cv2.INTER_LINEAR, dst=out,

@@ -16,7 +16,7 @@ rule render:
         options=CONFIG["render"],
         # the export options that decide what a sample file holds (not the others: changing
         # the events' zstd level must not render again)
-        samples={k: CONFIG["export"][k] for k in SAMPLE_KEYS},
+        samples=SAMPLE_OPTIONS,
         cameras=CAMERAS,
     log:
         "logs/render/{rec}.log",

@@ -13,7 +13,7 @@ properties:
     uniqueItems: true
     minItems: 1
     default: [acc, sae, behi, tencode, eros, voxel]
-    description: Representations to render, all in one pass over each camera's events (of them, those export.representations names are stored).
+    description: Representations that may be rendered, all in one pass over each camera's events; those export.representations names are rendered and stored (naming one there that is not here is an error).
   window_us:
     type: [integer, "null"]
     minimum: 1
