@@ -3,14 +3,13 @@ from pathlib import Path
 
 from mmid.config import is_synthetic, load_config, load_sequences
 from mmid.export import raw_digest
-from mmid.render import SAMPLE_DEFAULTS, sample_options
+from mmid.render import sample_options
 
 CONFIG = load_config(config)
 # What a sample file holds (the export section's say, the render rule's params), checked
 # before any job runs; normalised, so a setting without effect (the deflate level of stored
 # files) renders nothing again.
-SAMPLE_OPTIONS = sample_options({k: CONFIG["export"][k] for k in SAMPLE_DEFAULTS},
-                                CONFIG["render"]["representations"])
+SAMPLE_OPTIONS = sample_options(CONFIG["export"], CONFIG["render"]["representations"])
 # Raw bag paths are relative to the working directory, like every other path of the workflow.
 SEQ = load_sequences(CONFIG["sequences"], root=".")
 RECS = list(SEQ)
