@@ -123,8 +123,11 @@ def counts(d: Path, rec: str) -> dict:
     return {"events": ev, "depth_frames": int(depth)}
 
 
-def sample_load_ms(d: Path, rec: str, camera: str) -> float:
-    """Median time to load one sample (all members) from the built release, in ms."""
+def sample_load_ms(d: Path, rec: str, camera: str) -> dict:
+    """Median time to load one sample (all members) from the built release, in ms, with
+    mmid.dataset and with numpy.load; and the median sample file's size in MB."""
+    import numpy as np
+
     from mmid.dataset import open_release
     from mmid.export import publish_recording
     from mmid.release import build_release
@@ -136,13 +139,22 @@ def sample_load_ms(d: Path, rec: str, camera: str) -> float:
     build_release("bench", {rec: {"id": rec, "environment": "corridor", "split": "train"}},
                   rel / "recordings", rel, {}, {})
     r = open_release(rel)
-    n = len(r.sample_index(rec, camera)["sample"])
-    times = []
+    index = r.sample_index(rec, camera)
+    n = len(index["sample"])
+    times, np_times, sizes = [], [], []
     for i in range(0, n, max(1, n // 20)):
         t0 = time.perf_counter()
         r.sample(rec, camera, i)
         times.append((time.perf_counter() - t0) * 1000)
-    return statistics.median(times)
+        path = rel / "recordings" / rec / str(index["file"][i])
+        t0 = time.perf_counter()
+        with np.load(path) as z:
+            for k in z.files:
+                z[k]
+        np_times.append((time.perf_counter() - t0) * 1000)
+        sizes.append(path.stat().st_size / 1e6)
+    return {"ms": statistics.median(times), "np_ms": statistics.median(np_times),
+            "mb": statistics.median(sizes)}
 
 
 def full_res_sample_ms(d: Path, n: int = 15) -> dict:
@@ -209,6 +221,8 @@ def main(argv: list[str] | None = None) -> int:
                     help="rig sessions assumed for the projection's second figure")
     ap.add_argument("--dtypes", nargs="*", default=[], metavar="MEMBER=DTYPE",
                     help="export.dtypes for the sample files, e.g. voxel=float16")
+    ap.add_argument("--deflate", nargs="*", default=None, metavar="MEMBER",
+                    help="export.deflate for the sample files (no names: every member stored)")
     ap.add_argument("--repeat", type=int, default=1,
                     help="runs of every pipeline stage; the median wall and CPU are reported")
     ap.add_argument("--reuse", action="store_true",
@@ -230,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
     for item in args.dtypes:
         name, _, dtype = item.partition("=")
         config["export"]["dtypes"][name] = dtype
+    if args.deflate is not None:
+        config["export"]["deflate"] = args.deflate
     evk4_px = 1280 * 720 * args.evk4_scale ** 2
     thresholds = {"evk4": args.evk4_threshold or None, "davis": args.davis_threshold or None}
     if args.background_hz is not None:
@@ -341,13 +357,15 @@ def summarize(runs: list[dict], args: argparse.Namespace, background_hz: float) 
         f"(**{two_jobs(k):.1f} min** in {k} rig sessions); target <= 30 min, peak memory "
         f"of two jobs <= {2 * peak / 1024:.1f} GiB (target 4 GiB)",
         "- one sample (all members) loads in "
-        + ", ".join(f"{c} {ms:.1f} ms" for c, ms in b["sample_load_ms"].items())
-        + " (median; target well under 50 ms)",
+        + ", ".join(f"{c} {r['ms']:.1f} ms ({r['np_ms']:.1f} ms with numpy.load; "
+                    f"{r['mb']:.1f} MB a file)" for c, r in b["sample_load_ms"].items())
+        + " (median, page cache warm; target well under 50 ms)",
         f"- settings: EVK4 scale {args.evk4_scale}, D435i scale {args.depth_scale}, "
         f"DAVIS native 346x260; thresholds evk4 {args.evk4_threshold or 'common'}, davis "
         f"{args.davis_threshold or 'common'}; background {background_hz:g} events/px/s; "
         f"every stage run {args.repeat} time(s), medians; sample dtypes "
-        f"{dict(i.partition('=')[::2] for i in args.dtypes) or 'as configured'}",
+        f"{dict(i.partition('=')[::2] for i in args.dtypes) or 'as configured'}; deflated "
+        f"members {'as configured' if args.deflate is None else args.deflate}",
     ]
     return "\n".join(lines) + "\n"
 

@@ -64,13 +64,20 @@ def test_read_npz_equals_numpy_load(tmp_path):
     rng = np.random.default_rng(3)
     arrays = {"a": rng.random((4, 5), dtype=np.float32), "b": rng.integers(0, 9, (2, 3, 3)),
               "c": np.asfortranarray(rng.random((3, 2))), "e": np.zeros((0, 4), np.uint8)}
-    for comp in ("stored", "deflate"):
-        p = tmp_path / f"{comp}.npz"
-        p.write_bytes(npz_bytes(arrays, comp))
+    for deflate in ((), ("a", "e"), tuple(arrays)):
+        p = tmp_path / f"{len(deflate)}.npz"
+        p.write_bytes(npz_bytes(arrays, deflate))
         got = read_npz(p)
         with np.load(p) as z:
             for k in arrays:
                 np.testing.assert_array_equal(got[k], z[k])
                 assert got[k].dtype == z[k].dtype and got[k].shape == z[k].shape
+                assert got[k].flags.writeable
     with pytest.raises(ReleaseError, match="no member"):
         read_npz(p, ["zz"])
+    # a damaged deflated member is named (its stream follows the 30-byte header and name)
+    data = bytearray(npz_bytes({"a": np.zeros((50, 50), np.float32)}, ["a"]))
+    data[35:43] = b"\xff" * 8
+    p.write_bytes(bytes(data))
+    with pytest.raises(ReleaseError, match="member 'a' is corrupt"):
+        read_npz(p)

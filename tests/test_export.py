@@ -5,6 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import zipfile
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -105,7 +106,7 @@ def test_export_is_byte_reproducible(tmp_path):
 
 def test_export_options_select_and_cast(tmp_path):
     sample_opts = {"representations": ["acc", "sae"], "aligned": ["depth"],
-                   "dtypes": {"sae": "float16"}, "compression": "deflate"}
+                   "dtypes": {"sae": "float16"}, "deflate": ["depth", "sae"]}
     kw = make_intermediates(tmp_path, "rec_c", seed=3, cameras=("davis",),
                             sample_opts=sample_opts)
     kw["options"] = {**sample_opts, "frames": []}
@@ -114,6 +115,10 @@ def test_export_options_select_and_cast(tmp_path):
     with np.load(out / "samples" / "davis" / "000001.npz") as z:
         assert sorted(z.files) == ["acc", "depth", "sae"]
         assert z["sae"].dtype == np.float16
+    with zipfile.ZipFile(out / "samples" / "davis" / "000001.npz") as zf:
+        assert {i.filename: i.compress_type for i in zf.infolist()} == {
+            "depth.npy": zipfile.ZIP_DEFLATED, "acc.npy": zipfile.ZIP_STORED,
+            "sae.npy": zipfile.ZIP_DEFLATED}
     assert not (out / "frames").exists() or not any((out / "frames").iterdir())
     assert read_json(out / "samples" / "davis.json")["members"]["sae"]["dtype"] == "float16"
 

@@ -1,6 +1,8 @@
-"""mmid.npz: sample files are zipfile's bytes, numpy-readable, and checksummed as written."""
+"""mmid.npz: sample files are zipfile's layout, numpy-readable, and checksummed as written."""
 
 from __future__ import annotations
+
+import zipfile
 
 import numpy as np
 import pytest
@@ -9,35 +11,66 @@ from mmid import npz
 from mmid.errors import ConfigError
 from mmid.export import describe_file
 
+LAYOUTS = ((), ("a",), ("a", "b"))  # every member stored, one deflated, all deflated
+
 
 def test_npz_bytes_deterministic_and_loadable(tmp_path):
     arrays = {"a": np.arange(12, dtype=np.float32).reshape(3, 4), "b": np.ones(5, np.uint8)}
-    for comp in ("stored", "deflate"):
-        b1, b2 = npz.npz_bytes(arrays, comp), npz.npz_bytes(arrays, comp)
+    for deflate in LAYOUTS:
+        b1, b2 = npz.npz_bytes(arrays, deflate), npz.npz_bytes(arrays, deflate)
         assert b1 == b2
-        p = tmp_path / f"{comp}.npz"
+        p = tmp_path / f"{len(deflate)}.npz"
         p.write_bytes(b1)
         with np.load(p) as z:
             np.testing.assert_array_equal(z["a"], arrays["a"])
         assert describe_file(p, p.name)["members"] == {"a": "float32[3, 4]", "b": "uint8[5]"}
 
 
+def _zip_layout(path):
+    with zipfile.ZipFile(path) as zf:
+        assert zf.testzip() is None  # every member's local header, data and CRC-32 agree
+        return [(i.filename, i.compress_type, i.CRC, i.file_size, i.date_time, i.external_attr,
+                 i.create_system) for i in zf.infolist()]
+
+
 def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
-    # The one-pass writer must give zipfile's bytes (so samples stay identical and every npz
-    # reader takes them) and the entry describe_file would compute from the file.
-    monkeypatch.setattr(npz, "_HASH_BLOCK", 7)  # many blocks per member, a partial last
+    # Stored, the one-pass writer gives zipfile's bytes (so samples stay identical and every
+    # npz reader takes them); deflated, zipfile's layout with ISA-L's stream; and the entry is
+    # what describe_file computes from the file.
+    monkeypatch.setattr(npz, "_BLOCK", 7)  # many blocks per member, a partial last
     rng = np.random.default_rng(3)
+    sparse = np.zeros((40, 30), np.float32)
+    sparse[rng.integers(0, 40, 50), rng.integers(0, 30, 50)] = rng.random(50)
     arrays = {"depth": rng.random((5, 6), dtype=np.float32),
-              "rgb": rng.integers(0, 255, (5, 6, 3), dtype=np.uint8),
+              "rgb": rng.integers(0, 255, (5, 6, 3), dtype=np.uint8), "voxel": sparse,
               "empty": np.zeros((0, 4), np.float32), "scalar": np.float64(2.5)}
-    for comp in ("stored", "deflate"):
-        p = tmp_path / f"{comp}.npz"
-        entry = npz.write_sample(p, arrays, comp)
-        assert p.read_bytes() == npz.npz_bytes(arrays, comp)
+    for deflate in ((), ("voxel", "empty"), tuple(arrays)):
+        p = tmp_path / f"{len(deflate)}.npz"
+        entry = npz.write_sample(p, arrays, deflate)
+        assert p.read_bytes() == npz.npz_bytes(arrays, deflate)
         assert entry == describe_file(p, p.name)
+        ref = tmp_path / f"ref{len(deflate)}.npz"
+        with open(ref, "wb") as f:
+            npz.write_npz(f, arrays, deflate)
+        if not deflate:
+            assert p.read_bytes() == ref.read_bytes()
+        assert _zip_layout(p) == _zip_layout(ref)
         with np.load(p) as z:
             for name, a in arrays.items():
                 np.testing.assert_array_equal(z[name], a)
+    assert p.stat().st_size < ref.stat().st_size * 2  # deflated, not stored
+    for bad, level, match in ((("nope",), 1, "not members"), (("voxel",), 7, "0-3")):
+        with pytest.raises(ValueError, match=match):
+            npz.write_sample(tmp_path / "bad.npz", arrays, bad, level)
+    assert not (tmp_path / "bad.npz").exists()
+
+
+def test_deflated_members_shrink_sparse_planes():
+    plane = np.zeros((5, 72, 128), np.float32)
+    plane[:, ::10, ::10] = 1.0
+    stored = npz.npz_bytes({"voxel": plane})
+    deflated = npz.npz_bytes({"voxel": plane}, ["voxel"])
+    assert len(deflated) < len(stored) / 10
 
 
 def test_only_floats_change_dtype():

@@ -1,6 +1,7 @@
 """The streaming renderer equals the pure functions on whole arrays, window by window."""
 
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -191,12 +192,22 @@ def test_bad_options(tmp_path):
 
 
 def test_sample_options_normalise_and_check():
-    base = sample_options({}, list(R.REPRESENTATIONS))
-    assert base["compress_level"] is None  # stored files: the level changes nothing
-    assert sample_options({"compress_level": 7}, list(R.REPRESENTATIONS)) == base
-    assert sample_options({"compression": "deflate", "compress_level": 7},
-                          list(R.REPRESENTATIONS))["compress_level"] == 7
-    assert sample_options(base, list(R.REPRESENTATIONS)) == base  # idempotent
+    reprs = list(R.REPRESENTATIONS)
+    base = sample_options({}, reprs)
+    assert base["deflate"] == ["acc", "sae", "behi", "tencode", "voxel"]  # in file order
+    assert sample_options({"deflate": ["voxel", "acc", "sae", "tencode", "behi"]}, reprs) == base
+    stored = sample_options({"deflate": [], "deflate_level": 3}, reprs)
+    assert stored["deflate"] == [] and stored["deflate_level"] is None  # the level changes nothing
+    assert sample_options({"deflate": []}, reprs) == stored
+    # members a file does not hold are no reason to differ
+    assert sample_options({"representations": ["eros"], "deflate": ["voxel"]},
+                          reprs)["deflate_level"] is None
+    assert sample_options({"deflate_level": 3}, reprs)["deflate_level"] == 3
+    assert sample_options(base, reprs) == base  # idempotent
+    for bad, match in (({"deflate": ["nope"]}, "not sample members"),
+                       ({"deflate_level": 4}, "levels 0-3")):
+        with pytest.raises(ConfigError, match=match):
+            sample_options(bad, reprs)
 
 
 def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
@@ -213,6 +224,10 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
     run_render(ingest, sync, tmp_path / "aligned", out, tmp_path / "qa", {}, ["evk4"],
                {"dtypes": {"depth": "float16", "sae": "float16"}})
     for i in range(3):
+        with zipfile.ZipFile(out / "evk4" / f"{i:06d}.npz") as zf:
+            deflated = [i.filename for i in zf.infolist()
+                        if i.compress_type == zipfile.ZIP_DEFLATED]
+        assert deflated == ["acc.npy", "sae.npy", "behi.npy", "tencode.npy", "voxel.npy"]
         with np.load(out / "evk4" / f"{i:06d}.npz") as z:
             assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
             np.testing.assert_array_equal(z["depth"], depth[i].astype(np.float16))

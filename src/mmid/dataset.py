@@ -9,6 +9,7 @@ Every timestamp is int64 microseconds in the reference (D435i) clock.
 
 from __future__ import annotations
 
+import io
 import json
 import struct
 import zipfile
@@ -20,6 +21,11 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from mmid.errors import ReleaseError
+
+try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
+    from isal import isal_zlib as _inflate
+except ImportError:  # pragma: no cover - isal is a dependency of mmid, not of a reader
+    import zlib as _inflate
 
 SPLITS = ("train", "val", "test")
 
@@ -92,10 +98,11 @@ class Release:
 
 
 def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Members of a sample .npz; stored (uncompressed) members are read straight from disk.
+    """Members of a sample .npz, read straight from disk.
 
-    Same result as ``numpy.load(path)[name]``, without zipfile's chunked copy and CRC pass,
-    which dominate for the large dense members (a full-resolution EVK4 sample is ~32 MB).
+    Same result as ``numpy.load(path)[name]``, without zipfile's chunked copies and CRC
+    pass, which dominate for the large dense members (a full-resolution EVK4 sample is
+    ~34 MB of arrays); deflated members are inflated by ISA-L in one call.
     """
     out: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf, open(path, "rb") as f:
@@ -106,24 +113,43 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
             raise ReleaseError(f"{path}: no member(s) {missing}; it has {members}")
         for name in names:
             info = zf.getinfo(f"{name}.npy")
-            if info.compress_type != zipfile.ZIP_STORED:
-                with zf.open(info) as m:
-                    out[name] = np.lib.format.read_array(m, allow_pickle=False)
-                continue
             f.seek(info.header_offset)
             head = f.read(30)
             n_name, n_extra = struct.unpack("<HH", head[26:30])
             f.seek(info.header_offset + 30 + n_name + n_extra)
-            version = np.lib.format.read_magic(f)
-            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                    else np.lib.format.read_array_header_2_0)
-            shape, fortran, dtype = read(f)
-            count = int(np.prod(shape, dtype=np.int64))
-            arr = np.fromfile(f, dtype=dtype, count=count)
-            if arr.size != count:
-                raise ReleaseError(f"{path}: member {name!r} is truncated")
-            out[name] = arr.reshape(shape, order="F" if fortran else "C")
+            if info.compress_type == zipfile.ZIP_STORED:
+                out[name] = _read_npy(f, path, name)
+            elif info.compress_type == zipfile.ZIP_DEFLATED:
+                raw = f.read(info.compress_size)
+                try:
+                    npy = _inflate.decompress(raw, -15, info.file_size)
+                except _inflate.error as exc:
+                    raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
+                if len(npy) != info.file_size:
+                    raise ReleaseError(f"{path}: member {name!r} is truncated")
+                out[name] = _read_npy(io.BytesIO(npy), path, name, npy)
+            else:
+                with zf.open(info) as m:
+                    out[name] = np.lib.format.read_array(m, allow_pickle=False)
     return out
+
+
+def _read_npy(f, path: Path, name: str, inflated: bytes | None = None) -> np.ndarray:
+    """The array of the .npy at ``f``'s position; ``inflated``: ``f``'s bytes, if in memory."""
+    version = np.lib.format.read_magic(f)
+    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+            else np.lib.format.read_array_header_2_0)
+    shape, fortran, dtype = read(f)
+    count = int(np.prod(shape, dtype=np.int64))
+    if inflated is None:
+        arr = np.fromfile(f, dtype=dtype, count=count)
+    elif len(inflated) - f.tell() < count * dtype.itemsize:
+        arr = np.empty(0, dtype)
+    else:  # a copy: arrays read from a sample are writable, as numpy.load's are
+        arr = np.frombuffer(inflated, dtype=dtype, count=count, offset=f.tell()).copy()
+    if arr.size != count:
+        raise ReleaseError(f"{path}: member {name!r} is truncated")
+    return arr.reshape(shape, order="F" if fortran else "C")
 
 
 def _read_rows(pf: pq.ParquetFile, r0: int, r1: int):

@@ -1,9 +1,15 @@
 """The release's sample files: deterministic, numpy-readable .npz, checksummed as written.
 
 A sample file is a zip of ``.npy`` members in a fixed order, with fixed dates and
-attributes, so the same arrays always give the same bytes. Stored (uncompressed) members are
-written in one pass that also computes the file's SHA-256, so a release never reads its
-largest files back to checksum them.
+attributes, so the same arrays always give the same bytes. Each member is stored or, where
+asked, deflated; the file is written in one pass that also computes its SHA-256, so a release
+never reads its largest files back to checksum them.
+
+Deflate and CRC-32 are ISA-L's (``isal``): standard zip deflate, which ``numpy.load`` reads
+with the standard library alone, at about 2 GB/s on the representations' mostly-empty
+planes (zlib's level 1 is 6x slower there). Deflated bytes are those of the pinned isal on
+x86-64 with SSE4.2 or later; another ISA-L build or CPU family may pick other matches for
+the same arrays (the arrays, their CRC and every reader's result are the same).
 """
 
 from __future__ import annotations
@@ -13,55 +19,71 @@ import io
 import struct
 import zipfile
 import zlib
+from collections.abc import Collection
 from pathlib import Path
 
 import numpy as np
+from isal import isal_zlib
 
 from mmid.errors import ConfigError
 from mmid.io import sha256_file
 
 # A fixed zip timestamp (the earliest zip can store) keeps sample files byte-identical.
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
+DEFLATE_LEVELS = range(0, 4)  # ISA-L's levels
 
 
-def write_npz(f, arrays: dict[str, np.ndarray], compression: str = "stored",
+def _npy_header(arr: np.ndarray) -> bytes:
+    header = io.BytesIO()
+    np.lib.format.write_array_header_1_0(header, np.lib.format.header_data_from_array_1_0(arr))
+    return header.getvalue()
+
+
+def _check(arrays: dict[str, np.ndarray], deflate: Collection[str], level: int) -> None:
+    unknown = set(deflate) - set(arrays)
+    if unknown:
+        raise ValueError(f"deflate names {sorted(unknown)}, not members of {list(arrays)}")
+    if deflate and level not in DEFLATE_LEVELS:
+        raise ValueError(f"deflate level {level!r} is not one of ISA-L's 0-3")
+
+
+def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
               level: int = 1) -> None:
-    """Write a numpy-readable .npz to the binary file ``f``: fixed member order, dates and
-    attributes, so the same arrays always give the same bytes.
+    """Write a numpy-readable .npz through ``zipfile`` to the binary file ``f``: fixed member
+    order, dates and attributes; the members in ``deflate`` deflated by zlib at ``level``.
 
-    Each member's .npy header and data stream straight into the zip (no in-memory copy of
-    the dense arrays, which are tens of MB per sample at the EVK4's resolution).
+    The reference layout ``write_sample`` reproduces for stored members, and its way for
+    samples past zip's 4 GiB (zip64), which that one-pass writer does not write.
     """
-    method = zipfile.ZIP_DEFLATED if compression == "deflate" else zipfile.ZIP_STORED
-    with zipfile.ZipFile(f, "w", compression=method, allowZip64=True,
-                         compresslevel=level if method == zipfile.ZIP_DEFLATED else None) as zf:
-        for name in arrays:
-            arr = np.ascontiguousarray(arrays[name])
+    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
+    _check(arrays, deflate, level)
+    with zipfile.ZipFile(f, "w", allowZip64=True) as zf:
+        for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = method
+            info.compress_type = zipfile.ZIP_DEFLATED if name in deflate else zipfile.ZIP_STORED
             info.create_system = 3
             info.external_attr = 0o644 << 16
-            header = io.BytesIO()
-            np.lib.format.write_array_header_1_0(
-                header, np.lib.format.header_data_from_array_1_0(arr))
-            info.file_size = header.tell() + arr.nbytes
+            header = _npy_header(arr)
+            info.file_size = len(header) + arr.nbytes
+            # a per-member level is only reachable through ZipInfo (public from Python 3.13)
+            info._compresslevel = level if name in deflate else None
             with zf.open(info, "w") as m:
-                m.write(header.getvalue())
+                m.write(header)
                 if arr.nbytes:
                     m.write(memoryview(arr.reshape(-1).view(np.uint8)))
 
 
-# The records of a zip whose members are stored, packed field by field as zipfile packs them
-# (local header, central directory entry, end record), so write_sample's bytes are
-# write_npz's: a test holds them equal.
+# The records of a zip without zip64, packed field by field as zipfile packs them (local
+# header, central directory entry, end record), so write_sample's stored members are
+# write_npz's bytes: a test holds them equal.
 _LOCAL_HEADER = struct.Struct("<4s2B4HL2L2H")
 _CENTRAL_ENTRY = struct.Struct("<4s4B4HL2L5H2L")
 _END_RECORD = struct.Struct("<4s4H2LH")
-_ZIP_VERSION = 20  # what zipfile records for stored members without zip64
+_ZIP_VERSION = 20  # what zipfile records for stored and deflated members without zip64
 # zipfile turns a member zip64 from 1/1.05 of its 4 GiB limit on; stay clear of that, larger
 # samples go through zipfile itself
 _ZIP_SMALL = int(zipfile.ZIP64_LIMIT / 1.05) - (1 << 20)
-_HASH_BLOCK = 1 << 20  # hashed then written while it is still in the cache
+_BLOCK = 1 << 20  # hashed, checksummed or deflated, then written while still in the cache
 
 
 def _dos_date_time(dt: tuple[int, ...]) -> tuple[int, int]:
@@ -73,61 +95,91 @@ def _write_all(f, data: memoryview) -> None:
         data = data[f.write(data):]
 
 
-def write_sample(path: Path, arrays: dict[str, np.ndarray], compression: str = "stored",
-                 level: int | None = 1) -> dict:
-    """Write one sample's .npz (``write_npz``'s bytes); return its size, sha256 and members.
+def _blocks(data: memoryview):
+    for start in range(0, len(data), _BLOCK):
+        yield data[start:start + _BLOCK]
 
-    For stored members the file is written in one pass that also checksums it (CRC-32 of each
-    member first, as its header needs it; then SHA-256 and the write block by block), so the
-    sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
-    a third of export. Compressed samples go through zipfile and are hashed after.
-    """
-    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
-    members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
-    if compression != "stored" or sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL:
-        with open(path, "wb") as f:
-            write_npz(f, arrays, compression, level)
-        return {"size": path.stat().st_size, "sha256": sha256_file(path), "members": members}
+
+def _deflated(header: bytes, data: memoryview, level: int) -> tuple[int, list[bytes]]:
+    """CRC-32 and the raw deflate stream of one member (its .npy header, then its data)."""
+    comp = isal_zlib.compressobj(level, zlib.DEFLATED, -15)
+    crc = isal_zlib.crc32(header)
+    out = [comp.compress(header)]
+    for block in _blocks(data):
+        crc = isal_zlib.crc32(block, crc)
+        out.append(comp.compress(block))
+    out.append(comp.flush())
+    return crc, out
+
+
+def _write_zip(f, arrays: dict[str, np.ndarray], deflate: Collection[str], level: int,
+               sha) -> int:
+    """Write the sample zip to ``f`` in one pass, feeding ``sha``; return its size."""
     date, time_ = _dos_date_time(_ZIP_DATE)
-    sha = hashlib.sha256()
     central = []
     offset = 0
+
+    def put(piece) -> None:
+        sha.update(piece)
+        _write_all(f, memoryview(piece))
+
+    for name, arr in arrays.items():
+        header = _npy_header(arr)
+        data = memoryview(arr.reshape(-1).view(np.uint8)) if arr.nbytes else memoryview(b"")
+        size = len(header) + arr.nbytes
+        if name in deflate:
+            method = zipfile.ZIP_DEFLATED
+            crc, pieces = _deflated(header, data, level)
+            stored = sum(len(p) for p in pieces)
+        else:  # the CRC goes in the header before the data: a pass of its own
+            method, stored = zipfile.ZIP_STORED, size
+            crc = isal_zlib.crc32(data, isal_zlib.crc32(header))
+            pieces = [header, *_blocks(data)]
+        fname = f"{name}.npy".encode("ascii")
+        local = _LOCAL_HEADER.pack(b"PK\x03\x04", _ZIP_VERSION, 0, 0, method, time_, date, crc,
+                                   stored, size, len(fname), 0) + fname
+        put(local)
+        for piece in pieces:
+            put(piece)
+        central.append(_CENTRAL_ENTRY.pack(
+            b"PK\x01\x02", _ZIP_VERSION, 3, _ZIP_VERSION, 0, 0, method, time_, date, crc,
+            stored, size, len(fname), 0, 0, 0, 0, 0o644 << 16, offset) + fname)
+        offset += len(local) + stored
+    directory = b"".join(central)
+    put(directory + _END_RECORD.pack(b"PK\x05\x06", 0, 0, len(central), len(central),
+                                     len(directory), offset, 0))
+    return offset + len(directory) + _END_RECORD.size
+
+
+def write_sample(path: Path, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
+                 level: int = 1) -> dict:
+    """Write one sample's .npz; return its size, sha256 and members.
+
+    One pass: each member's CRC-32 first, as its header needs it (deflated members are
+    compressed into memory on the way), then SHA-256 and the write block by block, so the
+    sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
+    a third of export. Samples past zip's 4 GiB go through ``write_npz`` and are hashed after.
+    """
+    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
+    _check(arrays, deflate, level)
+    members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
+    if sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL:
+        with open(path, "wb") as f:
+            write_npz(f, arrays, deflate, level)
+        return {"size": path.stat().st_size, "sha256": sha256_file(path), "members": members}
+    sha = hashlib.sha256()
     with open(path, "wb", buffering=0) as f:
-        for name, arr in arrays.items():
-            npy = io.BytesIO()
-            np.lib.format.write_array_header_1_0(
-                npy, np.lib.format.header_data_from_array_1_0(arr))
-            npy_header = npy.getvalue()
-            data = memoryview(arr.reshape(-1).view(np.uint8)) if arr.nbytes else memoryview(b"")
-            crc = zlib.crc32(data, zlib.crc32(npy_header))
-            size = len(npy_header) + arr.nbytes
-            fname = f"{name}.npy".encode("ascii")
-            local = _LOCAL_HEADER.pack(b"PK\x03\x04", _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED,
-                                       time_, date, crc, size, size, len(fname), 0) + fname
-            for piece in (local, npy_header):
-                sha.update(piece)
-                _write_all(f, memoryview(piece))
-            for start in range(0, len(data), _HASH_BLOCK):
-                block = data[start:start + _HASH_BLOCK]
-                sha.update(block)
-                _write_all(f, block)
-            central.append(_CENTRAL_ENTRY.pack(
-                b"PK\x01\x02", _ZIP_VERSION, 3, _ZIP_VERSION, 0, 0, zipfile.ZIP_STORED, time_,
-                date, crc, size, size, len(fname), 0, 0, 0, 0, 0o644 << 16, offset) + fname)
-            offset += len(local) + size
-        directory = b"".join(central)
-        tail = directory + _END_RECORD.pack(b"PK\x05\x06", 0, 0, len(central), len(central),
-                                            len(directory), offset, 0)
-        sha.update(tail)
-        _write_all(f, memoryview(tail))
-    return {"size": offset + len(tail), "sha256": sha.hexdigest(), "members": members}
+        size = _write_zip(f, arrays, deflate, level, sha)
+    return {"size": size, "sha256": sha.hexdigest(), "members": members}
 
 
-def npz_bytes(arrays: dict[str, np.ndarray], compression: str = "stored",
+def npz_bytes(arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
               level: int = 1) -> bytes:
-    """``write_npz`` into memory."""
+    """``write_sample``'s bytes, in memory."""
+    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
+    _check(arrays, deflate, level)
     buf = io.BytesIO()
-    write_npz(buf, arrays, compression, level)
+    _write_zip(buf, arrays, deflate, level, hashlib.sha256())
     return buf.getvalue()
 
 

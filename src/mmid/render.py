@@ -33,7 +33,7 @@ import pyarrow.parquet as pq
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, MmidError, SyncError
 from mmid.io import NpyRows, Progress, atomic_path, read_json, sha256_file, write_json
-from mmid.npz import cast_member, check_cast, write_sample
+from mmid.npz import DEFLATE_LEVELS, cast_member, check_cast, write_sample
 
 log = logging.getLogger(__name__)
 
@@ -51,8 +51,10 @@ SAMPLE_DEFAULTS: dict = {
     "aligned": ["depth", "rgb"],
     "representations": list(R.REPRESENTATIONS),
     "dtypes": {},
-    "compression": "stored",
-    "compress_level": 1,
+    # Mostly empty in a window (events touch ~5-10% of the pixels): deflated, they cost less
+    # CPU than writing their zeros; depth, rgb and eros are dense and go stored.
+    "deflate": ["acc", "sae", "behi", "tencode", "voxel"],
+    "deflate_level": 1,
 }
 ALIGNED_DTYPES = {"depth": np.float32, "rgb": np.uint8}
 
@@ -107,18 +109,25 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     bad = [a for a in opts["aligned"] if a not in ALIGNED_DTYPES]
     if bad:
         raise ConfigError(f"export.aligned: unknown {bad} (choose from {list(ALIGNED_DTYPES)})")
-    if opts["compression"] not in ("stored", "deflate"):
-        raise ConfigError(f"export.compression: {opts['compression']!r} is not stored/deflate")
     have = {**ALIGNED_DTYPES, **DTYPES}
+    unknown = [m for m in opts["deflate"] if m not in have]
+    if unknown:
+        raise ConfigError(f"export.deflate: {unknown} are not sample members "
+                          f"(choose from {list(have)})")
+    if int(opts["deflate_level"]) not in DEFLATE_LEVELS:
+        raise ConfigError(f"export.deflate_level: {opts['deflate_level']!r} is not one of "
+                          "ISA-L's levels 0-3")
     for name, want in opts["dtypes"].items():
         if name not in have:
             raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
         check_cast(name, np.dtype(have[name]), want)
-    # the level means nothing to stored files: changing it must not make them differ
-    level = int(opts["compress_level"]) if opts["compression"] == "deflate" else None
+    # Only the members a file holds, in its order; the level means nothing without one:
+    # settings that change no byte must not make the files differ.
+    stored = [*opts["aligned"], *opts["representations"]]
+    deflate = [m for m in stored if m in opts["deflate"]]
     return {**opts, "aligned": list(opts["aligned"]),
             "representations": list(opts["representations"]), "dtypes": dict(opts["dtypes"]),
-            "compress_level": level}
+            "deflate": deflate, "deflate_level": int(opts["deflate_level"]) if deflate else None}
 
 
 class SampleWriter:
@@ -140,8 +149,8 @@ class SampleWriter:
         members = {name: cast_member(name, a, self.opts["dtypes"])
                    for name, a in members.items()}
         name = f"{i:06d}.npz"
-        self.entries[name] = write_sample(self.cam_dir / name, members,
-                                          self.opts["compression"], self.opts["compress_level"])
+        self.entries[name] = write_sample(self.cam_dir / name, members, self.opts["deflate"],
+                                          self.opts["deflate_level"] or 0)
 
 
 def _stored_convention(name: str, dtype: str) -> str:
@@ -472,9 +481,9 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
     opts = _options(options)
     if samples is None:  # no export options: the files hold what is rendered
         samples = {"representations": opts["representations"]}
-    sample_opts = sample_options(samples, opts["representations"])
     if aligned_dir is None:
-        sample_opts["aligned"] = []
+        samples = {**samples, "aligned": []}
+    sample_opts = sample_options(samples, opts["representations"])
     # only what the sample files store is rendered
     opts["representations"] = [r for r in opts["representations"]
                                if r in sample_opts["representations"]]

@@ -7,8 +7,8 @@ from mmid.render import sample_options
 
 CONFIG = load_config(config)
 # What a sample file holds (the export section's say, the render rule's params), checked
-# before any job runs; normalised, so a setting without effect (the deflate level of stored
-# files) renders nothing again.
+# before any job runs; normalised, so a setting without effect (the deflate level when
+# nothing is deflated) renders nothing again.
 SAMPLE_OPTIONS = sample_options(CONFIG["export"], CONFIG["render"]["representations"])
 # Raw bag paths are relative to the working directory, like every other path of the workflow.
 SEQ = load_sequences(CONFIG["sequences"], root=".")

@@ -3,7 +3,7 @@ description: >
   What each recording's release folder (work/{rec}/export/, published as
   release/{version}/recordings/{rec}/) contains and how it is stored. Per recording; changing it
   re-exports every recording. The sample-file keys (representations, aligned, dtypes,
-  compression, compress_level) are applied by the render stage, which writes the sample files:
+  deflate, deflate_level) are applied by the render stage, which writes the sample files:
   changing one of them renders again.
 type: object
 additionalProperties: false
@@ -41,18 +41,24 @@ properties:
     description: >
       Per sample member (depth, sae, voxel, ...) a floating-point dtype to store it as, e.g.
       {voxel: float16} to halve its size. Only floating-point members may change dtype.
-  compression:
-    enum: [stored, deflate]
-    default: stored
+  deflate:
+    type: array
+    items: {enum: [depth, rgb, acc, sae, behi, tencode, eros, voxel]}
+    uniqueItems: true
+    default: [acc, sae, behi, tencode, voxel]
     description: >
-      Zip method of the per-sample .npz files. 'stored' loads fastest; 'deflate' is smaller
-      (numpy reads both).
-  compress_level:
+      Sample members stored deflated in the per-sample .npz (standard zip deflate, which
+      numpy.load reads without any plugin); the others are stored raw, which loads fastest.
+      The default deflates the representations that are mostly empty in a window (events
+      touch a few percent of the pixels): that costs less CPU than writing their zeros and
+      makes a full-resolution EVK4 sample about 3x smaller; the dense depth, rgb and eros go
+      stored. [] stores every member raw. Names of members a file does not hold are ignored.
+  deflate_level:
     type: integer
-    minimum: 1
-    maximum: 9
+    minimum: 0
+    maximum: 3
     default: 1
-    description: Deflate level when compression is 'deflate'.
+    description: ISA-L deflate level (0 fastest, 3 smallest) of the deflated members.
   events_row_group:
     type: integer
     minimum: 1024
