@@ -7,9 +7,10 @@ never reads its largest files back to checksum them.
 
 Deflate and CRC-32 are ISA-L's (``isal``): standard zip deflate, which ``numpy.load`` reads
 with the standard library alone, at about 2 GB/s on the representations' mostly-empty
-planes (zlib's level 1 is 6x slower there). Deflated bytes are those of the pinned isal on
-x86-64 with SSE4.2 or later; another ISA-L build or CPU family may pick other matches for
-the same arrays (the arrays, their CRC and every reader's result are the same).
+planes (zlib's level 1 is 6x slower there). The same arrays give the same bytes with the
+pinned isal on one kind of CPU; ISA-L picks its kernels by CPU feature (SSE4.2, AVX2,
+AVX-512), and nothing documents that they choose the same matches, so another machine may
+deflate to other bytes: the arrays, their CRC-32 and what every reader gets are the same.
 """
 
 from __future__ import annotations
