@@ -38,8 +38,11 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
     np.testing.assert_array_equal(ev.column("p").to_numpy(),
                                   (src.column("p").to_numpy() > 0).astype(np.uint8))
     assert str(ev.schema.field("p").type) == "uint8"
-    assert pq.ParquetFile(out / "events" / "davis.parquet").metadata.row_group(0) \
-        .column(0).compression == "ZSTD"
+    group = pq.ParquetFile(out / "events" / "davis.parquet").metadata.row_group(0)
+    for c in range(4):  # zstd over delta-coded pages, every column (readers everywhere take it)
+        assert group.column(c).compression == "ZSTD"
+        assert "DELTA_BINARY_PACKED" in group.column(c).encodings
+    assert not any(f.nullable for f in ev.schema)
     info = read_json(out / "events" / "davis.json")
     idx = np.load(out / "events" / "davis.index.npy")
     t = ev.column("t").to_numpy()

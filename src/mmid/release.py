@@ -458,7 +458,7 @@ fractions; the sequence sheet's `split` column pins a recording):
 
 | file | schema |
 |---|---|
-| `events/{{cam}}.parquet` | `t` int64 µs (ref clock), `x` uint16, `y` uint16, `p` uint8; sorted by `t`; zstd; row groups of ~1M rows |
+| `events/{{cam}}.parquet` | `t` int64 µs (ref clock), `x` uint16, `y` uint16, `p` uint8, none null; sorted by `t`; zstd over delta-coded (DELTA_BINARY_PACKED) pages; row groups of ~1M rows |
 | `events/{{cam}}.index.npy` | int64; `index[k]` = first row with `t >= index_t0_us + k * 1000`, last entry = row count (events of millisecond `k` are rows `index[k]:index[k+1]`) |
 | `events/{{cam}}.json` | `width`, `height`, `count`, `t0_us`, `t1_us`, `index_t0_us`, `index_step_us` |
 | `events/{{cam}}_trigger.parquet` | external triggers (when recorded): `t` int64 µs (ref clock), `p` uint8, `id` uint8 |
