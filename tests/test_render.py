@@ -256,3 +256,14 @@ def test_cli(tmp_path, capsys):
     assert _stack(out / "evk4", "acc", 3).shape == (3, H, W)
     assert (tmp_path / "w" / "qa" / "preview_evk4.png").exists()
     assert "evk4: 3 samples" in capsys.readouterr().out
+
+
+def test_preview_panels_colour_as_the_paper():
+    from mmid.render import preview_panel
+
+    acc = preview_panel("acc", np.array([[-1, 0, 1]], np.int8))
+    np.testing.assert_array_equal(acc[0], [[0, 0, 255], [255, 255, 255], [255, 0, 0]])
+    vox = preview_panel("voxel", np.array([[[0.0, 2.0]], [[0.0, 2.0]]], np.float32))
+    np.testing.assert_array_equal(vox[0], [[255, 255, 255], [255, 0, 0]])
+    assert preview_panel("behi", np.array([[0, 1]], np.uint8))[0, 1].tolist() == [255] * 3
+    assert preview_panel("sae", np.zeros((2, 2), np.float32)).shape == (2, 2, 3)

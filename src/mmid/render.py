@@ -414,42 +414,67 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
 # Previews
 
 
-def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None:
-    """One sample's representations side by side (as the dataset paper's Fig. 1)."""
-    import matplotlib
+_PREVIEW_WIDTH = 320  # pixels per panel
+_PREVIEW_LABELS = {"acc": "Acc. polarity", "sae": "SAE", "behi": "BEHI", "tencode": "Tencode",
+                   "eros": "EROS", "voxel": "Voxel grid (sum of bins)"}
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _diverging(v: np.ndarray, scale: float) -> np.ndarray:
+    """Blue (-scale) through white (0) to red (+scale), RGB uint8: matplotlib's 'bwr'."""
+    a = np.clip(v / (scale or 1.0), -1.0, 1.0)[..., None]
+    white = np.ones(3, np.float32)
+    rgb = np.where(a < 0, white + a * np.array([1, 1, 0], np.float32),
+                   white - a * np.array([0, 1, 1], np.float32))
+    return (255 * rgb + 0.5).astype(np.uint8)
+
+
+def preview_panel(name: str, frame: np.ndarray) -> np.ndarray:
+    """One representation as an RGB uint8 image, coloured as the dataset paper shows it."""
+    import cv2
+
+    if name == "acc":
+        return _diverging(frame.astype(np.float32), 1.0)
+    if name == "voxel":
+        total = frame.sum(axis=0, dtype=np.float32)
+        return _diverging(total, float(np.abs(total).max()))
+    if name == "sae":
+        grey = (255 * np.clip(frame, 0, 1) + 0.5).astype(np.uint8)
+        return cv2.applyColorMap(grey, cv2.COLORMAP_VIRIDIS)[..., ::-1]
+    if name == "tencode":
+        return frame
+    grey = (frame * 255).astype(np.uint8) if name == "behi" else frame.astype(np.uint8)
+    return np.repeat(grey[..., None], 3, axis=2)
+
+
+def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None:
+    """One sample's representations side by side (as the dataset paper's Fig. 1), a PNG.
+
+    Drawn with OpenCV, not matplotlib: the figure library's import and layout were a fifth
+    of a recording's render at the EVK4's resolution.
+    """
+    import cv2
 
     names = [r for r in R.REPRESENTATIONS if r in frames]
-    fig, axes = plt.subplots(1, max(len(names), 1), figsize=(3.2 * max(len(names), 1), 2.8),
-                             squeeze=False)
-    labels = {"acc": "Acc. polarity", "sae": "SAE", "behi": "BEHI", "tencode": "Tencode",
-              "eros": "EROS", "voxel": "Voxel grid (sum of bins)"}
-    for ax, name in zip(axes[0], names, strict=False):
-        f = frames[name]
-        if name == "acc":
-            ax.imshow(f, cmap="bwr", vmin=-1, vmax=1, interpolation="nearest")
-        elif name == "sae":
-            ax.imshow(f, cmap="viridis", vmin=0, vmax=1, interpolation="nearest")
-        elif name in ("behi", "eros"):
-            ax.imshow(f, cmap="gray", vmin=0, vmax=1 if name == "behi" else 255,
-                      interpolation="nearest")
-        elif name == "tencode":
-            ax.imshow(f, interpolation="nearest")
-        else:
-            s = f.sum(axis=0)
-            m = float(np.abs(s).max()) or 1.0
-            ax.imshow(s, cmap="bwr", vmin=-m, vmax=m, interpolation="nearest")
-        ax.set_title(labels[name], fontsize=9)
-        ax.set_axis_off()
-    if not names:
-        axes[0][0].set_axis_off()
-    fig.suptitle(title, fontsize=9)
-    fig.tight_layout()
+    panels = []
+    for name in names:
+        img = preview_panel(name, frames[name])
+        h = round(img.shape[0] * _PREVIEW_WIDTH / img.shape[1])
+        img = cv2.resize(np.ascontiguousarray(img), (_PREVIEW_WIDTH, h),
+                         interpolation=cv2.INTER_AREA)
+        label = np.full((22, _PREVIEW_WIDTH, 3), 255, np.uint8)
+        cv2.putText(label, _PREVIEW_LABELS[name], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
+                    (0, 0, 0), 1, cv2.LINE_AA)
+        panels.append(np.vstack([label, img, np.full((4, _PREVIEW_WIDTH, 3), 255, np.uint8)]))
+    gap = np.full((panels[0].shape[0] if panels else 26, 4, 3), 255, np.uint8)
+    body = (np.hstack([p for panel in panels for p in (panel, gap)][:-1]) if panels
+            else np.full((26, _PREVIEW_WIDTH, 3), 255, np.uint8))
+    head = np.full((24, body.shape[1], 3), 255, np.uint8)
+    cv2.putText(head, title, (4, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+    ok, png = cv2.imencode(".png", np.ascontiguousarray(np.vstack([head, body])[..., ::-1]))
+    if not ok:
+        raise MmidError(f"{path}: OpenCV could not encode the preview")
     with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", dpi=100, metadata={"Software": None})
-    plt.close(fig)
+        tmp.write_bytes(png.tobytes())
 
 
 def _preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:
