@@ -32,7 +32,7 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
     """Write work-style intermediates for one recording; return the export_recording kwargs.
 
     ``sample_opts``: the export options the render stage's sample files follow (defaults: all
-    members, float32, the voxel grid deflated); pass the same as the kwargs' ``options`` to export them.
+    members, float32, the sparse representations deflated); pass the same as the kwargs' ``options`` to export them.
     """
     rng = np.random.default_rng(seed)
     w = root / "work" / rec

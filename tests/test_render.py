@@ -194,9 +194,8 @@ def test_bad_options(tmp_path):
 def test_sample_options_normalise_and_check():
     reprs = list(R.REPRESENTATIONS)
     base = sample_options({}, reprs)
-    assert base["deflate"] == ["voxel"]
-    sparse = sample_options({"deflate": ["voxel", "acc", "sae", "tencode", "behi"]}, reprs)
-    assert sparse["deflate"] == ["acc", "sae", "behi", "tencode", "voxel"]  # in file order
+    assert base["deflate"] == ["acc", "sae", "behi", "tencode", "voxel"]  # in file order
+    assert sample_options({"deflate": ["voxel", "acc", "sae", "tencode", "behi"]}, reprs) == base
     stored = sample_options({"deflate": [], "deflate_level": 3}, reprs)
     assert stored["deflate"] == [] and stored["deflate_level"] is None  # the level changes nothing
     assert sample_options({"deflate": []}, reprs) == stored
@@ -228,7 +227,7 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
         with zipfile.ZipFile(out / "evk4" / f"{i:06d}.npz") as zf:
             deflated = [i.filename for i in zf.infolist()
                         if i.compress_type == zipfile.ZIP_DEFLATED]
-        assert deflated == ["voxel.npy"]
+        assert deflated == ["acc.npy", "sae.npy", "behi.npy", "tencode.npy", "voxel.npy"]
         with np.load(out / "evk4" / f"{i:06d}.npz") as z:
             assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
             np.testing.assert_array_equal(z["depth"], depth[i].astype(np.float16))

@@ -51,11 +51,9 @@ SAMPLE_DEFAULTS: dict = {
     "aligned": ["depth", "rgb"],
     "representations": list(R.REPRESENTATIONS),
     "dtypes": {},
-    # The voxel grid is over half of a sample's bytes and ~95% zeros in a window: deflated,
-    # it costs less CPU than hashing and writing its zeros (an EVK4 sample 50 -> 32 ms) and
-    # the file halves. Deflating the other sparse planes too saves 5 ms more per sample but
-    # costs 10 ms on every load, so they go stored, as the dense depth, rgb and eros do.
-    "deflate": ["voxel"],
+    # Mostly empty in a window (events touch ~5-10% of the pixels): deflated, they cost less
+    # CPU than writing their zeros; depth, rgb and eros are dense and go stored.
+    "deflate": ["acc", "sae", "behi", "tencode", "voxel"],
     "deflate_level": 1,
 }
 ALIGNED_DTYPES = {"depth": np.float32, "rgb": np.uint8}

@@ -45,15 +45,14 @@ properties:
     type: array
     items: {enum: [depth, rgb, acc, sae, behi, tencode, eros, voxel]}
     uniqueItems: true
-    default: [voxel]
+    default: [acc, sae, behi, tencode, voxel]
     description: >
       Sample members stored deflated in the per-sample .npz (standard zip deflate, which
       numpy.load reads without any plugin); the others are stored raw, which loads fastest.
-      The default deflates the voxel grid, over half of a sample's bytes and ~95% zeros in a
-      window: that costs less CPU than hashing and writing its zeros and halves a
-      full-resolution EVK4 sample (34 -> 17 MB), for ~14 ms more per load. Adding acc, sae,
-      behi and tencode (also mostly empty) makes it 9 MB at ~10 ms more per load; [] stores
-      every member raw. Names of members a file does not hold are ignored.
+      The default deflates the representations that are mostly empty in a window (events
+      touch a few percent of the pixels): that costs less CPU than writing their zeros and
+      makes a full-resolution EVK4 sample about 3x smaller; the dense depth, rgb and eros go
+      stored. [] stores every member raw. Names of members a file does not hold are ignored.
   deflate_level:
     type: integer
     minimum: 0
