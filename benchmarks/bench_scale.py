@@ -228,7 +228,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--reuse", action="store_true",
                     help="keep an existing synthetic bag of the same length (synth not timed)")
     ap.add_argument("--samples-only", action="store_true",
-                    help="only the native-resolution sample write/load measurement")
+                    help="only the native-resolution sample write/load measurement (dense "
+                         "random members, all stored: the storage floor, not the default layout)")
     args = ap.parse_args(argv)
     if args.samples_only:
         args.out.mkdir(parents=True, exist_ok=True)

@@ -81,3 +81,20 @@ def test_read_npz_equals_numpy_load(tmp_path):
     p.write_bytes(bytes(data))
     with pytest.raises(ReleaseError, match="member 'a' is corrupt"):
         read_npz(p)
+    # damage the stream still inflates to the right length reports as the CRC-32 numpy checks
+    good = npz_bytes({"a": np.arange(100, dtype=np.uint8)}, ["a"])
+    for at in range(35, len(good) - 120):
+        data = bytearray(good)
+        data[at] ^= 0x01
+        p.write_bytes(bytes(data))
+        try:
+            read_npz(p)
+        except ReleaseError as exc:
+            if "CRC-32" in str(exc):
+                break
+    else:
+        pytest.fail("no single-bit change made read_npz report a CRC-32 failure")
+    # a stored member that is not an .npy names the member
+    p.write_bytes(npz_bytes({"a": np.zeros(3)}).replace(b"\x93NUMPY", b"\x93NUMPZ"))
+    with pytest.raises(ReleaseError, match="member 'a' is not a .npy"):
+        read_npz(p)

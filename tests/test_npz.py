@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import io
 import zipfile
 
 import numpy as np
@@ -30,7 +31,8 @@ def _zip_layout(path):
     with zipfile.ZipFile(path) as zf:
         assert zf.testzip() is None  # every member's local header, data and CRC-32 agree
         return [(i.filename, i.compress_type, i.CRC, i.file_size, i.date_time, i.external_attr,
-                 i.create_system) for i in zf.infolist()]
+                 i.create_system, i.create_version, i.extract_version, i.flag_bits)
+                for i in zf.infolist()]
 
 
 def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
@@ -58,7 +60,8 @@ def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
         with np.load(p) as z:
             for name, a in arrays.items():
                 np.testing.assert_array_equal(z[name], a)
-    assert p.stat().st_size < ref.stat().st_size * 2  # deflated, not stored
+    with zipfile.ZipFile(p) as zf:  # the sparse plane was deflated, not stored
+        assert zf.getinfo("voxel.npy").compress_size < zf.getinfo("voxel.npy").file_size / 4
     for bad, level, match in ((("nope",), 1, "not members"), (("voxel",), 7, "0-3")):
         with pytest.raises(ValueError, match=match):
             npz.write_sample(tmp_path / "bad.npz", arrays, bad, level)
@@ -79,3 +82,15 @@ def test_only_floats_change_dtype():
     assert npz.cast_member("sae", a, {}) is a
     with pytest.raises(ConfigError, match="'acc' .*only floating-point"):
         npz.cast_member("acc", np.ones(3, np.int8), {"acc": "float16"})
+
+
+def test_zip64_fallback_deflates_at_level_0_too():
+    # write_npz (zipfile, zlib) serves samples past 4 GiB: ISA-L's fastest level 0 must still
+    # deflate there (zlib's 0 would store)
+    plane = np.zeros((64, 64), np.float32)
+    buf = io.BytesIO()
+    npz.write_npz(buf, {"voxel": plane}, ["voxel"], 0)
+    with zipfile.ZipFile(buf) as zf:
+        info = zf.getinfo("voxel.npy")
+        assert info.compress_type == zipfile.ZIP_DEFLATED
+        assert info.compress_size < info.file_size / 10

@@ -199,6 +199,7 @@ def test_sample_options_normalise_and_check():
     stored = sample_options({"deflate": [], "deflate_level": 3}, reprs)
     assert stored["deflate"] == [] and stored["deflate_level"] is None  # the level changes nothing
     assert sample_options({"deflate": []}, reprs) == stored
+    assert sample_options(stored, reprs) == stored  # the workflow passes them on again
     # members a file does not hold are no reason to differ
     assert sample_options({"representations": ["eros"], "deflate": ["voxel"]},
                           reprs)["deflate_level"] is None

@@ -102,7 +102,8 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
 
     Same result as ``numpy.load(path)[name]``, without zipfile's chunked copies and CRC
     pass, which dominate for the large dense members (a full-resolution EVK4 sample is
-    ~34 MB of arrays); deflated members are inflated by ISA-L in one call.
+    ~34 MB of arrays); a deflated member is inflated in one call (by ISA-L where it is
+    installed) and its CRC-32 checked, as zipfile does.
     """
     out: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf, open(path, "rb") as f:
@@ -127,6 +128,8 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
                     raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
                 if len(npy) != info.file_size:
                     raise ReleaseError(f"{path}: member {name!r} is truncated")
+                if _inflate.crc32(npy) != info.CRC:
+                    raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
                 out[name] = _read_npy(io.BytesIO(npy), path, name, npy)
             else:
                 with zf.open(info) as m:
@@ -136,10 +139,13 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
 
 def _read_npy(f, path: Path, name: str, inflated: bytes | None = None) -> np.ndarray:
     """The array of the .npy at ``f``'s position; ``inflated``: ``f``'s bytes, if in memory."""
-    version = np.lib.format.read_magic(f)
-    read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-            else np.lib.format.read_array_header_2_0)
-    shape, fortran, dtype = read(f)
+    try:
+        version = np.lib.format.read_magic(f)
+        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                else np.lib.format.read_array_header_2_0)
+        shape, fortran, dtype = read(f)
+    except ValueError as exc:
+        raise ReleaseError(f"{path}: member {name!r} is not a .npy array ({exc})") from exc
     count = int(np.prod(shape, dtype=np.int64))
     if inflated is None:
         arr = np.fromfile(f, dtype=dtype, count=count)

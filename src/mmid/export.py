@@ -346,6 +346,7 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     }, schema=SAMPLE_SCHEMA)
     _write_table(out / f"{cam}.parquet", index, options)
     desc = {"camera": cam, "count": n, "members": meta["members"],
+            "deflated": meta["sample_options"]["deflate"],
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
             "T_cam_ref": calib.get("T_cam_ref"),

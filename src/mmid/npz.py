@@ -1,8 +1,8 @@
 """The release's sample files: deterministic, numpy-readable .npz, checksummed as written.
 
 A sample file is a zip of ``.npy`` members in a fixed order, with fixed dates and
-attributes, so the same arrays always give the same bytes. Each member is stored or, where
-asked, deflated; the file is written in one pass that also computes its SHA-256, so a release
+attributes, so the same arrays give the same bytes (deflated members: on the same kind of
+CPU, see below). Each member is stored or, where asked, deflated; the file is written in one pass that also computes its SHA-256, so a release
 never reads its largest files back to checksum them.
 
 Deflate and CRC-32 are ISA-L's (``isal``): standard zip deflate, which ``numpy.load`` reads
@@ -51,7 +51,8 @@ def _check(arrays: dict[str, np.ndarray], deflate: Collection[str], level: int) 
 def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
               level: int = 1) -> None:
     """Write a numpy-readable .npz through ``zipfile`` to the binary file ``f``: fixed member
-    order, dates and attributes; the members in ``deflate`` deflated by zlib at ``level``.
+    order, dates and attributes; the members in ``deflate`` deflated by zlib at ``level``
+    (ISA-L's 0-3; 0, which zlib takes as "store", deflates at 1).
 
     The reference layout ``write_sample`` reproduces for stored members, and its way for
     samples past zip's 4 GiB (zip64), which that one-pass writer does not write.
@@ -66,8 +67,9 @@ def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
             info.external_attr = 0o644 << 16
             header = _npy_header(arr)
             info.file_size = len(header) + arr.nbytes
-            # a per-member level is only reachable through ZipInfo (public from Python 3.13)
-            info._compresslevel = level if name in deflate else None
+            # a per-member level is only reachable through ZipInfo (public from Python 3.13);
+            # zlib's level 0 stores, where ISA-L's deflates fastest: its level 1 stands in
+            info._compresslevel = max(level, 1) if name in deflate else None
             with zf.open(info, "w") as m:
                 m.write(header)
                 if arr.nbytes:

@@ -114,9 +114,11 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     if unknown:
         raise ConfigError(f"export.deflate: {unknown} are not sample members "
                           f"(choose from {list(have)})")
-    if int(opts["deflate_level"]) not in DEFLATE_LEVELS:
-        raise ConfigError(f"export.deflate_level: {opts['deflate_level']!r} is not one of "
-                          "ISA-L's levels 0-3")
+    level = opts["deflate_level"]
+    if level is None:  # normalised away (nothing deflated): options passed on again
+        level = SAMPLE_DEFAULTS["deflate_level"]
+    if isinstance(level, bool) or not isinstance(level, int) or level not in DEFLATE_LEVELS:
+        raise ConfigError(f"export.deflate_level: {level!r} is not one of ISA-L's levels 0-3")
     for name, want in opts["dtypes"].items():
         if name not in have:
             raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
@@ -127,7 +129,7 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     deflate = [m for m in stored if m in opts["deflate"]]
     return {**opts, "aligned": list(opts["aligned"]),
             "representations": list(opts["representations"]), "dtypes": dict(opts["dtypes"]),
-            "deflate": deflate, "deflate_level": int(opts["deflate_level"]) if deflate else None}
+            "deflate": deflate, "deflate_level": level if deflate else None}
 
 
 class SampleWriter:
@@ -495,7 +497,7 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
     ``aligned_dir``: reproject's output (``{cam}/{depth,rgb}.npy``), whose arrays the sample
     files hold beside the representations; None for representation-only files. ``samples``:
     the export options deciding the files (``SAMPLE_DEFAULTS``' keys; None: the rendered
-    representations in their own dtypes, stored). Only the representations the files store
+    representations in their own dtypes, deflated or stored as ``SAMPLE_DEFAULTS`` says). Only the representations the files store
     are rendered. Writes
     ``out_dir/{cam}/{i:06d}.npz``, ``files.json`` and ``meta.json`` (the whole ``out_dir``
     appears at once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.

@@ -51,7 +51,7 @@ properties:
       numpy.load reads without any plugin); the others are stored raw, which loads fastest.
       The default deflates the representations that are mostly empty in a window (events
       touch a few percent of the pixels): that costs less CPU than writing their zeros and
-      makes a full-resolution EVK4 sample about 3x smaller; the dense depth, rgb and eros go
+      makes a full-resolution EVK4 sample about 4x smaller (34 -> 9 MB); the dense depth, rgb and eros go
       stored. [] stores every member raw. Names of members a file does not hold are ignored.
   deflate_level:
     type: integer
