@@ -94,3 +94,14 @@ def test_zip64_fallback_deflates_at_level_0_too():
         info = zf.getinfo("voxel.npy")
         assert info.compress_type == zipfile.ZIP_DEFLATED
         assert info.compress_size < info.file_size / 10
+
+
+def test_samples_past_the_zip_limit_take_zipfiles_way_in_file_and_memory(tmp_path, monkeypatch):
+    monkeypatch.setattr(npz, "_ZIP_SMALL", 16)  # as if the arrays were past 4 GiB
+    arrays = {"voxel": np.zeros((4, 8), np.float32), "rgb": np.ones((2, 3, 3), np.uint8)}
+    entry = npz.write_sample(tmp_path / "big.npz", arrays, ["voxel"])
+    data = (tmp_path / "big.npz").read_bytes()
+    assert data == npz.npz_bytes(arrays, ["voxel"])
+    assert entry == describe_file(tmp_path / "big.npz", "big.npz")
+    with np.load(tmp_path / "big.npz") as z:
+        np.testing.assert_array_equal(z["rgb"], arrays["rgb"])

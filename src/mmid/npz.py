@@ -2,8 +2,9 @@
 
 A sample file is a zip of ``.npy`` members in a fixed order, with fixed dates and
 attributes, so the same arrays give the same bytes (deflated members: on the same kind of
-CPU, see below). Each member is stored or, where asked, deflated; the file is written in one pass that also computes its SHA-256, so a release
-never reads its largest files back to checksum them.
+CPU, see below). Each member is stored or, where asked, deflated; the file is written in one
+pass that also computes its SHA-256, so a release never reads its largest files back to
+checksum them.
 
 Deflate and CRC-32 are ISA-L's (``isal``): standard zip deflate, which ``numpy.load`` reads
 with the standard library alone, at about 2 GB/s on the representations' mostly-empty
@@ -40,12 +41,15 @@ def _npy_header(arr: np.ndarray) -> bytes:
     return header.getvalue()
 
 
-def _check(arrays: dict[str, np.ndarray], deflate: Collection[str], level: int) -> None:
+def _prepare(arrays: dict[str, np.ndarray], deflate: Collection[str],
+             level: int) -> dict[str, np.ndarray]:
+    """The members as C-contiguous arrays, once ``deflate`` and ``level`` are checked."""
     unknown = set(deflate) - set(arrays)
     if unknown:
         raise ValueError(f"deflate names {sorted(unknown)}, not members of {list(arrays)}")
     if deflate and level not in DEFLATE_LEVELS:
         raise ValueError(f"deflate level {level!r} is not one of ISA-L's 0-3")
+    return {name: np.ascontiguousarray(a) for name, a in arrays.items()}
 
 
 def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
@@ -57,8 +61,7 @@ def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
     The reference layout ``write_sample`` reproduces for stored members, and its way for
     samples past zip's 4 GiB (zip64), which that one-pass writer does not write.
     """
-    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
-    _check(arrays, deflate, level)
+    arrays = _prepare(arrays, deflate, level)
     with zipfile.ZipFile(f, "w", allowZip64=True) as zf:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
@@ -87,6 +90,10 @@ _ZIP_VERSION = 20  # what zipfile records for stored and deflated members withou
 # samples go through zipfile itself
 _ZIP_SMALL = int(zipfile.ZIP64_LIMIT / 1.05) - (1 << 20)
 _BLOCK = 1 << 20  # hashed, checksummed or deflated, then written while still in the cache
+
+
+def _needs_zip64(arrays: dict[str, np.ndarray]) -> bool:
+    return sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL
 
 
 def _dos_date_time(dt: tuple[int, ...]) -> tuple[int, int]:
@@ -163,10 +170,9 @@ def write_sample(path: Path, arrays: dict[str, np.ndarray], deflate: Collection[
     sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
     a third of export. Samples past zip's 4 GiB go through ``write_npz`` and are hashed after.
     """
-    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
-    _check(arrays, deflate, level)
+    arrays = _prepare(arrays, deflate, level)
     members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
-    if sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL:
+    if _needs_zip64(arrays):
         with open(path, "wb") as f:
             write_npz(f, arrays, deflate, level)
         return {"size": path.stat().st_size, "sha256": sha256_file(path), "members": members}
@@ -179,10 +185,12 @@ def write_sample(path: Path, arrays: dict[str, np.ndarray], deflate: Collection[
 def npz_bytes(arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
               level: int = 1) -> bytes:
     """``write_sample``'s bytes, in memory."""
-    arrays = {name: np.ascontiguousarray(a) for name, a in arrays.items()}
-    _check(arrays, deflate, level)
+    arrays = _prepare(arrays, deflate, level)
     buf = io.BytesIO()
-    _write_zip(buf, arrays, deflate, level, hashlib.sha256())
+    if _needs_zip64(arrays):
+        write_npz(buf, arrays, deflate, level)
+    else:
+        _write_zip(buf, arrays, deflate, level, hashlib.sha256())
     return buf.getvalue()
 
 
