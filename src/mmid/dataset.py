@@ -16,6 +16,7 @@ import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -130,15 +131,16 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
                     raise ReleaseError(f"{path}: member {name!r} is truncated")
                 if _inflate.crc32(npy) != info.CRC:
                     raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
-                out[name] = _read_npy(io.BytesIO(npy), path, name, npy)
+                out[name] = _read_npy(npy, path, name)
             else:
                 with zf.open(info) as m:
                     out[name] = np.lib.format.read_array(m, allow_pickle=False)
     return out
 
 
-def _read_npy(f, path: Path, name: str, inflated: bytes | None = None) -> np.ndarray:
-    """The array of the .npy at ``f``'s position; ``inflated``: ``f``'s bytes, if in memory."""
+def _read_npy(source: BinaryIO | bytes, path: Path, name: str) -> np.ndarray:
+    """The array of the .npy at the file's position, or in the (inflated) bytes."""
+    f = io.BytesIO(source) if isinstance(source, bytes) else source
     try:
         version = np.lib.format.read_magic(f)
         read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
@@ -147,12 +149,12 @@ def _read_npy(f, path: Path, name: str, inflated: bytes | None = None) -> np.nda
     except ValueError as exc:
         raise ReleaseError(f"{path}: member {name!r} is not a .npy array ({exc})") from exc
     count = int(np.prod(shape, dtype=np.int64))
-    if inflated is None:
+    if f is source:
         arr = np.fromfile(f, dtype=dtype, count=count)
-    elif len(inflated) - f.tell() < count * dtype.itemsize:
+    elif len(source) - f.tell() < count * dtype.itemsize:
         arr = np.empty(0, dtype)
     else:  # a copy: arrays read from a sample are writable, as numpy.load's are
-        arr = np.frombuffer(inflated, dtype=dtype, count=count, offset=f.tell()).copy()
+        arr = np.frombuffer(source, dtype=dtype, count=count, offset=f.tell()).copy()
     if arr.size != count:
         raise ReleaseError(f"{path}: member {name!r} is truncated")
     return arr.reshape(shape, order="F" if fortran else "C")

@@ -456,9 +456,8 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
     """
     import cv2
 
-    names = [r for r in R.REPRESENTATIONS if r in frames]
-    panels = []
-    for name in names:
+    strip = []  # panels, each followed by a white gap
+    for name in (r for r in R.REPRESENTATIONS if r in frames):
         img = preview_panel(name, frames[name])
         h = round(img.shape[0] * _PREVIEW_WIDTH / img.shape[1])
         img = cv2.resize(np.ascontiguousarray(img), (_PREVIEW_WIDTH, h),
@@ -466,9 +465,9 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
         label = np.full((22, _PREVIEW_WIDTH, 3), 255, np.uint8)
         cv2.putText(label, _PREVIEW_LABELS[name], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
                     (0, 0, 0), 1, cv2.LINE_AA)
-        panels.append(np.vstack([label, img, np.full((4, _PREVIEW_WIDTH, 3), 255, np.uint8)]))
-    gap = np.full((panels[0].shape[0] if panels else 26, 4, 3), 255, np.uint8)
-    body = (np.hstack([p for panel in panels for p in (panel, gap)][:-1]) if panels
+        panel = np.vstack([label, img, np.full((4, _PREVIEW_WIDTH, 3), 255, np.uint8)])
+        strip += [panel, np.full((panel.shape[0], 4, 3), 255, np.uint8)]
+    body = (np.hstack(strip[:-1]) if strip
             else np.full((26, _PREVIEW_WIDTH, 3), 255, np.uint8))
     head = np.full((24, body.shape[1], 3), 255, np.uint8)
     cv2.putText(head, title, (4, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
@@ -497,8 +496,8 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
     ``aligned_dir``: reproject's output (``{cam}/{depth,rgb}.npy``), whose arrays the sample
     files hold beside the representations; None for representation-only files. ``samples``:
     the export options deciding the files (``SAMPLE_DEFAULTS``' keys; None: the rendered
-    representations in their own dtypes, deflated or stored as ``SAMPLE_DEFAULTS`` says). Only the representations the files store
-    are rendered. Writes
+    representations in their own dtypes, deflated or stored as ``SAMPLE_DEFAULTS`` says).
+    Only the representations the files store are rendered. Writes
     ``out_dir/{cam}/{i:06d}.npz``, ``files.json`` and ``meta.json`` (the whole ``out_dir``
     appears at once) and ``figure_dir/preview_{cam}.png``. Returns a summary per camera.
     """

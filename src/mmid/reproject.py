@@ -132,7 +132,9 @@ class RgbReprojector:
         self._trans = np.ascontiguousarray(t[:3, 3])
         self._rays = camera_rays(self.dst)
         self._r2max = max_radius2(self.src)
-        self._map: tuple[np.ndarray, np.ndarray] | None = None  # source coordinates, reused
+        # the remap's source coordinates, reused every frame
+        self._map = (np.empty((self.dst.height, self.dst.width), np.float32),
+                     np.empty((self.dst.height, self.dst.width), np.float32))
 
     def __call__(self, rgb: np.ndarray, depth_dst: np.ndarray,
                  depth_src: np.ndarray | None = None,
@@ -148,9 +150,6 @@ class RgbReprojector:
         else:
             occ = np.ascontiguousarray(depth_src, dtype=np.float32)
             sx, sy = occ.shape[1] / self.src.width, occ.shape[0] / self.src.height
-        if self._map is None:
-            self._map = (np.empty((self.dst.height, self.dst.width), np.float32),
-                         np.empty((self.dst.height, self.dst.width), np.float32))
         map_u, map_v = self._map
         _zbuffer.rgb_source_map(np.ascontiguousarray(depth_dst, dtype=np.float32), self._rays,
                                 self._rot, self._trans, self.src.K, self.src.D, self._r2max,
