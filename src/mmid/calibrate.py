@@ -27,15 +27,18 @@ from __future__ import annotations
 
 import argparse
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
+from mmid import drawing
 from mmid.errors import CalibrationError, ConfigError, MmidError
-from mmid.io import Progress, atomic_path, read_json, write_json
+from mmid.io import Progress, read_json, write_json
 from mmid.reproject import DepthReprojector, RgbReprojector
 from mmid.rig import (
     CameraModel,
@@ -46,6 +49,7 @@ from mmid.rig import (
 )
 
 log = logging.getLogger(__name__)
+T = TypeVar("T")
 
 DEFAULTS: dict = {
     "intrinsics": "rig",
@@ -65,6 +69,7 @@ DEFAULTS: dict = {
     "blur_px": [3.0, 1.5, 0.8],
     "max_points": 20000,
     "iterations": 15,
+    "step_tol_px": 0.005,
     "event_lag_prior_s": 0.005,
 }
 
@@ -133,24 +138,36 @@ def rotation_from_vector(v: np.ndarray) -> np.ndarray:
     return r
 
 
+def _memo(cam: CameraModel, key: str, make: Callable[[], T]) -> T:
+    """``make()`` computed once per camera object (kept on it, as ``CameraModel.rays`` keeps
+    its rays): calibration asks for the same per-pixel maps once a pair and a score."""
+    if key not in cam.__dict__:
+        object.__setattr__(cam, key, make())
+    return cam.__dict__[key]
+
+
 def pinhole(cam: CameraModel) -> CameraModel:
     """The camera without its distortion: the image plane every alignment works in."""
-    return CameraModel(cam.width, cam.height, cam.K.copy(), np.zeros(5))
+    return _memo(cam, "_pinhole",
+                 lambda: CameraModel(cam.width, cam.height, cam.K.copy(), np.zeros(5)))
+
+
+def _undistort_maps(cam: CameraModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    uv, _ = cam.project(pinhole(cam).rays().reshape(-1, 3))
+    mx = uv[:, 0].reshape(cam.height, cam.width).astype(np.float32)
+    my = uv[:, 1].reshape(cam.height, cam.width).astype(np.float32)
+    valid = (mx >= 0) & (my >= 0) & (mx <= cam.width - 1) & (my <= cam.height - 1)
+    return mx, my, valid
 
 
 def undistort_image(img: np.ndarray, cam: CameraModel) -> tuple[np.ndarray, np.ndarray]:
     """Resample ``img`` (seen by ``cam``) into ``pinhole(cam)``; returns image and valid mask."""
-    pin = pinhole(cam)
     if not cam.has_distortion:
         return img.astype(np.float32), np.ones(img.shape[:2], bool)
-    rays = pin.rays().reshape(-1, 3)
-    uv, _ = cam.project(rays)
-    mx = uv[:, 0].reshape(cam.height, cam.width).astype(np.float32)
-    my = uv[:, 1].reshape(cam.height, cam.width).astype(np.float32)
+    mx, my, valid = _memo(cam, "_undistort_maps", lambda: _undistort_maps(cam))
     out = cv2.remap(img.astype(np.float32), mx, my, cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-    valid = (mx >= 0) & (my >= 0) & (mx <= cam.width - 1) & (my <= cam.height - 1)
-    return out, valid
+    return out, valid.copy()
 
 
 # --- images ------------------------------------------------------------------------------
@@ -362,29 +379,56 @@ def _rotation_from_features(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | No
     return p.motion.T @ homography_to_rotation(h, k, k), f"{int(inl.sum())}/{len(good)} inliers"
 
 
+# The ECC's finest level is at most this wide: it only starts the fine stage, whose widest
+# blur spans several pixels of it, and a full-resolution EVK4 level cost four times the
+# half-resolution one for no gain in the result.
+ECC_MAX_WIDTH = 640
+
+
+def ecc_levels(width: int, max_width: int = ECC_MAX_WIDTH) -> tuple[float, float]:
+    """Scales (coarse, fine) of the two ECC levels: the fine one the largest power-of-two
+    reduction of ``width`` within ``max_width``, the coarse one half of it."""
+    fine = 1.0
+    while width * fine > max_width:
+        fine /= 2
+    return fine / 2, fine
+
+
 def _rotation_from_ecc(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
     # template = observation, input = prediction: the warp maps observed pixels to predicted.
-    tpl = masked_blur(p.obs, p.obs_valid, 1.5)
-    inp = masked_blur(p.pred, p.pred_valid, 1.5)
     mask = (p.pred_valid & p.obs_valid).astype(np.uint8)
     crit = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-6)
+    h, w_px = mask.shape
+    levels = ecc_levels(w_px)
+    # 1.5 px of blur at the finer level, both levels (area-averaged down from there)
+    sigma = 1.5 / levels[1]
+    tpl0 = masked_blur(p.obs, p.obs_valid, sigma)
+    inp0 = masked_blur(p.pred, p.pred_valid, sigma)
     # A Euclidean warp (pan, tilt, roll near the centre) is all a small rotation needs; a
     # full homography over partial overlap wanders off into perspective terms.
     w = np.eye(3)
+    scale = 1.0  # of the level the warp w is in
+    cc = float("nan")
     try:
-        # coarse at half resolution for a wider basin, then full resolution
-        s = np.diag([0.5, 0.5, 1.0])
-        small = (tpl.shape[1] // 2, tpl.shape[0] // 2)
-        _, w2 = cv2.findTransformECC(cv2.resize(tpl, small), cv2.resize(inp, small),
-                                     np.eye(2, 3, dtype=np.float32), cv2.MOTION_EUCLIDEAN, crit,
-                                     cv2.resize(mask, small, interpolation=cv2.INTER_NEAREST), 5)
-        w[:2] = w2
-        w = np.linalg.inv(s) @ w @ s
-        cc, w2 = cv2.findTransformECC(tpl, inp, w[:2].astype(np.float32), cv2.MOTION_EUCLIDEAN,
-                                      crit, mask, 5)
-        w[:2] = w2
+        # coarse first for a wider basin, then the finer level
+        for level in levels:
+            if level == 1.0:
+                tpl, inp, m = tpl0, inp0, mask
+            else:
+                size = (max(1, round(w_px * level)), max(1, round(h * level)))
+                tpl, inp = (cv2.resize(a, size, interpolation=cv2.INTER_AREA)
+                            for a in (tpl0, inp0))
+                m = cv2.resize(mask, size, interpolation=cv2.INTER_NEAREST)
+            s = np.diag([level / scale, level / scale, 1.0])
+            w = s @ w @ np.linalg.inv(s)
+            cc, w2 = cv2.findTransformECC(tpl, inp, w[:2].astype(np.float32),
+                                          cv2.MOTION_EUCLIDEAN, crit, m, 5)
+            w[:2] = w2
+            scale = level
     except cv2.error as exc:
         return None, f"ECC did not converge ({str(exc).strip().splitlines()[-1][:80]})"
+    s = np.diag([1 / scale, 1 / scale, 1.0])
+    w = s @ w @ np.linalg.inv(s)
     r_obs_to_pred = rotation_from_warp(w, k, mask > 0)
     return p.motion.T @ r_obs_to_pred.T, f"ECC correlation {cc:.3f}"
 
@@ -393,11 +437,14 @@ def _rotation_from_ecc(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, s
 
 
 def _bilinear(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    h, w = img.shape
+    """``img`` (H, W) or (H, W, C) at (u, v): (N,) or (N, C)."""
+    h, w = img.shape[:2]
     u0 = np.clip(np.floor(u).astype(np.int64), 0, w - 2)
     v0 = np.clip(np.floor(v).astype(np.int64), 0, h - 2)
     a = u - u0
     b = v - v0
+    if img.ndim == 3:
+        a, b = a[:, None], b[:, None]
     return ((1 - a) * (1 - b) * img[v0, u0] + a * (1 - b) * img[v0, u0 + 1]
             + (1 - a) * b * img[v0 + 1, u0] + a * b * img[v0 + 1, u0 + 1])
 
@@ -411,13 +458,15 @@ def _project(k: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 class _Samples:
     points: np.ndarray  # (N, 3) predicted-view points, prior camera frame
     a: np.ndarray  # predicted feature at the level's blur
-    obs: np.ndarray  # observed feature at the level's blur
-    gx: np.ndarray
-    gy: np.ndarray
+    field: np.ndarray  # (H, W, 3): observed feature at the level's blur, its x and y gradient
     obs_valid: np.ndarray
     omega: np.ndarray | None  # camera angular velocity, for the motion over dt (+ event lag)
     dt_s: float
     lagged: bool  # an event observation: its edges trail by the estimated event lag
+
+    @property
+    def obs(self) -> np.ndarray:
+        return self.field[..., 0]
 
     def lag_axis(self) -> np.ndarray:
         """d(rotation vector of the motion)/d(lag angle): a positive lag shows the scene as it
@@ -447,8 +496,27 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     a = pred[iv, iu].astype(np.float64)
     gx = cv2.Sobel(obs, cv2.CV_32F, 1, 0, ksize=3) / 8
     gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
-    return _Samples(pts, a, obs, gx, gy, p.obs_valid, p.omega_cam, p.dt_s,
+    return _Samples(pts, a, np.dstack([obs, gx, gy]), p.obs_valid, p.omega_cam, p.dt_s,
                     p.kind == "events")
+
+
+class LevelSamples:
+    """Every pair's fine-stage samples at one blur, memoised for the last blur asked: the
+    finest level's serve its refinement and both alignment scores (each set is a few
+    full-size blurred images a pair, so only one is kept)."""
+
+    def __init__(self, prepared: list[Prepared], pin: CameraModel, max_points: int) -> None:
+        self.prepared, self.pin, self.max_points = prepared, pin, max_points
+        self._sigma: float | None = None
+        self._samples: list[_Samples] = []
+
+    def __call__(self, sigma: float) -> list[_Samples]:
+        if sigma != self._sigma:
+            self._samples = []  # free the last level before building the next
+            self._samples = [_level_samples(p, self.pin, sigma, self.max_points)
+                             for p in self.prepared]
+            self._sigma = sigma
+        return self._samples
 
 
 def top_indices(values: np.ndarray, k: int) -> np.ndarray:
@@ -466,13 +534,11 @@ def _normalize(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (s if s > 0 else 1.0)
 
 
-def alignment_score(prepared: list[Prepared], pin: CameraModel, rot: np.ndarray,
-                    trans: np.ndarray, sigma: float, max_points: int = 20000,
-                    lag_rad: float = 0.0) -> float:
+def alignment_score(samples: list[_Samples], pin: CameraModel, rot: np.ndarray,
+                    trans: np.ndarray, lag_rad: float = 0.0) -> float:
     """Mean over pairs of the correlation between prediction and observation after (R, t)."""
     scores = []
-    for p in prepared:
-        s = _level_samples(p, pin, sigma, max_points)
+    for s in samples:
         q = (s.points @ rot.T + trans) @ s.motion(lag_rad).T
         u, v = _project(pin.K, q)
         inside = _inside(s, u, v, q)
@@ -492,7 +558,8 @@ def _inside(s: _Samples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndar
 
 
 def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
-                options: dict) -> tuple[np.ndarray, np.ndarray, float, list[dict]]:
+                options: dict, level_samples: LevelSamples | None = None,
+                ) -> tuple[np.ndarray, np.ndarray, float, list[dict]]:
     """Joint robust Gauss-Newton over all pairs for the correction (R, t) of the prior, and
     for event pairs the event lag: returns (R, t, lag_rad, levels).
 
@@ -504,7 +571,10 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
     all pairs along each pair's turn (M_k = exp(-omega_k dt_k + lag w_k), w_k the unit turn
     axis, lag > 0 when edges trail), kept apart from the rotation by the pairs' different
     turn directions, under a Gaussian prior of event_lag_prior_s at the pairs' median rate.
+    ``level_samples`` (of ``prepared``) is where the samples of each level come from.
     """
+    if level_samples is None:
+        level_samples = LevelSamples(prepared, pin, int(options["max_points"]))
     estimate_t = options["estimate"] == "pose"
     rot, trans = rot0.copy(), np.zeros(3)
     nbase = 6 if estimate_t else 3
@@ -516,9 +586,16 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
     lag = 0.0
     levels = []
     scale = pin.K[0, 0] / 255.0  # blur levels are given for a DAVIS346-like focal length
+    blur_fine = float(options["blur_px"][-1])
     for sigma0 in options["blur_px"]:
         sigma = float(sigma0) * max(scale, 0.5)
-        samples = [_level_samples(p, pin, sigma, int(options["max_points"])) for p in prepared]
+        samples = level_samples(sigma)
+        # the level is done once a step moves the image by a small fraction of its blur:
+        # at the finest level step_tol_px, far below what the edges locate (converging
+        # further took up to three times the iterations for no change in the result)
+        tol_px = float(options["step_tol_px"]) * float(sigma0) / blur_fine
+        depths = [s.points[:, 2] for s in samples if len(s.points)]
+        z_typ = float(np.median(np.concatenate(depths))) if depths else 1.0
         it = 0
         for it in range(int(options["iterations"])):  # noqa: B007 - reported below
             hess = np.zeros((npar + 2 * len(samples),) * 2)
@@ -532,14 +609,15 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 if ok.sum() < 50:
                     continue
                 q, u, v = q[ok], u[ok], v[ok]
-                b = _bilinear(s.obs, u, v)
+                bg = _bilinear(s.field, u, v)
+                b = bg[:, 0]
                 a = s.a[ok]
                 mu_a, sd_a = a.mean(), a.std() or 1.0
                 mu_b, sd_b = b.mean(), b.std() or 1.0
                 an = (a - mu_a) / sd_a
                 bn = (b - mu_b) / sd_b
-                gxs = _bilinear(s.gx, u, v) / sd_b
-                gys = _bilinear(s.gy, u, v) / sd_b
+                gxs = bg[:, 1] / sd_b
+                gys = bg[:, 2] / sd_b
                 # d(u, v)/d(rotation, translation) for a left perturbation of the points
                 x, y, z = q[:, 0], q[:, 1], q[:, 2]
                 fx, fy = pin.K[0, 0], pin.K[1, 1]
@@ -563,12 +641,15 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                 mad = np.median(np.abs(r)) * 1.4826 + 1e-9
                 c = 1.345 * mad
                 wgt = np.minimum(1.0, c / np.maximum(np.abs(r), 1e-12))
-                jac = np.zeros((r.size, npar + 2 * len(samples)))
+                # the pair's rows touch the shared parameters and its own gain and bias
+                # only: its block of the normal equations, scattered into place
+                jac = np.empty((r.size, npar + 2))
                 jac[:, :npar] = -jg
-                jac[:, npar + 2 * j] = an
-                jac[:, npar + 2 * j + 1] = 1.0
-                hess += jac.T @ (jac * wgt[:, None])
-                grad += jac.T @ (wgt * r)
+                jac[:, npar] = an
+                jac[:, npar + 1] = 1.0
+                cols = np.r_[:npar, npar + 2 * j, npar + 2 * j + 1]
+                hess[np.ix_(cols, cols)] += jac.T @ (jac * wgt[:, None])
+                grad[cols] += jac.T @ (wgt * r)
                 sq += float(np.sum(wgt * r * r))
                 n_all += r.size
             if n_all == 0:
@@ -589,8 +670,13 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
             trans = dr @ trans + (step[3:6] if estimate_t else 0.0)
             if use_lag:
                 lag += float(step[nbase])
-            if np.linalg.norm(step[:3]) < 1e-7 and (not estimate_t
-                                                    or np.linalg.norm(step[3:6]) < 1e-7):
+            log.debug("blur %.1f px, iteration %d: step %.2e rad, %.2e m, lag %.2e rad",
+                      sigma, it + 1, np.linalg.norm(step[:3]),
+                      np.linalg.norm(step[3:6]) if estimate_t else 0.0,
+                      step[nbase] if use_lag else 0.0)
+            moved_px = pin.K[0, 0] * max(np.linalg.norm(step[:3]), np.linalg.norm(step[3:6])
+                                         / z_typ if estimate_t else 0.0)
+            if moved_px < tol_px:
                 break
         levels.append({"blur_px": sigma, "iterations": it + 1,
                        "rotation_deg": rotation_angle_deg(rot),
@@ -685,12 +771,18 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         if r is not None:
             coarse.append(r)
     sigma_fine = float(opts["blur_px"][-1]) * max(pin.K[0, 0] / 255.0, 0.5)
-    before = {"edge_alignment": alignment_score(prepared, pin, np.eye(3), np.zeros(3),
-                                                sigma_fine),
-              "edge_distance_px": edge_distance_px(prepared, geo, pairs, T_prior)}
-    entry["before"] = before
+    level_samples = LevelSamples(prepared, pin, int(opts["max_points"]))
+
+    def prior_scores() -> dict:
+        # scored after the refinement where there is one: it leaves the finest level's
+        # samples memoised
+        return {"edge_alignment": alignment_score(level_samples(sigma_fine), pin, np.eye(3),
+                                                  np.zeros(3)),
+                "edge_distance_px": edge_distance_px(prepared, geo, pairs, T_prior)}
+
     result_T = T_prior  # noqa: N806
     if len(pairs) < int(opts["min_pairs"]):
+        before = entry["before"] = prior_scores()
         entry["flag"] = (f"only {len(pairs)} usable frame pairs "
                          f"(min_pairs {opts['min_pairs']}): prior kept")
     else:
@@ -701,7 +793,8 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
             rot0 = np.eye(3)
             entry["coarse_pairs_agreeing"] = 0
         entry["coarse_rotation_deg"] = rotation_angle_deg(rot0)
-        rot, trans, lag, levels = refine_fine(prepared, pin, rot0, opts)
+        rot, trans, lag, levels = refine_fine(prepared, pin, rot0, opts, level_samples)
+        before = entry["before"] = prior_scores()
         entry["levels"] = levels
         entry["event_lag_px"] = lag * pin.K[0, 0]
         # the same lag as a time at the event pairs' median rate (0 without event pairs)
@@ -710,7 +803,7 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         entry["event_lag_us"] = lag / float(np.median(rates)) * 1e6 if lag and rates else 0.0
         corr = make_transform(rot, trans)
         cand = corr @ T_prior
-        after = {"edge_alignment": alignment_score(prepared, pin, rot, trans, sigma_fine,
+        after = {"edge_alignment": alignment_score(level_samples(sigma_fine), pin, rot, trans,
                                                    lag_rad=lag),
                  "edge_distance_px": edge_distance_px(prepared, geo, pairs, cand)}
         entry["candidate"] = after
@@ -959,39 +1052,50 @@ def overlay_edges(depth: np.ndarray, rel: float = 0.2) -> np.ndarray:
     return valid & (lo > 0) & (hi - lo > rel * lo) & (depth <= lo * (1 + rel / 2))
 
 
+_OVERLAY_WIDTH = 480  # pixels per panel
+_RED = (230, 38, 38)
+
+
+def overlay_panel(obs_grey: np.ndarray, edges: np.ndarray, width: int) -> np.ndarray:
+    """The observation in grey with ``edges`` in red, RGB uint8, scaled to ``width``: an
+    output pixel is red where any edge pixel falls in it, so thin edges survive shrinking."""
+    grey = drawing.resized(obs_grey, width)
+    red = drawing.resized(edges.astype(np.uint8) * 255, width) > 0
+    rgb = np.repeat(grey[..., None], 3, axis=2)
+    rgb[red] = _RED
+    return rgb
+
+
 def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: list[Pair],
                     T_after: np.ndarray) -> None:  # noqa: N803
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=100)
+    """Depth edges at the prior and at the result over the first pair's observation, a PNG
+    (drawn with OpenCV: matplotlib's import alone cost a fifth of a native-resolution fit)."""
     pin = pinhole(geo.cam)
     prepared = entry.get("_prepared") or []
     titles = (("before (prior)", np.asarray(entry["T_cam_ref_prior"]), "before"),
               ("after" if entry["refined"] else "after (refused: prior kept)", T_after, "after"))
-    for ax, (title, t, key) in zip(axes, titles, strict=True):
+    panels = []
+    for title, t, key in titles:
         if prepared:
             p, pair = prepared[0], pairs[0]
-            ax.imshow(p.obs_grey, cmap="gray", vmin=0, vmax=255)
             d = DepthReprojector(geo.depth_cam, pin, t @ geo.T_ref_depth)(pair.depth_m)
-            edges = overlay_edges(d)
-            rgba = np.zeros((*edges.shape, 4))
-            rgba[edges] = (1.0, 0.15, 0.15, 0.9)
-            ax.imshow(rgba, interpolation="nearest")
-        fig_vals = entry.get(key) or {}
-        ax.set_title(f"{cam} {title}\nedge alignment {fig_vals.get('edge_alignment', float('nan')):.3f}"
-                     f", edge distance {fig_vals.get('edge_distance_px', float('nan')):.2f} px",
-                     fontsize=9)
-        ax.set_axis_off()
-    fig.suptitle(entry["flag"] or "red: depth edges (D435i depth reprojected) over the "
-                 f"{'APS frame' if cam == 'davis' else 'event image'}, undistorted",
-                 fontsize=8, color="#b00000" if entry.get("flag") else "black")
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png", metadata={"Software": None})
-    plt.close(fig)
+            img = overlay_panel(p.obs_grey, overlay_edges(d), _OVERLAY_WIDTH)
+        else:
+            img = np.full((round(geo.cam.height * _OVERLAY_WIDTH / geo.cam.width),
+                           _OVERLAY_WIDTH, 3), 255, np.uint8)
+        vals = entry.get(key) or {}
+        panels.append(np.vstack([
+            drawing.text_bar(_OVERLAY_WIDTH, f"{cam} {title}"),
+            drawing.text_bar(_OVERLAY_WIDTH, "edge alignment "
+                             f"{vals.get('edge_alignment', float('nan')):.3f}, edge distance "
+                             f"{vals.get('edge_distance_px', float('nan')):.2f} px", 20, 0.4),
+            img]))
+    body = drawing.side_by_side(panels)
+    head = drawing.text_bar(body.shape[1], entry["flag"] or "red: depth edges (D435i depth "
+                            "reprojected) over the "
+                            f"{'APS frame' if cam == 'davis' else 'event image'}, undistorted",
+                            20, 0.4, (176, 0, 0) if entry.get("flag") else drawing.BLACK)
+    drawing.write_png(path, np.vstack([head, body]))
 
 
 def run_calibrate(ingest_dirs: list[Path], sync_jsons: list[Path], rig_path: Path,

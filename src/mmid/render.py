@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from mmid import drawing
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, MmidError, SyncError
 from mmid.io import NpyRows, Progress, atomic_path, read_json, sha256_file, write_json
@@ -454,28 +455,14 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
     Drawn with OpenCV, not matplotlib: the figure library's import and layout were a fifth
     of a recording's render at the EVK4's resolution.
     """
-    import cv2
-
-    strip = []  # panels, each followed by a white gap
+    panels = []
     for name in (r for r in R.REPRESENTATIONS if r in frames):
-        img = preview_panel(name, frames[name])
-        h = round(img.shape[0] * _PREVIEW_WIDTH / img.shape[1])
-        img = cv2.resize(np.ascontiguousarray(img), (_PREVIEW_WIDTH, h),
-                         interpolation=cv2.INTER_AREA)
-        label = np.full((22, _PREVIEW_WIDTH, 3), 255, np.uint8)
-        cv2.putText(label, _PREVIEW_LABELS[name], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45,
-                    (0, 0, 0), 1, cv2.LINE_AA)
-        panel = np.vstack([label, img, np.full((4, _PREVIEW_WIDTH, 3), 255, np.uint8)])
-        strip += [panel, np.full((panel.shape[0], 4, 3), 255, np.uint8)]
-    body = (np.hstack(strip[:-1]) if strip
+        img = drawing.resized(preview_panel(name, frames[name]), _PREVIEW_WIDTH)
+        panels.append(np.vstack([drawing.text_bar(_PREVIEW_WIDTH, _PREVIEW_LABELS[name]), img,
+                                 np.full((4, _PREVIEW_WIDTH, 3), 255, np.uint8)]))
+    body = (drawing.side_by_side(panels) if panels
             else np.full((26, _PREVIEW_WIDTH, 3), 255, np.uint8))
-    head = np.full((24, body.shape[1], 3), 255, np.uint8)
-    cv2.putText(head, title, (4, 17), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
-    ok, png = cv2.imencode(".png", np.ascontiguousarray(np.vstack([head, body])[..., ::-1]))
-    if not ok:
-        raise MmidError(f"{path}: OpenCV could not encode the preview")
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(png.tobytes())
+    drawing.write_png(path, np.vstack([drawing.text_bar(body.shape[1], title, 24, 0.5), body]))
 
 
 def _preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:

@@ -117,6 +117,14 @@ properties:
     minimum: 1
     default: 15
     description: Most Gauss-Newton iterations per blur level.
+  step_tol_px:
+    type: number
+    exclusiveMinimum: 0
+    default: 0.005
+    description: >
+      A blur level ends once an iteration moves the image by less than this (pixels; at the
+      finest level, scaled up with the blur at the coarser ones): far below what the edges
+      locate, so iterating on changes nothing but the time.
   event_lag_prior_s:
     type: number
     minimum: 0
