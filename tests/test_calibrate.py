@@ -170,3 +170,49 @@ def test_top_indices_is_the_stable_argsort_head():
                        rng.integers(0, 5, n).astype(np.float32)):  # many ties
             np.testing.assert_array_equal(top_indices(values, k),
                                           np.argsort(-values, kind="stable")[:k])
+
+
+def test_ecc_levels_cap_the_finer_level_at_640_px():
+    from mmid.calibrate import ecc_levels
+
+    assert ecc_levels(320) == (0.5, 1.0)  # the demo's EVK4: half, then full resolution
+    assert ecc_levels(346) == (0.5, 1.0)  # the DAVIS
+    assert ecc_levels(640) == (0.5, 1.0)
+    assert ecc_levels(641) == (0.25, 0.5)
+    assert ecc_levels(1280) == (0.25, 0.5)  # the EVK4 at its native 1280x720
+
+
+def test_each_level_stops_once_its_steps_are_below_the_tolerance():
+    pairs, _ = _pairs("davis", 2, seed=5)
+    prior = invert_transform(RIG.T_rig_sensor("davis"))
+    opts = {"blur_px": [3.0, 1.5], "iterations": 15, "max_points": 3000,
+            "estimate": "pose", "estimate_by_camera": {}}
+    tight = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 1e-9},
+                             "davis")
+    loose = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 0.005},
+                             "davis")
+    n_tight = [lv["iterations"] for lv in tight["levels"]]
+    n_loose = [lv["iterations"] for lv in loose["levels"]]
+    assert all(a < b for a, b in zip(n_loose, n_tight, strict=True)), (n_loose, n_tight)
+    a, b = np.asarray(tight["T_cam_ref"]), np.asarray(loose["T_cam_ref"])
+    assert rotation_angle_deg(a[:3, :3] @ b[:3, :3].T) < 0.005
+    assert np.linalg.norm(a[:3, 3] - b[:3, 3]) < 2e-4
+
+
+def test_the_overlay_keeps_one_pixel_edges_when_shrunk(tmp_path):
+    import cv2
+
+    from mmid.calibrate import overlay_panel
+    from mmid.drawing import write_png
+
+    obs = np.full((720, 1280), 100, np.uint8)
+    edges = np.zeros((720, 1280), bool)
+    edges[:, 641] = True
+    panel = overlay_panel(obs, edges, 480)
+    assert panel.shape == (270, 480, 3)
+    red = np.all(panel == (230, 38, 38), axis=2)
+    assert red.any(axis=1).all() and red.sum(axis=1).max() == 1
+    assert (panel[~red] == 100).all()
+    path = tmp_path / "o.png"
+    write_png(path, panel)
+    np.testing.assert_array_equal(cv2.imread(str(path))[..., ::-1], panel)
