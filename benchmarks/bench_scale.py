@@ -11,7 +11,7 @@ By default every sensor is rendered at its native resolution (EVK4 1280x720, D43
 colour and 1280x720 depth, DAVIS 346x260) with per-camera thresholds that give the rig's real
 event rates: about 7 min of synthesis and 16 GB under ``--out`` for the two default lengths
 (``--reuse`` keeps the bags for a re-run of the stages, ~2 min). To compare code versions on
-those bags, ``bench_scale_ab.py`` runs every stage for each version in turn.
+those bags, ``compare_scale.py`` runs every stage for each version in turn.
 
 The projection fits, per stage, time = fixed + slope * seconds of recording from the two
 lengths (so per-recording overheads are not scaled up) and applies it to the paper's release:

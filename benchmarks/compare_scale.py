@@ -1,6 +1,8 @@
 """Scale benchmark side by side: every stage run by each variant in turn, on the same bags.
 
-    .venv/bin/python benchmarks/bench_scale_ab.py --out /tmp/mmid-bench \\
+(Not a ``bench_*.py``: ``make bench`` runs those alone; this one needs trees to compare.)
+
+    .venv/bin/python benchmarks/compare_scale.py --out /tmp/mmid-bench \\
         --variant start=/tmp/start-tree --variant now=. --variant voxel=.:voxel [--repeat 3]
 
 A variant is ``NAME=TREE`` or ``NAME=TREE:MEMBER,...``: ``TREE`` a checkout of the project
