@@ -14,10 +14,14 @@ Why not one ``bench_scale.py`` run per variant: on a shared box a slow spell of 
 lands on one variant's whole run (two runs of the same code have differed by 40% in their
 long-recording stages). Here each stage runs once for every variant, round after round, so a
 slow spell touches all of them alike. Render and export run as a pair, so each export reads
-its own variant's samples; then each variant renders and exports the longer recording once
-more per round and its sample load time is measured. Each run is ``bench_scale.run_stage``
+its own variant's samples; the other stages read their inputs (ingest/, sync.json,
+calibration.json) as the variant that last ran the stage before wrote them, so the trees must
+agree on those formats (they are timed here, not compared). Then, twice, each variant
+renders and exports the longer recording and its sample load time is measured. Each run is
+``bench_scale.run_stage``
 of the variant's tree (a fresh process); the report is ``bench_scale.summarize`` on the
-medians, per variant.
+medians, per variant, with bench_scale.py's default settings (bags made with other
+``bench_scale.py`` flags are timed right but described with the defaults).
 """
 
 from __future__ import annotations
@@ -90,7 +94,10 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     if args.out is None or not args.variant:
         ap.error("--out and at least one --variant are required")
-    variants = dict(_parse_variant(v) for v in args.variant)
+    parsed = [_parse_variant(v) for v in args.variant]
+    variants = dict(parsed)
+    if len(variants) < len(parsed):
+        ap.error("--variant names must differ")
     for length in args.lengths:
         if not (args.out / f"len_{length:g}" / "truth.json").exists():
             raise SystemExit(f"{args.out}/len_{length:g}: no bags (run bench_scale.py --out first)")

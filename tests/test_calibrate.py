@@ -216,3 +216,16 @@ def test_the_overlay_keeps_one_pixel_edges_when_shrunk(tmp_path):
     path = tmp_path / "o.png"
     write_png(path, panel)
     np.testing.assert_array_equal(cv2.imread(str(path))[..., ::-1], panel)
+
+
+def test_a_long_flag_wraps_onto_more_rows():
+    from mmid.drawing import text_bar, text_lines
+
+    assert text_lines(480, "short").shape == (20, 480, 3)
+    long = ("the observations do not match the prediction: edge alignment 0.1000 after "
+            "refinement, below min_alignment 0.15")
+    rows = text_lines(300, long)
+    assert rows.shape[0] >= 3 * 20 and rows.shape[0] % 20 == 0 and rows.shape[1] == 300
+    # every row carries text: none is blank
+    assert all((rows[k:k + 20] < 255).any() for k in range(0, rows.shape[0], 20))
+    assert text_bar(300, long).shape == (22, 300, 3)

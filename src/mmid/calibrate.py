@@ -7,10 +7,11 @@ on several synchronized frame pairs, in two stages:
    event camera at the prior pose (an undistorted pinhole view with the camera's K), so what
    is left between this *predicted* view and the observed one is mostly the rotation error,
    for which the two views are related by H = K R K^-1 whatever the depth. DAVIS: SIFT, ratio
-   test, USAC_MAGSAC homography between predicted grey and the APS frame; EVK4: ECC homography
-   between predicted log-intensity edges and an event-count image of a short window around
-   the RGB time. Each H becomes a rotation (projected onto SO(3)); the median over pairs
-   starts stage 2.
+   test, USAC_MAGSAC homography between predicted grey and the APS frame (ECC where features
+   are too few); EVK4: a Euclidean ECC warp, on two pyramid levels, between the predicted
+   event image and an event-count image of a short window around the RGB time. Each becomes
+   a rotation (projected onto SO(3)); the chordal mean of the pairs that agree with the
+   median starts stage 2.
 2. Fine, joint over all pairs (depth-aware): the depth-lifted 3D points of the predicted view
    are moved by a correction (rotation about the camera centre by default; with
    ``estimate: pose`` also translation, under a Gaussian prior) and projected into the
@@ -455,7 +456,7 @@ def _project(k: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 @dataclass
-class _Samples:
+class PairSamples:
     points: np.ndarray  # (N, 3) predicted-view points, prior camera frame
     a: np.ndarray  # predicted feature at the level's blur
     field: np.ndarray  # (H, W, 3): observed feature at the level's blur, its x and y gradient
@@ -480,7 +481,7 @@ class _Samples:
         return rotation_from_vector(-self.omega * self.dt_s + self.lag_axis() * lag_rad)
 
 
-def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> _Samples:
+def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int) -> PairSamples:
     pred = masked_blur(p.fine_pred, p.pred_valid, sigma)
     obs = masked_blur(p.fine_obs, p.obs_valid, sigma)
     sel = p.pred_valid & ~depth_edges(p.depth)
@@ -496,7 +497,7 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
     a = pred[iv, iu].astype(np.float64)
     gx = cv2.Sobel(obs, cv2.CV_32F, 1, 0, ksize=3) / 8
     gy = cv2.Sobel(obs, cv2.CV_32F, 0, 1, ksize=3) / 8
-    return _Samples(pts, a, np.dstack([obs, gx, gy]), p.obs_valid, p.omega_cam, p.dt_s,
+    return PairSamples(pts, a, np.dstack([obs, gx, gy]), p.obs_valid, p.omega_cam, p.dt_s,
                     p.kind == "events")
 
 
@@ -508,9 +509,9 @@ class LevelSamples:
     def __init__(self, prepared: list[Prepared], pin: CameraModel, max_points: int) -> None:
         self.prepared, self.pin, self.max_points = prepared, pin, max_points
         self._sigma: float | None = None
-        self._samples: list[_Samples] = []
+        self._samples: list[PairSamples] = []
 
-    def __call__(self, sigma: float) -> list[_Samples]:
+    def __call__(self, sigma: float) -> list[PairSamples]:
         if sigma != self._sigma:
             self._samples = []  # free the last level before building the next
             self._samples = [_level_samples(p, self.pin, sigma, self.max_points)
@@ -534,7 +535,7 @@ def _normalize(x: np.ndarray) -> np.ndarray:
     return (x - x.mean()) / (s if s > 0 else 1.0)
 
 
-def alignment_score(samples: list[_Samples], pin: CameraModel, rot: np.ndarray,
+def alignment_score(samples: list[PairSamples], pin: CameraModel, rot: np.ndarray,
                     trans: np.ndarray, lag_rad: float = 0.0) -> float:
     """Mean over pairs of the correlation between prediction and observation after (R, t)."""
     scores = []
@@ -549,7 +550,7 @@ def alignment_score(samples: list[_Samples], pin: CameraModel, rot: np.ndarray,
     return float(np.mean(scores)) if scores else float("nan")
 
 
-def _inside(s: _Samples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
+def _inside(s: PairSamples, u: np.ndarray, v: np.ndarray, q: np.ndarray) -> np.ndarray:
     h, w = s.obs.shape
     ok = (q[:, 2] > 1e-3) & (u >= 0) & (v >= 0) & (u <= w - 1) & (v <= h - 1)
     ui = np.clip(np.rint(u).astype(np.int64), 0, w - 1)
@@ -593,7 +594,8 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
         # the level is done once a step moves the image by a small fraction of its blur:
         # at the finest level step_tol_px, far below what the edges locate (converging
         # further took up to three times the iterations for no change in the result)
-        tol_px = float(options["step_tol_px"]) * float(sigma0) / blur_fine
+        tol_px = float(options["step_tol_px"]) * (float(sigma0) / blur_fine if blur_fine > 0
+                                                  else 1.0)
         depths = [s.points[:, 2] for s in samples if len(s.points)]
         z_typ = float(np.median(np.concatenate(depths))) if depths else 1.0
         it = 0
@@ -674,8 +676,10 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
                       sigma, it + 1, np.linalg.norm(step[:3]),
                       np.linalg.norm(step[3:6]) if estimate_t else 0.0,
                       step[nbase] if use_lag else 0.0)
-            moved_px = pin.K[0, 0] * max(np.linalg.norm(step[:3]), np.linalg.norm(step[3:6])
-                                         / z_typ if estimate_t else 0.0)
+            # the lag is an image angle too: its step moves the event pairs' edges
+            moved_px = pin.K[0, 0] * max(np.linalg.norm(step[:3]),
+                                         np.linalg.norm(step[3:6]) / z_typ if estimate_t else 0.0,
+                                         abs(float(step[nbase])) if use_lag else 0.0)
             if moved_px < tol_px:
                 break
         levels.append({"blur_px": sigma, "iterations": it + 1,
@@ -1091,10 +1095,10 @@ def _overlay_figure(path: Path, cam: str, entry: dict, geo: Geometry, pairs: lis
                              f"{vals.get('edge_distance_px', float('nan')):.2f} px", 20, 0.4),
             img]))
     body = drawing.side_by_side(panels)
-    head = drawing.text_bar(body.shape[1], entry["flag"] or "red: depth edges (D435i depth "
-                            "reprojected) over the "
-                            f"{'APS frame' if cam == 'davis' else 'event image'}, undistorted",
-                            20, 0.4, (176, 0, 0) if entry.get("flag") else drawing.BLACK)
+    head = drawing.text_lines(body.shape[1], entry["flag"] or "red: depth edges (D435i depth "
+                              "reprojected) over the "
+                              f"{'APS frame' if cam == 'davis' else 'event image'}, undistorted",
+                              20, 0.4, (176, 0, 0) if entry.get("flag") else drawing.BLACK)
     drawing.write_png(path, np.vstack([head, body]))
 
 

@@ -29,6 +29,23 @@ def text_bar(width: int, text: str, height: int = 22, scale: float = 0.45,
     return bar
 
 
+def text_lines(width: int, text: str, height: int = 20, scale: float = 0.4,
+               color: tuple[int, int, int] = BLACK) -> np.ndarray:
+    """``text`` on as many stacked ``text_bar`` rows as it needs to fit ``width``, broken
+    between words (a word longer than a row is cut)."""
+    rows, line = [], ""
+    for word in text.split():
+        trial = f"{line} {word}".strip()
+        (w, _), _ = cv2.getTextSize(trial, cv2.FONT_HERSHEY_SIMPLEX, scale, 1)
+        if line and w > width - 8:
+            rows.append(line)
+            line = word
+        else:
+            line = trial
+    rows.append(line)
+    return np.vstack([text_bar(width, r, height, scale, color) for r in rows])
+
+
 def side_by_side(panels: list[np.ndarray]) -> np.ndarray:
     """RGB panels of one height in a row, a white gap between them."""
     if not panels:

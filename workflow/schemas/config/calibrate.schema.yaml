@@ -111,7 +111,9 @@ properties:
     type: integer
     minimum: 100
     default: 20000
-    description: Most predicted pixels used per pair and level (the strongest gradients).
+    description: >
+      Most predicted pixels used per pair and level (the strongest gradients), and for the
+      edge-alignment scores before and after the refinement.
   iterations:
     type: integer
     minimum: 1
