@@ -28,10 +28,8 @@ from __future__ import annotations
 
 import argparse
 import logging
-from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TypeVar
 
 import cv2
 import numpy as np
@@ -50,7 +48,6 @@ from mmid.rig import (
 )
 
 log = logging.getLogger(__name__)
-T = TypeVar("T")
 
 DEFAULTS: dict = {
     "intrinsics": "rig",
@@ -139,18 +136,11 @@ def rotation_from_vector(v: np.ndarray) -> np.ndarray:
     return r
 
 
-def _memo(cam: CameraModel, key: str, make: Callable[[], T]) -> T:
-    """``make()`` computed once per camera object (kept on it, as ``CameraModel.rays`` keeps
-    its rays): calibration asks for the same per-pixel maps once a pair and a score."""
-    if key not in cam.__dict__:
-        object.__setattr__(cam, key, make())
-    return cam.__dict__[key]
-
-
 def pinhole(cam: CameraModel) -> CameraModel:
     """The camera without its distortion: the image plane every alignment works in."""
-    return _memo(cam, "_pinhole",
-                 lambda: CameraModel(cam.width, cam.height, cam.K.copy(), np.zeros(5)))
+    # one per camera object, so its rays are computed once too
+    return cam.cached("_pinhole",
+                      lambda: CameraModel(cam.width, cam.height, cam.K.copy(), np.zeros(5)))
 
 
 def _undistort_maps(cam: CameraModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -165,7 +155,7 @@ def undistort_image(img: np.ndarray, cam: CameraModel) -> tuple[np.ndarray, np.n
     """Resample ``img`` (seen by ``cam``) into ``pinhole(cam)``; returns image and valid mask."""
     if not cam.has_distortion:
         return img.astype(np.float32), np.ones(img.shape[:2], bool)
-    mx, my, valid = _memo(cam, "_undistort_maps", lambda: _undistort_maps(cam))
+    mx, my, valid = cam.cached("_undistort_maps", lambda: _undistort_maps(cam))
     out = cv2.remap(img.astype(np.float32), mx, my, cv2.INTER_LINEAR,
                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)
     return out, valid.copy()
@@ -501,6 +491,13 @@ def _level_samples(p: Prepared, pin: CameraModel, sigma: float, max_points: int)
                     p.kind == "events")
 
 
+def level_blur_px(blur_px: float, pin: CameraModel) -> float:
+    """A configured blur level (pixels at a DAVIS346-like focal length of 255 px) in ``pin``'s
+    pixels. The fine stage and the scores take a level's blur from here alone, so the finest
+    level's memoised samples are found again by the same number."""
+    return float(blur_px) * max(pin.K[0, 0] / 255.0, 0.5)
+
+
 class LevelSamples:
     """Every pair's fine-stage samples at one blur, memoised for the last blur asked: the
     finest level's serve its refinement and both alignment scores (each set is a few
@@ -586,10 +583,9 @@ def refine_fine(prepared: list[Prepared], pin: CameraModel, rot0: np.ndarray,
     lag_sd = float(options["event_lag_prior_s"]) * (float(np.median(rates)) if rates else 0.0)
     lag = 0.0
     levels = []
-    scale = pin.K[0, 0] / 255.0  # blur levels are given for a DAVIS346-like focal length
     blur_fine = float(options["blur_px"][-1])
     for sigma0 in options["blur_px"]:
-        sigma = float(sigma0) * max(scale, 0.5)
+        sigma = level_blur_px(sigma0, pin)
         samples = level_samples(sigma)
         # the level is done once a step moves the image by a small fraction of its blur:
         # at the finest level step_tol_px, far below what the edges locate (converging
@@ -774,7 +770,7 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
                                else rotation_angle_deg(r)})
         if r is not None:
             coarse.append(r)
-    sigma_fine = float(opts["blur_px"][-1]) * max(pin.K[0, 0] / 255.0, 0.5)
+    sigma_fine = level_blur_px(opts["blur_px"][-1], pin)
     level_samples = LevelSamples(prepared, pin, int(opts["max_points"]))
 
     def prior_scores() -> dict:

@@ -15,7 +15,6 @@ import numpy as np
 from mmid.errors import MmidError
 from mmid.io import atomic_path
 
-WHITE = (255, 255, 255)
 BLACK = (0, 0, 0)
 GAP_PX = 4
 

@@ -6,14 +6,18 @@ into frame ``a``, pixel (0, 0) is the centre of the top-left pixel, plumb_bob di
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar
 
 import cv2
 import numpy as np
 import yaml
 
 from mmid.errors import ConfigError
+
+T = TypeVar("T")
 
 
 def rotation_from_rpy_deg(rpy_deg: list[float] | np.ndarray) -> np.ndarray:
@@ -129,15 +133,22 @@ class CameraModel:
         out = cv2.undistortPoints(pts, self.K, self.D, None, None, None, crit)
         return out.reshape(-1, 2)
 
+    def cached(self, key: str, make: Callable[[], T]) -> T:
+        """``make()``, computed once per camera object and kept on it (a cache, not a
+        field: eq and hash ignore it): per-pixel maps are asked for again and again."""
+        if key not in self.__dict__:
+            object.__setattr__(self, key, make())
+        return self.__dict__[key]
+
     def rays(self) -> np.ndarray:
         """(H, W, 3) unit-z rays (x, y, 1) through every pixel centre, distortion removed.
 
         Computed once per camera object and returned read-only: undistorting every pixel of
         a 1280x720 camera takes tens of ms, and calibration asks for the same rays ~100 times.
         """
-        cached = self.__dict__.get("_rays")
-        if cached is not None:
-            return cached
+        return self.cached("_rays", self._make_rays)
+
+    def _make_rays(self) -> np.ndarray:
         u, v = np.meshgrid(np.arange(self.width, dtype=np.float64),
                            np.arange(self.height, dtype=np.float64))
         n = self.undistort_points(np.stack([u.ravel(), v.ravel()], axis=1))
@@ -145,7 +156,6 @@ class CameraModel:
         rays[:, :2] = n
         rays = rays.reshape(self.height, self.width, 3)
         rays.flags.writeable = False
-        object.__setattr__(self, "_rays", rays)  # a cache, not a field: eq and hash ignore it
         return rays
 
     def to_dict(self) -> dict:
