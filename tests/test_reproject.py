@@ -70,14 +70,14 @@ def test_zbuffer_does_not_depend_on_write_order():
     src, dst = camera("d435i_depth", 160), camera("evk4", 320)
     depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
     rp = DepthReprojector(src, dst, invert_transform(pose("evk4")) @ pose("d435i_depth"))
-    rays = rp._rays.reshape(1, -1, 3)
+    rays = rp._rays.reshape(3, 1, -1)
     flat = depth_src.reshape(1, -1).astype(np.float32)
     perm = np.random.default_rng(1).permutation(flat.shape[1])
     outs = []
     for order in (np.arange(flat.shape[1]), perm, perm[::-1]):
         o = np.empty((dst.height, dst.width), np.float32)
         _zbuffer.splat_depth(np.ascontiguousarray(flat[:, order]), 1.0,
-                             np.ascontiguousarray(rays[:, order]), rp._trans, dst.K,
+                             np.ascontiguousarray(rays[:, :, order]), rp._trans, dst.K,
                              dst.D, rp._r2max, rp._half_x, rp._half_y, o)
         outs.append(o)
     np.testing.assert_array_equal(outs[0], outs[1])
@@ -91,7 +91,7 @@ def _splat_reference(depth, rays, trans, k, d, half_x, half_y, shape):
     for (i, j), z in np.ndenumerate(depth.astype(np.float64)):
         if not z > 0:
             continue
-        x, y, zc = rays[i, j].astype(np.float64) * z + trans
+        x, y, zc = rays[:, i, j].astype(np.float64) * z + trans
         xn, yn = x / zc, y / zc
         r2 = xn * xn + yn * yn
         radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -164,6 +164,50 @@ def test_rgb_is_pixel_aligned_and_hidden_points_stay_black():
 
     assert wrong(out) < 0.005  # what is left lies on texture seams (room corners)
     assert wrong(out) < 0.5 * wrong(plain)
+
+
+def _rgb_map_reference(depth_dst, rays, rot, trans, src, r2max, occ, occ_rel, occ_abs):
+    """rgb_source_map in plain numpy: the colour pixel each target pixel samples, or -2."""
+    z = depth_dst.astype(np.float64)
+    p = np.stack([rays[0] * z, rays[1] * z, z], -1) @ rot.T + trans
+    xn, yn = p[..., 0] / p[..., 2], p[..., 1] / p[..., 2]
+    k1, k2, p1, p2, k3 = src.D
+    r2 = xn * xn + yn * yn
+    radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
+    xd = xn * radial + 2 * p1 * xn * yn + p2 * (r2 + 2 * xn * xn)
+    yd = yn * radial + p1 * (r2 + 2 * yn * yn) + 2 * p2 * xn * yn
+    k = src.K
+    u, v = k[0, 0] * xd + k[0, 1] * yd + k[0, 2], k[1, 1] * yd + k[1, 2]
+    ok = ((z > 0) & (p[..., 2] > 1e-6) & (r2 <= r2max) & (u >= 0) & (v >= 0)
+          & (u <= src.width - 1) & (v <= src.height - 1))
+    uo = np.floor((u + 0.5) * occ.shape[1] / src.width).astype(int)
+    vo = np.floor((v + 0.5) * occ.shape[0] / src.height).astype(int)
+    inside = ok & (uo >= 0) & (vo >= 0) & (uo < occ.shape[1]) & (vo < occ.shape[0])
+    zo = np.zeros_like(z)
+    zo[inside] = occ[vo[inside], uo[inside]]
+    ok &= ~(inside & (zo > 0) & (p[..., 2] > zo * (1 + occ_rel) + occ_abs))
+    return np.where(ok, u, -2.0), np.where(ok, v, -2.0)
+
+
+def test_rgb_source_map_matches_a_plain_reference():
+    dcam, ccam, dst = camera("d435i_depth", 320), camera("d435i_color", 480), camera("evk4", 640)
+    depth_src, _ = render(dcam, WORLD @ pose("d435i_depth"))
+    dd = reproject_depth(depth_src, dcam, dst, invert_transform(pose("evk4")) @ pose("d435i_depth"))
+    occ = reproject_depth(depth_src, dcam, ccam.scaled(320, 180), pose("d435i_depth"))
+    rp = RgbReprojector(ccam, dst, pose("evk4"))
+    map_u, map_v = (np.empty(dd.shape, np.float32) for _ in range(2))
+    _zbuffer.rgb_source_map(dd, rp._rays, rp._rot, rp._trans, ccam.K, ccam.D, rp._r2max,
+                            float(ccam.width), float(ccam.height), occ, 320 / ccam.width,
+                            180 / ccam.height, 0.03, 0.02, map_u, map_v)
+    want_u, want_v = _rgb_map_reference(dd, rp._rays, rp._rot, rp._trans, ccam, rp._r2max, occ,
+                                        0.03, 0.02)
+    valid = want_u >= 0
+    assert 0.3 < valid.mean() < (dd > 0).mean()  # some pixels are hidden, most are not
+    np.testing.assert_array_equal(map_u >= 0, valid)
+    # one float32 step of difference: vectorised and scalar code contract multiply-adds apart
+    np.testing.assert_allclose(map_u[valid], want_u[valid], rtol=0, atol=2e-4)
+    np.testing.assert_allclose(map_v[valid], want_v[valid], rtol=0, atol=2e-4)
+    assert (map_v[~valid] == -2).all()
 
 
 def test_rgb_refuses_what_remap_would_not_sample_into_its_buffer():

@@ -63,6 +63,15 @@ def camera_rays(cam: CameraModel) -> np.ndarray:
     return np.ascontiguousarray(cam.rays()[..., :2], dtype=np.float32)
 
 
+def ray_planes(rays: np.ndarray) -> np.ndarray:
+    """(H, W, C) rays as (C, H, W) float32 planes, the layout the kernels vectorise over.
+
+    Read interleaved, a row's coordinates defeat SIMD loads: the projection loop ran three
+    times slower.
+    """
+    return np.ascontiguousarray(np.moveaxis(rays, -1, 0), dtype=np.float32)
+
+
 @dataclass
 class DepthReprojector:
     """Depth from camera ``src`` into camera ``dst`` (``T_dst_src``), set up once per pair.
@@ -81,8 +90,7 @@ class DepthReprojector:
         self._rot = np.ascontiguousarray(t[:3, :3])
         self._trans = np.ascontiguousarray(t[:3, 3])
         rays = self.src.rays().reshape(-1, 3) @ self._rot.T
-        self._rays = np.ascontiguousarray(rays.reshape(self.src.height, self.src.width, 3),
-                                          dtype=np.float32)
+        self._rays = ray_planes(rays.reshape(self.src.height, self.src.width, 3))
         self._r2max = max_radius2(self.dst)
         grow = 1.0 + self.splat_margin
         self._half_x = 0.5 * grow * self.dst.K[0, 0] / self.src.K[0, 0]
@@ -130,7 +138,7 @@ class RgbReprojector:
         t = np.asarray(self.T_src_dst, dtype=np.float64)
         self._rot = np.ascontiguousarray(t[:3, :3])
         self._trans = np.ascontiguousarray(t[:3, 3])
-        self._rays = camera_rays(self.dst)
+        self._rays = ray_planes(camera_rays(self.dst))
         self._r2max = max_radius2(self.src)
         # the remap's source coordinates, reused every frame
         self._map = (np.empty((self.dst.height, self.dst.width), np.float32),
