@@ -70,28 +70,28 @@ def test_zbuffer_does_not_depend_on_write_order():
     src, dst = camera("d435i_depth", 160), camera("evk4", 320)
     depth_src, _ = render(src, WORLD @ pose("d435i_depth"))
     rp = DepthReprojector(src, dst, invert_transform(pose("evk4")) @ pose("d435i_depth"))
-    rays = rp._rays.reshape(3, 1, -1)
+    rays = rp._rays.reshape(2, 1, -1)
     flat = depth_src.reshape(1, -1).astype(np.float32)
     perm = np.random.default_rng(1).permutation(flat.shape[1])
     outs = []
     for order in (np.arange(flat.shape[1]), perm, perm[::-1]):
         o = np.empty((dst.height, dst.width), np.float32)
         _zbuffer.splat_depth(np.ascontiguousarray(flat[:, order]), 1.0,
-                             np.ascontiguousarray(rays[:, :, order]), rp._trans, dst.K,
+                             np.ascontiguousarray(rays[:, :, order]), rp._rot, rp._trans, dst.K,
                              dst.D, rp._r2max, rp._half_x, rp._half_y, o)
         outs.append(o)
     np.testing.assert_array_equal(outs[0], outs[1])
     np.testing.assert_array_equal(outs[0], outs[2])
 
 
-def _splat_reference(depth, rays, trans, k, d, half_x, half_y, shape):
+def _splat_reference(depth, rays, rot, trans, k, d, half_x, half_y, shape):
     """splat_depth's footprints, one source pixel at a time in plain Python."""
     out = np.full(shape, np.inf)
     k1, k2, p1, p2, k3 = d
     for (i, j), z in np.ndenumerate(depth.astype(np.float64)):
         if not z > 0:
             continue
-        x, y, zc = rays[:, i, j].astype(np.float64) * z + trans
+        x, y, zc = rot @ np.r_[rays[:, i, j].astype(np.float64), 1.0] * z + trans
         xn, yn = x / zc, y / zc
         r2 = xn * xn + yn * yn
         radial = 1 + r2 * (k1 + r2 * (k2 + r2 * k3))
@@ -117,8 +117,8 @@ def test_splat_footprints_match_a_plain_reference_up_to_the_image_border(target_
     rp = DepthReprojector(src, dst, t)
     assert (0.5 < rp._half_x < 1) == (target_width == 48)
     got = rp(depth_src.astype(np.float32))
-    want = _splat_reference(depth_src.astype(np.float32), rp._rays, rp._trans, dst.K, dst.D,
-                            rp._half_x, rp._half_y, got.shape)
+    want = _splat_reference(depth_src.astype(np.float32), rp._rays, rp._rot, rp._trans, dst.K,
+                            dst.D, rp._half_x, rp._half_y, got.shape)
     edge = np.zeros(got.shape, bool)
     edge[[0, -1], :] = edge[:, [0, -1]] = True
     assert (got[edge] > 0).mean() > 0.5  # the border is written, so it is tested

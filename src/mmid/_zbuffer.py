@@ -33,12 +33,12 @@ def _distort_project(xn, yn, k, d):
 
 
 @njit(cache=True, nogil=True, error_model="numpy", fastmath=_FAST)
-def splat_depth(depth, scale, rays, trans, k, d, r2max, half_x, half_y, out):
+def splat_depth(depth, scale, rays, rot, trans, k, d, r2max, half_x, half_y, out):
     """Forward-project ``depth * scale`` through ``rays`` into ``out`` (z-buffer, 0 = empty).
 
-    depth: (Hs, Ws) any numeric dtype; rays: (3, Hs, Ws) source rays (unit z, undistorted)
-    already rotated into the target frame, one plane per coordinate, so a point is
-    ``rays[:, i, j] * z + trans``; k, d: target intrinsics and plumb_bob distortion; r2max: the
+    depth: (Hs, Ws) any numeric dtype; rays: (2, Hs, Ws) source rays (x, y of the unit-z,
+    undistorted ray), one plane per coordinate; rot, trans: source -> target, so a point is
+    ``rot @ (x, y, 1) * z + trans``; k, d: target intrinsics and plumb_bob distortion; r2max: the
     largest squared normalized radius the target sees (beyond it polynomial distortion can fold
     far-away points back into the image). half_x, half_y: half the footprint, in target pixels,
     of one source pixel at equal depth; the footprint scales with z_src / z_dst.
@@ -47,18 +47,26 @@ def splat_depth(depth, scale, rays, trans, k, d, r2max, half_x, half_y, out):
     hs, ws = depth.shape
     inf = np.float32(np.inf)
     out[:] = inf
+    r00, r01, r02 = rot[0, 0], rot[0, 1], rot[0, 2]
+    r10, r11, r12 = rot[1, 0], rot[1, 1], rot[1, 2]
+    r20, r21, r22 = rot[2, 0], rot[2, 1], rot[2, 2]
     t0, t1, t2 = trans[0], trans[1], trans[2]
     u_row = np.empty(ws)
     v_row = np.empty(ws)
     ratio_row = np.empty(ws)
     z_row = np.empty(ws, np.float32)  # target depth, inf where the pixel writes nothing
     for i in range(hs):
-        src, rx, ry, rz = depth[i], rays[0, i], rays[1, i], rays[2, i]
+        src, rx, ry = depth[i], rays[0, i], rays[1, i]
         for j in range(ws):
             z = src[j] * scale
-            zc = rz[j] * z + t2
+            # rotating the ray here costs the vector loop next to nothing, and spares every
+            # new pose (calibration builds dozens) a rotated copy of the source's rays
+            xr = np.float64(rx[j])
+            yr = np.float64(ry[j])
+            zc = (r20 * xr + r21 * yr + r22) * z + t2
             inv = 1.0 / zc
-            u, v, r2 = _distort_project((rx[j] * z + t0) * inv, (ry[j] * z + t1) * inv, k, d)
+            u, v, r2 = _distort_project(((r00 * xr + r01 * yr + r02) * z + t0) * inv,
+                                        ((r10 * xr + r11 * yr + r12) * z + t1) * inv, k, d)
             u_row[j] = u
             v_row[j] = v
             ratio_row[j] = z * inv

@@ -45,7 +45,12 @@ def max_radius2(cam: CameraModel, margin: float = 1.1) -> float:
 
     Points outside it are dropped before distortion: a polynomial distortion model is only
     valid inside the field of view and can fold points far outside back into the image.
+    Computed once per camera object: calibration sets up a reprojection per trial pose.
     """
+    return cam.cached("_max_radius2", lambda: _border_radius2(cam)) * margin * margin
+
+
+def _border_radius2(cam: CameraModel) -> float:
     if not cam.has_distortion:
         return float("inf")
     w, h = cam.width, cam.height
@@ -55,7 +60,7 @@ def max_radius2(cam: CameraModel, margin: float = 1.1) -> float:
         np.stack([xs, np.full_like(xs, -1.0)], 1), np.stack([xs, np.full_like(xs, h)], 1),
         np.stack([np.full_like(ys, -1.0), ys], 1), np.stack([np.full_like(ys, w), ys], 1)])
     n = cam.undistort_points(border)
-    return float(np.max(np.sum(n * n, axis=1)) * margin * margin)
+    return float(np.max(np.sum(n * n, axis=1)))
 
 
 def camera_rays(cam: CameraModel) -> np.ndarray:
@@ -63,13 +68,18 @@ def camera_rays(cam: CameraModel) -> np.ndarray:
     return np.ascontiguousarray(cam.rays()[..., :2], dtype=np.float32)
 
 
-def ray_planes(rays: np.ndarray) -> np.ndarray:
-    """(H, W, C) rays as (C, H, W) float32 planes, the layout the kernels vectorise over.
+def ray_planes(cam: CameraModel) -> np.ndarray:
+    """(2, H, W) float32 planes of :func:`camera_rays`, the layout the kernels vectorise over.
 
     Read interleaved, a row's coordinates defeat SIMD loads: the projection loop ran three
-    times slower.
+    times slower. Built once per camera object and read-only, like its rays.
     """
-    return np.ascontiguousarray(np.moveaxis(rays, -1, 0), dtype=np.float32)
+    def make() -> np.ndarray:
+        planes = np.ascontiguousarray(np.moveaxis(camera_rays(cam), -1, 0))
+        planes.flags.writeable = False
+        return planes
+
+    return cam.cached("_ray_planes", make)
 
 
 @dataclass
@@ -89,8 +99,7 @@ class DepthReprojector:
         t = np.asarray(self.T_dst_src, dtype=np.float64)
         self._rot = np.ascontiguousarray(t[:3, :3])
         self._trans = np.ascontiguousarray(t[:3, 3])
-        rays = self.src.rays().reshape(-1, 3) @ self._rot.T
-        self._rays = ray_planes(rays.reshape(self.src.height, self.src.width, 3))
+        self._rays = ray_planes(self.src)
         self._r2max = max_radius2(self.dst)
         grow = 1.0 + self.splat_margin
         self._half_x = 0.5 * grow * self.dst.K[0, 0] / self.src.K[0, 0]
@@ -105,7 +114,7 @@ class DepthReprojector:
         if out is None:
             out = np.empty((self.dst.height, self.dst.width), np.float32)
         _zbuffer.splat_depth(np.ascontiguousarray(depth), float(scale), self._rays,
-                             self._trans, self.dst.K, self.dst.D, self._r2max,
+                             self._rot, self._trans, self.dst.K, self.dst.D, self._r2max,
                              self._half_x, self._half_y, out)
         return out
 
@@ -138,7 +147,7 @@ class RgbReprojector:
         t = np.asarray(self.T_src_dst, dtype=np.float64)
         self._rot = np.ascontiguousarray(t[:3, :3])
         self._trans = np.ascontiguousarray(t[:3, 3])
-        self._rays = ray_planes(camera_rays(self.dst))
+        self._rays = ray_planes(self.dst)
         self._r2max = max_radius2(self.src)
         # the remap's source coordinates, reused every frame
         self._map = (np.empty((self.dst.height, self.dst.width), np.float32),
