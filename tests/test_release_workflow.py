@@ -59,7 +59,8 @@ rule upstream:
         from test_export_fixtures import make_intermediates
         if Path(input[0]).read_bytes().startswith(b"BAD"):
             raise ValueError(f"recording {wildcards.rec}: bad bag {input[0]}")
-        n = 800_000 if "big" in wildcards.rec else 3000
+        # big enough that its export runs for a while (the kill test catches it running)
+        n = 2_000_000 if "big" in wildcards.rec else 3000
         make_intermediates(Path("."), wildcards.rec, seed=sum(map(ord, wildcards.rec)),
                            cameras=tuple(CAMERAS), n_events=n, write_bag=False)
         import matplotlib
@@ -223,7 +224,7 @@ def test_two_clean_builds_and_a_killed_build_give_the_same_sums(built, tmp_path)
     killed = False
     while time.monotonic() < deadline and proc.poll() is None:
         if list((k / "work" / "rec_big").glob(".export.tmp-*")):
-            time.sleep(0.2)
+            time.sleep(0.05)  # inside the rule, with part of its output written aside
             os.killpg(proc.pid, signal.SIGKILL)
             killed = True
             break

@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import drawing
+from mmid import arrow, drawing
 from mmid.errors import CalibrationError, ConfigError, MmidError
 from mmid.io import Progress, read_json, write_json
 from mmid.reproject import DepthReprojector, RgbReprojector
@@ -864,18 +864,18 @@ def read_event_window(path: Path, t0: int, t1: int) -> tuple[np.ndarray, np.ndar
     if not groups:
         return np.zeros(0, np.uint16), np.zeros(0, np.uint16)
     tab = f.read_row_groups(groups, columns=["t", "x", "y"])
-    t = tab.column("t").to_numpy()
+    t = arrow.to_numpy(tab.column("t"))
     lo, hi = np.searchsorted(t, t0, side="left"), np.searchsorted(t, t1, side="left")
-    return tab.column("x").to_numpy()[lo:hi], tab.column("y").to_numpy()[lo:hi]
+    return arrow.to_numpy(tab.column("x"))[lo:hi], arrow.to_numpy(tab.column("y"))[lo:hi]
 
 
 def _frame_table(ingest_dir: Path, stream: str) -> tuple[np.ndarray, np.ndarray]:
     path = ingest_dir / "frames" / f"{stream}.parquet"
     try:
-        tab = pq.read_table(path, columns=["index", "t"])
+        tab = arrow.read_parquet(path, columns=["index", "t"])
     except (OSError, ValueError, KeyError) as exc:
         raise MmidError(f"{path}: cannot read the {stream} frame index: {exc}") from exc
-    return tab.column("index").to_numpy().astype(np.int64), tab.column("t").to_numpy()
+    return arrow.to_numpy(tab.column("index")).astype(np.int64), arrow.to_numpy(tab.column("t"))
 
 
 def _gyro_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
@@ -883,12 +883,13 @@ def _gyro_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
     path = ingest_dir / "imu" / "d435i_imu.parquet"
     if not path.exists():
         return None
-    tab = pq.read_table(path, columns=["t", "gx", "gy", "gz"])
-    t = tab.column("t").to_numpy().astype(np.float64)
+    tab = arrow.read_parquet(path, columns=["t", "gx", "gy", "gz"])
+    t = arrow.to_numpy(tab.column("t")).astype(np.float64)
     if t.size < 2:
         return None
     tq = np.asarray(t_ref, dtype=np.float64)
-    return np.stack([np.interp(tq, t, tab.column(c).to_numpy()) for c in ("gx", "gy", "gz")], 1)
+    return np.stack([np.interp(tq, t, arrow.to_numpy(tab.column(c))) for c in ("gx", "gy", "gz")],
+                    1)
 
 
 def _event_counts(ingest_dir: Path, cam: str, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
@@ -907,8 +908,8 @@ def _event_counts(ingest_dir: Path, cam: str, t0: np.ndarray, t1: np.ndarray) ->
             return index[k]
 
         return row(t1) - row(t0)
-    tt = pq.read_table(ingest_dir / "events" / f"{cam}.parquet", columns=["t"]).column("t")
-    tt = tt.to_numpy()
+    tt = arrow.to_numpy(arrow.read_parquet(ingest_dir / "events" / f"{cam}.parquet",
+                                           columns=["t"]).column("t"))
     return np.searchsorted(tt, t1) - np.searchsorted(tt, t0)
 
 

@@ -28,6 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mmid import arrow
 from mmid.errors import ReleaseError
 from mmid.io import Progress, atomic_path, dumps_json, read_json, sha256_file, write_json
 from mmid.render import SAMPLE_DEFAULTS, sample_options
@@ -199,7 +200,7 @@ def export_events(src: Path, dst: Path, clock, options: dict) -> dict:
     with _parquet_writer(dst, EVENT_SCHEMA, options, EVENT_ENCODING) as w:
         for batch in pf.iter_batches(batch_size=int(options["events_row_group"]),
                                      columns=["t", "x", "y", "p"]):
-            t = clock.to_ref(batch.column("t").to_numpy())
+            t = clock.to_ref(arrow.to_numpy(batch.column("t")))
             n = t.size
             if n == 0:
                 continue
@@ -216,13 +217,12 @@ def export_events(src: Path, dst: Path, clock, options: dict) -> dict:
             index_parts.append(rows + np.searchsorted(t, edges, side="left"))
             next_edge = k_hi
             last_t = t_last = int(t[-1])
-            table = pa.table({
-                "t": pa.array(t, pa.int64()),
-                "x": pa.array(batch.column("x").to_numpy().astype(np.uint16), pa.uint16()),
-                "y": pa.array(batch.column("y").to_numpy().astype(np.uint16), pa.uint16()),
-                "p": pa.array(normalize_polarity(batch.column("p").to_numpy(
-                    zero_copy_only=False)), pa.uint8()),
-            }, schema=EVENT_SCHEMA)
+            table = arrow.table({
+                "t": t,
+                "x": arrow.to_numpy(batch.column("x")),
+                "y": arrow.to_numpy(batch.column("y")),
+                "p": normalize_polarity(arrow.to_numpy(batch.column("p"))),
+            }, EVENT_SCHEMA)
             w.write_table(table, row_group_size=int(options["events_row_group"]))
             rows += n
             prog.update(n)
@@ -238,26 +238,23 @@ def export_events(src: Path, dst: Path, clock, options: dict) -> dict:
 
 
 def export_triggers(src: Path, dst: Path, clock, options: dict) -> int:
-    table = pq.read_table(src)
-    t = clock.to_ref(table.column("t").to_numpy())
-    out = pa.table({"t": pa.array(t, pa.int64()),
-                    "p": pa.array(normalize_polarity(table.column("p").to_numpy(
-                        zero_copy_only=False)), pa.uint8()),
-                    "id": pa.array(table.column("id").to_numpy().astype(np.uint8), pa.uint8())},
-                   schema=TRIGGER_SCHEMA)
+    table = arrow.read_parquet(src)
+    out = arrow.table({"t": clock.to_ref(arrow.to_numpy(table.column("t"))),
+                       "p": normalize_polarity(arrow.to_numpy(table.column("p"))),
+                       "id": arrow.to_numpy(table.column("id"))}, TRIGGER_SCHEMA)
     _write_table(dst, out, options)
     return out.num_rows
 
 
 def export_imu(src: Path, dst: Path, clock, options: dict) -> int:
-    table = pq.read_table(src)
+    table = arrow.read_parquet(src)
     missing = {"t", *IMU_COLUMNS} - set(table.column_names)
     if missing:
         raise ReleaseError(f"{src}: IMU columns missing: {sorted(missing)}")
-    cols = {"t": pa.array(clock.to_ref(table.column("t").to_numpy()), pa.int64())}
+    cols = {"t": clock.to_ref(arrow.to_numpy(table.column("t")))}
     for c in IMU_COLUMNS:
-        cols[c] = pa.array(table.column(c).to_numpy().astype(np.float64), pa.float64())
-    _write_table(dst, pa.table(cols, schema=IMU_SCHEMA), options)
+        cols[c] = arrow.to_numpy(table.column(c))
+    _write_table(dst, arrow.table(cols, IMU_SCHEMA), options)
     return table.num_rows
 
 
@@ -276,14 +273,13 @@ def export_frames(ingest_dir: Path, stream: str, out: Path, clock, options: dict
         if not p.exists():
             raise ReleaseError(f"{p}: frame stream {stream!r} is configured but missing")
     frames = np.load(npy, mmap_mode="r", allow_pickle=False)
-    table = pq.read_table(index)
+    table = arrow.read_parquet(index)
     if table.num_rows != frames.shape[0]:
         raise ReleaseError(f"{index}: {table.num_rows} rows but {npy.name} holds "
                            f"{frames.shape[0]} frames")
-    t = clock.to_ref(table.column("t").to_numpy())
-    idx = table.column("index").to_numpy().astype(np.int64)
-    _write_table(out / f"{stream}.parquet",
-                 pa.table({"index": pa.array(idx), "t": pa.array(t)}, schema=FRAME_SCHEMA),
+    t = clock.to_ref(arrow.to_numpy(table.column("t")))
+    idx = arrow.to_numpy(table.column("index"))
+    _write_table(out / f"{stream}.parquet", arrow.table({"index": idx, "t": t}, FRAME_SCHEMA),
                  options)
     _link_or_copy(npy, out / f"{stream}.npy")
     info_path = ingest_dir / "camera_info" / f"{stream}.json"
@@ -305,7 +301,7 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
     samples_pq = aligned / "samples.parquet"
     if not samples_pq.exists():
         raise ReleaseError(f"{samples_pq}: aligned samples missing for camera {cam!r}")
-    table = pq.read_table(samples_pq)
+    table = arrow.read_parquet(samples_pq)
     n = table.num_rows
     meta_path, files_path = render / "meta.json", render / "files.json"
     for path in (meta_path, files_path):
@@ -334,16 +330,11 @@ def export_samples(cam: str, aligned: Path, render: Path, out: Path, calib: dict
             raise ReleaseError(f"{src}: missing or not the size {files_path} records")
         _link_or_copy(src, sample_dir / name)
         entries[f"samples/{cam}/{name}"] = rendered[name]
-    col = {c: table.column(c).to_numpy() for c in
-           ("sample", "t_ref", "depth_frame", "rgb_frame", "valid_fraction")}
-    index = pa.table({
-        "sample": pa.array(col["sample"].astype(np.int64)),
-        "t_ref": pa.array(col["t_ref"].astype(np.int64)),
-        "depth_frame": pa.array(col["depth_frame"].astype(np.int64)),
-        "rgb_frame": pa.array(col["rgb_frame"].astype(np.int64)),
-        "valid_fraction": pa.array(col["valid_fraction"].astype(np.float64)),
-        "file": pa.array([f"samples/{cam}/{name}" for name in names], pa.string()),
-    }, schema=SAMPLE_SCHEMA)
+    index = arrow.table({
+        **{c: arrow.to_numpy(table.column(c))
+           for c in ("sample", "t_ref", "depth_frame", "rgb_frame", "valid_fraction")},
+        "file": arrow.strings([f"samples/{cam}/{name}" for name in names]),
+    }, SAMPLE_SCHEMA)
     _write_table(out / f"{cam}.parquet", index, options)
     desc = {"camera": cam, "count": n, "members": meta["members"],
             "deflated": meta["sample_options"]["deflate"],

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import drawing
+from mmid import arrow, drawing
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, MmidError, SyncError
 from mmid.io import NpyRows, Progress, atomic_path, read_json, sha256_file, write_json
@@ -287,7 +287,7 @@ class EventStore:
             col = table.column(name)
             if col.null_count:
                 raise BagError(f"{self.path}: row group {g}: column {name!r} has nulls")
-            arr = col.to_numpy()
+            arr = arrow.to_numpy(col)
             if arr.dtype != dtype:
                 if name == "p" and arr.dtype == np.bool_:
                     arr = arr.view(np.uint8)

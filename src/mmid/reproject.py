@@ -22,10 +22,9 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mmid import _zbuffer
+from mmid import _zbuffer, arrow
 from mmid.errors import ConfigError, MmidError
 from mmid.io import NpyOut, NpyRows, Progress, atomic_path, read_json, write_json
 from mmid.rig import CameraModel, invert_transform
@@ -398,13 +397,13 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
             t_cam_key = f"t_{cam}"
             if t_cam_key not in samples:
                 raise MmidError(f"sample_times for {ingest_dir} gave no {t_cam_key}")
-            table = pa.table({
-                "sample": pa.array(samples["sample"].astype(np.int64)),
-                "t_ref": pa.array(samples["t_ref"].astype(np.int64)),
-                "t_cam": pa.array(samples[t_cam_key].astype(np.int64)),
-                "depth_frame": pa.array(samples["depth_frame"].astype(np.int64)),
-                "rgb_frame": pa.array(samples.get("rgb_frame", np.full(n, -1)).astype(np.int64)),
-                "valid_fraction": pa.array(e["valid"]),
+            table = arrow.table({
+                "sample": samples["sample"].astype(np.int64),
+                "t_ref": samples["t_ref"].astype(np.int64),
+                "t_cam": samples[t_cam_key].astype(np.int64),
+                "depth_frame": samples["depth_frame"].astype(np.int64),
+                "rgb_frame": samples.get("rgb_frame", np.full(n, -1)).astype(np.int64),
+                "valid_fraction": e["valid"],
             })
             pq.write_table(table, tmp / cam / "samples.parquet", compression="zstd")
             fractions[cam] = e["valid"]

@@ -47,6 +47,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from mmid import arrow
 from mmid.errors import SyncError
 from mmid.io import Progress, atomic_path, dumps_json, read_json
 
@@ -134,11 +135,11 @@ def load_sync(path: str | Path) -> dict[str, ClockMap]:
 def _frame_times(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """(index, t) of a frame stream's parquet, checked to be in time order."""
     try:
-        table = pq.read_table(path, columns=["index", "t"])
+        table = arrow.read_parquet(path, columns=["index", "t"])
     except (OSError, ValueError, KeyError) as exc:
         raise SyncError(f"{path}: cannot read columns index, t: {exc}") from exc
-    index = table.column("index").to_numpy().astype(np.int64)
-    t = table.column("t").to_numpy().astype(np.int64)
+    index = arrow.to_numpy(table.column("index")).astype(np.int64)
+    t = arrow.to_numpy(table.column("t")).astype(np.int64)
     back = np.flatnonzero(np.diff(t) < 0)
     if back.size:
         r = int(back[0]) + 1
@@ -764,8 +765,8 @@ class EventStream:
         count = pf.metadata.num_rows
         if count == 0:
             return cls(lambda: iter(()), (0.0, -1.0), 0)
-        first = pf.read_row_group(0, columns=["t"]).column("t").to_numpy()
-        last = pf.read_row_group(n_groups - 1, columns=["t"]).column("t").to_numpy()
+        first = arrow.to_numpy(pf.read_row_group(0, columns=["t"]).column("t"))
+        last = arrow.to_numpy(pf.read_row_group(n_groups - 1, columns=["t"]).column("t"))
         span = (float(first[0]), float(last[-1]))
 
         def chunks() -> Iterator[np.ndarray]:
@@ -773,7 +774,7 @@ class EventStream:
             prog = Progress(f"sync: reading {path.name}", total=count, logger=log)
             prev = None
             for g in range(f.metadata.num_row_groups):
-                t = f.read_row_group(g, columns=["t"]).column("t").to_numpy()
+                t = arrow.to_numpy(f.read_row_group(g, columns=["t"]).column("t"))
                 if t.size and ((prev is not None and t[0] < prev) or np.any(np.diff(t) < 0)):
                     raise SyncError(f"{path}: row group {g}: timestamps are not sorted")
                 if t.size:
@@ -788,15 +789,15 @@ class EventStream:
 def read_imu(path: Path) -> Imu:
     """Header stamps and gyro of an IMU table, checked to be in time order."""
     try:
-        table = pq.read_table(path)
+        table = arrow.read_parquet(path)
     except (OSError, ValueError) as exc:
         raise SyncError(f"{path}: cannot read the IMU table: {exc}") from exc
     missing = [c for c in ("t", "gx", "gy", "gz") if c not in table.column_names]
     if missing:
         raise SyncError(f"{path}: missing column(s) {', '.join(missing)}")
-    t = table.column("t").to_numpy().astype(np.int64)
-    gyro = np.stack([table.column(c).to_numpy().astype(np.float64) for c in ("gx", "gy", "gz")],
-                    axis=1)
+    t = arrow.to_numpy(table.column("t")).astype(np.int64)
+    gyro = np.stack([arrow.to_numpy(table.column(c)).astype(np.float64)
+                     for c in ("gx", "gy", "gz")], axis=1)
     if t.size < 10:
         raise SyncError(f"{path}: only {t.size} IMU samples")
     back = np.flatnonzero(np.diff(t) <= 0)
@@ -807,7 +808,7 @@ def read_imu(path: Path) -> Imu:
     bad = np.flatnonzero(~np.isfinite(gyro).all(axis=1))
     if bad.size:
         raise SyncError(f"{path}: row {int(bad[0])}: gyro is not finite")
-    t_rec = table.column("t_record").to_numpy().astype(np.int64) \
+    t_rec = arrow.to_numpy(table.column("t_record")).astype(np.int64) \
         if "t_record" in table.column_names else None
     return Imu(t.astype(np.float64), gyro, None if t_rec is None else t_rec.astype(np.float64))
 

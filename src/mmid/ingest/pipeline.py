@@ -22,10 +22,10 @@ from pathlib import Path
 import cv2
 import numba
 import numpy as np
-import pyarrow as pa
 import pyarrow.parquet as pq
 import yaml
 
+from mmid import arrow
 from mmid.errors import BagError
 from mmid.ingest import decoders as dec
 from mmid.ingest.bagio import Bag, MessageRun, open_bag
@@ -513,9 +513,9 @@ class FrameHandler:
                 raise BagError(f"{where}: header stamp goes back in time ({back} frames)")
             self.repairs.add(self.name, self.topic, "frame_stamps_backwards", pol, back, where)
         order = np.argsort(t, kind="stable")
-        table = pa.table({"index": order.astype(np.int64), "t": t[order],
-                          "t_record": np.asarray(self.t_rec, dtype=np.int64)[order]},
-                         schema=FRAME_SCHEMA)
+        table = arrow.table({"index": order, "t": t[order],
+                             "t_record": np.asarray(self.t_rec, dtype=np.int64)[order]},
+                            FRAME_SCHEMA)
         if n:
             pq.write_table(table, self.out / "frames" / f"{self.name}.parquet",
                            **parquet_options(FRAME_SCHEMA, self.opts["zstd_level"]))
@@ -630,7 +630,7 @@ class SplitImuHandler:
         ta = a["t"].astype(np.float64)
         for c in ("ax", "ay", "az"):
             g[c] = np.interp(tg, ta, a[c])
-        table = pa.table(g, schema=IMU_SCHEMA)
+        table = arrow.table(g, IMU_SCHEMA)
         pq.write_table(table, self.out / "imu" / f"{self.name}.parquet",
                        **parquet_options(IMU_SCHEMA, self.opts["zstd_level"]))
         n = len(g["t"])

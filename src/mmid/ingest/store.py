@@ -26,6 +26,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from mmid import arrow
 from mmid.errors import BagError
 from mmid.ingest.pqjoin import JoinedParquetFile
 
@@ -50,19 +51,6 @@ def parquet_options(schema: pa.Schema, zstd_level: int = 1) -> dict:
     # 64k-row write batches: the writer's per-batch overhead is ~10% at the default 1024
     return {"compression": "zstd", "compression_level": zstd_level, "use_dictionary": False,
             "column_encoding": enc, "write_statistics": ["t"], "write_batch_size": 65536}
-
-
-_NUMPY = {pa.int64(): np.int64, pa.uint16(): np.uint16, pa.uint8(): np.uint8,
-          pa.float64(): np.float64}
-
-
-def _arrow(values: np.ndarray, typ: pa.DataType) -> pa.Array:
-    """A numpy column as an Arrow array over the same memory.
-
-    (``pa.array`` would do, but its first call imports pandas: ~0.4 s of CPU per process.)
-    """
-    v = np.ascontiguousarray(values, dtype=_NUMPY[typ])
-    return pa.Array.from_buffers(typ, len(v), [None, pa.py_buffer(v)])
 
 
 def encode_row_group(table: pa.Table, options: dict) -> pa.Buffer:
@@ -216,7 +204,7 @@ class SortedWriter:
             c = self.out[0]
             k = min(nrows - taken, len(c["t"]))
             batches.append(pa.RecordBatch.from_arrays(
-                [_arrow(c[f.name][:k], f.type) for f in self.schema], schema=self.schema))
+                [arrow.from_numpy(c[f.name][:k], f.type) for f in self.schema], schema=self.schema))
             taken += k
             if k == len(c["t"]):
                 self.out.pop(0)
