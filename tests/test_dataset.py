@@ -63,7 +63,9 @@ def test_open_release_rejects_a_non_release(tmp_path):
 def test_read_npz_equals_numpy_load(tmp_path):
     rng = np.random.default_rng(3)
     arrays = {"a": rng.random((4, 5), dtype=np.float32), "b": rng.integers(0, 9, (2, 3, 3)),
-              "c": np.asfortranarray(rng.random((3, 2))), "e": np.zeros((0, 4), np.uint8)}
+              "c": np.asfortranarray(rng.random((3, 2))), "e": np.zeros((0, 4), np.uint8),
+              # inflated over several chunks (mmid.dataset._INFLATE_CHUNK)
+              "big": np.where(rng.random((3, 700, 600)) < 0.05, rng.random((3, 700, 600)), 0)}
     for deflate in ((), ("a", "e"), tuple(arrays)):
         p = tmp_path / f"{len(deflate)}.npz"
         p.write_bytes(npz_bytes(arrays, deflate))

@@ -12,6 +12,7 @@ from __future__ import annotations
 import io
 import json
 import struct
+import tokenize
 import zipfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -103,8 +104,8 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
 
     Same result as ``numpy.load(path)[name]``, without zipfile's chunked copies and CRC
     pass, which dominate for the large dense members (a full-resolution EVK4 sample is
-    ~34 MB of arrays); a deflated member is inflated in one call (by ISA-L where it is
-    installed) and its CRC-32 checked, as zipfile does.
+    ~34 MB of arrays); a deflated member is inflated (by ISA-L where it is installed) straight
+    into its array and its CRC-32 checked, as zipfile does.
     """
     out: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf, open(path, "rb") as f:
@@ -122,41 +123,82 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
             if info.compress_type == zipfile.ZIP_STORED:
                 out[name] = _read_npy(f, path, name)
             elif info.compress_type == zipfile.ZIP_DEFLATED:
-                raw = f.read(info.compress_size)
-                try:
-                    npy = _inflate.decompress(raw, -15, info.file_size)
-                except _inflate.error as exc:
-                    raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
-                if len(npy) != info.file_size:
-                    raise ReleaseError(f"{path}: member {name!r} is truncated")
-                if _inflate.crc32(npy) != info.CRC:
-                    raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
-                out[name] = _read_npy(npy, path, name)
+                out[name] = _inflate_npy(f.read(info.compress_size), info, path, name)
             else:
                 with zf.open(info) as m:
                     out[name] = np.lib.format.read_array(m, allow_pickle=False)
     return out
 
 
-def _read_npy(source: BinaryIO | bytes, path: Path, name: str) -> np.ndarray:
-    """The array of the .npy at the file's position, or in the (inflated) bytes."""
-    f = io.BytesIO(source) if isinstance(source, bytes) else source
+def _npy_header(f: BinaryIO, path: Path, name: str) -> tuple[tuple[int, ...], bool, np.dtype]:
+    """(shape, fortran order, dtype) of the .npy header at the file's position."""
     try:
         version = np.lib.format.read_magic(f)
         read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
                 else np.lib.format.read_array_header_2_0)
         shape, fortran, dtype = read(f)
-    except ValueError as exc:
+    except (ValueError, SyntaxError, tokenize.TokenError) as exc:  # numpy parses the header
         raise ReleaseError(f"{path}: member {name!r} is not a .npy array ({exc})") from exc
+    if dtype.hasobject:
+        raise ReleaseError(f"{path}: member {name!r} holds Python objects, not an array")
+    return shape, fortran, dtype
+
+
+def _read_npy(f: BinaryIO, path: Path, name: str) -> np.ndarray:
+    """The array of the stored .npy at the file's position."""
+    shape, fortran, dtype = _npy_header(f, path, name)
     count = int(np.prod(shape, dtype=np.int64))
-    if f is source:
-        arr = np.fromfile(f, dtype=dtype, count=count)
-    elif len(source) - f.tell() < count * dtype.itemsize:
-        arr = np.empty(0, dtype)
-    else:  # a copy: arrays read from a sample are writable, as numpy.load's are
-        arr = np.frombuffer(source, dtype=dtype, count=count, offset=f.tell()).copy()
+    arr = np.fromfile(f, dtype=dtype, count=count)
     if arr.size != count:
         raise ReleaseError(f"{path}: member {name!r} is truncated")
+    return arr.reshape(shape, order="F" if fortran else "C")
+
+
+# Inflated a chunk at a time into the array: inflating a member into one bytes object and
+# copying the array out of it cost two fresh allocations of its size per load, and their page
+# faults (new pages zeroed by the kernel) were 60% of an EVK4 sample's load time.
+_INFLATE_CHUNK = 1 << 20
+_NPY_HEADER_MAX = 1 << 16  # numpy writes headers of a few hundred bytes
+
+
+def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np.ndarray:
+    """The array of a deflated .npy member (``raw``: its deflate stream), CRC-32 checked."""
+    d = _inflate.decompressobj(-15)
+    try:
+        head = d.decompress(raw, _NPY_HEADER_MAX)
+        f = io.BytesIO(head)
+        try:
+            shape, fortran, dtype = _npy_header(f, path, name)
+        except ReleaseError:
+            # a damaged header is reported as what damaged it, where the CRC-32 says so
+            whole = head + d.decompress(d.unconsumed_tail) + d.flush()
+            if _inflate.crc32(whole) != info.CRC:
+                raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)") \
+                    from None
+            raise
+        count = int(np.prod(shape, dtype=np.int64))
+        arr = np.empty(count, dtype)  # writable, as numpy.load's arrays are
+        flat = arr.view(np.uint8)
+        got = min(len(head) - f.tell(), flat.size)
+        flat[:got] = np.frombuffer(head, np.uint8, count=got, offset=f.tell())
+        crc = _inflate.crc32(head)
+        size = len(head)
+        while got < flat.size:
+            chunk = d.decompress(d.unconsumed_tail, min(_INFLATE_CHUNK, flat.size - got))
+            if not chunk:
+                break
+            flat[got:got + len(chunk)] = np.frombuffer(chunk, np.uint8)
+            got += len(chunk)
+            crc = _inflate.crc32(chunk, crc)
+            size += len(chunk)
+        rest = d.decompress(d.unconsumed_tail) + d.flush()
+    except _inflate.error as exc:
+        raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
+    size += len(rest)
+    if got < flat.size or size != info.file_size:
+        raise ReleaseError(f"{path}: member {name!r} is truncated")
+    if _inflate.crc32(rest, crc) != info.CRC:
+        raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
     return arr.reshape(shape, order="F" if fortran else "C")
 
 
