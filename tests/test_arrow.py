@@ -45,9 +45,13 @@ def test_what_is_not_a_plain_number_goes_through_pyarrow():
 def test_a_cast_that_changes_a_value_is_refused():
     assert arrow.from_numpy(np.array([1, 300]), pa.uint16()).to_pylist() == [1, 300]
     assert arrow.from_numpy(np.array([2.0, 3.0]), pa.int64()).to_pylist() == [2, 3]
-    for bad in (np.array([1, 70000]), np.array([-1]), np.array([1.5])):
+    for bad in (np.array([1, 70000]), np.array([-1]), np.array([1.5]), np.array([np.nan])):
         with pytest.raises(ValueError, match="do not fit"):
             arrow.from_numpy(bad, pa.uint16())
+    with pytest.raises(ValueError, match="do not fit"):
+        arrow.from_numpy(np.array([2**53 + 1]), pa.float64())
+    assert arrow.from_numpy(np.array([0.1]), pa.float32()).to_pylist() == [pa.scalar(
+        0.1, pa.float32()).as_py()]  # floats round, as pa.array rounds them
     with pytest.raises(ValueError, match="not the schema's"):
         arrow.table({"a": np.arange(2)}, pa.schema([("b", pa.int64())]))
 

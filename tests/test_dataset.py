@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+import io
+import struct
+import zipfile
+import zlib
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -58,6 +63,35 @@ def test_events_window_matches_brute_force(release):
 def test_open_release_rejects_a_non_release(tmp_path):
     with pytest.raises(ReleaseError, match="release folder"):
         open_release(tmp_path)
+
+
+def _zip_with_crc(path, name: str, payload: bytes, crc: int) -> None:
+    """A zip of one deflated member whose directory records ``crc``, not the payload's."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        zf.writestr(name, payload)
+    data = bytearray(path.read_bytes())
+    for sig, at in ((b"PK\x03\x04", 14), (b"PK\x01\x02", 16)):  # local header, directory
+        pos = data.index(sig)
+        data[pos + at:pos + at + 4] = struct.pack("<I", crc)
+    path.write_bytes(bytes(data))
+
+
+def test_a_damaged_header_of_a_deflated_member_fails_its_crc(tmp_path):
+    """The header is parsed before the member's CRC-32 is known: every single-bit change of
+    it must still come out as the CRC failure, never as an allocation or a numpy error."""
+    buf = io.BytesIO()
+    np.lib.format.write_array(buf, np.arange(24, dtype=np.float32).reshape(4, 6))
+    good = buf.getvalue()
+    header_len = good.index(b"\n") + 1
+    p = tmp_path / "s.npz"
+    for bit in range(8 * header_len):
+        bad = bytearray(good)
+        bad[bit // 8] ^= 1 << (bit % 8)
+        _zip_with_crc(p, "a.npy", bytes(bad), zlib.crc32(good))
+        with pytest.raises(ReleaseError, match="CRC-32"):
+            read_npz(p)
+    _zip_with_crc(p, "a.npy", good, zlib.crc32(good))
+    np.testing.assert_array_equal(read_npz(p)["a"], np.arange(24).reshape(4, 6))
 
 
 def test_read_npz_equals_numpy_load(tmp_path):

@@ -1,10 +1,10 @@
 """Numba kernels of the reprojection: forward z-buffered depth splatting, and the map that
 samples RGB backwards (the bilinear sampling itself is OpenCV's remap).
 
-Both kernels work a source row at a time in two loops: a branch-free one that projects the
-whole row (LLVM turns it into SIMD code, which is why the rays are stored as planes, one
-contiguous row per coordinate), then a scalar one for what cannot be vectorised, the z-buffer's
-scattered writes and the occlusion look-up. Arithmetic is float64 and no Python object is
+Both kernels work a row at a time (the splat a source row, the map a target row) in two loops:
+a branch-free one that projects the whole row (LLVM turns it into SIMD code, which is why the
+rays are stored as planes, one contiguous row per coordinate), then a scalar one for what cannot
+be vectorised, the z-buffer's scattered writes and the occlusion look-up. Arithmetic is float64 and no Python object is
 touched per pixel. The z-buffer keeps the smallest depth written to a pixel, so the result does
 not depend on the order in which source pixels are visited.
 """

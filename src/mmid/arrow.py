@@ -7,7 +7,9 @@ columns the pipeline writes and reads are fixed-width numbers without nulls, who
 buffers numpy can view as they are. ``pq.read_table`` likewise goes through pyarrow.dataset,
 which imports pandas too; a single file needs only ``ParquetFile``.
 
-Anything else (booleans, nulls, nested types) goes through pyarrow's own conversion.
+Anything else (booleans, nulls, strings other than through ``strings``, nested types) goes
+through pyarrow's own conversion, and imports pandas as that does. The reader-side API
+(``mmid.dataset``) keeps pyarrow's calls: it runs in its users' processes, not once per stage.
 """
 
 from __future__ import annotations
@@ -39,19 +41,26 @@ def to_numpy(col: pa.Array | pa.ChunkedArray) -> np.ndarray:
 
 
 def from_numpy(values: np.ndarray | Sequence, typ: pa.DataType | None = None) -> pa.Array:
-    """A numeric numpy column as an Arrow array over the same memory.
+    """A numeric numpy column as an Arrow array, over the same memory where no cast is needed.
 
-    Cast to ``typ`` first where one is given; as with ``pa.array``, a cast to an integer type
-    that changes a value (out of range, a fraction) is a ValueError; floats round.
+    Cast to ``typ`` first where one is given; as with ``pa.array``, a cast that changes a value
+    (out of range, a fraction to an integer, an integer a float cannot hold) is a ValueError;
+    a float cast to a narrower float rounds.
     """
     if typ is not None and not _fixed_width(typ):
         return pa.array(values, typ)
     src = np.asarray(values)
     if src.ndim != 1 or src.dtype.kind not in "iuf":
         return pa.array(src, typ)
-    v = np.ascontiguousarray(src, dtype=np.dtype(typ.to_pandas_dtype()) if typ else None)
-    if v.dtype.kind in "iu" and not np.can_cast(src.dtype, v.dtype, "safe") \
-            and not np.array_equal(v, src):
+    with np.errstate(all="ignore"):  # a lossy cast is reported below, not warned about
+        v = np.ascontiguousarray(src, dtype=np.dtype(typ.to_pandas_dtype()) if typ else None)
+        # numpy counts int64 -> float64 as safe; pa.array refuses what it cannot hold
+        widening = src.dtype.kind in "iu" and v.dtype.kind in "iu" \
+            and np.can_cast(src.dtype, v.dtype, "safe")
+        lossy = (v.dtype != src.dtype and not widening
+                 and not (src.dtype.kind == "f" and v.dtype.kind == "f")
+                 and not np.array_equal(v.astype(src.dtype), src))
+    if lossy:
         raise ValueError(f"{src.dtype} values do not fit {typ}")
     return pa.Array.from_buffers(typ or pa.from_numpy_dtype(v.dtype), len(v),
                                  [None, pa.py_buffer(v)])

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import json
+import math
 import struct
 import tokenize
 import zipfile
@@ -121,7 +122,7 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
             n_name, n_extra = struct.unpack("<HH", head[26:30])
             f.seek(info.header_offset + 30 + n_name + n_extra)
             if info.compress_type == zipfile.ZIP_STORED:
-                out[name] = _read_npy(f, path, name)
+                out[name] = _read_npy(f, info, path, name)
             elif info.compress_type == zipfile.ZIP_DEFLATED:
                 out[name] = _inflate_npy(f.read(info.compress_size), info, path, name)
             else:
@@ -144,10 +145,22 @@ def _npy_header(f: BinaryIO, path: Path, name: str) -> tuple[tuple[int, ...], bo
     return shape, fortran, dtype
 
 
-def _read_npy(f: BinaryIO, path: Path, name: str) -> np.ndarray:
+def _check_size(shape: tuple[int, ...], dtype: np.dtype, nbytes: int, path: Path,
+                name: str) -> int:
+    """The element count of a header that describes exactly ``nbytes`` of data."""
+    count = math.prod(shape)
+    if dtype.subdtype is not None or any(n < 0 for n in shape) \
+            or count * dtype.itemsize != nbytes:
+        raise ReleaseError(f"{path}: member {name!r}: its .npy header ({shape}, {dtype}) does "
+                           f"not describe its {nbytes} bytes of data")
+    return count
+
+
+def _read_npy(f: BinaryIO, info: zipfile.ZipInfo, path: Path, name: str) -> np.ndarray:
     """The array of the stored .npy at the file's position."""
+    start = f.tell()
     shape, fortran, dtype = _npy_header(f, path, name)
-    count = int(np.prod(shape, dtype=np.int64))
+    count = _check_size(shape, dtype, info.file_size - (f.tell() - start), path, name)
     arr = np.fromfile(f, dtype=dtype, count=count)
     if arr.size != count:
         raise ReleaseError(f"{path}: member {name!r} is truncated")
@@ -168,15 +181,17 @@ def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np
         head = d.decompress(raw, _NPY_HEADER_MAX)
         f = io.BytesIO(head)
         try:
+            # nothing is allocated before the header is known to describe the member
             shape, fortran, dtype = _npy_header(f, path, name)
+            count = _check_size(shape, dtype, info.file_size - f.tell(), path, name)
         except ReleaseError:
-            # a damaged header is reported as what damaged it, where the CRC-32 says so
+            # the header is not checksummed before it is read: where the CRC-32 of the whole
+            # member fails, that is what to report
             whole = head + d.decompress(d.unconsumed_tail) + d.flush()
             if _inflate.crc32(whole) != info.CRC:
                 raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)") \
                     from None
             raise
-        count = int(np.prod(shape, dtype=np.int64))
         arr = np.empty(count, dtype)  # writable, as numpy.load's arrays are
         flat = arr.view(np.uint8)
         got = min(len(head) - f.tell(), flat.size)
@@ -195,8 +210,11 @@ def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np
     except _inflate.error as exc:
         raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
     size += len(rest)
-    if got < flat.size or size != info.file_size:
+    if got < flat.size or not d.eof:
         raise ReleaseError(f"{path}: member {name!r} is truncated")
+    if size != info.file_size:
+        raise ReleaseError(f"{path}: member {name!r} is corrupt (inflates to {size} bytes, "
+                           f"the zip directory says {info.file_size})")
     if _inflate.crc32(rest, crc) != info.CRC:
         raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
     return arr.reshape(shape, order="F" if fortran else "C")

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import __version__
+from mmid import __version__, arrow
 from mmid.errors import ReleaseError
 from mmid.export import (
     EVENT_SCHEMA,
@@ -275,7 +275,7 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
     density: dict[str, float] = {}
     for cam in meta.get("cameras", []):
         p = rec_dir / "samples" / f"{cam}.parquet"
-        vf = pq.read_table(p, columns=["valid_fraction"]).column(0).to_numpy()
+        vf = arrow.to_numpy(arrow.read_parquet(p, columns=["valid_fraction"]).column(0))
         density[cam] = float(vf.mean()) if vf.size else 0.0
         if density[cam] < bounds["min_valid_density"]:
             flags.append(f"{cam}: valid-depth density {density[cam]:.3f} < "
