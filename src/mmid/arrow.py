@@ -78,14 +78,14 @@ def strings(values: Sequence[str]) -> pa.Array:
 def table(columns: Mapping[str, np.ndarray | pa.Array], schema: pa.Schema | None = None
           ) -> pa.Table:
     """A table of numpy (or Arrow) columns, in ``schema``'s order and types where one is given."""
+    def arr(c: np.ndarray | pa.Array, typ: pa.DataType | None = None) -> pa.Array:
+        return c if isinstance(c, pa.Array) else from_numpy(c, typ)
+
     if schema is None:
-        return pa.Table.from_arrays([c if isinstance(c, pa.Array) else from_numpy(c)
-                                     for c in columns.values()], names=list(columns))
+        return pa.Table.from_arrays([arr(c) for c in columns.values()], names=list(columns))
     if set(columns) != set(schema.names):
         raise ValueError(f"columns {sorted(columns)} are not the schema's {schema.names}")
-    return pa.Table.from_arrays(
-        [c if isinstance(c, pa.Array) else from_numpy(c, f.type)
-         for f, c in ((f, columns[f.name]) for f in schema)], schema=schema)
+    return pa.Table.from_arrays([arr(columns[f.name], f.type) for f in schema], schema=schema)
 
 
 def read_parquet(path: str | Path, columns: Sequence[str] | None = None) -> pa.Table:

@@ -888,8 +888,8 @@ def _gyro_at(ingest_dir: Path, t_ref: np.ndarray) -> np.ndarray | None:
     if t.size < 2:
         return None
     tq = np.asarray(t_ref, dtype=np.float64)
-    return np.stack([np.interp(tq, t, arrow.to_numpy(tab.column(c))) for c in ("gx", "gy", "gz")],
-                    1)
+    return np.stack([np.interp(tq, t, arrow.to_numpy(tab.column(c)))
+                     for c in ("gx", "gy", "gz")], 1)
 
 
 def _event_counts(ingest_dir: Path, cam: str, t0: np.ndarray, t1: np.ndarray) -> np.ndarray:
