@@ -163,6 +163,13 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
         one = np.zeros(1, np.int64)
         bagio._locate_records(np.zeros(8, np.uint8), np.zeros(1, np.uint32), one, one)
         pipeline._repeats_within(np.zeros(8, np.uint8), one, one, 16)
+    try:
+        from mmid.ingest import pqint
+    except ImportError:  # an older tree, written through pyarrow
+        pqint = None
+    if pqint is not None:
+        for dtype in (np.int64, np.uint16, np.uint8):
+            pqint.dbp_encode(np.zeros(2, dtype), dtype == np.int64, np.zeros(64, np.uint8))
     t_start = time.perf_counter()
     cpu_start = time.process_time()  # all threads of the process
     main_start = time.thread_time()  # this (the reading and decoding) thread only

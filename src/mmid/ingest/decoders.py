@@ -275,21 +275,25 @@ def _array_spans_kernel(buf, w0, w1, w2, w3, h0, h1, starts, ends, cdr, head, t,
             # field instead of one a byte. e = o + k (mod 4), so the events k = i (mod 4)
             # all read from the same views (a function per load would cost ~50x: the views
             # are passed by value)
+            # (unsigned indices and views from the message's first row spare numba's
+            # negative-index checks: 1.5x the speed)
+            tv, xv, yv, pv = t[n:n + count], x[n:n + count], y[n:n + count], p[n:n + count]
             for i in range(4):
                 r = (o + i) & 3
                 w = w0 if r == 0 else (w1 if r == 1 else (w2 if r == 2 else w3))
                 hv = h0 if (o + i) & 1 == 0 else h1
                 for k in range(i, count, 4):
-                    e = o + 13 * k
-                    q = (e >> 2) + 1
-                    t[n + k] = np.int64(w[q]) * 1_000_000 + np.int64(w[q + 1]) // 1000
-                    ex = hv[e >> 1]
-                    ey = hv[(e >> 1) + 1]
-                    x[n + k] = ex
-                    y[n + k] = ey
+                    e = np.uint64(o + 13 * k)
+                    q = (e >> np.uint64(2)) + np.uint64(1)
+                    tv[k] = (np.int64(w[q]) * 1_000_000
+                             + np.int64(np.uint64(w[q + np.uint64(1)]) // np.uint64(1000)))
+                    ex = hv[e >> np.uint64(1)]
+                    ey = hv[(e >> np.uint64(1)) + np.uint64(1)]
+                    xv[k] = ex
+                    yv[k] = ey
                     mx = max(mx, np.int64(ex))
                     my = max(my, np.int64(ey))
-                    p[n + k] = 1 if buf[e + 12] != 0 else 0
+                    pv[k] = 1 if buf[e + np.uint64(12)] != 0 else 0
         elif count:
             # CDR: the first event packed after the count, the others 16-byte aligned rows
             t[n] = _i32(buf, o + 4) * 1_000_000 + _u32(buf, o + 8) // 1000

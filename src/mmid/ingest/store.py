@@ -8,9 +8,11 @@ arrives older than rows already released is *late*: dropped and counted, or an e
 policy.
 Memory is bounded by the window and the row-group size, not by the recording's length.
 Parquet encoding and compression run on writer threads shared by all writers of a run
-(pyarrow releases the GIL), so decoding and compression overlap: each row group is encoded
-on its own as a one-row-group file in memory, several at a time, and appended in order to
-the output by ``pqjoin.JoinedParquetFile`` (the same bytes one sequential writer produces).
+(they release the GIL), so decoding and compression overlap: each row group is encoded on
+its own as a one-row-group file in memory, several at a time, and appended in order to the
+output by ``pqjoin.JoinedParquetFile``. Tables of integer columns (events, triggers) are
+encoded by ``pqint`` (delta-binary-packed pages, zstd), at a third of pyarrow's CPU; the
+others (IMU) by pyarrow.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import pyarrow.parquet as pq
 
 from mmid import arrow
 from mmid.errors import BagError
+from mmid.ingest import pqint
 from mmid.ingest.pqjoin import JoinedParquetFile
 
 # Decoded columns never hold nulls; required (non-nullable) fields spare the writer the
@@ -101,6 +104,8 @@ class SortedWriter:
         self.window_us, self.rg_rows, self.late_policy = window_us, row_group_rows, late_policy
         self.index_step_us = index_step_us
         self.options = parquet_options(schema, zstd_level)
+        self.zstd_level = zstd_level
+        self.int_columns = pqint.supports(schema)
         self.executor = executor
         self.names = schema.names
         self.pending: list[dict[str, np.ndarray]] = []
@@ -198,25 +203,33 @@ class SortedWriter:
             self._write_group(self.rg_rows)
 
     def _write_group(self, nrows: int) -> None:
-        # the first nrows of the released chunks, as record batches over views (no copy)
-        batches, taken = [], 0
+        # the first nrows of the released chunks, as views (no copy)
+        pieces, taken = [], 0
         while taken < nrows:
             c = self.out[0]
             k = min(nrows - taken, len(c["t"]))
-            batches.append(pa.RecordBatch.from_arrays(
-                [arrow.from_numpy(c[f.name][:k], f.type) for f in self.schema], schema=self.schema))
+            pieces.append({n: v[:k] for n, v in c.items()})
             taken += k
             if k == len(c["t"]):
                 self.out.pop(0)
             else:
                 self.out[0] = {n: v[k:] for n, v in c.items()}
         self.out_rows -= nrows
-        self._submit(pa.Table.from_batches(batches, schema=self.schema))
-
-    def _submit(self, table: pa.Table) -> None:
         if self.writer is None:
             self.writer = JoinedParquetFile(self.path)
-        self.futures.append(self.executor.submit(encode_row_group, table, self.options))
+        if self.int_columns:
+            columns = {f.name: [c[f.name] for c in pieces] for f in self.schema}
+            self._submit(pqint.encode_int_row_group, columns, self.schema, self.zstd_level,
+                         tuple(self.options["write_statistics"]))
+        else:
+            batches = [pa.RecordBatch.from_arrays(
+                [arrow.from_numpy(c[f.name], f.type) for f in self.schema], schema=self.schema)
+                for c in pieces]
+            self._submit(encode_row_group, pa.Table.from_batches(batches, schema=self.schema),
+                         self.options)
+
+    def _submit(self, encode: Callable, *args: object) -> None:
+        self.futures.append(self.executor.submit(encode, *args))
         while len(self.futures) > IN_FLIGHT or (self.futures and self.futures[0].done()):
             self._append_oldest()
 
