@@ -172,7 +172,7 @@ def _parquet_writer(path: Path, schema: pa.Schema, options: dict,
 # Delta-coded events: times are sorted and x, y, p small, so the pages zstd gets are a
 # third smaller and export's event pass takes half the CPU of plain pages (measured on the
 # EVK4 at 2.65M events/s). DELTA_BINARY_PACKED is in every Parquet reader since format 2.0;
-# BYTE_STREAM_SPLIT (the ingest's choice) is as fast but not read for integers by some.
+# BYTE_STREAM_SPLIT is not read for integers by some.
 EVENT_ENCODING = {name: "DELTA_BINARY_PACKED" for name in EVENT_SCHEMA.names}
 
 

@@ -200,9 +200,9 @@ def _thrift(fields: list[list]) -> bytes:
 
 
 def _page_header(nvalues: int, raw: int, packed: int) -> bytes:
-    """A PageHeader (DATA_PAGE, DELTA_BINARY_PACKED values, RLE levels, no statistics), in
-    Thrift compact bytes written directly: thousands of pages a file, and the nested lists
-    ``_thrift`` takes would keep the garbage collector busy walking every imported module."""
+    """A PageHeader (DATA_PAGE, DELTA_BINARY_PACKED values, RLE levels, no statistics) in
+    Thrift compact bytes: a fixed layout, written directly rather than through ``_thrift``'s
+    field lists, one a page (the tests compare the two)."""
     out = bytearray(b"\x15\x00\x15")  # field 1 type: DATA_PAGE; field 2 ...
     pqjoin._zigzag(out, raw)
     out.append(0x15)  # field 3

@@ -48,7 +48,9 @@ FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record",
 def parquet_options(schema: pa.Schema, zstd_level: int = 1) -> dict:
     """Writer settings: zstd (level 1 unless told), no dictionaries (times are unique),
     delta-coded times, statistics on ``t`` only."""
-    # byte-stream-split small integer columns: faster to write and smaller than plain
+    # (pyarrow's settings: IMU tables, and the empty file of a stream without rows; event
+    # tables are encoded by pqint) byte-stream-split small integer columns: faster to write
+    # and smaller than plain
     enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record") else "BYTE_STREAM_SPLIT"
            for f in schema if pa.types.is_integer(f.type)}
     # 64k-row write batches: the writer's per-batch overhead is ~10% at the default 1024
