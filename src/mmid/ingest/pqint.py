@@ -296,7 +296,7 @@ def supports(schema: pa.Schema) -> bool:
 def _footer_template(schema: pa.Schema) -> tuple[list[list], ...]:
     """pyarrow's footer for ``schema`` (no rows): the file-level fields our footer repeats."""
     sink = pa.BufferOutputStream()
-    # no table written: writing one, even empty, imports pandas (a quarter of a second)
+    # no table written: writing an empty one imports pandas (a fifth of a second)
     pq.ParquetWriter(sink, schema, compression="zstd", use_dictionary=False).close()
     _, footer = pqjoin.split_footer(sink.getvalue().to_pybytes())
     return tuple(footer)
