@@ -169,7 +169,8 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
         pqint = None
     if pqint is not None:
         for dtype in (np.int64, np.uint16, np.uint8):
-            pqint.dbp_encode(np.zeros(2, dtype), dtype == np.int64, np.zeros(64, np.uint8))
+            pqint.dbp_encode(np.zeros(2, dtype), dtype == np.int64,
+                             np.zeros(pqint.max_encoded_size(2), np.uint8))
     t_start = time.perf_counter()
     cpu_start = time.process_time()  # all threads of the process
     main_start = time.thread_time()  # this (the reading and decoding) thread only

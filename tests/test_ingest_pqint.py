@@ -64,13 +64,24 @@ def test_pages_are_arrows_delta_binary_packed_bytes(kind):
         assert _encode(values, ty.bit_width == 64) == _arrow_page(values, ty), (kind, n)
 
 
-def test_largest_delta_needs_no_more_than_the_bound():
-    # alternating extremes: every delta wraps, every miniblock is 64 bits wide
-    values = np.tile(np.array([-2**63, 2**63 - 1], np.int64), 2049)
-    out = np.empty(pqint.max_encoded_size(len(values)), np.uint8)
-    n = pqint.dbp_encode(values, True, out)
-    assert n <= pqint.max_encoded_size(len(values))
-    assert out[:n].tobytes() == _arrow_page(values, pa.int64())
+@pytest.mark.parametrize("wide", [True, False], ids=["int64", "int32"])
+def test_widest_deltas_stay_within_the_bound(wide):
+    # 0, max, -1 repeated: every delta is near +-max, so every miniblock takes the full width
+    # (64 or 32 bits); n - 1 = 65..128 (mod 256) leaves the last block most nearly empty
+    ty, top = (pa.int64(), 2**63 - 1) if wide else (pa.int32(), 2**31 - 1)
+    for n in (66, 129, 256 + 100, 1000 * 256 + 66):
+        values = np.resize(np.array([0, top, -1], ty.to_pandas_dtype()), n)
+        bound = pqint.max_encoded_size(n)
+        out = np.full(bound + 64, 0xAA, np.uint8)
+        k = pqint.dbp_encode(values, wide, out[:bound])
+        assert (out[bound:] == 0xAA).all(), n  # nothing written past the bound
+        assert out[:k].tobytes() == _arrow_page(values, ty), n
+        assert k >= ty.bit_width // 8 * (n - 1)  # every delta took the full width
+
+
+def test_short_buffer_is_refused():
+    with pytest.raises(ValueError, match="needs a uint8 buffer of"):
+        pqint.dbp_encode(np.arange(1000), True, np.zeros(100, np.uint8))
 
 
 def test_page_header_is_the_thrift_struct():
@@ -167,7 +178,65 @@ def test_bad_input_is_refused():
         pqint.encode_int_row_group({**cols, "y": [cols["y"][0].astype(np.int32)]}, EVENT_SCHEMA)
     with pytest.raises(ValueError, match="statistics are written for int64 columns"):
         pqint.encode_int_row_group(cols, EVENT_SCHEMA, statistics=("x",))
+    with pytest.raises(ValueError, match="no column 'p'"):
+        pqint.encode_int_row_group({k: v for k, v in cols.items() if k != "p"}, EVENT_SCHEMA)
+    with pytest.raises(ValueError, match="'t' must be a list of 1-D numpy chunks"):
+        pqint.encode_int_row_group({**cols, "t": cols["t"][0]}, EVENT_SCHEMA)
     floats = pa.schema([pa.field("t", pa.float64(), nullable=False)])
     with pytest.raises(ValueError, match="required integer columns"):
         pqint.encode_int_row_group({"t": [np.zeros(3)]}, floats)
     assert not pqint.supports(pa.schema([("t", pa.int64())]))  # nullable
+
+
+def test_incompressible_first_page_sends_the_others_to_the_fast_level(monkeypatch):
+    levels: list[tuple[int, int]] = []  # (level, bytes) of every compress call
+    real = pqint._Scratch.compressor
+
+    class Recording:
+        def __init__(self, level, inner):
+            self.level, self.inner = level, inner
+
+        def compress(self, data):
+            levels.append((self.level, len(data)))
+            return self.inner.compress(data)
+
+    monkeypatch.setattr(pqint._Scratch, "compressor",
+                        lambda self, level: Recording(level, real(self, level)))
+    n = 3 * pqint.PAGE_ROWS
+    schema = pa.schema([pa.field("t", pa.int64(), nullable=False),
+                        pa.field("x", pa.uint16(), nullable=False)])
+    cols = {"t": np.repeat(np.arange(n // 8, dtype=np.int64), 8),  # runs: zstd shrinks them
+            "x": RNG.integers(0, 2**16, n).astype(np.uint16)}  # random: it cannot
+    piece = pqint.encode_int_row_group(_chunked(cols, []), schema, zstd_level=3)
+    assert [lv for lv, _ in levels] == [3, 3, 3, 3, pqint.FAST_LEVEL, pqint.FAST_LEVEL]
+    table = pq.read_table(pa.BufferReader(piece))
+    np.testing.assert_array_equal(table.column("x").to_numpy(), cols["x"])
+
+
+def test_column_chunk_sizes_and_offsets_describe_the_pages():
+    # readers plan their reads from these (DuckDB does): every chunk's pages, walked from its
+    # data page offset, must add up to its sizes, and the chunks must follow each other
+    n = 2 * pqint.PAGE_ROWS + 77
+    piece = pqint.encode_int_row_group(_chunked(_events(n), []), EVENT_SCHEMA)
+    meta = pq.read_metadata(pa.BufferReader(piece))
+    end = len(pqjoin.MAGIC)
+    rg = meta.row_group(0)
+    for c in range(rg.num_columns):
+        col = rg.column(c)
+        assert col.data_page_offset == end
+        reader = pqjoin._Reader(piece)
+        reader.pos = col.data_page_offset
+        raw = packed = values = 0
+        while values < n:
+            start = reader.pos
+            header = dict((fid, v) for fid, _, v in reader.struct())
+            head = reader.pos - start
+            raw += head + header[2]
+            packed += head + header[3]
+            values += dict((fid, v) for fid, _, v in header[5])[1]
+            reader.pos += header[3]
+        assert values == n
+        assert (col.total_uncompressed_size, col.total_compressed_size) == (raw, packed)
+        end = reader.pos
+    assert rg.total_byte_size == sum(rg.column(c).total_uncompressed_size for c in range(4))
+    assert end == len(piece) - 8 - meta.serialized_size

@@ -5,9 +5,17 @@ ingest's CPU. Most of it is zstd working through the byte-stream-split planes of
 and ``p`` (low-entropy bytes full of short matches, ~0.3 GB/s) and Arrow's delta encoder for
 ``t``. Here every integer column is delta-binary-packed by a compiled kernel (the page bytes
 are exactly Arrow's own DELTA_BINARY_PACKED encoder's, the tests compare) and each page is
-compressed with zstd (python-zstandard, which releases the GIL). Bit-packed deltas are
-dense, so zstd goes through them fast and still shrinks what is regular (times, real
-scenes' coordinates); the pages also decode faster than byte-stream-split ones.
+compressed with zstd (python-zstandard, which releases the GIL). The packed pages also
+decode faster than byte-stream-split ones.
+
+A column chunk whose first page zstd (at the configured level) shrinks by less than
+``FIRST_PAGE_GAIN`` has its other pages compressed at level -7 (``FAST_LEVEL``, the lowest
+the configuration allows). Packed coordinate deltas are incompressible: on a synthetic rig
+recording zstd level 1 saves 0.0-0.4% of ``x`` and ``y``, at 1.8-2.2 ns a value (0.3-0.6 at
+level -7), while times and polarities shrink by 20-45%. The first page is judged at the
+configured level, not probed at the fast one: negative levels leave literals without
+entropy coding, and there the rig recording's time pages shrink by 0.0% where level 1
+takes 21-31% off them.
 
 ``encode_int_row_group`` returns a complete one-row-group Parquet file in memory, so
 ``pqjoin.JoinedParquetFile`` appends it like one written by pyarrow. Its footer is the one
@@ -36,7 +44,12 @@ from mmid.ingest.pqjoin import _BINARY, _I32, _I64, _LIST, _STRUCT, _TRUE
 # coordinates; larger pages cost nothing in reading and amortise the per-page zstd call
 PAGE_ROWS = 1 << 16
 
-# parquet.thrift enums
+# the least the configured level must save of a column chunk's first page for the other
+# pages to be compressed at that level too, and the level they get otherwise (the fastest)
+FIRST_PAGE_GAIN, FAST_LEVEL = 0.01, -7
+
+# parquet.thrift enums and the FileMetaData field of the writer's name
+_FMD_CREATED_BY = 6
 _INT32, _INT64 = 1, 2
 _PLAIN, _RLE, _DELTA_BINARY_PACKED = 0, 3, 5
 _ZSTD = 6
@@ -111,12 +124,23 @@ def _miniblock(d, count, base, mask, out, width_at, pos):  # pragma: no cover
     return pos
 
 
-@numba.njit(cache=True, nogil=True)
-def dbp_encode(values, wide, out):  # pragma: no cover
-    """DELTA_BINARY_PACKED bytes of ``values`` into ``out``; returns their length.
+def dbp_encode(values: np.ndarray, wide: bool, out: np.ndarray) -> int:
+    """DELTA_BINARY_PACKED bytes of ``values`` (1-D integers) into ``out`` (uint8, at least
+    ``max_encoded_size(len(values))`` bytes); returns their length.
 
     ``wide``: the column is INT64 (deltas wrap at 64 bits), else INT32 (at 32 bits, as the
-    spec says for INT32 columns). ``out`` needs ``max_encoded_size(len(values))`` bytes.
+    spec says for INT32 columns).
+    """
+    if out.dtype != np.uint8 or out.ndim != 1 or len(out) < max_encoded_size(len(values)):
+        raise ValueError(f"dbp_encode needs a uint8 buffer of {max_encoded_size(len(values))} "
+                         f"bytes for {len(values)} values, not {out.dtype} {out.shape}")
+    return _dbp_kernel(values, wide, out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _dbp_kernel(values, wide, out):  # pragma: no cover
+    """``dbp_encode``'s compiled loop (``out`` unchecked: numba does not check bounds).
+
     Blocks of 4 miniblocks, as Arrow writes them (128 deltas a block for INT32, 256 for
     INT64): each block holds its smallest delta, then each miniblock the deltas above it
     in the fewest bits that fit.
@@ -256,6 +280,8 @@ def _column_chunk(name: str, chunks: list[np.ndarray], wide: bool, level: int,
         n = len(page)
         k = dbp_encode(page, wide, sc.out)
         body = cctx.compress(sc.out[:k])
+        if npages == 0 and len(body) > (1 - FIRST_PAGE_GAIN) * k:
+            cctx = sc.compressor(min(FAST_LEVEL, level))
         head = _page_header(n, k, len(body))
         parts += [head, body]
         raw_total += len(head) + k
@@ -308,6 +334,13 @@ def encode_int_row_group(columns: dict[str, list[np.ndarray]], schema: pa.Schema
     in ``schema`` order and dtypes), ``statistics`` (signed INT64 columns) with min/max."""
     if not supports(schema):
         raise ValueError(f"encode_int_row_group writes required integer columns, not {schema}")
+    missing = [f.name for f in schema if f.name not in columns]
+    if missing:
+        raise ValueError(f"encode_int_row_group: no column {', '.join(map(repr, missing))}")
+    for name, chunks in columns.items():
+        if not isinstance(chunks, list | tuple) or not all(
+                isinstance(c, np.ndarray) and c.ndim == 1 for c in chunks):
+            raise ValueError(f"column {name!r} must be a list of 1-D numpy chunks")
     nrows = None
     parts: list[bytes] = [pqjoin.MAGIC]
     pos = len(pqjoin.MAGIC)
@@ -338,7 +371,7 @@ def encode_int_row_group(columns: dict[str, list[np.ndarray]], schema: pa.Schema
             field[2] = nrows or 0
         elif field[0] == pqjoin._FMD_ROW_GROUPS:
             field[2] = (_STRUCT, [row_group])
-        elif field[0] == 6:  # created_by: these pages are ours, not parquet-cpp's
+        elif field[0] == _FMD_CREATED_BY:  # these pages are ours, not parquet-cpp's
             field[2] = f"mmid version {__version__}".encode()
     if not any(f[0] == pqjoin._FMD_ROW_GROUPS for f in footer):
         raise ValueError("pyarrow's footer template has no row-group list")

@@ -4,10 +4,11 @@ pyarrow encodes and compresses a row group's columns one after another on one th
 file's row groups one after another. To use two cores, each row group is written as a
 complete one-row-group Parquet file in memory (on any thread), and ``JoinedParquetFile``
 appends their column chunks, in order, to one file whose footer lists every row group with
-its offsets moved to where its bytes landed. The result is byte for byte the file one
-``pq.ParquetWriter`` writing the same row groups in the same order would have written (the
-tests compare): the column chunks are the same bytes, and the footer is the one-row-group
-files' footer with the row group list, row count and offsets changed.
+its offsets moved to where its bytes landed. For pieces pyarrow wrote, the result is byte
+for byte the file one ``pq.ParquetWriter`` writing the same row groups in the same order
+would have written (the tests compare): the column chunks are the same bytes, and the
+footer is the one-row-group files' footer with the row group list, row count and offsets
+changed. ``pqint``'s pieces (event and trigger tables) are joined the same way.
 
 The footer is Thrift compact protocol; this module reads it generically (structs, lists,
 integers, binaries) and writes it back field for field, so it only needs to know which

@@ -156,9 +156,11 @@ properties:
     maximum: 22
     default: 1
     description: >
-      zstd level of every Parquet output (events, triggers, IMU, frame tables). At 1 the
-      Parquet encoding costs ~25 ns an event (two writer threads); negative levels are no
-      faster and ~6% larger, higher levels smaller and slower (benchmarks/results/ingest.md).
+      zstd level of every Parquet output (events, triggers, IMU, frame tables). Event and
+      trigger pages are delta-binary-packed (mmid.ingest.pqint); a column chunk whose first
+      page this level shrinks by less than 1% (packed coordinate deltas) has its other pages
+      compressed at the fastest level. Higher levels are smaller and slower
+      (benchmarks/results/ingest.md).
   decode_batch_events:
     type: integer
     minimum: 1
