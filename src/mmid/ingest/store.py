@@ -11,7 +11,7 @@ Parquet encoding and compression run on writer threads shared by all writers of 
 (they release the GIL), so decoding and compression overlap: each row group is encoded on
 its own as a one-row-group file in memory, several at a time, and appended in order to the
 output by ``pqjoin.JoinedParquetFile``. Tables of integer columns (events, triggers) are
-encoded by ``pqint`` (delta-binary-packed pages, zstd), at 60% of pyarrow's CPU; the
+encoded by ``pqint`` (delta-binary-packed pages, zstd), at half pyarrow's CPU; the
 others (IMU) by pyarrow.
 """
 
