@@ -51,7 +51,7 @@ FIRST_PAGE_GAIN, FAST_LEVEL = 0.01, -7
 # parquet.thrift enums and the FileMetaData field of the writer's name
 _FMD_CREATED_BY = 6
 _INT32, _INT64 = 1, 2
-_PLAIN, _RLE, _DELTA_BINARY_PACKED = 0, 3, 5
+_RLE, _DELTA_BINARY_PACKED = 3, 5
 _ZSTD = 6
 _DATA_PAGE = 0
 
@@ -320,11 +320,17 @@ def supports(schema: pa.Schema) -> bool:
 
 @functools.cache
 def _footer_template(schema: pa.Schema) -> tuple[list[list], ...]:
-    """pyarrow's footer for ``schema`` (no rows): the file-level fields our footer repeats."""
+    """pyarrow's footer for ``schema`` (no rows), naming mmid as its writer: the file-level
+    fields our footer repeats."""
     sink = pa.BufferOutputStream()
     # no table written: writing an empty one imports pandas (a fifth of a second)
     pq.ParquetWriter(sink, schema, compression="zstd", use_dictionary=False).close()
     _, footer = pqjoin.split_footer(sink.getvalue().to_pybytes())
+    if not any(f[0] == pqjoin._FMD_ROW_GROUPS for f in footer):
+        raise ValueError("pyarrow's footer template has no row-group list")
+    for field in footer:
+        if field[0] == _FMD_CREATED_BY:  # these pages are ours, not parquet-cpp's
+            field[2] = f"mmid version {__version__}".encode()
     return tuple(footer)
 
 
@@ -371,10 +377,6 @@ def encode_int_row_group(columns: dict[str, list[np.ndarray]], schema: pa.Schema
             field[2] = nrows or 0
         elif field[0] == pqjoin._FMD_ROW_GROUPS:
             field[2] = (_STRUCT, [row_group])
-        elif field[0] == _FMD_CREATED_BY:  # these pages are ours, not parquet-cpp's
-            field[2] = f"mmid version {__version__}".encode()
-    if not any(f[0] == pqjoin._FMD_ROW_GROUPS for f in footer):
-        raise ValueError("pyarrow's footer template has no row-group list")
     tail = _thrift(footer)
     parts += [tail, struct.pack("<I", len(tail)), pqjoin.MAGIC]
     return b"".join(parts)
