@@ -37,7 +37,7 @@ def _zip_layout(path):
 
 def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
     # Stored, the one-pass writer gives zipfile's bytes (so samples stay identical and every
-    # npz reader takes them); deflated, zipfile's layout with ISA-L's stream; and the entry is
+    # npz reader takes them); deflated, zipfile's layout with libdeflate's stream; and the entry is
     # what describe_file computes from the file.
     monkeypatch.setattr(npz, "_BLOCK", 7)  # many blocks per member, a partial last
     rng = np.random.default_rng(3)
@@ -53,16 +53,18 @@ def test_write_sample_bytes_and_entry_match_zipfile(tmp_path, monkeypatch):
         assert entry == describe_file(p, p.name)
         ref = tmp_path / f"ref{len(deflate)}.npz"
         with open(ref, "wb") as f:
-            npz.write_npz(f, arrays, deflate)
+            npz.write_npz(f, arrays)
         if not deflate:
             assert p.read_bytes() == ref.read_bytes()
-        assert _zip_layout(p) == _zip_layout(ref)
+        stored_only = [(n, zipfile.ZIP_STORED if n.removesuffix(".npy") in deflate else c,
+                        *rest) for n, c, *rest in _zip_layout(p)]
+        assert stored_only == _zip_layout(ref)  # the same layout but the method
         with np.load(p) as z:
             for name, a in arrays.items():
                 np.testing.assert_array_equal(z[name], a)
     with zipfile.ZipFile(p) as zf:  # the sparse plane was deflated, not stored
         assert zf.getinfo("voxel.npy").compress_size < zf.getinfo("voxel.npy").file_size / 4
-    for bad, level, match in ((("nope",), 1, "not members"), (("voxel",), 7, "0-3")):
+    for bad, level, match in ((("nope",), 1, "not members"), (("voxel",), 13, "1-12"), (("voxel",), 0, "1-12")):
         with pytest.raises(ValueError, match=match):
             npz.write_sample(tmp_path / "bad.npz", arrays, bad, level)
     assert not (tmp_path / "bad.npz").exists()
@@ -84,24 +86,28 @@ def test_only_floats_change_dtype():
         npz.cast_member("acc", np.ones(3, np.int8), {"acc": "float16"})
 
 
-def test_zip64_fallback_deflates_at_level_0_too():
-    # write_npz (zipfile, zlib) serves samples past 4 GiB: ISA-L's fastest level 0 must still
-    # deflate there (zlib's 0 would store)
-    plane = np.zeros((64, 64), np.float32)
-    buf = io.BytesIO()
-    npz.write_npz(buf, {"voxel": plane}, ["voxel"], 0)
-    with zipfile.ZipFile(buf) as zf:
-        info = zf.getinfo("voxel.npy")
-        assert info.compress_type == zipfile.ZIP_DEFLATED
-        assert info.compress_size < info.file_size / 10
+def test_every_level_deflates_to_the_same_bytes_each_time():
+    rng = np.random.default_rng(5)
+    plane = np.zeros((3, 64, 80), np.float32)
+    plane[rng.random(plane.shape) < 0.07] = 1.5
+    for level in npz.DEFLATE_LEVELS:
+        a = npz.npz_bytes({"voxel": plane}, ["voxel"], level)
+        assert a == npz.npz_bytes({"voxel": plane.copy()}, ["voxel"], level)
+        with zipfile.ZipFile(io.BytesIO(a)) as zf:
+            info = zf.getinfo("voxel.npy")
+            assert info.compress_type == zipfile.ZIP_DEFLATED
+            assert info.compress_size < info.file_size / 4
 
 
 def test_samples_past_the_zip_limit_take_zipfiles_way_in_file_and_memory(tmp_path, monkeypatch):
     monkeypatch.setattr(npz, "_ZIP_SMALL", 16)  # as if the arrays were past 4 GiB
     arrays = {"voxel": np.zeros((4, 8), np.float32), "rgb": np.ones((2, 3, 3), np.uint8)}
-    entry = npz.write_sample(tmp_path / "big.npz", arrays, ["voxel"])
+    with pytest.raises(ConfigError, match="big.npz.*cannot have deflated members"):
+        npz.write_sample(tmp_path / "big.npz", arrays, ["voxel"])
+    assert not (tmp_path / "big.npz").exists()
+    entry = npz.write_sample(tmp_path / "big.npz", arrays)
     data = (tmp_path / "big.npz").read_bytes()
-    assert data == npz.npz_bytes(arrays, ["voxel"])
+    assert data == npz.npz_bytes(arrays)
     assert entry == describe_file(tmp_path / "big.npz", "big.npz")
     with np.load(tmp_path / "big.npz") as z:
         np.testing.assert_array_equal(z["rgb"], arrays["rgb"])

@@ -206,7 +206,7 @@ def test_sample_options_normalise_and_check():
     assert sample_options({"deflate_level": 3}, reprs)["deflate_level"] == 3
     assert sample_options(base, reprs) == base  # idempotent
     for bad, match in (({"deflate": ["nope"]}, "not sample members"),
-                       ({"deflate_level": 4}, "levels 0-3")):
+                       ({"deflate_level": 13}, "levels 1-12"), ({"deflate_level": 0}, "levels 1-12")):
         with pytest.raises(ConfigError, match=match):
             sample_options(bad, reprs)
 

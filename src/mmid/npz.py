@@ -1,17 +1,18 @@
 """The release's sample files: deterministic, numpy-readable .npz, checksummed as written.
 
 A sample file is a zip of ``.npy`` members in a fixed order, with fixed dates and
-attributes, so the same arrays give the same bytes (deflated members: on the same kind of
-CPU, see below). Each member is stored or, where asked, deflated; the file is written in one
-pass that also computes its SHA-256, so a release never reads its largest files back to
-checksum them.
+attributes, so the same arrays give the same bytes. Each member is stored or, where asked,
+deflated; the file is written in one pass that also computes its SHA-256, so a release never
+reads its largest files back to checksum them.
 
-Deflate and CRC-32 are ISA-L's (``isal``): standard zip deflate, which ``numpy.load`` reads
-with the standard library alone, at about 2 GB/s on the representations' mostly-empty
-planes (zlib's level 1 is 6x slower there). The same arrays give the same bytes with the
-pinned isal on one kind of CPU; ISA-L picks its kernels by CPU feature (SSE4.2, AVX2,
-AVX-512), and nothing documents that they choose the same matches, so another machine may
-deflate to other bytes: the arrays, their CRC-32 and what every reader gets are the same.
+Deflate and CRC-32 are libdeflate's (the ``deflate`` package, which bundles its C source):
+standard zip deflate, which ``numpy.load`` reads with the standard library alone. libdeflate's
+output is a function of its input, its level and its version (its author: "no version of
+libdeflate has ever been non-deterministic"); it picks CPU-specific code only for checksums,
+whose value is fixed by their definition. So the pinned ``deflate`` gives the same bytes in
+every process and on every machine. ISA-L, used before, did not: the same member deflated to
+other streams run to run on one CPU. zlib is not an option either: its version is the
+system's, not the lock's (distributions ship zlib-ng's, whose streams differ).
 """
 
 from __future__ import annotations
@@ -20,19 +21,18 @@ import hashlib
 import io
 import struct
 import zipfile
-import zlib
 from collections.abc import Collection
 from pathlib import Path
 
+import deflate as libdeflate
 import numpy as np
-from isal import isal_zlib
 
 from mmid.errors import ConfigError
 from mmid.io import sha256_file
 
 # A fixed zip timestamp (the earliest zip can store) keeps sample files byte-identical.
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-DEFLATE_LEVELS = range(0, 4)  # ISA-L's levels
+DEFLATE_LEVELS = range(1, 13)  # libdeflate's levels (1 fastest, 12 smallest)
 
 
 def _npy_header(arr: np.ndarray) -> bytes:
@@ -48,31 +48,27 @@ def _prepare(arrays: dict[str, np.ndarray], deflate: Collection[str],
     if unknown:
         raise ValueError(f"deflate names {sorted(unknown)}, not members of {list(arrays)}")
     if deflate and level not in DEFLATE_LEVELS:
-        raise ValueError(f"deflate level {level!r} is not one of ISA-L's 0-3")
+        raise ValueError(f"deflate level {level!r} is not one of libdeflate's 1-12")
     return {name: np.ascontiguousarray(a) for name, a in arrays.items()}
 
 
-def write_npz(f, arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
-              level: int = 1) -> None:
-    """Write a numpy-readable .npz through ``zipfile`` to the binary file ``f``: fixed member
-    order, dates and attributes; the members in ``deflate`` deflated by zlib at ``level``
-    (ISA-L's 0-3; 0, which zlib takes as "store", deflates at 1).
+def write_npz(f, arrays: dict[str, np.ndarray]) -> None:
+    """Write a numpy-readable .npz of stored members through ``zipfile`` to the binary file
+    ``f``: fixed member order, dates and attributes.
 
-    The reference layout ``write_sample`` reproduces for stored members, and its way for
-    samples past zip's 4 GiB (zip64), which that one-pass writer does not write.
+    The reference layout ``write_sample`` reproduces, and its way for samples past zip's
+    4 GiB (zip64), which that one-pass writer does not write. Nothing is deflated here:
+    zipfile deflates with the system's zlib, whose bytes the lock does not pin.
     """
-    arrays = _prepare(arrays, deflate, level)
+    arrays = _prepare(arrays, (), 1)
     with zipfile.ZipFile(f, "w", allowZip64=True) as zf:
         for name, arr in arrays.items():
             info = zipfile.ZipInfo(f"{name}.npy", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED if name in deflate else zipfile.ZIP_STORED
+            info.compress_type = zipfile.ZIP_STORED
             info.create_system = 3
             info.external_attr = 0o644 << 16
             header = _npy_header(arr)
             info.file_size = len(header) + arr.nbytes
-            # a per-member level is only reachable through ZipInfo (public from Python 3.13);
-            # zlib's level 0 stores, where ISA-L's deflates fastest: its level 1 stands in
-            info._compresslevel = max(level, 1) if name in deflate else None
             with zf.open(info, "w") as m:
                 m.write(header)
                 if arr.nbytes:
@@ -96,6 +92,12 @@ def _needs_zip64(arrays: dict[str, np.ndarray]) -> bool:
     return sum(a.nbytes for a in arrays.values()) > _ZIP_SMALL
 
 
+def _refuse_deflated_zip64(path, deflate: Collection[str]) -> None:
+    if deflate:
+        raise ConfigError(f"{path}: a sample past zip's 4 GiB cannot have deflated members "
+                          f"({sorted(deflate)}); set export.deflate: [] to store them")
+
+
 def _dos_date_time(dt: tuple[int, ...]) -> tuple[int, int]:
     return ((dt[0] - 1980) << 9 | dt[1] << 5 | dt[2], dt[3] << 11 | dt[4] << 5 | dt[5] // 2)
 
@@ -111,15 +113,15 @@ def _blocks(data: memoryview):
 
 
 def _deflated(header: bytes, data: memoryview, level: int) -> tuple[int, list[bytes]]:
-    """CRC-32 and the raw deflate stream of one member (its .npy header, then its data)."""
-    comp = isal_zlib.compressobj(level, zlib.DEFLATED, -15)
-    crc = isal_zlib.crc32(header)
-    out = [comp.compress(header)]
-    for block in _blocks(data):
-        crc = isal_zlib.crc32(block, crc)
-        out.append(comp.compress(block))
-    out.append(comp.flush())
-    return crc, out
+    """CRC-32 and the raw deflate stream of one member (its .npy header, then its data).
+
+    libdeflate takes a whole buffer, not a stream: the member is copied once behind its
+    header (a few MB; deflating it costs more than the copy).
+    """
+    member = bytearray(len(header) + len(data))
+    member[:len(header)] = header
+    member[len(header):] = data
+    return libdeflate.crc32(member), [libdeflate.deflate_compress(member, level)]
 
 
 def _write_zip(f, arrays: dict[str, np.ndarray], deflate: Collection[str], level: int,
@@ -143,7 +145,7 @@ def _write_zip(f, arrays: dict[str, np.ndarray], deflate: Collection[str], level
             stored = sum(len(p) for p in pieces)
         else:  # the CRC goes in the header before the data: a pass of its own
             method, stored = zipfile.ZIP_STORED, size
-            crc = isal_zlib.crc32(data, isal_zlib.crc32(header))
+            crc = libdeflate.crc32(data, libdeflate.crc32(header))
             pieces = [header, *_blocks(data)]
         fname = f"{name}.npy".encode("ascii")
         local = _LOCAL_HEADER.pack(b"PK\x03\x04", _ZIP_VERSION, 0, 0, method, time_, date, crc,
@@ -168,13 +170,16 @@ def write_sample(path: Path, arrays: dict[str, np.ndarray], deflate: Collection[
     One pass: each member's CRC-32 first, as its header needs it (deflated members are
     compressed into memory on the way), then SHA-256 and the write block by block, so the
     sample is never read back: at the EVK4's resolution, reading and hashing 34 MB again was
-    a third of export. Samples past zip's 4 GiB go through ``write_npz`` and are hashed after.
+    a third of export. Samples past zip's 4 GiB go through ``write_npz`` and are hashed after;
+    they are stored whole (deflating one is refused with ConfigError, before anything is
+    written).
     """
     arrays = _prepare(arrays, deflate, level)
     members = {name: f"{a.dtype}{list(a.shape)}" for name, a in arrays.items()}
     if _needs_zip64(arrays):
+        _refuse_deflated_zip64(path, deflate)
         with open(path, "wb") as f:
-            write_npz(f, arrays, deflate, level)
+            write_npz(f, arrays)
         return {"size": path.stat().st_size, "sha256": sha256_file(path), "members": members}
     sha = hashlib.sha256()
     with open(path, "wb", buffering=0) as f:
@@ -188,7 +193,8 @@ def npz_bytes(arrays: dict[str, np.ndarray], deflate: Collection[str] = (),
     arrays = _prepare(arrays, deflate, level)
     buf = io.BytesIO()
     if _needs_zip64(arrays):
-        write_npz(buf, arrays, deflate, level)
+        _refuse_deflated_zip64("<in memory>", deflate)
+        write_npz(buf, arrays)
     else:
         _write_zip(buf, arrays, deflate, level, hashlib.sha256())
     return buf.getvalue()

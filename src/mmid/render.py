@@ -119,7 +119,7 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     if level is None:  # normalised away (nothing deflated): options passed on again
         level = SAMPLE_DEFAULTS["deflate_level"]
     if isinstance(level, bool) or not isinstance(level, int) or level not in DEFLATE_LEVELS:
-        raise ConfigError(f"export.deflate_level: {level!r} is not one of ISA-L's levels 0-3")
+        raise ConfigError(f"export.deflate_level: {level!r} is not one of libdeflate's levels 1-12")
     for name, want in opts["dtypes"].items():
         if name not in have:
             raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
@@ -153,7 +153,7 @@ class SampleWriter:
                    for name, a in members.items()}
         name = f"{i:06d}.npz"
         self.entries[name] = write_sample(self.cam_dir / name, members, self.opts["deflate"],
-                                          self.opts["deflate_level"] or 0)
+                                          self.opts["deflate_level"] or 1)
 
 
 def _stored_convention(name: str, dtype: str) -> str:

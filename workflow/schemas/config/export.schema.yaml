@@ -55,10 +55,12 @@ properties:
       stored. [] stores every member raw. Names of members a file does not hold are ignored.
   deflate_level:
     type: integer
-    minimum: 0
-    maximum: 3
+    minimum: 1
+    maximum: 12
     default: 1
-    description: ISA-L deflate level (0 fastest, 3 smallest) of the deflated members.
+    description: >
+      libdeflate level (1 fastest, 12 smallest) of the deflated members. The bytes are a
+      function of the arrays, the level and the pinned libdeflate (the `deflate` package).
   events_row_group:
     type: integer
     minimum: 1024
