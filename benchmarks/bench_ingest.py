@@ -86,7 +86,7 @@ def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
     from rosbags.rosbag2 import StoragePlugin
     from rosbags.rosbag2 import Writer as Writer2
 
-    from mmid.rosmsgs import typestore
+    from mmid.formats.rosmsgs import typestore
 
     rng = np.random.default_rng(seed)
     spec = {
@@ -141,10 +141,10 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
     from rosbags.highlevel import AnyReader  # noqa: F401
 
     import mmid.ingest.report  # noqa: F401
+    from mmid.formats.rosmsgs import typestore
     from mmid.ingest import decoders as dec
     from mmid.ingest import store
     from mmid.ingest.pipeline import default_options
-    from mmid.rosmsgs import typestore
 
     typestore(False)
     typestore(True)
@@ -164,7 +164,7 @@ def _child(mode: str, bag: str, out: str, limit: int) -> None:
         bagio._locate_records(np.zeros(8, np.uint8), np.zeros(1, np.uint32), one, one)
         pipeline._repeats_within(np.zeros(8, np.uint8), one, one, 16)
     try:
-        from mmid.ingest import pqint
+        from mmid.formats import pqint
     except ImportError:  # an older tree, written through pyarrow
         pqint = None
     if pqint is not None:
@@ -246,7 +246,7 @@ def _generic(bag: Path, limit: int) -> int:
     """rosbags' generic deserializer, then numpy columns from the objects (first messages)."""
     from rosbags.highlevel import AnyReader
 
-    from mmid.rosmsgs import typestore
+    from mmid.formats.rosmsgs import typestore
 
     ros2 = bag.suffix != ".bag"
     n = 0

@@ -43,7 +43,7 @@ STAGES = ("synth", "ingest", "sync", "calibrate", "reproject", "render", "export
 
 def _stage(name: str, d: str, spec: dict, config: dict) -> None:
     """Run one stage (in a child process)."""
-    from mmid.io import limit_threads, setup_logging
+    from mmid.runtime import limit_threads, setup_logging
 
     setup_logging(Path(d) / "logs" / f"{name}.log")
     limit_threads(1)  # as the workflow's single-threaded rules run
@@ -167,7 +167,7 @@ def full_res_sample_ms(d: Path, n: int = 15) -> dict:
     import numpy as np
 
     from mmid.dataset import read_npz
-    from mmid.npz import npz_bytes
+    from mmid.formats.npz import npz_bytes
 
     out = {}
     for cam, (w, h) in {"evk4": (1280, 720), "davis": (346, 260)}.items():

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mmid.formats.rosmsgs import typestore
 from mmid.rig import load_rig
-from mmid.rosmsgs import typestore
 from mmid.synth import messages as msgs
 from mmid.synth import recording as recmod
 from mmid.synth.writer import write_bag

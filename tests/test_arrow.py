@@ -1,4 +1,4 @@
-"""mmid.arrow: numpy <-> Arrow for the pipeline's columns, the same as pyarrow's, no pandas."""
+"""mmid.formats.arrow: numpy <-> Arrow for the pipeline's columns, the same as pyarrow's, no pandas."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from mmid import arrow
+from mmid.formats import arrow
 
 
 def test_columns_round_trip_as_pyarrow_converts_them(tmp_path):
@@ -68,7 +68,7 @@ def test_no_pandas_is_imported(tmp_path):
     code = f"""
 import sys
 import numpy as np, pyarrow.parquet as pq
-from mmid import arrow
+from mmid.formats import arrow
 t = arrow.table({{"t": np.arange(5), "f": arrow.strings(["a"] * 5)}})
 pq.write_table(t, {str(tmp_path / "a.parquet")!r})
 arrow.to_numpy(arrow.read_parquet({str(tmp_path / "a.parquet")!r}, ["t"]).column("t"))

@@ -15,7 +15,7 @@ from test_export_fixtures import make_intermediates
 from mmid.dataset import open_release, read_npz
 from mmid.errors import ReleaseError
 from mmid.export import export_recording
-from mmid.npz import npz_bytes
+from mmid.formats.npz import npz_bytes
 from mmid.release import build_release
 
 

@@ -19,7 +19,7 @@ from mmid.export import (
     normalize_polarity,
     raw_digest,
 )
-from mmid.io import read_json
+from mmid.formats.files import read_json
 
 
 def _to_ref(t, clock):

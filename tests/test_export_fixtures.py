@@ -10,7 +10,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mmid.io import sha256_file
+from mmid.formats.files import sha256_file
 from mmid.render import SampleWriter, open_aligned, sample_members, sample_options
 
 CAM_SIZE = {"davis": (20, 16), "evk4": (24, 18)}  # (W, H), tiny stand-ins for speed

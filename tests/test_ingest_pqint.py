@@ -10,8 +10,8 @@ import pyarrow.parquet as pq
 import pytest
 import zstandard
 
-from mmid.ingest import pqint, pqjoin
-from mmid.ingest.pqjoin import JoinedParquetFile
+from mmid.formats import pqint, pqjoin
+from mmid.formats.pqjoin import JoinedParquetFile
 from mmid.ingest.store import EVENT_SCHEMA, TRIGGER_SCHEMA
 
 RNG = np.random.default_rng(7)
@@ -85,7 +85,7 @@ def test_short_buffer_is_refused():
 
 
 def test_page_header_is_the_thrift_struct():
-    from mmid.ingest.pqjoin import _I32, _STRUCT
+    from mmid.formats.pqjoin import _I32, _STRUCT
 
     for n, raw, packed in [(0, 0, 0), (1, 2, 3), (65536, 123_456, 99_999), (2**31 - 1, 1, 2**30)]:
         fields = [[1, _I32, 0], [2, _I32, raw], [3, _I32, packed],

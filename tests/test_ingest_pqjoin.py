@@ -7,7 +7,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from mmid.ingest.pqjoin import JoinedParquetFile
+from mmid.formats.pqjoin import JoinedParquetFile
 from mmid.ingest.store import EVENT_SCHEMA, IMU_SCHEMA, encode_row_group, parquet_options
 
 

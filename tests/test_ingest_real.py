@@ -11,9 +11,9 @@ from rosbags.highlevel import AnyReader
 from test_ingest_util import REAL, evt3_reference
 
 from mmid.cli import main
+from mmid.formats.rosmsgs import typestore
 from mmid.ingest import inspect_bag, run_ingest
 from mmid.ingest.decoders import parse_packet
-from mmid.rosmsgs import typestore
 
 pytestmark = pytest.mark.skipif(not REAL.is_dir(), reason="real recordings not present")
 

@@ -280,8 +280,8 @@ def test_inspect_reports_span_rates_and_plan(tmp_path):
 def test_ros1_fast_path_reads_what_rosbags_reads(tmp_path, compression):
     from rosbags.highlevel import AnyReader
 
+    from mmid.formats.rosmsgs import typestore
     from mmid.ingest.bagio import open_bag
-    from mmid.rosmsgs import typestore
 
     bag, _ = rig_bag(tmp_path / "rig.bag", "ros1", split_imu=True, compression=compression)
     with open_bag(bag) as b, AnyReader([bag], default_typestore=typestore(False)) as r:

@@ -8,11 +8,11 @@ from rosbags.highlevel import AnyReader
 from test_ingest_util import event_array, imu, store, write_bag
 
 from mmid.errors import BagError
+from mmid.formats.rosmsgs import typestore
 from mmid.ingest import run_ingest
 from mmid.ingest.bagio import Bag, MessageRun, open_bag
 from mmid.ingest.pipeline import DUPLICATE_MEMORY, EventHandler, RecentMessages
 from mmid.ingest.store import SortedWriter
-from mmid.rosmsgs import typestore
 
 DVS = ("/dvs/events", "dvs_msgs/msg/EventArray")
 EVK4 = ("/prophesee/camera/cd_events_buffer", "prophesee_event_msgs/msg/EventArray")

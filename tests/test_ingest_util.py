@@ -12,7 +12,7 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
-from mmid.rosmsgs import typestore
+from mmid.formats.rosmsgs import typestore
 
 REAL = Path(__file__).resolve().parents[1] / ".." / "shared" / "data" / "real"
 

@@ -1,4 +1,4 @@
-"""mmid.io's frame-stack helpers: NpyOut writes what numpy reads; NpyRows reads it back."""
+"""mmid.formats.npy: NpyOut writes what numpy reads; NpyRows reads it back."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from mmid.errors import MmidError
-from mmid.io import NpyOut, NpyRows
+from mmid.formats.npy import NpyOut, NpyRows
 
 
 def test_npy_out_and_rows_round_trip_into_a_reused_buffer(tmp_path):

@@ -1,4 +1,4 @@
-"""mmid.npz: sample files are zipfile's layout, numpy-readable, and checksummed as written."""
+"""mmid.formats.npz: sample files are zipfile's layout, numpy-readable, and checksummed as written."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import zipfile
 import numpy as np
 import pytest
 
-from mmid import npz
 from mmid.errors import ConfigError
 from mmid.export import describe_file
+from mmid.formats import npz
 
 LAYOUTS = ((), ("a",), ("a", "b"))  # every member stored, one deflated, all deflated
 

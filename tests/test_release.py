@@ -14,7 +14,7 @@ from test_export_fixtures import make_intermediates
 
 from mmid.cli import main as mmid_main
 from mmid.export import export_recording
-from mmid.io import read_json
+from mmid.formats.files import read_json
 from mmid.release import SPLITS, assign_splits, build_release, verify_release
 
 RECS = {"rec_a": 0, "rec_b": 1, "rec_c": 2}

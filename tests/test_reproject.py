@@ -226,7 +226,7 @@ def test_run_reproject_writes_the_aligned_layout(tmp_path):
     calib = tmp_path / "calibration.json"
     from test_reproject_scene import RIG, SIZES
 
-    from mmid.io import write_json
+    from mmid.formats.files import write_json
 
     cams = {}
     for name in ("d435i_color", "d435i_depth", "davis", "evk4"):

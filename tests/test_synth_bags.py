@@ -12,8 +12,8 @@ import yaml
 from rosbags.highlevel import AnyReader
 
 from mmid import cli
+from mmid.formats.rosmsgs import typestore
 from mmid.rig import CameraModel, load_rig
-from mmid.rosmsgs import typestore
 from mmid.synth import make_arrays, run_synth
 from mmid.synth import messages as msgs
 

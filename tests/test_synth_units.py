@@ -10,8 +10,8 @@ import yaml
 
 from mmid import cli
 from mmid.errors import ConfigError
+from mmid.formats.rosmsgs import typestore
 from mmid.rig import load_rig
-from mmid.rosmsgs import typestore
 from mmid.synth import events as ev
 from mmid.synth import messages as msgs
 from mmid.synth import scene as sc

@@ -35,9 +35,11 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import arrow, drawing
+from mmid import drawing
 from mmid.errors import CalibrationError, ConfigError, MmidError
-from mmid.io import Progress, read_json, write_json
+from mmid.formats import arrow
+from mmid.formats.files import read_json, write_json
+from mmid.progress import Progress
 from mmid.reproject import DepthReprojector, RgbReprojector
 from mmid.rig import (
     CameraModel,

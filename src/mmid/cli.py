@@ -32,7 +32,7 @@ STAGE_MODULES = (
 
 def _config_command(args: argparse.Namespace) -> int:
     from mmid.config import load_config, load_sequences
-    from mmid.io import dumps_json
+    from mmid.formats.files import dumps_json
 
     cfg = load_config(args.config)
     rows = load_sequences(args.sequences or cfg["sequences"])

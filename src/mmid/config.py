@@ -16,7 +16,7 @@ import jsonschema
 import yaml
 
 from mmid.errors import ConfigError
-from mmid.io import dumps_json
+from mmid.formats.files import dumps_json
 
 PROJECT_ROOT = Path(__file__).resolve().parents[2]
 SCHEMA_DIR = PROJECT_ROOT / "workflow" / "schemas"

@@ -13,7 +13,7 @@ import cv2
 import numpy as np
 
 from mmid.errors import MmidError
-from mmid.io import atomic_path
+from mmid.formats.files import atomic_path
 
 BLACK = (0, 0, 0)
 GAP_PX = 4

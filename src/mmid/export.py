@@ -28,9 +28,10 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mmid import arrow
 from mmid.errors import ReleaseError
-from mmid.io import Progress, atomic_path, dumps_json, read_json, sha256_file, write_json
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, dumps_json, read_json, sha256_file, write_json
+from mmid.progress import Progress
 from mmid.render import SAMPLE_DEFAULTS, sample_options
 from mmid.represent import REPRESENTATIONS
 

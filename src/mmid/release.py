@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import __version__, arrow
+from mmid import __version__
 from mmid.errors import ReleaseError
 from mmid.export import (
     EVENT_SCHEMA,
@@ -31,7 +31,8 @@ from mmid.export import (
     describe_file,
     sha256_file,
 )
-from mmid.io import atomic_path, dumps_json, read_json
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, dumps_json, read_json
 
 log = logging.getLogger(__name__)
 

@@ -11,7 +11,7 @@ Windows are half-open, ``[t_end - L, t_end)``, ``t_end`` the sample's depth time
 clock (``mmid.sync.sample_times``), ``L`` the configured length or one depth period (the median
 step of ``t_ref``). Windows of consecutive samples may overlap or leave gaps.
 
-Outputs, ``out_dir/{cam}/``: the sample files themselves, ``{i:06d}.npz`` (mmid.npz), each
+Outputs, ``out_dir/{cam}/``: the sample files themselves, ``{i:06d}.npz`` (mmid.formats.npz), each
 holding the sample's reprojected arrays (read from reproject's ``aligned/{cam}/``) and its
 representations (dtypes in docs/ARCHITECTURE.md), as the export options ask; ``files.json``
 (size, sha256 and members of each, computed while writing); ``meta.json`` (window,
@@ -30,11 +30,14 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import arrow, drawing
+from mmid import drawing
 from mmid import represent as R
 from mmid.errors import BagError, ConfigError, MmidError, SyncError
-from mmid.io import NpyRows, Progress, atomic_path, read_json, sha256_file, write_json
-from mmid.npz import DEFLATE_LEVELS, cast_member, check_cast, write_sample
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, read_json, sha256_file, write_json
+from mmid.formats.npy import NpyRows
+from mmid.formats.npz import DEFLATE_LEVELS, cast_member, check_cast, write_sample
+from mmid.progress import Progress
 
 log = logging.getLogger(__name__)
 

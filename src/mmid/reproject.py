@@ -24,9 +24,12 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import _zbuffer, arrow
+from mmid import _zbuffer
 from mmid.errors import ConfigError, MmidError
-from mmid.io import NpyOut, NpyRows, Progress, atomic_path, read_json, write_json
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, read_json, write_json
+from mmid.formats.npy import NpyOut, NpyRows
+from mmid.progress import Progress
 from mmid.rig import CameraModel, invert_transform
 
 log = logging.getLogger(__name__)

@@ -47,9 +47,10 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid import arrow
 from mmid.errors import SyncError
-from mmid.io import Progress, atomic_path, dumps_json, read_json
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, dumps_json, read_json
+from mmid.progress import Progress
 
 log = logging.getLogger(__name__)
 

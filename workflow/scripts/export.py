@@ -1,5 +1,5 @@
 """Thin wrapper of the export and publish rules: the snakemake object to mmid.export."""
-from mmid.io import limit_threads, setup_logging
+from mmid.runtime import limit_threads, setup_logging
 
 setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
 limit_threads(snakemake.threads)  # noqa: F821
@@ -7,7 +7,7 @@ limit_threads(snakemake.threads)  # noqa: F821
 from pathlib import Path  # noqa: E402
 
 from mmid.export import export_recording, publish_recording  # noqa: E402
-from mmid.io import write_json  # noqa: E402
+from mmid.formats.files import write_json  # noqa: E402
 
 sm = snakemake  # noqa: F821
 if sm.rule == "publish":

@@ -1,5 +1,5 @@
 """Thin wrapper of the release rules: the snakemake object to mmid.release."""
-from mmid.io import limit_threads, setup_logging
+from mmid.runtime import limit_threads, setup_logging
 
 setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
 limit_threads(snakemake.threads)  # noqa: F821
@@ -7,7 +7,7 @@ limit_threads(snakemake.threads)  # noqa: F821
 import shutil  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-from mmid.io import atomic_path  # noqa: E402
+from mmid.formats.files import atomic_path  # noqa: E402
 from mmid.release import build_release, stats_figure  # noqa: E402
 
 sm = snakemake  # noqa: F821

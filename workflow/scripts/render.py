@@ -1,5 +1,5 @@
 """Thin wrapper of the render rule: the snakemake object to mmid.render.run_render."""
-from mmid.io import limit_threads, setup_logging
+from mmid.runtime import limit_threads, setup_logging
 
 setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
 limit_threads(snakemake.threads)  # noqa: F821

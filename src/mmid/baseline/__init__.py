@@ -45,7 +45,7 @@ from mmid.baseline.metrics import mean_metrics, metric_names
 from mmid.baseline.tables import metrics_csv, tables_md
 from mmid.baseline.train import LOSS_NAMES, evaluate, predict_depth, train_model
 from mmid.errors import ConfigError, ReleaseError
-from mmid.io import atomic_path, dumps_json
+from mmid.formats.files import atomic_path, dumps_json
 
 __all__ = ["baseline_options", "run_baseline", "run_baseline_on", "add_cli"]
 

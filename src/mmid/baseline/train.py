@@ -27,7 +27,8 @@ import torch
 from mmid.baseline.data import depth_from_output
 from mmid.baseline.metrics import depth_metrics, mean_metrics
 from mmid.baseline.model import CycleGAN
-from mmid.io import Progress, atomic_path, dumps_json
+from mmid.formats.files import atomic_path, dumps_json
+from mmid.progress import Progress
 
 log = logging.getLogger(__name__)
 

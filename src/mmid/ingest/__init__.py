@@ -53,7 +53,7 @@ def _options_from(args: argparse.Namespace) -> dict:
 
 
 def _cmd_inspect(args: argparse.Namespace) -> int:
-    from mmid.io import dumps_json
+    from mmid.formats.files import dumps_json
 
     summary = inspect_bag(Path(args.bag), _options_from(args))
     print(dumps_json(summary) if args.json else format_inspect(summary))

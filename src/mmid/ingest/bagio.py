@@ -33,7 +33,7 @@ from rosbags.rosbag1 import ReaderError as ReaderError1
 from rosbags.rosbag1.reader import IndexData, decompressors
 
 from mmid.errors import BagError
-from mmid.rosmsgs import typestore
+from mmid.formats.rosmsgs import typestore
 
 log = logging.getLogger(__name__)
 

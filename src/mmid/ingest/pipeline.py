@@ -2,7 +2,7 @@
 
 Handlers stream: events are decoded in batches of consecutive messages and handed to the
 sorting Parquet writer, frames are written one at a time into a ``.npy`` sized from the topic's
-message count (``mmid.io.NpyOut``), IMU samples are sorted and written in chunks. Every repair
+message count (``mmid.formats.npy.NpyOut``), IMU samples are sorted and written in chunks. Every repair
 is counted by a ``Repairs`` record that ends up in report.json.
 
 ROS 1 bags are read as runs (``bagio.MessageRun``: a chunk's consecutive messages of one
@@ -25,8 +25,11 @@ import numpy as np
 import pyarrow.parquet as pq
 import yaml
 
-from mmid import arrow
 from mmid.errors import BagError
+from mmid.formats import arrow
+from mmid.formats.files import atomic_path, write_json
+from mmid.formats.npy import NpyOut
+from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES
 from mmid.ingest import decoders as dec
 from mmid.ingest.bagio import Bag, MessageRun, open_bag
 from mmid.ingest.report import Repairs, rate_hz
@@ -48,8 +51,7 @@ from mmid.ingest.streams import (
     plan_streams,
     resolve_ambiguous,
 )
-from mmid.io import NpyOut, Progress, atomic_path, write_json
-from mmid.rosmsgs import EVENT_ARRAY_TYPES
+from mmid.progress import Progress
 
 log = logging.getLogger(__name__)
 

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmid.io import atomic_path
+from mmid.formats.files import atomic_path
 
 
 def event_rates(ingest_dir: Path, bins: int = 500) -> dict[str, tuple[np.ndarray, np.ndarray]]:

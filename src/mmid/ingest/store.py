@@ -28,10 +28,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mmid import arrow
 from mmid.errors import BagError
-from mmid.ingest import pqint
-from mmid.ingest.pqjoin import JoinedParquetFile
+from mmid.formats import arrow, pqint
+from mmid.formats.pqjoin import JoinedParquetFile
 
 # Decoded columns never hold nulls; required (non-nullable) fields spare the writer the
 # definition levels, which cost a third of its time.

@@ -16,7 +16,7 @@ import re
 from dataclasses import dataclass, field
 
 from mmid.errors import BagError
-from mmid.rosmsgs import EVENT_ARRAY_TYPES, EVENT_PACKET_TYPES
+from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES, EVENT_PACKET_TYPES
 
 KINDS = ("events", "frames", "imu", "imu_split", "camera_info", "depth_units")
 

@@ -12,8 +12,8 @@ import struct
 
 import numpy as np
 
+from mmid.formats.rosmsgs import typestore
 from mmid.rig import CameraModel
-from mmid.rosmsgs import typestore
 
 CDR_LE = b"\x00\x01\x00\x00"
 

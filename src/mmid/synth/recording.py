@@ -10,7 +10,7 @@ import numpy as np
 from scipy import ndimage
 
 from mmid.errors import ConfigError
-from mmid.io import Progress
+from mmid.progress import Progress
 from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
 from mmid.synth.clocks import Clock, draw_clocks

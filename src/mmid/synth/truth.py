@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmid.io import atomic_path, dumps_json
+from mmid.formats.files import atomic_path, dumps_json
 from mmid.rig import Rig
 from mmid.synth.recording import CAMERAS, SynthRecording
 

@@ -35,9 +35,9 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
 from mmid.errors import ConfigError
-from mmid.io import Progress
+from mmid.formats.rosmsgs import typestore
+from mmid.progress import Progress
 from mmid.rig import CameraModel
-from mmid.rosmsgs import typestore
 from mmid.synth import messages as msgs
 from mmid.synth.clocks import record_times_ns
 from mmid.synth.recording import EventStream, FrameStream, ImuStream, SynthRecording

@@ -28,7 +28,7 @@ import deflate as libdeflate
 import numpy as np
 
 from mmid.errors import ConfigError
-from mmid.io import sha256_file
+from mmid.formats.files import sha256_file
 
 # A fixed zip timestamp (the earliest zip can store) keeps sample files byte-identical.
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)

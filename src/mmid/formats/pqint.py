@@ -37,8 +37,8 @@ import pyarrow.parquet as pq
 import zstandard
 
 from mmid import __version__
-from mmid.ingest import pqjoin
-from mmid.ingest.pqjoin import _BINARY, _I32, _I64, _LIST, _STRUCT, _TRUE
+from mmid.formats import pqjoin
+from mmid.formats.pqjoin import _BINARY, _I32, _I64, _LIST, _STRUCT, _TRUE
 
 # rows per data page: a multiple of the 128-value delta block, ~100 KB of packed 12-bit
 # coordinates; larger pages cost nothing in reading and amortise the per-page zstd call
