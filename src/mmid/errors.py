@@ -1,11 +1,51 @@
-"""Errors the pipeline raises for bad input: each names the file, topic or row at fault."""
+"""Errors mmid raises for bad input: each names the file, topic or row at fault.
+
+Two axes, so a caller can catch either:
+- the **stage** that failed (``ConfigError``, ``BagError``, ``SyncError``, ``CalibrationError``,
+  ``ReprojectError``, ``RenderError``, ``ReleaseError``), as before;
+- the **kind** of failure (``BadInput``, ``Unsupported``, ``QualityGateFailed``,
+  ``Incomplete``, ``ChecksumMismatch``, ``MissingDependency``).
+
+The concrete classes are both, e.g. ``BagCorrupt(BagError, BadInput)``. Code decides on
+the class, never on the message text; the message is for the person reading the log.
+"""
+
+from __future__ import annotations
 
 
 class MmidError(Exception):
     """Base class: a stage could not do its job, and says why."""
 
 
-class ConfigError(MmidError):
+# --- kinds of failure -------------------------------------------------------------------
+
+class BadInput(MmidError):
+    """An input file, row or value is malformed, corrupt or out of range."""
+
+
+class Unsupported(MmidError):
+    """The input is well formed but in a layout, type or encoding mmid does not read."""
+
+
+class QualityGateFailed(MmidError):
+    """The evidence was too weak for a result to be trusted (weak sync, refused calibration)."""
+
+
+class Incomplete(MmidError):
+    """Something that must be there is missing (a file, a stream, a member, a split)."""
+
+
+class ChecksumMismatch(MmidError):
+    """A file's bytes are not the ones its checksum records."""
+
+
+class MissingDependency(MmidError):
+    """A command needs an optional extra that is not installed (names the extra)."""
+
+
+# --- stages -------------------------------------------------------------------------------
+
+class ConfigError(BadInput):
     """config.yaml or sequences.tsv is invalid (names the key or the row)."""
 
 
@@ -14,12 +54,70 @@ class BagError(MmidError):
 
 
 class SyncError(MmidError):
-    """Clock synchronization found too little evidence (names the recording and the figure)."""
+    """Clock synchronization could not map a clock (names the recording and the figure)."""
 
 
 class CalibrationError(MmidError):
     """Extrinsic refinement failed or was refused."""
 
 
+class ReprojectError(MmidError):
+    """Depth or colour could not be reprojected into an event camera."""
+
+
+class RenderError(MmidError):
+    """Event representations could not be rendered into samples."""
+
+
 class ReleaseError(MmidError):
     """A release is incomplete or does not verify."""
+
+
+# --- stage x kind -------------------------------------------------------------------------
+
+class BagCorrupt(BagError, BadInput):
+    """A bag, topic or message cannot be decoded: truncated, damaged, inconsistent."""
+
+
+class BagUnsupported(BagError, Unsupported):
+    """A bag's container, message type or encoding is one mmid does not read."""
+
+
+class BagIncomplete(BagError, Incomplete):
+    """A stream the recording needs is missing or empty."""
+
+
+class SyncEvidenceWeak(SyncError, QualityGateFailed):
+    """The clock evidence failed the quality gate (names the figures that failed)."""
+
+
+class SyncInputError(SyncError, BadInput):
+    """The ingested streams cannot be synchronized as they are (e.g. a clock jump)."""
+
+
+class CalibrationRefused(CalibrationError, QualityGateFailed):
+    """The visual alignment did not improve on, or strayed too far from, the rig's prior."""
+
+
+class CalibrationInputError(CalibrationError, BadInput):
+    """The calibration's inputs (rig file, frames, events) cannot be used as they are."""
+
+
+class ReprojectInputError(ReprojectError, BadInput):
+    """The depth, colour or camera inputs of reprojection cannot be used as they are."""
+
+
+class RenderInputError(RenderError, BadInput):
+    """The events or windows given to render cannot be used as they are."""
+
+
+class ReleaseIncomplete(ReleaseError, Incomplete):
+    """A release lacks a file, split, recording or member it should hold."""
+
+
+class ReleaseCorrupt(ReleaseError, BadInput):
+    """A release file is there but malformed (a damaged sample, a bad manifest)."""
+
+
+class ReleaseChecksumMismatch(ReleaseError, ChecksumMismatch):
+    """A release file does not match SHA256SUMS."""

@@ -17,7 +17,7 @@ from mmid.rig import CameraModel, load_rig
 from mmid.synth import make_arrays, run_synth
 from mmid.synth import messages as msgs
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 RIG = ROOT / "calibration" / "rig.yaml"
 
 TINY = {

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers.ingest_bags import event_array, imu, store, write_bag
 from rosbags.highlevel import AnyReader
-from test_ingest_util import event_array, imu, store, write_bag
 
 from mmid.errors import BagError
 from mmid.formats.rosmsgs import typestore

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_ingest_util import (
+from helpers.ingest_bags import (
     camera_info,
     event_array,
     evt3_encode,

@@ -9,7 +9,7 @@ meets which target, measured (benchmarks/results/sync.md has the table):
   the gyro norm): 1 ms anywhere in 20 s recordings at tiny resolution, the drift to 30-50 ppm
   (stated). The 5 ppm needs about 120 s (met on five seeds of a slow walk down the corridor
   in benchmarks/bench_sync.py --synth-evk4 120, too slow to render here; the in-test
-  generator's 120 s recordings test it in tests/test_sync_accuracy.py).
+  generator's 120 s recordings test it in tests/sync/test_sync_accuracy.py).
 The DAVIS needs only the IMUs, so its long recordings are built from the synth's own pieces
 with make_arrays' random streams (a test checks that they equal make_arrays' IMU streams);
 the EVK4 needs rendered events, so it gets whole make_arrays recordings at tiny scales.
@@ -30,7 +30,7 @@ from mmid.synth.imu import simulate_imu
 from mmid.synth.recording import _sensor_grid, true_extrinsics
 from mmid.synth.trajectory import make_trajectory
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SEEDS = (1, 2, 3, 4, 5)
 TINY = {"d435i_color": 0.05, "d435i_depth": 0.05, "davis": 0.25, "evk4": 0.0625}
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_reproject_scene import boundary_mask, camera, pose, render, write_ingest
+from helpers.scene import boundary_mask, camera, pose, render, write_ingest
 
 from mmid import _zbuffer
 from mmid.errors import MmidError

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
-from test_sync_accuracy import T0_US, make_recording, mid_error_us
+from helpers.sync_recordings import T0_US, make_recording, mid_error_us
 
 from mmid.cli import main as cli_main
 from mmid.errors import SyncError

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 import yaml
-from test_export_fixtures import make_intermediates
+from helpers.export_intermediates import make_intermediates
 
 from mmid.cli import main as mmid_main
 from mmid.export import export_recording

@@ -13,7 +13,7 @@ from mmid.ingest import run_ingest
 from mmid.sync import load_sync, run_sync, sample_times
 from mmid.synth import run_synth
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_synthetic_bag_to_sync(tmp_path: Path) -> None:

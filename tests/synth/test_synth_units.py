@@ -21,7 +21,7 @@ from mmid.synth.scene import box_rects, make_scene, render
 from mmid.synth.spec import DEFAULTS, resolve_spec
 from mmid.synth.trajectory import Angle, Trajectory, make_trajectory
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _schema_defaults(s: dict) -> object:

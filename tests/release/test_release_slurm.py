@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 import yaml
-from test_release_workflow import HARNESS, _setup
+from helpers.release_harness import HARNESS, _setup
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 PROFILE = ROOT / "profiles" / "slurm"
 
 

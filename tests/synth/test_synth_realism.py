@@ -13,7 +13,7 @@ from mmid.synth.recording import true_extrinsics
 from mmid.synth.scene import render
 from mmid.synth.spec import DEFAULTS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SCALE = {"d435i_color": 0.05, "d435i_depth": 0.05, "davis": 0.25, "evk4": 0.05}
 
 

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from helpers.ingest_bags import REAL, evt3_reference
 from rosbags.highlevel import AnyReader
-from test_ingest_util import REAL, evt3_reference
 
 from mmid.cli import main
 from mmid.formats.rosmsgs import typestore

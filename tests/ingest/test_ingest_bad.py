@@ -7,7 +7,7 @@ import shutil
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_ingest_util import event_array, evt3_encode, image, packet, store, write_bag
+from helpers.ingest_bags import event_array, evt3_encode, image, packet, store, write_bag
 
 from mmid.errors import BagError
 from mmid.ingest import run_ingest

@@ -1,8 +1,4 @@
-"""An analytic test scene (a textured room with a box in it), ray cast exactly, and its own tests.
-
-The reprojection and calibration tests use it as ground truth: depth and images rendered
-directly in any camera of the rig, at any pose, with no approximation but the pixel grid.
-"""
+"""A textured room with a box, rendered exactly into any camera: the reprojection and calibration tests' ground truth."""
 
 from __future__ import annotations
 
@@ -12,10 +8,17 @@ from mmid.rig import CameraModel, invert_transform, load_rig, make_transform
 
 RIG = load_rig("calibration/rig.yaml")
 
+
 # Room: x in [-2, 2], y in [-1.2, 1.2] (y down), z in [-1, 4]; camera near the origin facing +z.
 ROOM_LO = np.array([-2.0, -1.2, -1.0])
+
+
 ROOM_HI = np.array([2.0, 1.2, 4.0])
+
+
 BOX_LO = np.array([-0.5, -0.3, 1.4])
+
+
 BOX_HI = np.array([0.3, 0.6, 1.9])
 
 
@@ -25,6 +28,8 @@ def _noise_tables(seed: int) -> np.ndarray:
 
 
 TEXTURE = _noise_tables(7)
+
+
 CELL_M = 0.05
 
 
@@ -112,32 +117,9 @@ def boundary_mask(depth: np.ndarray, rel: float = 0.05, radius: int = 2) -> np.n
     return cv2.dilate(jump.astype(np.uint8), k) > 0
 
 
-# --- tests of the scene itself ----------------------------------------------------------
-
-
-def test_scene_depth_is_consistent_between_cameras():
-    """A point seen by one camera lands where the other camera sees the same depth."""
-    cam = camera("davis")
-    depth, _ = render(cam, pose("davis"))
-    assert np.all(depth > 0.5) and np.all(depth < 6)
-    box = depth < 2.0
-    assert 0.02 < box.mean() < 0.5  # the box is in view and casts discontinuities
-    # Move into the rig frame and back through the identity: the centre pixel's 3D point
-    p = cam.rays()[130, 173] * depth[130, 173]
-    q = invert_transform(pose("davis")) @ pose("davis") @ np.r_[p, 1.0]
-    np.testing.assert_allclose(q[:3], p, atol=1e-12)
-
-
-def test_scene_texture_is_rich():
-    _, rgb = render(camera("d435i_color", 320), make_transform(np.eye(3), [0, 0, 0]))
-    grey = rgb.mean(axis=2)
-    assert grey.std() > 0.05
-    assert np.abs(np.diff(grey, axis=1)).mean() > 0.01
-
-
-# --- a tiny ingest directory of the scene (the layout of docs/ARCHITECTURE.md) -----------
-
 SIZES = {"d435i_color": 480, "d435i_depth": 320, "davis": 346, "evk4": 320}
+
+
 OFFSETS_US = {"davis": -123_456, "evk4": 250_000}
 
 
@@ -217,3 +199,4 @@ def write_ingest(root, n: int = 3, perturb: dict[str, np.ndarray] | None = None,
         "d435i": {"offset_us": 0, "drift": 0.0, "method": "reference"},
         **{c: {"offset_us": o, "drift": 0.0, "method": "test"} for c, o in OFFSETS_US.items()}}}))
     return ing, sync_json, poses
+

@@ -10,7 +10,7 @@ import zlib
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_export_fixtures import make_intermediates
+from helpers.export_intermediates import make_intermediates
 
 from mmid.dataset import open_release, read_npz
 from mmid.errors import ReleaseError

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_ingest_util import event_array, evt3_encode, evt3_reference, packet, store
+from helpers.ingest_bags import event_array, evt3_encode, evt3_reference, packet, store
 
 from mmid.ingest import decoders as dec
 

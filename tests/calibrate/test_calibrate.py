@@ -6,7 +6,7 @@ import logging
 
 import numpy as np
 import pytest
-from test_reproject_scene import RIG, SIZES, camera, pose, render
+from helpers.scene import RIG, SIZES, camera, pose, render
 
 from mmid.calibrate import (
     Geometry,

@@ -10,7 +10,7 @@ import zipfile
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from test_export_fixtures import CLOCKS, make_intermediates
+from helpers.export_intermediates import CLOCKS, make_intermediates
 
 from mmid.errors import ReleaseError
 from mmid.export import (

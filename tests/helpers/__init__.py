@@ -1,0 +1,5 @@
+"""Code the tests share: recordings, scenes and harnesses built with known content.
+
+Imported as ``helpers.<module>`` (pytest's ``pythonpath`` holds ``tests/``); pytest fixtures
+that several folders use live in ``tests/conftest.py``.
+"""
