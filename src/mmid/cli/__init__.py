@@ -1,9 +1,10 @@
 """mmid: each stage of the dataset pipeline as a command (the workflow runs the same code).
 
-Each subcommand is defined next to its stage.
-
-Every stage module exposes ``add_cli(subparsers)``, which registers its subcommand(s) and sets
-``func`` to a callable taking the parsed arguments and returning an exit code.
+Each stage's commands are in ``mmid.cli.<stage>``: ``add_cli(subparsers)`` registers them and
+sets ``func`` to a callable taking the parsed arguments and returning an exit code. Those
+modules import only the standard library at import time and their stage when the command
+runs, so ``mmid --help`` works on the base install (numpy and pyarrow) and a command whose
+extra is missing says which one to install.
 """
 
 from __future__ import annotations
@@ -14,20 +15,20 @@ import logging
 import sys
 
 from mmid import __version__
-from mmid.errors import MmidError
+from mmid.errors import MissingDependency, MmidError
 
 # Modules that contribute subcommands, in the order `mmid --help` lists them.
-STAGE_MODULES = (
-    "mmid.synth",
-    "mmid.ingest",
-    "mmid.sync",
-    "mmid.calibrate",
-    "mmid.reproject",
-    "mmid.render",
-    "mmid.export",
-    "mmid.release",
-    "mmid.baseline",
-)
+STAGE_MODULES = tuple(f"mmid.cli.{stage}" for stage in (
+    "synth", "ingest", "sync", "calibrate", "reproject", "render", "export", "release",
+    "baseline"))
+
+# The extra that brings each third-party module a command may import.
+EXTRA_OF = {
+    "torch": "baseline",
+    **{m: "pipeline" for m in (
+        "rosbags", "mcap", "cv2", "scipy", "snakemake", "zstandard", "numba", "llvmlite",
+        "yaml", "jsonschema", "matplotlib", "threadpoolctl", "isal", "deflate", "lz4")},
+}
 
 
 def _config_command(args: argparse.Namespace) -> int:
@@ -54,16 +55,18 @@ def build_parser() -> argparse.ArgumentParser:
     cfg.add_argument("--show", action="store_true", help="print the resolved config, defaults in")
     cfg.set_defaults(func=_config_command)
     for name in STAGE_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:
-                raise
-            continue
-        add_cli = getattr(module, "add_cli", None)
-        if add_cli is not None:
-            add_cli(sub)
+        importlib.import_module(name).add_cli(sub)
     return parser
+
+
+def missing_dependency(exc: ModuleNotFoundError, command: str) -> MissingDependency:
+    """The typed error for a command whose optional extra is not installed."""
+    top = (exc.name or "").split(".")[0]
+    extra = EXTRA_OF.get(top)
+    if extra is None:
+        raise exc
+    return MissingDependency(f"mmid {command} needs the '{extra}' extra (module {top!r} is "
+                             f"not installed): pip install 'mmid[{extra}]'")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -75,7 +78,10 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        return int(args.func(args) or 0)
+        try:
+            return int(args.func(args) or 0)
+        except ModuleNotFoundError as exc:
+            raise missing_dependency(exc, args.command) from exc
     except MmidError as exc:
         print(f"mmid {args.command}: error: {exc}", file=sys.stderr)
         return 1
