@@ -1,0 +1,77 @@
+"""The ingest directory (``work/{rec}/ingest/``): what ingest writes and every later stage reads.
+
+One place for its file names, so writer and readers cannot drift apart:
+
+- ``events/{cam}.parquet``: events, columns ``t`` (int64 µs, the camera's own clock), ``x``,
+  ``y``, ``p``; ``events/{cam}_trigger.parquet`` the camera's trigger pulses;
+  ``events/{cam}.json`` the stream's metadata and ``events/{cam}.index.npy`` its time index.
+- ``imu/{device}_imu.parquet``: IMU samples (``t`` in the device's clock, ``t_record``).
+- ``frames/{stream}.npy``: the stack of frames ``(N, ...)``; ``frames/{stream}.parquet`` their
+  ``index``, ``t`` (sensor clock) and ``t_record``.
+- ``camera_info/{stream}.json``: the driver's camera_info, where the bag had one.
+- ``report.json``: the ingest report (counts, repairs, layouts found).
+
+Streams: ``d435i_color``, ``d435i_depth`` and ``davis`` frames; ``davis`` and ``evk4`` events;
+``d435i_imu`` and ``davis_imu``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+EVENTS, IMU, FRAMES, CAMERA_INFO = "events", "imu", "frames", "camera_info"
+REPORT = "report.json"
+
+
+@dataclass(frozen=True)
+class IngestLayout:
+    """The paths of one recording's ingest directory ``root``."""
+
+    root: Path
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "root", Path(self.root))
+
+    @property
+    def events_dir(self) -> Path:
+        return self.root / EVENTS
+
+    def events(self, cam: str) -> Path:
+        return self.root / EVENTS / f"{cam}.parquet"
+
+    def triggers(self, cam: str) -> Path:
+        return self.root / EVENTS / f"{cam}_trigger.parquet"
+
+    def event_meta(self, cam: str) -> Path:
+        return self.root / EVENTS / f"{cam}.json"
+
+    def event_index(self, cam: str) -> Path:
+        return self.root / EVENTS / f"{cam}.index.npy"
+
+    @property
+    def imu_dir(self) -> Path:
+        return self.root / IMU
+
+    def imu(self, name: str) -> Path:
+        """IMU table of ``name`` (``d435i_imu`` or ``davis_imu``)."""
+        return self.root / IMU / f"{name}.parquet"
+
+    @property
+    def frames_dir(self) -> Path:
+        return self.root / FRAMES
+
+    def frames(self, stream: str) -> Path:
+        """The frame stack ``(N, ...)`` of ``stream``."""
+        return self.root / FRAMES / f"{stream}.npy"
+
+    def frame_index(self, stream: str) -> Path:
+        """The frames' ``index``, ``t`` and ``t_record`` of ``stream``."""
+        return self.root / FRAMES / f"{stream}.parquet"
+
+    def camera_info(self, stream: str) -> Path:
+        return self.root / CAMERA_INFO / f"{stream}.json"
+
+    @property
+    def report(self) -> Path:
+        return self.root / REPORT
