@@ -1,4 +1,4 @@
-# The release's settings. Validated at start-up against workflow/schemas/ (unknown keys are
+# The release's settings. Validated at start-up against src/mmid/schemas/ (unknown keys are
 # errors); every setting left out takes the default its schema gives (`mmid config --show`
 # prints the whole resolved configuration).
 version: "0.1.0"

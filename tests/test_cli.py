@@ -3,8 +3,9 @@
 import subprocess
 import sys
 
+from helpers import ROOT as PROJECT_ROOT
+
 from mmid.cli import build_parser, main
-from mmid.config import PROJECT_ROOT
 
 
 def test_help_lists_stage_commands():

@@ -4,10 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from mmid.config import PROJECT_ROOT, config_hash, load_config, load_sequences
+from mmid.config import SCHEMA_DIR, config_hash, load_config, load_sequences
 from mmid.errors import ConfigError
 
 HEADER = "id\tsource\tenvironment\tlighting\tseed\tnotes\n"
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_defaults_are_filled_in():
@@ -15,12 +17,12 @@ def test_defaults_are_filled_in():
     assert cfg["version"] == "0.1.0"
     assert cfg["cameras"] == ["davis", "evk4"]
     # every stage section exists after validation, even when the file leaves it out
-    for section in (PROJECT_ROOT / "workflow/schemas/config").glob("*.schema.yaml"):
+    for section in Path(SCHEMA_DIR, "config").glob("*.schema.yaml"):
         assert section.name.removesuffix(".schema.yaml") in cfg
 
 
 def test_shipped_config_is_valid():
-    cfg = load_config(PROJECT_ROOT / "config.yaml")
+    cfg = load_config(ROOT / "config.yaml")
     assert cfg["sequences"] == "sequences.tsv"
 
 
@@ -47,7 +49,7 @@ def _sheet(tmp_path: Path, body: str) -> Path:
 
 
 def test_shipped_sheet_is_valid():
-    rows = load_sequences(PROJECT_ROOT / "sequences.tsv")
+    rows = load_sequences(ROOT / "sequences.tsv")
     assert len(rows) >= 3
     assert {r["environment"] for r in rows.values()} == {"corridor", "classroom", "office"}
 
@@ -95,7 +97,7 @@ def test_section_schema_with_dialect_line_still_gets_defaults(tmp_path):
     import shutil
 
     schemas = tmp_path / "schemas"
-    shutil.copytree(PROJECT_ROOT / "workflow/schemas", schemas)
+    shutil.copytree(Path(SCHEMA_DIR), schemas)
     (schemas / "config/zz.schema.yaml").write_text(
         '$schema: "https://json-schema.org/draft/2020-12/schema"\n'
         "type: object\nadditionalProperties: false\n"

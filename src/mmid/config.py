@@ -1,7 +1,10 @@
 """Configuration and sequence sheet: loaded, validated against JSON Schema, defaults filled in.
 
-The schemas live in ``workflow/schemas/``: ``config.schema.yaml`` for the top level and one
-``config/<section>.schema.yaml`` per stage, merged here so that each stage owns its section.
+The schemas ship inside the package (``mmid/schemas/``, read with ``importlib.resources``, so
+an installed mmid validates outside a checkout): ``config.schema.yaml`` for the top level and
+one ``config/<section>.schema.yaml`` per stage, merged here so that each stage owns its
+section; ``sequences.schema.yaml`` for the sheet. The workflow validates through this module,
+against the same files.
 """
 
 from __future__ import annotations
@@ -9,6 +12,8 @@ from __future__ import annotations
 import copy
 import csv
 import hashlib
+from importlib import resources
+from importlib.resources.abc import Traversable
 from pathlib import Path
 from typing import Any
 
@@ -18,23 +23,28 @@ import yaml
 from mmid.errors import ConfigError
 from mmid.formats.files import dumps_json
 
-PROJECT_ROOT = Path(__file__).resolve().parents[2]
-SCHEMA_DIR = PROJECT_ROOT / "workflow" / "schemas"
+SCHEMA_DIR: Traversable = resources.files("mmid") / "schemas"
 
 _INT_COLUMNS = ("seed", "davis_offset_us", "evk4_offset_us")
 
 
-def _load_yaml(path: Path) -> Any:
+def _load_yaml(path: Path | Traversable) -> Any:
     try:
         return yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: cannot read: {exc}") from exc
 
 
-def config_schema(schema_dir: Path = SCHEMA_DIR) -> dict:
+def section_schema(section: str, schema_dir: Path | Traversable = SCHEMA_DIR) -> dict:
+    """The schema of one config section (``ingest``, ``baseline``, ...) as the file has it."""
+    return _load_yaml(schema_dir / "config" / f"{section}.schema.yaml")
+
+
+def config_schema(schema_dir: Path | Traversable = SCHEMA_DIR) -> dict:
     """The full config schema: the top level plus every stage's section schema."""
     schema = _load_yaml(schema_dir / "config.schema.yaml")
-    for section in sorted((schema_dir / "config").glob("*.schema.yaml")):
+    sections = [p for p in (schema_dir / "config").iterdir() if p.name.endswith(".schema.yaml")]
+    for section in sorted(sections, key=lambda p: p.name):
         name = section.name.removesuffix(".schema.yaml")
         sub = _load_yaml(section)
         # A nested $schema makes jsonschema validate the section with a plain validator of that
@@ -85,7 +95,8 @@ def validate(instance: dict, schema: dict, what: str) -> dict:
     return data
 
 
-def load_config(config: dict | str | Path | None = None, schema_dir: Path = SCHEMA_DIR) -> dict:
+def load_config(config: dict | str | Path | None = None,
+                schema_dir: Path | Traversable = SCHEMA_DIR) -> dict:
     """Validate a config (a dict, or a YAML path; None = all defaults) and fill in defaults."""
     what = "config"
     if config is None:
@@ -114,7 +125,7 @@ def synth_format(row: dict) -> str:
 
 
 def load_sequences(path: str | Path, root: str | Path | None = None,
-                   schema_dir: Path = SCHEMA_DIR) -> dict[str, dict]:
+                   schema_dir: Path | Traversable = SCHEMA_DIR) -> dict[str, dict]:
     """Read and validate the sequence sheet; returns id -> row (ordered as in the sheet).
 
     Errors name the sheet, the line and the recording id: duplicate ids, unknown columns or

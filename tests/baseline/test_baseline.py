@@ -10,12 +10,12 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 import yaml
+from helpers import ROOT as PROJECT_ROOT
 
 from mmid.baseline import baseline_options, run_baseline, run_baseline_on
 from mmid.baseline.data import MODALITIES, fit_scaling, to_chw
 from mmid.baseline.model import CycleGAN, ImagePool, NLayerDiscriminator, ResnetGenerator
 from mmid.cli import main as mmid_main
-from mmid.config import PROJECT_ROOT
 from mmid.errors import ConfigError, ReleaseError
 
 W, H = 32, 24

@@ -226,7 +226,7 @@ def test_compressed_images(tmp_path):
     depth = np.arange(80, dtype=np.uint16).reshape(8, 10) * 300
     png = cv2.imencode(".png", rgb[:, :, ::-1])[1].ravel()  # OpenCV encodes BGR
     dpng = np.concatenate([np.zeros(12, np.uint8), cv2.imencode(".png", depth)[1].ravel()])
-    from test_ingest_util import header
+    from helpers.ingest_bags import header
 
     msgs = [("/camera/color/image_raw/compressed", "sensor_msgs/msg/CompressedImage", 1,
              CI(header=header(ts, 5), format="rgb8; png compressed bgr8", data=png)),

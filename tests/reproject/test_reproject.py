@@ -7,7 +7,6 @@ import pyarrow.parquet as pq
 import pytest
 from helpers.scene import boundary_mask, camera, pose, render, write_ingest
 
-from mmid import _zbuffer
 from mmid.errors import MmidError
 from mmid.reproject import (
     DepthReprojector,
@@ -17,6 +16,7 @@ from mmid.reproject import (
     reproject_rgb,
     run_reproject,
 )
+from mmid.reproject import kernels as _zbuffer
 from mmid.rig import invert_transform, make_transform, rotation_from_rpy_deg
 
 WORLD = make_transform(rotation_from_rpy_deg([3.0, 5.0, 2.0]), [0.1, 0.05, 0.2])
@@ -224,7 +224,7 @@ def test_rgb_refuses_what_remap_would_not_sample_into_its_buffer():
 def test_run_reproject_writes_the_aligned_layout(tmp_path):
     ing, sync_json, poses = write_ingest(tmp_path / "rec", n=2)
     calib = tmp_path / "calibration.json"
-    from test_reproject_scene import RIG, SIZES
+    from helpers.scene import RIG, SIZES
 
     from mmid.formats.files import write_json
 

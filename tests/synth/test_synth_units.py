@@ -31,7 +31,7 @@ def _schema_defaults(s: dict) -> object:
 
 
 def test_schema_defaults_are_the_code_defaults():
-    schema = yaml.safe_load((ROOT / "workflow/schemas/config/synth.schema.yaml").read_text())
+    schema = yaml.safe_load((ROOT / "src/mmid/schemas/config/synth.schema.yaml").read_text())
     assert _schema_defaults(schema) == DEFAULTS
 
 

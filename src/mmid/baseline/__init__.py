@@ -16,7 +16,6 @@ on val, evaluates it on test and writes ``out_dir`` in one atomic move:
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import csv
 import hashlib
@@ -47,7 +46,7 @@ from mmid.baseline.train import LOSS_NAMES, evaluate, predict_depth, train_model
 from mmid.errors import ConfigError, ReleaseError
 from mmid.formats.files import atomic_path, dumps_json
 
-__all__ = ["baseline_options", "run_baseline", "run_baseline_on", "add_cli"]
+__all__ = ["baseline_options", "config_section", "run_baseline", "run_baseline_on"]
 
 log = logging.getLogger(__name__)
 
@@ -56,9 +55,9 @@ DEFAULT_CAMERAS = ["davis", "evk4"]
 
 def baseline_options(section: dict | None = None) -> dict:
     """The ``baseline`` config section validated against its schema, defaults filled in."""
-    from mmid.config import SCHEMA_DIR, _load_yaml, validate
+    from mmid.config import section_schema, validate
 
-    schema = _load_yaml(SCHEMA_DIR / "config" / "baseline.schema.yaml")
+    schema = section_schema("baseline")
     return validate(section or {}, schema, "config baseline")
 
 
@@ -231,33 +230,20 @@ def run_baseline(release_dir: Path, out_dir: Path, options: dict) -> dict:
                            data=f"release {release_dir.name}")
 
 
-def _cli(args: argparse.Namespace) -> int:
+def config_section(path: str | Path | None) -> dict:
+    """The baseline settings of a YAML file: a whole config.yaml (its baseline section, its
+    cameras) or the section alone; ``{}`` without a file."""
     section: dict = {}
-    if args.config:
+    if path:
         try:
-            raw = yaml.safe_load(Path(args.config).read_text()) or {}
+            raw = yaml.safe_load(Path(path).read_text()) or {}
         except (OSError, yaml.YAMLError) as exc:
-            raise ConfigError(f"{args.config}: cannot read: {exc}") from exc
+            raise ConfigError(f"{path}: cannot read: {exc}") from exc
         if not isinstance(raw, dict):
-            raise ConfigError(f"{args.config}: the config must be a mapping")
+            raise ConfigError(f"{path}: the config must be a mapping")
         # A whole config.yaml (its baseline section, its cameras) or the section alone.
         whole = "baseline" in raw or "version" in raw or "sequences" in raw
         section = dict(raw.get("baseline") or {}) if whole else raw
         if whole and raw.get("cameras") and not section.get("cameras"):
             section["cameras"] = raw["cameras"]
-    result = run_baseline(Path(args.release_dir), Path(args.out_dir), section)
-    all_rows = [r for r in result["metrics"] if r["recording"] == "all"]
-    for r in all_rows:
-        print(f"{r['camera']}/{r['modality']}: rmse {r['rmse']:.4f} ssim {r['ssim']:.4f} "
-              f"delta1 {r['delta1']:.3f} abs_rel {r['abs_rel']:.3f}")
-    return 0
-
-
-def add_cli(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("baseline", help="train and evaluate the CycleGAN baseline",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("release_dir", metavar="RELEASE_DIR", help="the release, release/<version>")
-    p.add_argument("out_dir", metavar="OUT_DIR", help="where the baseline folder goes")
-    p.add_argument("--config", help="YAML: a config.yaml (its baseline section) or the section")
-    p.set_defaults(func=_cli)
-
+    return section

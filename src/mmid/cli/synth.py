@@ -1,3 +1,35 @@
-"""The `mmid synth` command (interim: still registered by the stage itself)."""
+"""The ``mmid synth`` command: synthetic recordings of the rig with ground truth."""
 
-from mmid.synth import add_cli  # noqa: F401
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _cli(args: argparse.Namespace) -> int:
+    from mmid.synth import config_section, run_synth
+
+    spec = dict(config_section(args.config))
+    spec.update({"id": args.id, "seed": args.seed, "environment": args.environment,
+                 "lighting": args.lighting, "bag_format": args.format})
+    if args.duration is not None:
+        spec["duration_s"] = args.duration
+    out = Path(args.out_dir)
+    run_synth(spec, Path(args.rig), out / "bag", out / "truth.npz", out / "truth.json")
+    return 0
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("synth", help="synthesise a recording of the rig with ground truth",
+                              description="Synthetic recordings of the rig with ground truth.")
+    p.add_argument("--id", required=True, help="recording id (names the ROS 1 bag file)")
+    p.add_argument("--seed", type=int, required=True)
+    # checked (and named in the error) when the spec is resolved: the lists live in mmid.synth
+    p.add_argument("--environment", default="corridor", help="corridor, office, ... (default corridor)")
+    p.add_argument("--lighting", default="bright", help="bright, dim, ... (default bright)")
+    p.add_argument("--format", default="ros1", help="bag format: ros1, ... (default ros1)")
+    p.add_argument("--config", type=Path, help="config.yaml whose 'synth' section to use")
+    p.add_argument("--rig", default="calibration/rig.yaml", help="rig description")
+    p.add_argument("--duration", type=float, help="override duration_s")
+    p.add_argument("out_dir", help="writes OUT_DIR/bag/, OUT_DIR/truth.npz, OUT_DIR/truth.json")
+    p.set_defaults(func=_cli)

@@ -28,6 +28,7 @@ import yaml
 from mmid.errors import BagError
 from mmid.formats import arrow
 from mmid.formats.files import atomic_path, write_json
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut
 from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES
 from mmid.ingest import decoders as dec
@@ -65,7 +66,8 @@ def _section_schema() -> dict:
     from mmid.config import SCHEMA_DIR
 
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # the C loader: ~50x faster
-    schema = yaml.load((SCHEMA_DIR / "config" / "ingest.schema.yaml").read_text(), Loader=loader)
+    schema = yaml.load((SCHEMA_DIR / "config" / "ingest.schema.yaml").read_text(),
+                       Loader=loader)
     schema.setdefault("type", "object")
     return schema
 
@@ -136,7 +138,7 @@ class EventHandler:
         common = {"window_us": opts["sort_window_us"], "row_group_rows": opts["row_group_rows"],
                   "late_policy": self.policies["late_events"], "executor": executor,
                   "zstd_level": opts["zstd_level"]}
-        self.writer = SortedWriter(out / "events" / f"{name}.parquet", EVENT_SCHEMA,
+        self.writer = SortedWriter(IngestLayout(out).events(name), EVENT_SCHEMA,
                                    what=f"{name} events", index_step_us=opts["index_step_us"],
                                    **common)
         self.triggers: SortedWriter | None = None
@@ -333,7 +335,7 @@ class EventHandler:
         self.writer.add(cols, self._row_where)
         if trig is not None and len(trig["t"]):
             if self.triggers is None:
-                self.triggers = SortedWriter(self.out / "events" / f"{self.name}_trigger.parquet",
+                self.triggers = SortedWriter(IngestLayout(self.out).triggers(self.name),
                                              TRIGGER_SCHEMA, what=f"{self.name} triggers",
                                              **self._trigger_common)
             self.triggers.add(trig, lambda _row: self._batch_where())
@@ -389,8 +391,8 @@ class EventHandler:
                 "t0_us": stats["t0_us"], "t1_us": stats["t1_us"],
                 "index_step_us": self.opts["index_step_us"], "topic": self.topic,
                 "msgtype": self.msgtype, "encoding": self.encoding or "event_array"}
-        write_json(self.out / "events" / f"{self.name}.json", meta)
-        save_npy(self.out / "events" / f"{self.name}.index.npy", w.index())
+        write_json(IngestLayout(self.out).event_meta(self.name), meta)
+        save_npy(IngestLayout(self.out).event_index(self.name), w.index())
         info = {"kind": "events", "topic": self.topic, "msgtype": self.msgtype,
                 "encoding": meta["encoding"], "messages": self.messages,
                 "empty_messages": self.empty_messages, "width": self.width,
@@ -471,7 +473,7 @@ class FrameHandler:
                  opts: dict, repairs: Repairs) -> None:
         self.name, self.topic, self.msgtype, self.capacity = name, topic, msgtype, count
         self.bag, self.out, self.opts, self.repairs = bag, out, opts, repairs
-        self.path = out / "frames" / f"{name}.npy"
+        self.path = IngestLayout(out).frames(name)
         self.out_npy: NpyOut | None = None
         self.t: list[int] = []
         self.t_rec: list[int] = []
@@ -519,7 +521,7 @@ class FrameHandler:
                              "t_record": np.asarray(self.t_rec, dtype=np.int64)[order]},
                             FRAME_SCHEMA)
         if n:
-            pq.write_table(table, self.out / "frames" / f"{self.name}.parquet",
+            pq.write_table(table, IngestLayout(self.out).frame_index(self.name),
                            **parquet_options(FRAME_SCHEMA, self.opts["zstd_level"]))
         return {"kind": "frames", "topic": self.topic, "msgtype": self.msgtype, "count": n,
                 "shape": shape, "dtype": dtype,
@@ -557,7 +559,7 @@ class ImuHandler:
         self.repairs, self.opts = repairs, opts
         self.rows: list[tuple] = []
         self.first_i = 0
-        self.writer = SortedWriter(out / "imu" / f"{name}.parquet", IMU_SCHEMA,
+        self.writer = SortedWriter(IngestLayout(out).imu(name), IMU_SCHEMA,
                                    window_us=opts["sort_window_us"],
                                    row_group_rows=opts["row_group_rows"],
                                    late_policy=opts["policies"]["late_events"],
@@ -633,7 +635,7 @@ class SplitImuHandler:
         for c in ("ax", "ay", "az"):
             g[c] = np.interp(tg, ta, a[c])
         table = arrow.table(g, IMU_SCHEMA)
-        pq.write_table(table, self.out / "imu" / f"{self.name}.parquet",
+        pq.write_table(table, IngestLayout(self.out).imu(self.name),
                        **parquet_options(IMU_SCHEMA, self.opts["zstd_level"]))
         n = len(g["t"])
         t0 = int(g["t"][0]) if n else None
@@ -675,7 +677,7 @@ def run_ingest(bag: Path, out_dir: Path, options: dict) -> dict:
     with open_bag(Path(bag)) as b, atomic_path(out_dir) as tmp:
         tmp.mkdir(parents=True)
         report = _ingest(b, tmp, opts)
-        write_json(tmp / "report.json", report)
+        write_json(IngestLayout(tmp).report, report)
     return report
 
 
@@ -703,7 +705,7 @@ def _ingest(b: Bag, out: Path, opts: dict) -> dict:
                                          repairs)
         for name, pair in plan.imu_split.items():
             h = SplitImuHandler(name, pair, b, out, opts, repairs)
-            (out / "imu").mkdir(parents=True, exist_ok=True)
+            IngestLayout(out).imu_dir.mkdir(parents=True, exist_ok=True)
             for t in pair.values():
                 split[t] = h
         info_topics = {t: n for n, t in plan.camera_info.items()}
@@ -723,7 +725,7 @@ def _ingest(b: Bag, out: Path, opts: dict) -> dict:
     for name, info in infos.items():
         if name in plan.depth_units or name == "d435i_depth":
             info["depth_scale_m"] = depth_units.get(name, opts["depth_scale_m"])
-        write_json(out / "camera_info" / f"{name}.json", info)
+        write_json(IngestLayout(out).camera_info(name), info)
         streams["camera_info"][name] = {"topic": plan.camera_info[name],
                                         "width": info["width"], "height": info["height"]}
     from mmid.ingest.report import build_report

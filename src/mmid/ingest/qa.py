@@ -8,12 +8,13 @@ from pathlib import Path
 import numpy as np
 
 from mmid.formats.files import atomic_path
+from mmid.formats.ingest_layout import IngestLayout
 
 
 def event_rates(ingest_dir: Path, bins: int = 500) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """camera -> (time s since its first event, events/s), from events/{camera}.index.npy."""
     out = {}
-    for meta_path in sorted((Path(ingest_dir) / "events").glob("*.json")):
+    for meta_path in sorted(IngestLayout(ingest_dir).events_dir.glob("*.json")):
         meta = json.loads(meta_path.read_text())
         cam = meta_path.stem
         if not meta["count"]:

@@ -5,7 +5,7 @@ A stream is one of four kinds: ``events`` (an event camera), ``frames`` (an imag
 preference (the drivers' defaults); the first candidate present in the bag is used. An IMU
 may instead come as separate gyro and accel topics (``imu_split``), merged by interpolating
 accel onto the gyro times. The defaults (the drivers' topics) live in the config schema,
-workflow/schemas/config/ingest.schema.yaml. Event topics in the bag that no stream claims become camera streams
+mmid/schemas/config/ingest.schema.yaml. Event topics in the bag that no stream claims become camera streams
 named after their topic, so a bag with no mapping configured still gets all its events out.
 """
 

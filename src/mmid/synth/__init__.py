@@ -18,7 +18,6 @@ A tiny recording for a test takes a second or two::
 
 from __future__ import annotations
 
-import argparse
 import logging
 from pathlib import Path
 
@@ -31,7 +30,7 @@ from mmid.synth.spec import BAG_FORMATS, ENVIRONMENTS, LIGHTINGS, resolve_spec
 from mmid.synth.truth import write_truth
 from mmid.synth.writer import topics_for, write_bag
 
-__all__ = ["SynthRecording", "add_cli", "make_arrays", "resolve_spec", "run_synth"]
+__all__ = ["BAG_FORMATS", "ENVIRONMENTS", "LIGHTINGS", "SynthRecording", "config_section", "make_arrays", "resolve_spec", "run_synth"]
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +50,7 @@ def run_synth(spec: dict, rig_path: Path, bag_dir: Path, truth_npz: Path, truth_
              {c: int(e.t.size) for c, e in rec.events.items()})
 
 
-def _config_section(path: Path | None) -> dict:
+def config_section(path: Path | None) -> dict:
     if path is None:
         return {}
     try:
@@ -62,29 +61,3 @@ def _config_section(path: Path | None) -> dict:
     if not isinstance(section, dict):
         raise ConfigError(f"{path}: key 'synth' must be a mapping")
     return section
-
-
-def _cli(args: argparse.Namespace) -> int:
-    spec = dict(_config_section(args.config))
-    spec.update({"id": args.id, "seed": args.seed, "environment": args.environment,
-                 "lighting": args.lighting, "bag_format": args.format})
-    if args.duration is not None:
-        spec["duration_s"] = args.duration
-    out = Path(args.out_dir)
-    run_synth(spec, Path(args.rig), out / "bag", out / "truth.npz", out / "truth.json")
-    return 0
-
-
-def add_cli(subparsers: argparse._SubParsersAction) -> None:
-    p = subparsers.add_parser("synth", help="synthesise a recording of the rig with ground truth",
-                              description=__doc__.splitlines()[0])
-    p.add_argument("--id", required=True, help="recording id (names the ROS 1 bag file)")
-    p.add_argument("--seed", type=int, required=True)
-    p.add_argument("--environment", choices=ENVIRONMENTS, default="corridor")
-    p.add_argument("--lighting", choices=LIGHTINGS, default="bright")
-    p.add_argument("--format", choices=BAG_FORMATS, default="ros1")
-    p.add_argument("--config", type=Path, help="config.yaml whose 'synth' section to use")
-    p.add_argument("--rig", default="calibration/rig.yaml", help="rig description")
-    p.add_argument("--duration", type=float, help="override duration_s")
-    p.add_argument("out_dir", help="writes OUT_DIR/bag/, OUT_DIR/truth.npz, OUT_DIR/truth.json")
-    p.set_defaults(func=_cli)

@@ -1,6 +1,6 @@
 """The synthetic recording's settings: defaults, merging with a sequence row, checks.
 
-The defaults here are the single source the schema (workflow/schemas/config/synth.schema.yaml)
+The defaults here are the single source the schema (mmid/schemas/config/synth.schema.yaml)
 mirrors; a test keeps the two equal.
 """
 

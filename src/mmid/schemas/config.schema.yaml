@@ -2,7 +2,7 @@ $schema: "https://json-schema.org/draft/2020-12/schema"
 title: mmid release configuration (config.yaml)
 description: >
   Top-level settings of a release. Each stage's section is validated by its own schema in
-  workflow/schemas/config/<section>.schema.yaml, merged in by mmid.config.
+  mmid/schemas/config/<section>.schema.yaml, merged in by mmid.config.
 type: object
 additionalProperties: false
 properties:

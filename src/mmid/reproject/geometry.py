@@ -1,0 +1,50 @@
+"""Per-camera ray geometry the reprojection kernels share: undistorted rays, stored as planes,
+and the radius inside which a camera's distortion model holds. Cached on the camera object."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mmid.rig import CameraModel
+
+
+def max_radius2(cam: CameraModel, margin: float = 1.1) -> float:
+    """Largest squared normalized radius (undistorted) that lands inside ``cam``, times margin².
+
+    Points outside it are dropped before distortion: a polynomial distortion model is only
+    valid inside the field of view and can fold points far outside back into the image.
+    Computed once per camera object: calibration sets up a reprojection per trial pose.
+    """
+    return cam.cached("_max_radius2", lambda: _border_radius2(cam)) * margin * margin
+
+
+def _border_radius2(cam: CameraModel) -> float:
+    if not cam.has_distortion:
+        return float("inf")
+    w, h = cam.width, cam.height
+    xs = np.arange(-1.0, w + 1.0)
+    ys = np.arange(-1.0, h + 1.0)
+    border = np.concatenate([
+        np.stack([xs, np.full_like(xs, -1.0)], 1), np.stack([xs, np.full_like(xs, h)], 1),
+        np.stack([np.full_like(ys, -1.0), ys], 1), np.stack([np.full_like(ys, w), ys], 1)])
+    n = cam.undistort_points(border)
+    return float(np.max(np.sum(n * n, axis=1)))
+
+
+def camera_rays(cam: CameraModel) -> np.ndarray:
+    """(H, W, 2) float32 normalized undistorted coordinates of every pixel centre."""
+    return np.ascontiguousarray(cam.rays()[..., :2], dtype=np.float32)
+
+
+def ray_planes(cam: CameraModel) -> np.ndarray:
+    """(2, H, W) float32 planes of :func:`camera_rays`, the layout the kernels vectorise over.
+
+    Read interleaved, a row's coordinates defeat SIMD loads: the projection loop ran three
+    times slower. Built once per camera object and read-only, like its rays.
+    """
+    def make() -> np.ndarray:
+        planes = np.ascontiguousarray(np.moveaxis(camera_rays(cam), -1, 0))
+        planes.flags.writeable = False
+        return planes
+
+    return cam.cached("_ray_planes", make)
