@@ -121,3 +121,35 @@ def test_raw_recordings_untouched_and_rerun_is_a_no_op(built: Path):
     assert "Nothing to be done" in r.stdout + r.stderr
     after = {p: p.stat().st_mtime_ns for p in bag.rglob("*") if p.is_file()}
     assert before == after
+
+
+# Run in a fresh process: re-deflates every sample file named on stdin from its own arrays,
+# with the members the file deflated and the release's level, and prints the bytes' SHA-256.
+_REDEFLATE = """
+import hashlib, sys, zipfile
+import numpy as np
+from mmid.formats.npz import npz_bytes
+level = int(sys.argv[1])
+for path in sys.stdin.read().split():
+    with zipfile.ZipFile(path) as zf:
+        deflated = [i.filename.removesuffix(".npy") for i in zf.infolist()
+                    if i.compress_type == zipfile.ZIP_DEFLATED]
+    with np.load(path) as z:
+        arrays = {name: z[name] for name in z.files}
+    print(path, hashlib.sha256(npz_bytes(arrays, deflated, level)).hexdigest())
+"""
+
+
+def test_every_sample_deflates_to_its_own_bytes_in_other_processes(built: Path):
+    from mmid.config import load_config
+    from mmid.formats.files import sha256_file
+
+    level = load_config(built / "config.yaml")["export"]["deflate_level"]
+    samples = sorted(str(p) for p in (built / "release/0.0.1-tiny").rglob("samples/*/*.npz"))
+    assert len(samples) > 100
+    runs = [subprocess.run([sys.executable, "-c", _REDEFLATE, str(level)],
+                           input="\n".join(samples), capture_output=True, text=True, check=True)
+            for _ in range(2)]
+    first, second = (dict(line.split() for line in r.stdout.splitlines()) for r in runs)
+    assert first == second
+    assert first == {p: sha256_file(p) for p in samples}  # and the release's own bytes
