@@ -182,7 +182,7 @@ def prepare(impl: str, rep: str, events: tuple[np.ndarray, ...]):
     n = t.size
     if impl in ("mmid", "before"):
         if impl == "mmid":
-            from mmid import represent as R
+            from mmid import render as R
         else:
             import importlib
 
@@ -288,7 +288,8 @@ def measure_stream(n: int) -> dict:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from mmid.render import EventStore, _options, render_camera, run_render
+    from mmid.render import EventStore, render_camera, run_render
+    from mmid.render import render_options as _options
 
     x, y, t, p = make_events(n)
     with tempfile.TemporaryDirectory(prefix="bench_render_") as tmp:

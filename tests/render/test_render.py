@@ -11,9 +11,9 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from mmid import represent as R
+from mmid import render as R
 from mmid.cli import main as cli_main
-from mmid.errors import BagError, ConfigError, MmidError
+from mmid.errors import ConfigError, MmidError, RenderInputError
 from mmid.export import describe_file
 from mmid.render import run_render, sample_options
 
@@ -165,7 +165,7 @@ def test_bad_event_names_file_and_row_and_leaves_nothing(tmp_path):
     x, y, t, p = random_events(rng, 50, 0, 5_000, ties=False)
     x[37] = W  # outside the sensor
     ingest, sync = write_ingest(tmp_path, {"evk4": (x, y, t, p)}, 1000 + 1000 * np.arange(4))
-    with pytest.raises(BagError, match=r"evk4\.parquet row 37: x=9"):
+    with pytest.raises(RenderInputError, match=r"evk4\.parquet row 37: x=9"):
         run_render(ingest, sync, None, tmp_path / "render", tmp_path / "qa", {}, ["evk4"])
     assert not (tmp_path / "render").exists() and not (tmp_path / "qa").exists()
     assert not list(tmp_path.glob(".render*"))

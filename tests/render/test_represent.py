@@ -7,8 +7,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from mmid import represent as R
-from mmid.errors import BagError, ConfigError
+from mmid import render as R
+from mmid.errors import ConfigError, RenderInputError
+from mmid.render import representations
 
 CONVENTIONS = ("u8", "pm1", "bool", "i64")
 
@@ -143,13 +144,13 @@ def test_voxel_grid_is_e2vid(ev, bins):
 def test_voxel_grid_on_threads_is_bit_identical(ev, bins, threads):
     x, y, t, p, on, width, height, t_start, t_end = ev
     inside = (t >= t_start) & (t < t_end)
-    old = R.PARALLEL_MIN_EVENTS
-    R.PARALLEL_MIN_EVENTS = 1  # every window goes to the threads
+    old = representations.PARALLEL_MIN_EVENTS
+    representations.PARALLEL_MIN_EVENTS = 1  # every window goes to the threads
     try:
         got = R.voxel_grid(x, y, t, p, width, height, t_start, t_end, bins=bins,
                            threads=threads)
     finally:
-        R.PARALLEL_MIN_EVENTS = old
+        representations.PARALLEL_MIN_EVENTS = old
     if not inside.any():
         assert not got.any()
         return
@@ -159,7 +160,7 @@ def test_voxel_grid_on_threads_is_bit_identical(ev, bins, threads):
 
 @pytest.mark.parametrize("where", [10, 400, 900])
 def test_voxel_grid_on_threads_names_the_first_bad_event(where, monkeypatch):
-    monkeypatch.setattr(R, "PARALLEL_MIN_EVENTS", 1)
+    monkeypatch.setattr(representations, "PARALLEL_MIN_EVENTS", 1)
     n = 1000
     x = np.zeros(n, np.uint16)
     t = np.arange(n, dtype=np.int64)
@@ -275,7 +276,7 @@ def _ev(**over):
 def test_bad_events_name_the_event(over, words):
     with pytest.raises(R.EventError) as err:
         R.behi(*_ev(**over), 3, 2, 0, 10)
-    assert isinstance(err.value, BagError)
+    assert isinstance(err.value, RenderInputError)
     for w in words:
         assert w in str(err.value)
 
@@ -309,7 +310,7 @@ def test_first_bad_event_is_named_wherever_it_falls(fn, field, value, words, whe
 
 
 def test_bad_window_and_bins():
-    with pytest.raises(ConfigError):
+    with pytest.raises(RenderInputError):
         R.sae(*_ev(), 3, 2, 5, 5)
     with pytest.raises(ConfigError):
         R.voxel_grid(*_ev(), 3, 2, 0, 5, bins=0)

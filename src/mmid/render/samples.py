@@ -1,0 +1,70 @@
+"""The sample files of one camera (``mmid.formats.sample_layout``): the aligned rows of each
+sample, then its representations, written as the streaming pass finishes each window.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mmid.errors import RenderInputError, RenderInputMissing
+from mmid.formats.npy import NpyRows
+from mmid.formats.npz import cast_member, write_sample
+from mmid.formats.sample_layout import DTYPES, frame_shape, sample_file_name
+
+
+class SampleWriter:
+    """One camera's sample files, written as the streaming pass finishes each window.
+
+    ``aligned``: the reprojected arrays by member name (one row per sample), read row by row
+    into reused buffers. Calling it with a sample's rendered frames writes ``{i:06d}.npz``.
+    """
+
+    def __init__(self, cam_dir: Path, aligned: dict[str, NpyRows], opts: dict) -> None:
+        self.cam_dir, self.aligned, self.opts = cam_dir, aligned, opts
+        self.buffers = {name: np.empty(rows.shape[1:], rows.dtype)
+                        for name, rows in aligned.items()}
+        self.entries: dict[str, dict] = {}
+
+    def __call__(self, i: int, frames: dict[str, np.ndarray]) -> None:
+        members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
+        members.update((r, frames[r]) for r in self.opts["representations"])
+        members = {name: cast_member(name, a, self.opts["dtypes"])
+                   for name, a in members.items()}
+        name = sample_file_name(i)
+        self.entries[name] = write_sample(self.cam_dir / name, members, self.opts["deflate"],
+                                          self.opts["deflate_level"] or 1)
+
+
+def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: int,
+                   opts: dict) -> dict[str, dict]:
+    """The dtype and shape of every member of a camera's sample files, in file order."""
+    kinds = {a: (rows.dtype, rows.shape[1:]) for a, rows in aligned.items()}
+    kinds.update((r, (DTYPES[r], frame_shape(r, width, height, bins)))
+                 for r in opts["representations"])
+    return {name: {"dtype": np.dtype(opts["dtypes"].get(name, dt)).name,
+                   "shape": [int(v) for v in shape]} for name, (dt, shape) in kinds.items()}
+
+
+def open_aligned(aligned_dir: Path | None, names: list[str], n: int) -> dict[str, NpyRows]:
+    """The reprojected arrays of one camera (``{name}.npy`` in ``aligned_dir``, as
+    ``mmid.formats.aligned_layout`` names them), checked to hold ``n`` samples."""
+    if aligned_dir is None:
+        return {}
+    rows: dict[str, NpyRows] = {}
+    try:
+        for name in names:
+            path = Path(aligned_dir) / f"{name}.npy"
+            if not path.exists():
+                raise RenderInputMissing(f"{path}: {name!r} is configured for the sample files "
+                                         "but missing")
+            rows[name] = NpyRows(path)
+            if rows[name].shape[0] != n:
+                raise RenderInputError(f"{path}: {rows[name].shape[0]} samples, the sync's "
+                                       f"sample times give {n}")
+    except BaseException:
+        for r in rows.values():
+            r.close()
+        raise
+    return rows
