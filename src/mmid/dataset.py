@@ -4,7 +4,10 @@
     for s in rel.samples("train", "davis", modalities=["depth", "acc"]):
         s["depth"]  # (H, W) float32 metres, 0 = invalid
 
-Every timestamp is int64 microseconds in the reference (D435i) clock.
+Every timestamp is int64 microseconds in the reference (D435i) clock. The folder's file names
+are ``mmid.formats.release_layout``'s; a missing file, split or member raises
+``ReleaseIncomplete``, a damaged one ``ReleaseCorrupt`` (``ReleaseChecksumMismatch`` where a
+member fails its CRC-32), all of them ``ReleaseError``.
 """
 
 from __future__ import annotations
@@ -23,15 +26,14 @@ from typing import BinaryIO
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid.errors import ReleaseError
+from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomplete
+from mmid.formats import release_layout as layout
+from mmid.formats.release_layout import SPLITS, ReleaseLayout
 
 try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
     from isal import isal_zlib as _inflate
 except ImportError:  # pragma: no cover - isal is a dependency of mmid, not of a reader
     import zlib as _inflate
-
-SPLITS = ("train", "val", "test")
-
 
 @dataclass(frozen=True)
 class Release:
@@ -45,28 +47,28 @@ class Release:
         return sorted(r for recs in self.splits.values() for r in recs)
 
     def recording_dir(self, rec: str) -> Path:
-        d = self.root / "recordings" / rec
+        d = ReleaseLayout(self.root).recording(rec)
         if not d.is_dir():
-            raise ReleaseError(f"{d}: no such recording in the release")
+            raise ReleaseIncomplete(f"{d}: no such recording in the release")
         return d
 
     def meta(self, rec: str) -> dict:
-        return json.loads((self.recording_dir(rec) / "meta.json").read_text())
+        return json.loads((self.recording_dir(rec) / layout.META).read_text())
 
     def sample_index(self, rec: str, camera: str) -> dict[str, np.ndarray]:
         """The recording's ``samples/{camera}.parquet`` as numpy columns."""
-        p = self.recording_dir(rec) / "samples" / f"{camera}.parquet"
+        p = self.recording_dir(rec) / layout.sample_table(camera)
         if not p.exists():
-            raise ReleaseError(f"{p}: camera {camera!r} has no samples in {rec}")
+            raise ReleaseIncomplete(f"{p}: camera {camera!r} has no samples in {rec}")
         t = pq.read_table(p)
         return {c: t.column(c).to_numpy(zero_copy_only=False) for c in t.column_names}
 
     def sample(self, rec: str, camera: str, i: int,
                modalities: list[str] | None = None) -> dict[str, np.ndarray]:
         """Sample ``i`` of a recording: the chosen arrays (all by default), read alone."""
-        path = self.recording_dir(rec) / "samples" / camera / f"{int(i):06d}.npz"
+        path = self.recording_dir(rec) / layout.sample_file(camera, i)
         if not path.exists():
-            raise ReleaseError(f"{path}: no sample {i} for camera {camera!r} in {rec}")
+            raise ReleaseIncomplete(f"{path}: no sample {i} for camera {camera!r} in {rec}")
         return read_npz(path, modalities)
 
     def samples(self, split: str, camera: str,
@@ -76,7 +78,8 @@ class Release:
         Each item holds the chosen arrays plus ``rec``, ``index`` and ``t_ref``.
         """
         if split not in self.splits:
-            raise ReleaseError(f"{self.root}: no split {split!r} (have {sorted(self.splits)})")
+            raise ReleaseIncomplete(f"{self.root}: no split {split!r} (have "
+                                    f"{sorted(self.splits)})")
         for rec in self.splits[split]:
             idx = self.sample_index(rec, camera)
             for i, t in zip(idx["sample"], idx["t_ref"], strict=True):
@@ -86,14 +89,14 @@ class Release:
 
     def events(self, rec: str, camera: str, t0_us: int, t1_us: int) -> dict[str, np.ndarray]:
         """Events with ``t0_us <= t < t1_us`` (reference clock), read through the ms index."""
-        d = self.recording_dir(rec) / "events"
-        info = json.loads((d / f"{camera}.json").read_text())
-        index = np.load(d / f"{camera}.index.npy", mmap_mode="r")
+        d = self.recording_dir(rec)
+        info = json.loads((d / layout.event_meta(camera)).read_text())
+        index = np.load(d / layout.event_index(camera), mmap_mode="r")
         step, base = int(info["index_step_us"]), int(info["index_t0_us"])
         k0 = int(np.clip((t0_us - base) // step, 0, index.size - 1))
         k1 = int(np.clip(-(-(t1_us - base) // step), 0, index.size - 1))
         r0, r1 = int(index[k0]), int(index[k1])
-        pf = pq.ParquetFile(d / f"{camera}.parquet")
+        pf = pq.ParquetFile(d / layout.event_table(camera))
         table = _read_rows(pf, r0, r1)
         cols = {c: table.column(c).to_numpy() for c in ("t", "x", "y", "p")}
         keep = (cols["t"] >= t0_us) & (cols["t"] < t1_us)
@@ -114,7 +117,7 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
         names = members if names is None else list(names)
         missing = [m for m in names if m not in members]
         if missing:
-            raise ReleaseError(f"{path}: no member(s) {missing}; it has {members}")
+            raise ReleaseIncomplete(f"{path}: no member(s) {missing}; it has {members}")
         for name in names:
             info = zf.getinfo(f"{name}.npy")
             f.seek(info.header_offset)
@@ -139,9 +142,9 @@ def _npy_header(f: BinaryIO, path: Path, name: str) -> tuple[tuple[int, ...], bo
                 else np.lib.format.read_array_header_2_0)
         shape, fortran, dtype = read(f)
     except (ValueError, SyntaxError, tokenize.TokenError) as exc:  # numpy parses the header
-        raise ReleaseError(f"{path}: member {name!r} is not a .npy array ({exc})") from exc
+        raise ReleaseCorrupt(f"{path}: member {name!r} is not a .npy array ({exc})") from exc
     if dtype.hasobject:
-        raise ReleaseError(f"{path}: member {name!r} holds Python objects, not an array")
+        raise ReleaseCorrupt(f"{path}: member {name!r} holds Python objects, not an array")
     return shape, fortran, dtype
 
 
@@ -151,8 +154,8 @@ def _check_size(shape: tuple[int, ...], dtype: np.dtype, nbytes: int, path: Path
     count = math.prod(shape)
     if dtype.subdtype is not None or any(n < 0 for n in shape) \
             or count * dtype.itemsize != nbytes:
-        raise ReleaseError(f"{path}: member {name!r}: its .npy header ({shape}, {dtype}) does "
-                           f"not describe its {nbytes} bytes of data")
+        raise ReleaseCorrupt(f"{path}: member {name!r}: its .npy header ({shape}, {dtype}) "
+                             f"does not describe its {nbytes} bytes of data")
     return count
 
 
@@ -163,7 +166,7 @@ def _read_npy(f: BinaryIO, info: zipfile.ZipInfo, path: Path, name: str) -> np.n
     count = _check_size(shape, dtype, info.file_size - (f.tell() - start), path, name)
     arr = np.fromfile(f, dtype=dtype, count=count)
     if arr.size != count:
-        raise ReleaseError(f"{path}: member {name!r} is truncated")
+        raise ReleaseCorrupt(f"{path}: member {name!r} is truncated")
     return arr.reshape(shape, order="F" if fortran else "C")
 
 
@@ -184,13 +187,13 @@ def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np
             # nothing is allocated before the header is known to describe the member
             shape, fortran, dtype = _npy_header(f, path, name)
             count = _check_size(shape, dtype, info.file_size - f.tell(), path, name)
-        except ReleaseError:
+        except ReleaseCorrupt:
             # the header is not checksummed before it is read: where the CRC-32 of the whole
             # member fails, that is what to report
             whole = head + d.decompress(d.unconsumed_tail) + d.flush()
             if _inflate.crc32(whole) != info.CRC:
-                raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)") \
-                    from None
+                raise ReleaseChecksumMismatch(f"{path}: member {name!r} fails its CRC-32 "
+                                              "(corrupt)") from None
             raise
         arr = np.empty(count, dtype)  # writable, as numpy.load's arrays are
         flat = arr.view(np.uint8)
@@ -208,15 +211,15 @@ def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np
             size += len(chunk)
         rest = d.decompress(d.unconsumed_tail) + d.flush()
     except _inflate.error as exc:
-        raise ReleaseError(f"{path}: member {name!r} is corrupt ({exc})") from exc
+        raise ReleaseCorrupt(f"{path}: member {name!r} is corrupt ({exc})") from exc
     size += len(rest)
     if got < flat.size or not d.eof:
-        raise ReleaseError(f"{path}: member {name!r} is truncated")
+        raise ReleaseCorrupt(f"{path}: member {name!r} is truncated")
     if size != info.file_size:
-        raise ReleaseError(f"{path}: member {name!r} is corrupt (inflates to {size} bytes, "
-                           f"the zip directory says {info.file_size})")
+        raise ReleaseCorrupt(f"{path}: member {name!r} is corrupt (inflates to {size} bytes, "
+                             f"the zip directory says {info.file_size})")
     if _inflate.crc32(rest, crc) != info.CRC:
-        raise ReleaseError(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
+        raise ReleaseChecksumMismatch(f"{path}: member {name!r} fails its CRC-32 (corrupt)")
     return arr.reshape(shape, order="F" if fortran else "C")
 
 
@@ -237,11 +240,12 @@ def _read_rows(pf: pq.ParquetFile, r0: int, r1: int):
 
 def open_release(path: str | Path) -> Release:
     """Open a release folder (the one holding ``splits/`` and ``recordings/``)."""
-    root = Path(path)
+    release = ReleaseLayout(Path(path))
+    root = release.root
     splits = {}
     for s in SPLITS:
-        p = root / "splits" / f"{s}.txt"
+        p = release.split_list(s)
         if not p.exists():
-            raise ReleaseError(f"{p}: missing; is {root} a release folder?")
+            raise ReleaseIncomplete(f"{p}: missing; is {root} a release folder?")
         splits[s] = p.read_text().split()
     return Release(root, splits)

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 import struct
+import subprocess
+import sys
 import zipfile
 import zlib
 
@@ -13,7 +15,7 @@ import pytest
 from helpers.export_intermediates import make_intermediates
 
 from mmid.dataset import open_release, read_npz
-from mmid.errors import ReleaseError
+from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseError, ReleaseIncomplete
 from mmid.export import export_recording
 from mmid.formats.npz import npz_bytes
 from mmid.release import build_release
@@ -42,10 +44,14 @@ def test_samples_of_a_split(release):
     assert set(items[0]) == {"depth", "acc", "rec", "index", "t_ref"}
     full = rel.sample("rb", "evk4", 2)
     assert full["voxel"].shape == (5, 18, 24) and full["tencode"].shape == (18, 24, 3)
-    with pytest.raises(ReleaseError, match="no member"):
+    with pytest.raises(ReleaseIncomplete, match="no member"):
         rel.sample("rb", "evk4", 0, modalities=["nope"])
-    with pytest.raises(ReleaseError, match="no split"):
+    with pytest.raises(ReleaseIncomplete, match="no split"):
         next(rel.samples("holdout", "davis"))
+    with pytest.raises(ReleaseIncomplete, match="no sample 7"):
+        rel.sample("rb", "evk4", 7)
+    with pytest.raises(ReleaseIncomplete, match="no such recording"):
+        rel.meta("rz")
 
 
 def test_events_window_matches_brute_force(release):
@@ -61,8 +67,18 @@ def test_events_window_matches_brute_force(release):
 
 
 def test_open_release_rejects_a_non_release(tmp_path):
-    with pytest.raises(ReleaseError, match="release folder"):
+    with pytest.raises(ReleaseIncomplete, match="release folder"):
         open_release(tmp_path)
+
+
+def test_the_reader_imports_numpy_pyarrow_and_light_mmid_modules_only():
+    code = ("import sys, mmid.dataset; print(' '.join(sorted(m for m in sys.modules "
+            "if m.startswith('mmid') or m.split('.')[0] in ('scipy', 'cv2', 'numba', 'torch', "
+            "'yaml', 'matplotlib'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True).stdout.split()
+    assert set(out) <= {"mmid", "mmid.dataset", "mmid.errors", "mmid.formats",
+                        "mmid.formats.release_layout"}, out
 
 
 def _zip_with_crc(path, name: str, payload: bytes, crc: int) -> None:
@@ -88,7 +104,7 @@ def test_a_damaged_header_of_a_deflated_member_fails_its_crc(tmp_path):
         bad = bytearray(good)
         bad[bit // 8] ^= 1 << (bit % 8)
         _zip_with_crc(p, "a.npy", bytes(bad), zlib.crc32(good))
-        with pytest.raises(ReleaseError, match="CRC-32"):
+        with pytest.raises(ReleaseChecksumMismatch, match="CRC-32"):
             read_npz(p)
     _zip_with_crc(p, "a.npy", good, zlib.crc32(good))
     np.testing.assert_array_equal(read_npz(p)["a"], np.arange(24).reshape(4, 6))
@@ -109,13 +125,13 @@ def test_read_npz_equals_numpy_load(tmp_path):
                 np.testing.assert_array_equal(got[k], z[k])
                 assert got[k].dtype == z[k].dtype and got[k].shape == z[k].shape
                 assert got[k].flags.writeable
-    with pytest.raises(ReleaseError, match="no member"):
+    with pytest.raises(ReleaseIncomplete, match="no member"):
         read_npz(p, ["zz"])
     # a damaged deflated member is named (its stream follows the 30-byte header and name)
     data = bytearray(npz_bytes({"a": np.zeros((50, 50), np.float32)}, ["a"]))
     data[35:43] = b"\xff" * 8
     p.write_bytes(bytes(data))
-    with pytest.raises(ReleaseError, match="member 'a' is corrupt"):
+    with pytest.raises(ReleaseCorrupt, match="member 'a' is corrupt"):
         read_npz(p)
     # damage the stream still inflates to the right length reports as the CRC-32 numpy checks
     good = npz_bytes({"a": np.arange(100, dtype=np.uint8)}, ["a"])
@@ -125,12 +141,13 @@ def test_read_npz_equals_numpy_load(tmp_path):
         p.write_bytes(bytes(data))
         try:
             read_npz(p)
-        except ReleaseError as exc:
-            if "CRC-32" in str(exc):
-                break
+        except ReleaseChecksumMismatch:
+            break
+        except ReleaseError:  # other damage (a stream that no longer inflates) comes first
+            continue
     else:
         pytest.fail("no single-bit change made read_npz report a CRC-32 failure")
     # a stored member that is not an .npy names the member
     p.write_bytes(npz_bytes({"a": np.zeros(3)}).replace(b"\x93NUMPY", b"\x93NUMPZ"))
-    with pytest.raises(ReleaseError, match="member 'a' is not a .npy"):
+    with pytest.raises(ReleaseCorrupt, match="member 'a' is not a .npy"):
         read_npz(p)

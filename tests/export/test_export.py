@@ -12,13 +12,15 @@ import pyarrow.parquet as pq
 import pytest
 from helpers.export_intermediates import CLOCKS, make_intermediates
 
-from mmid.errors import ReleaseError
+from mmid.errors import ExportInputError, ReleaseError, ReleaseIncomplete
 from mmid.export import (
     export_recording,
     ms_index,
     normalize_polarity,
+    publish_with_receipt,
     raw_digest,
 )
+from mmid.formats import release_layout as layout
 from mmid.formats.files import read_json
 
 
@@ -93,6 +95,33 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
         assert entry["sha256"] == hashlib.sha256((out / rel).read_bytes()).hexdigest(), rel
     assert files["events/evk4.parquet"]["rows"] == 4000
     assert files["samples/davis/000000.npz"]["members"]["voxel"] == "float32[5, 16, 20]"
+    # every file is where the release layout names it
+    named = {layout.META, layout.SYNC, layout.CALIBRATION, layout.INGEST_REPORT}
+    for cam in ("davis", "evk4"):
+        named |= {layout.event_table(cam), layout.event_index(cam), layout.event_meta(cam),
+                  layout.sample_table(cam), layout.sample_meta(cam),
+                  *(layout.sample_file(cam, i) for i in range(3))}
+    for stream in ("d435i_color", "d435i_depth", "davis"):
+        named |= {layout.frame_stack(stream), layout.frame_table(stream),
+                  layout.frame_meta(stream)}
+    named |= {layout.imu_table(imu) for imu in ("d435i_imu", "davis_imu")}
+    assert set(files) == named
+
+
+def test_publish_links_the_listed_files_and_writes_a_receipt(tmp_path):
+    kw = make_intermediates(tmp_path, "rec_p", seed=8, cameras=("davis",))
+    export_recording(**kw)
+    (kw["out_dir"] / ".snakemake_timestamp").write_text("")  # bookkeeping, not data
+    dst = tmp_path / "release" / "recordings" / "rec_p"
+    receipt = tmp_path / "publish" / "rec_p.json"
+    n = publish_with_receipt("rec_p", kw["out_dir"], str(dst), receipt)
+    listed = read_json(kw["out_dir"] / layout.FILES)
+    assert n == len(listed) + 1 and not (dst / ".snakemake_timestamp").exists()
+    assert (dst / layout.META).stat().st_ino == (kw["out_dir"] / layout.META).stat().st_ino
+    assert read_json(receipt) == {"recording": "rec_p", "published": str(dst), "files": n}
+    (kw["out_dir"] / layout.FILES).unlink()
+    with pytest.raises(ReleaseIncomplete, match="not a complete export"):
+        publish_with_receipt("rec_p", kw["out_dir"], str(dst), receipt)
 
 
 def test_export_is_byte_reproducible(tmp_path):
@@ -129,7 +158,7 @@ def test_export_options_select_and_cast(tmp_path):
 def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
     kw = make_intermediates(tmp_path, "rec_d", seed=4)
     os.remove(kw["render_dir"] / "evk4" / "000001.npz")
-    with pytest.raises(ReleaseError, match=r"evk4/000001\.npz: missing"):
+    with pytest.raises(ReleaseIncomplete, match=r"evk4/000001\.npz: missing"):
         export_recording(**kw)
     assert not kw["out_dir"].exists()
     assert not list(kw["out_dir"].parent.glob(".export.tmp*"))
@@ -139,14 +168,14 @@ def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
     entries = read_json(listing)
     del entries["000002.npz"]
     listing.write_text(json.dumps(entries))
-    with pytest.raises(ReleaseError, match=r"davis/files\.json: lists 2 sample files"):
+    with pytest.raises(ExportInputError, match=r"davis/files\.json: lists 2 sample files"):
         export_recording(**kw)
 
     # reprojected again after rendering: the files hold the old depth and RGB
     kw = make_intermediates(tmp_path / "g", "rec_g", seed=7)
     samples = kw["aligned_dir"] / "evk4" / "samples.parquet"
     pq.write_table(pq.read_table(samples).slice(0, 2), samples)
-    with pytest.raises(ReleaseError, match=r"evk4: rendered from other aligned samples"):
+    with pytest.raises(ExportInputError, match=r"evk4: rendered from other aligned samples"):
         export_recording(**kw)
 
     # sample files rendered under other export options are refused, not relabelled
@@ -181,5 +210,5 @@ def test_raw_digest_file_dir_and_touch(tmp_path):
                f"{hashlib.sha256(b'm').hexdigest()}  metadata.yaml\n")
     assert raw_digest(bag) == {"size": 3,
                                "sha256": hashlib.sha256(listing.encode()).hexdigest()}
-    with pytest.raises(ReleaseError, match="not found"):
+    with pytest.raises(ReleaseIncomplete, match="not found"):
         raw_digest(tmp_path / "nope.bag")

@@ -13,9 +13,23 @@ import yaml
 from helpers.export_intermediates import make_intermediates
 
 from mmid.cli import main as mmid_main
+from mmid.errors import (
+    ConfigError,
+    ReleaseChecksumMismatch,
+    ReleaseCorrupt,
+    ReleaseError,
+    ReleaseIncomplete,
+)
 from mmid.export import export_recording
 from mmid.formats.files import read_json
-from mmid.release import SPLITS, assign_splits, build_release, verify_release
+from mmid.release import (
+    AGGREGATE_FILES,
+    SPLITS,
+    assign_splits,
+    build_release,
+    release_problems,
+    verify_release,
+)
 
 RECS = {"rec_a": 0, "rec_b": 1, "rec_c": 2}
 CONFIG = {"version": "9.9.9", "cameras": ["davis", "evk4"], "export": {}}
@@ -52,6 +66,9 @@ def test_release_files_checksums_and_verify(exports, tmp_path):
     for name in ("SHA256SUMS", "manifest.json", "README.md", "croissant.json", "stats.md",
                  "stats.json", "qa.md", *(f"splits/{s}.txt" for s in SPLITS)):
         assert (rel / name).is_file(), name
+    assert sorted(AGGREGATE_FILES) == sorted(
+        p.relative_to(rel).as_posix() for p in rel.rglob("*")
+        if p.is_file() and "recordings" not in p.parts and p.name != "SHA256SUMS")
     r = subprocess.run(["sha256sum", "--quiet", "-c", "SHA256SUMS"], cwd=rel,
                        capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -146,6 +163,13 @@ def test_verify_names_bad_files(exports, tmp_path):
     (rel / "recordings" / "rec_c" / "samples" / "davis" / "000001.npz").unlink()
     problems = verify_release(rel)
     text = "\n".join(problems)
+    typed = {str(p): type(p) for p in release_problems(rel)}
+    assert list(typed) == problems
+    assert typed["recordings/rec_b/events/evk4.parquet: sha256 mismatch"] \
+        is ReleaseChecksumMismatch
+    assert typed["recordings/rec_c/samples/davis/000001.npz: listed in SHA256SUMS but "
+                 "missing"] is ReleaseIncomplete
+    assert typed["recordings/rec_a/notes.txt: not listed in files.json"] is ReleaseCorrupt
     assert "baseline/stray.png: listed in neither" in text
     assert "recordings/rec_a/notes.txt: listed in neither" in text
     assert "recordings/rec_a/notes.txt: not listed in files.json" in text
@@ -205,6 +229,8 @@ def test_assign_splits_pins_strata_and_stability():
     by_env = assign_splits(rows, {**opts, "fractions_by_environment": {
         "office": {"train": 0.0, "val": 0.0, "test": 1.0}}})
     assert all(by_env[r] == "test" for r in rows if rows[r]["environment"] == "office")
-    from mmid.errors import ReleaseError
     with pytest.raises(ReleaseError, match="r0002"):
         assign_splits({"r0002": {"split": "holdout"}}, opts)
+    with pytest.raises(ConfigError, match="'corridor' sum to 0"):
+        assign_splits(rows, {"fractions_by_environment": {
+            "corridor": {"train": 0.0, "val": 0.0, "test": 0.0}}})

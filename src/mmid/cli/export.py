@@ -1,3 +1,28 @@
-"""The `mmid export` command (interim: still registered by the stage itself)."""
+"""The `mmid export` command: one recording's release folder from its work/ intermediates."""
 
-from mmid.export import add_cli  # noqa: F401
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _cmd_export(args: argparse.Namespace) -> int:
+    from mmid.export import export_recording
+
+    w = args.work / args.rec
+    session = args.session or args.rec
+    export_recording(args.rec, {"id": args.rec}, w / "ingest", w / "sync.json",
+                     args.work / "calib" / session / "calibration.json", w / "aligned",
+                     w / "render", args.bag, args.out or w / "export", {}, args.cameras)
+    return 0
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("export", help="export one recording's release folder")
+    p.add_argument("rec")
+    p.add_argument("--work", default="work", type=Path)
+    p.add_argument("--bag", required=True, type=Path)
+    p.add_argument("--session", default=None)
+    p.add_argument("--cameras", nargs="+", default=["davis", "evk4"])
+    p.add_argument("--out", type=Path, default=None)
+    p.set_defaults(func=_cmd_export)

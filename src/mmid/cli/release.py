@@ -1,3 +1,25 @@
-"""The `mmid release` command (interim: still registered by the stage itself)."""
+"""The `mmid verify` command: a release's checksums, listings, splits and schemas."""
 
-from mmid.release import add_cli  # noqa: F401
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def _cmd_verify(args: argparse.Namespace) -> int:
+    from mmid.release import verify_release
+
+    problems = verify_release(args.release)
+    for msg in problems:
+        print(f"{args.release}: {msg}")
+    if problems:
+        print(f"{args.release}: {len(problems)} problem(s)")
+        return 1
+    print(f"{args.release}: OK")
+    return 0
+
+
+def add_cli(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser("verify", help="check a release's checksums and schemas")
+    p.add_argument("release", type=Path)
+    p.set_defaults(func=_cmd_verify)

@@ -1,0 +1,218 @@
+"""The release's descriptions: the dataset card (README.md) and its Croissant 1.1 metadata.
+
+Both describe the same Parquet kinds (:func:`parquet_kinds`): one Hugging Face config and one
+Croissant FileSet/RecordSet per kind.
+"""
+
+from __future__ import annotations
+
+from mmid.formats import release_layout as layout
+from mmid.formats.release_layout import (
+    EVENT_SCHEMA,
+    FRAME_SCHEMA,
+    IMU_SCHEMA,
+    RECORDINGS,
+    SAMPLE_SCHEMA,
+    SPLITS,
+    recording_dir,
+    sample_files_glob,
+    split_list,
+)
+from mmid.release.stats import TABLE_II
+
+CROISSANT_CONTEXT = {
+    "@language": "en", "@vocab": "https://schema.org/", "citeAs": "cr:citeAs",
+    "column": "cr:column", "conformsTo": "dct:conformsTo", "cr": "http://mlcommons.org/croissant/",
+    "rai": "http://mlcommons.org/croissant/RAI/", "data": {"@id": "cr:data", "@type": "@json"},
+    "dataType": {"@id": "cr:dataType", "@type": "@vocab"}, "dct": "http://purl.org/dc/terms/",
+    "equivalentProperty": "cr:equivalentProperty",
+    "examples": {"@id": "cr:examples", "@type": "@json"}, "extract": "cr:extract",
+    "field": "cr:field", "fileProperty": "cr:fileProperty", "fileObject": "cr:fileObject",
+    "fileSet": "cr:fileSet", "format": "cr:format", "includes": "cr:includes",
+    "isLiveDataset": "cr:isLiveDataset", "jsonPath": "cr:jsonPath", "key": "cr:key",
+    "md5": "cr:md5", "parentField": "cr:parentField", "path": "cr:path",
+    "recordSet": "cr:recordSet", "references": "cr:references", "regex": "cr:regex",
+    "repeated": "cr:repeated", "replace": "cr:replace", "samplingRate": "cr:samplingRate",
+    "sc": "https://schema.org/", "separator": "cr:separator", "source": "cr:source",
+    "subField": "cr:subField", "transform": "cr:transform",
+}
+
+_PA_TO_SC = {"int64": "sc:Integer", "uint16": "sc:Integer", "uint8": "sc:Integer",
+             "double": "sc:Float", "string": "sc:Text"}
+
+# (file-set id, the table's name in a recording folder, schema, description)
+PARQUET_KINDS = (
+    ("events_{cam}", layout.event_table, EVENT_SCHEMA,
+     "{cam} events: t (µs, reference clock), x, y (pixels), p (1 = ON, 0 = OFF)"),
+    ("samples_{cam}", layout.sample_table, SAMPLE_SCHEMA,
+     "{cam} sample index: window end t_ref (µs, reference clock), source frames, "
+     "valid-depth fraction, and the sample's .npz file"),
+)
+IMU_KINDS = (("imu_{imu}", layout.imu_table, IMU_SCHEMA,
+              "{imu}: t (µs, reference clock), gyro gx gy gz (rad/s), accel ax ay az (m/s²)"),)
+FRAME_KINDS = (("frames_{stream}", layout.frame_table, FRAME_SCHEMA,
+                "{stream} frame timestamps: index into {stream}.npy, t (µs, reference clock)"),)
+
+
+def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str]) -> list[tuple]:
+    """(id, name in a recording folder, schema, description) of every Parquet table kind."""
+    out = []
+    for cam in cameras:
+        out += [(i.format(cam=cam), name(cam), s, d.format(cam=cam))
+                for i, name, s, d in PARQUET_KINDS]
+    for imu in imus:
+        out += [(i.format(imu=imu), name(imu), s, d.format(imu=imu))
+                for i, name, s, d in IMU_KINDS]
+    for st in streams:
+        out += [(i.format(stream=st), name(st), s, d.format(stream=st))
+                for i, name, s, d in FRAME_KINDS]
+    return out
+
+
+def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
+              sums: dict[str, str]) -> dict:
+    """Croissant 1.1 metadata: one FileSet and RecordSet per Parquet kind, FileObjects for splits."""
+    dist: list[dict] = []
+    records: list[dict] = []
+    for s in SPLITS:
+        rel = split_list(s)
+        dist.append({"@type": "cr:FileObject", "@id": f"split_{s}", "name": f"split_{s}",
+                     "description": f"Recording ids of the {s} split, one per line.",
+                     "contentUrl": rel, "encodingFormat": "text/plain", "sha256": sums[rel]})
+    for fid, table, schema, desc in kinds:
+        # FileSet and RecordSet ids must differ: JSON-LD merges nodes sharing an @id.
+        dist.append({"@type": "cr:FileSet", "@id": f"{fid}_files", "name": f"{fid}_files",
+                     "description": desc, "encodingFormat": "application/x-parquet",
+                     "includes": f"{RECORDINGS}/*/{table}"})
+        fields = [{"@type": "cr:Field", "@id": f"{fid}/{f.name}", "name": f.name,
+                   "dataType": _PA_TO_SC[str(f.type)],
+                   "source": {"fileSet": {"@id": f"{fid}_files"},
+                              "extract": {"column": f.name}}}
+                  for f in schema]
+        records.append({"@type": "cr:RecordSet", "@id": fid, "name": fid, "description": desc,
+                        "field": fields})
+    for cam in cameras:
+        dist.append({"@type": "cr:FileSet", "@id": f"sample_arrays_{cam}",
+                     "name": f"sample_arrays_{cam}",
+                     "description": f"{cam}: one numpy .npz per sample (depth in metres, "
+                                    "reprojected RGB, event representations)",
+                     "encodingFormat": "application/x-npz",
+                     "includes": f"{RECORDINGS}/*/{sample_files_glob(cam)}"})
+    doc = {"@context": CROISSANT_CONTEXT, "@type": "sc:Dataset", "name": opts["name"],
+           "description": opts["description"], "conformsTo": "http://mlcommons.org/croissant/1.1",
+           "citeAs": opts["citation"], "license": opts["license_url"], "url": opts["url"],
+           "version": version, "distribution": dist, "recordSet": records}
+    if opts["date_published"]:
+        doc["datePublished"] = opts["date_published"]
+    return doc
+
+
+def dataset_card(opts: dict, version: str, splits: dict[str, str], kinds: list[tuple],
+                 stats: dict, cameras: list[str]) -> str:
+    """README.md: Hugging Face YAML front matter, then every file's schema and conventions."""
+    import yaml
+
+    configs = []
+    for fid, name, _, _ in kinds:
+        data_files = []
+        for s in SPLITS:
+            recs = sorted(r for r, v in splits.items() if v == s)
+            if recs:
+                data_files.append({"split": s, "path": [f"{recording_dir(r)}/{name}"
+                                                        for r in recs]})
+        if data_files:
+            configs.append({"config_name": fid, "data_files": data_files})
+    front = {"license": opts["license"], "pretty_name": opts["pretty_name"],
+             "tags": ["event-camera", "depth-estimation", "robotics", "neuromorphic"],
+             "task_categories": ["depth-estimation"], "configs": configs}
+    t = stats["total"]
+    yml = yaml.safe_dump(front, sort_keys=True, default_flow_style=False, allow_unicode=True)
+    table = "\n".join(f"| {label} | {t[k]} |" for label, k in TABLE_II)
+    split_lines = "\n".join(f"- `{s}`: {stats['by_split'][s]['recordings']} recordings "
+                            f"(`{split_list(s)}`)" for s in SPLITS)
+    cams = ", ".join(f"`{c}`" for c in cameras)
+    return f"""---
+{yml}---
+
+# {opts['pretty_name']} — release {version}
+
+{opts['description']}
+
+## Contents
+
+| Data | Total |
+|---|---:|
+{table}
+
+Splits are by recording (a recording is never in two splits), stratified by environment and
+stable when recordings are added (a hash of the recording id against the configured
+fractions; the sequence sheet's `split` column pins a recording):
+{split_lines}
+
+## Conventions
+
+- **Time**: every timestamp is `int64` microseconds in the **reference clock** (the D435i's).
+  Each recording's `meta.json` gives the mapping per sensor clock,
+  `t_ref = offset_us + (1 + drift) * t_sensor`, so raw sensor time is recoverable.
+- **Polarity**: `uint8`, `1` = ON (log-intensity increase), `0` = OFF.
+- **Pixels**: x right, y down, (0, 0) is the centre of the top-left pixel.
+- **Camera frames**: OpenCV optical (x right, y down, z forward); `T_a_b` maps points in frame
+  `b` to frame `a`; the reference frame is the D435i colour camera `d435i_color`.
+- **Depth**: aligned samples hold `float32` metres, `0` = invalid. Native D435i depth frames
+  (`frames/d435i_depth.npy`) are `uint16` millimetres as recorded, `0` = invalid.
+- **Images**: RGB `(H, W, 3)` uint8 in RGB order; grey `(H, W)` uint8.
+- **Sample windows**: half-open `[t_end - L, t_end)` ending at the depth frame's timestamp
+  `t_ref`, taken in the event camera's own clock (`t_end` = `t_ref` mapped with the
+  recording's clock mapping), so the window holds exactly the camera's events of that
+  interval; `L`, the per-sample event counts and the representation parameters and
+  conventions are in `samples/{{cam}}.json` (`render`).
+
+## Files (per recording, under `recordings/<id>/`)
+
+| file | schema |
+|---|---|
+| `events/{{cam}}.parquet` | `t` int64 µs (ref clock), `x` uint16, `y` uint16, `p` uint8, none null; sorted by `t`; zstd over delta-coded (DELTA_BINARY_PACKED) pages; row groups of ~1M rows |
+| `events/{{cam}}.index.npy` | int64; `index[k]` = first row with `t >= index_t0_us + k * 1000`, last entry = row count (events of millisecond `k` are rows `index[k]:index[k+1]`) |
+| `events/{{cam}}.json` | `width`, `height`, `count`, `t0_us`, `t1_us`, `index_t0_us`, `index_step_us` |
+| `events/{{cam}}_trigger.parquet` | external triggers (when recorded): `t` int64 µs (ref clock), `p` uint8, `id` uint8 |
+| `imu/{{imu}}.parquet` | `t` int64 µs (ref clock), `gx gy gz` rad/s, `ax ay az` m/s², float64; `imu` is `d435i_imu` or `davis_imu` |
+| `frames/{{stream}}.npy` | `(N, H, W[, 3])` as recorded: `d435i_color` RGB uint8, `d435i_depth` uint16 mm, `davis` grey uint8 |
+| `frames/{{stream}}.parquet` | `index` int64 (row in the .npy), `t` int64 µs (header stamp, ref clock) |
+| `frames/{{stream}}.json` | the stream's intrinsics (`camera_info`: `width`, `height`, `K`, `D`, `distortion_model`, `frame_id`) |
+| `samples/{{cam}}.parquet` | `sample` int64, `t_ref` int64 µs (window end), `depth_frame`, `rgb_frame` int64 (rows of the native streams), `valid_fraction` float64, `file` (path of the .npz, relative to the recording) |
+| `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` float32 `(H, W)` metres (0 invalid), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; each a `.npy` zip member, stored or deflated (by default the mostly-empty representations `acc`, `sae`, `behi`, `tencode`, `voxel`), both read by `numpy.load`; member dtypes and shapes, and which are deflated (`deflated`), in `samples/{{cam}}.json` |
+| `samples/{{cam}}.json` | member dtypes/shapes, the camera model (`K`, `D`, size), `T_cam_ref`, render parameters |
+| `sync.json` | clock mappings with their evidence (method, correlation peak figures, residuals, override) |
+| `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, the fit used (`estimate`: pose or rotation), before/after error figures, flags |
+| `ingest_report.json` | per topic message counts, spans, rates, and every drop or repair |
+| `meta.json` | sheet row, environment, lighting, rig session, clocks, overrides, counts, raw bag size and sha256, export options |
+| `files.json` | size, sha256 and rows/shape of every other file of the recording |
+
+Event cameras in this release: {cams}.
+
+Release-wide files: `splits/{{train,val,test}}.txt`, `manifest.json` (every file's size,
+sha256 and rows or shape; code version, config hash, pipeline parameters, raw recordings'
+sizes and hashes), `stats.md`/`stats.json`, `qa.md`, `croissant.json` (Croissant 1.1),
+`SHA256SUMS` (check with `sha256sum -c SHA256SUMS` from this folder, or `mmid verify .`).
+
+## Loading
+
+```python
+from mmid.dataset import open_release
+rel = open_release("path/to/release")
+for s in rel.samples("train", "davis", modalities=["depth", "acc"]):
+    s["depth"], s["acc"]          # numpy arrays
+```
+Without mmid: `numpy.load(".../samples/davis/000000.npz")["depth"]` and
+`pyarrow.parquet.read_table(".../events/davis.parquet")`.
+
+## License
+
+{opts['license']} ({opts['license_url']})
+
+## Citation
+
+```bibtex
+{opts['citation']}
+```
+"""

@@ -1,0 +1,115 @@
+"""The release's summary (the dataset paper's Table II), from its own files.json listings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from mmid.formats import release_layout as layout
+from mmid.formats.files import atomic_path, read_json
+from mmid.formats.release_layout import SPLITS
+
+TABLE_II = (("Rosbag sequences", "recordings"), ("D435i RGB images", "rgb_images"),
+            ("D435i depth images", "depth_images"), ("DAVIS346 frames", "davis_frames"),
+            ("DAVIS346 events", "davis_events"), ("EVK4 events", "evk4_events"),
+            ("DAVIS346 IMU samples", "davis_imu_samples"),
+            ("D435i IMU samples", "d435i_imu_samples"))
+
+
+def _rows(files: dict, rel: str) -> int:
+    e = files.get(rel)
+    if e is None:
+        return 0
+    if "rows" in e:
+        return int(e["rows"])
+    return int(e["shape"][0])
+
+
+def recording_stats(files: dict) -> dict:
+    """One recording's counts, from its files.json (``files``)."""
+    return {
+        "rgb_images": _rows(files, layout.frame_stack("d435i_color")),
+        "depth_images": _rows(files, layout.frame_stack("d435i_depth")),
+        "davis_frames": _rows(files, layout.frame_stack("davis")),
+        "davis_events": _rows(files, layout.event_table("davis")),
+        "evk4_events": _rows(files, layout.event_table("evk4")),
+        "davis_imu_samples": _rows(files, layout.imu_table("davis_imu")),
+        "d435i_imu_samples": _rows(files, layout.imu_table("d435i_imu")),
+        "davis_samples": _rows(files, layout.sample_table("davis")),
+        "evk4_samples": _rows(files, layout.sample_table("evk4")),
+        "bytes": sum(int(e["size"]) for e in files.values()),
+    }
+
+
+def compute_stats(per_rec: dict[str, dict], splits: dict[str, str], rows: dict) -> dict:
+    """Totals over the release, per split and per environment, and per recording."""
+    keys = [k for _, k in TABLE_II if k != "recordings"] + ["davis_samples", "evk4_samples",
+                                                             "bytes"]
+
+    def total(recs: list[str]) -> dict:
+        t = {"recordings": len(recs)}
+        for k in keys:
+            t[k] = sum(per_rec[r][k] for r in recs)
+        return t
+
+    recs = sorted(per_rec)
+    envs = sorted({rows[r].get("environment") or "" for r in recs})
+    return {
+        "total": total(recs),
+        "by_split": {s: total([r for r in recs if splits[r] == s]) for s in SPLITS},
+        "by_environment": {e: total([r for r in recs if (rows[r].get("environment") or "")
+                                     == e]) for e in envs},
+        "recordings": {r: per_rec[r] for r in recs},
+    }
+
+
+def _human(n: int) -> str:
+    for div, suf in ((1e9, "B"), (1e6, "M"), (1e3, "K")):
+        if n >= div:
+            return f"{n / div:.2f}{suf}"
+    return str(n)
+
+
+def stats_markdown(stats: dict, version: str) -> str:
+    """stats.md: Table II, then the counts by split and by environment."""
+    t = stats["total"]
+    lines = [f"# Release {version}: dataset summary", "",
+             "Computed from the release's own files (the dataset paper's Table II).", "",
+             "| Data | Total | exact |", "|---|---:|---:|"]
+    lines += [f"| {label} | {_human(t[k])} | {t[k]} |" for label, k in TABLE_II]
+    lines += ["", "## By split", "", "| split | recordings | depth images | DAVIS events | "
+              "EVK4 events | DAVIS samples | EVK4 samples |", "|---|---:|---:|---:|---:|---:|---:|"]
+    for s, v in stats["by_split"].items():
+        lines.append(f"| {s} | {v['recordings']} | {v['depth_images']} | {v['davis_events']} | "
+                     f"{v['evk4_events']} | {v['davis_samples']} | {v['evk4_samples']} |")
+    lines += ["", "## By environment", "", "| environment | recordings | depth images |",
+              "|---|---:|---:|"]
+    for e, v in stats["by_environment"].items():
+        lines.append(f"| {e} | {v['recordings']} | {v['depth_images']} |")
+    return "\n".join(lines) + "\n"
+
+
+def stats_figure(stats_json: Path, out_png: Path) -> None:
+    """Per-recording events and depth frames: the report's release statistics figure."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    recs = read_json(stats_json)["recordings"]
+    names = sorted(recs)
+    fig, axes = plt.subplots(1, 2, figsize=(10, 0.4 * len(names) + 1.5))
+    y = np.arange(len(names))
+    axes[0].barh(y - 0.2, [recs[n]["davis_events"] / 1e6 for n in names], 0.4, label="DAVIS")
+    axes[0].barh(y + 0.2, [recs[n]["evk4_events"] / 1e6 for n in names], 0.4, label="EVK4")
+    axes[0].set_xlabel("events (millions)")
+    axes[0].legend()
+    axes[1].barh(y, [recs[n]["depth_images"] for n in names])
+    axes[1].set_xlabel("depth frames")
+    for ax in axes:
+        ax.set_yticks(y, names)
+    fig.tight_layout()
+    with atomic_path(out_png) as tmp:
+        fig.savefig(tmp, format="png", dpi=80)
+    plt.close(fig)
