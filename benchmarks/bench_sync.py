@@ -22,7 +22,8 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
-from test_sync_accuracy import make_recording, max_error_us, mid_error_us  # noqa: E402
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sync"))
+from helpers.sync_recordings import make_recording, max_error_us, mid_error_us  # noqa: E402
 from test_sync_synth_accuracy import errors_us, synth_imus  # noqa: E402
 
 from mmid.rig import load_rig  # noqa: E402
@@ -45,7 +46,7 @@ def synth_table(seeds: int) -> None:
                               Imu(imus["davis_imu"][0].astype(float), imus["davis_imu"][1]),
                               None, None, {})
             entry = res.doc["clocks"]["davis"]
-            ok += not [f for f in res.failures if f.startswith("davis")]
+            ok += not [f for f in res.failures if f.clock == "davis"]
             rows.append(errors_us(entry, clocks["davis"], span))
             stated.append(entry["evidence"]["drift_stderr_ppm"])
         e, st = np.array(rows), np.array(stated)

@@ -10,21 +10,11 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from mmid.errors import SyncError
-from mmid.sync import (
-    ClockMap,
-    Series,
-    bin_events,
-    find_peak,
-    huber_line,
-    join_drift,
-    load_sync,
-    ncc_lags,
-    ncc_window,
-    nearest_frames,
-    resample,
-    sample_times,
-)
+from mmid.errors import SyncInputError
+from mmid.sync import ClockMap, load_sync, nearest_frames, sample_times
+from mmid.sync.correlation import find_peak, ncc_lags, ncc_window
+from mmid.sync.drift import huber_line, join_drift
+from mmid.sync.signals import Series, bin_events, resample
 
 
 def test_clockmap_round_trip_large_times() -> None:
@@ -60,13 +50,13 @@ def test_sample_times(tmp_path: Path) -> None:
     assert np.array_equal(s["t_davis"], depth_t - 1000)
     assert np.all(np.abs(clocks["evk4"].to_ref(s["t_evk4"]) - depth_t) <= 1)
     assert s["rgb_frame"].tolist() == [-1, -1, -1, 0, 1, -1, 2, 3, 4, 5]
-    with pytest.raises(SyncError, match="no clock mapping for camera 'evk4'"):
+    with pytest.raises(SyncInputError, match="no clock mapping for camera 'evk4'"):
         sample_times(tmp_path, {"d435i": ClockMap.identity()}, ["evk4"])
 
 
 def test_sample_times_rejects_unordered_frames(tmp_path: Path) -> None:
     _write_frames(tmp_path / "frames" / "d435i_depth.parquet", np.array([0, 10, 5, 20]))
-    with pytest.raises(SyncError, match=r"d435i_depth.parquet: row 2"):
+    with pytest.raises(SyncInputError, match=r"d435i_depth.parquet: row 2"):
         sample_times(tmp_path, {"d435i": ClockMap.identity()}, [])
 
 
@@ -84,7 +74,7 @@ def test_load_sync(tmp_path: Path) -> None:
     clocks = load_sync(p)
     assert clocks == {"d435i": ClockMap(0.0, 0.0), "davis": ClockMap(12.5, 1e-5)}
     p.write_text(json.dumps({"clocks": {"d435i": {"offset_us": 0}}}))
-    with pytest.raises(SyncError, match="clocks.d435i"):
+    with pytest.raises(SyncInputError, match="clocks.d435i"):
         load_sync(p)
 
 
@@ -157,7 +147,7 @@ def test_bin_events_matches_per_event_binning() -> None:
     k = np.floor((clock.offset_us + (1 + clock.drift) * t.astype(float) - 500.0) / 1000.0)
     k = k[(k >= 0) & (k < 100)].astype(np.int64)
     assert ev.values.tolist() == np.bincount(k, minlength=100).astype(float).tolist()
-    with pytest.raises(SyncError, match="chunk 1: timestamps are not sorted"):
+    with pytest.raises(SyncInputError, match="chunk 1: timestamps are not sorted"):
         bin_events([t[:10], t[10:20][::-1]], 1000.0, 1000.0, 100, (0.0, 1e6))
 
 

@@ -12,8 +12,8 @@ import pytest
 from helpers.sync_recordings import T0_US, make_recording, mid_error_us
 
 from mmid.cli import main as cli_main
-from mmid.errors import SyncError
-from mmid.sync import ClockMap, Imu, load_sync, run_sync, synchronize
+from mmid.errors import SyncEvidenceWeak, SyncInputError
+from mmid.sync import Check, ClockMap, GateFailure, Imu, load_sync, run_sync, synchronize
 
 
 def _write_imu(path: Path, imu: Imu) -> None:
@@ -82,7 +82,7 @@ def test_weak_evidence_fails_unless_manual(tmp_path: Path) -> None:
     _write_imu(ingest / "imu" / "d435i_imu.parquet", ref)
     _write_imu(ingest / "imu" / "davis_imu.parquet", davis)
     out, fig = tmp_path / "sync.json", tmp_path / "sync.png"
-    with pytest.raises(SyncError) as err:
+    with pytest.raises(SyncEvidenceWeak) as err:
         run_sync(ingest, out, fig, {}, {"davis": None, "evk4": None})
     msg = str(err.value)
     assert str(ingest) in msg and "too little motion" in msg and "sync.failed.png" in msg
@@ -106,10 +106,40 @@ def test_periodic_motion_is_ambiguous() -> None:
         return np.stack([w, 0.2 * w, np.zeros_like(w)], 1) + rng.normal(0, 0.005, (t.size, 3))
 
     res = synchronize(Imu(tr, gyro(tr)), Imu(td - 40_000.0, gyro(td)), None, None, {})
-    assert any("peak ratio" in f for f in res.failures), res.failures
+    assert any(f.check is Check.PEAK_RATIO for f in res.failures), res.failures
 
 
 def test_bad_manual_offset_is_named() -> None:
     ref, davis = _still(4)
-    with pytest.raises(SyncError, match="manual davis offset 'abc'"):
+    with pytest.raises(SyncInputError, match="manual davis offset 'abc'"):
         synchronize(ref, davis, None, None, {}, {"davis": "abc"})
+
+
+def test_gate_failures_are_values_that_render_as_before() -> None:
+    f = GateFailure(Check.PEAK_HEIGHT, "peak height 0.144 < 0.7")
+    assert str(f) == "peak height 0.144 < 0.7"
+    assert str(f.of("davis", "davis: gyro |omega|")) == \
+        "davis (davis: gyro |omega|): peak height 0.144 < 0.7"
+    assert str(f.of("evk4")) == "evk4: peak height 0.144 < 0.7"
+    assert f.of("davis").check is Check.PEAK_HEIGHT
+
+
+@pytest.mark.parametrize("options, checks, drift_source", [
+    # Only the uncertainty at the ends fails: the windows' drift stands beside the manual offset.
+    ({"max_error_stderr_us": 1.0}, {Check.MAPPING_UNCERTAINTY}, "windows"),
+    # The line's residual fails: the drift is not trusted either.
+    ({"max_residual_us": 1.0}, {Check.RESIDUAL}, "none (set to 0)"),
+])
+def test_manual_offset_keeps_the_drift_only_where_the_line_holds(options, checks,
+                                                                 drift_source) -> None:
+    rec = make_recording(4, duration_s=6.0)
+    est = synchronize(rec["ref"], rec["davis"], None, None, options)
+    assert {f.check for f in est.failures if f.clock == "davis"} >= checks, est.failures
+    res = synchronize(rec["ref"], rec["davis"], None, None, options, {"davis": 1.0})
+    assert res.failures == []
+    davis = res.doc["clocks"]["davis"]
+    assert davis["override"] is True and davis["drift_source"] == drift_source
+    assert (davis["drift"] != 0.0) == (drift_source == "windows")
+    # The reason lists the estimate's failures as the log showed them, less the clock's name.
+    assert davis["override_reason"].endswith(
+        "; the estimate had: " + "; ".join(f.message for f in est.failures))

@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 
 from mmid.rig import load_rig
-from mmid.sync import ClockMap, EventStream, Imu, synchronize
+from mmid.sync import Check, ClockMap, EventStream, Imu, synchronize
 from mmid.synth import make_arrays, resolve_spec
 from mmid.synth.clocks import draw_clocks
 from mmid.synth.imu import simulate_imu
@@ -91,7 +91,7 @@ def test_davis_over_seeds(rig, duration_s, max_anywhere_us, max_drift_ppm) -> No
         ref = Imu(imus["d435i_imu"][0].astype(np.float64), imus["d435i_imu"][1])
         dav = Imu(imus["davis_imu"][0].astype(np.float64), imus["davis_imu"][1])
         res = synchronize(ref, dav, None, None, {})
-        assert not [f for f in res.failures if f.startswith("davis")], (seed, res.failures)
+        assert not [f for f in res.failures if f.clock == "davis"], (seed, res.failures)
         entry = res.doc["clocks"]["davis"]
         mid, anywhere, drift_err = errors_us(entry, clocks["davis"], span)
         assert anywhere <= max_anywhere_us, (seed, duration_s, mid, anywhere, drift_err)
@@ -128,7 +128,7 @@ def test_evk4_on_a_20s_recording(rec20) -> None:
         assert anywhere <= tol, (name, mid, anywhere, drift_err)
         assert abs(drift_err) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (name, drift_err)
     # The gyro route (EVK4 rate against |omega|) is a coarse check: the contrast threshold
-    # makes the rate trail the motion by a few ms (the module docstring of mmid.sync).
+    # makes the rate trail the motion by a few ms (the module docstring of mmid.sync.estimators).
     assert res.doc["clocks"]["evk4"]["evidence"]["loop_closure_us"] < 10_000
 
 
@@ -138,7 +138,8 @@ def test_implausible_evk4_drift_is_refused(rec20) -> None:
     t = rec20.events["evk4"].t
     warped = t[0] + np.rint((t - t[0]) * (1.0 + 600e-6)).astype(np.int64)
     res = _sync(rec20, warped)
-    assert any("evk4" in f and "sync.max_drift_ppm" in f for f in res.failures), res.failures
+    assert any(f.clock == "evk4" and f.check is Check.DRIFT for f in res.failures), \
+        res.failures
 
 
 def test_evk4_clock_jump_is_refused(rec20) -> None:
@@ -147,5 +148,5 @@ def test_evk4_clock_jump_is_refused(rec20) -> None:
     t = rec20.events["evk4"].t
     jumped = np.where(t >= t[t.size // 2], t + 40_000, t)
     res = _sync(rec20, jumped)
-    assert any("evk4" in f and "sync.min_window_fraction" in f for f in res.failures), \
+    assert any(f.clock == "evk4" and f.check is Check.WINDOW_FRACTION for f in res.failures), \
         res.failures

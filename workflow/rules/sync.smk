@@ -1,4 +1,5 @@
 # sync: every sensor clock of a recording mapped onto the D435i (reference) clock.
+from mmid.sync import manual_offsets
 
 
 rule sync:
@@ -12,8 +13,7 @@ rule sync:
     params:
         options=CONFIG["sync"],
         # a manual offset (µs) from the sequence sheet replaces the estimate; empty = estimate
-        manual=lambda w: {"davis": SEQ[w.rec].get("davis_offset_us"),
-                          "evk4": SEQ[w.rec].get("evk4_offset_us")},
+        manual=lambda w: manual_offsets(SEQ[w.rec]),
     log:
         "logs/sync/{rec}.log",
     benchmark:

@@ -1,0 +1,261 @@
+"""The estimators: one clock mapping from the correlation of two signals (``estimate_clock``),
+the DAVIS clock from the two IMUs' gyro norms (``estimate_davis``) and the EVK4 clock from its
+event rate by two routes (``estimate_evk4``).
+
+Each correlation is global first (the offset, over a plausible lag range), then repeated in
+short windows along the recording whose offsets a robust line turns into offset and drift.
+Every mapping carries its evidence (peak height, sharpness, width, ratio to the second peak,
+window spread, residual, standard errors); weak evidence fails the gate (``mmid.sync.gate``)
+unless the sequence sheet gives a manual offset. Event rates are compared as log rates with
+their slow part removed, since the two cameras see different parts of the scene and so differ
+by a slowly changing gain.
+
+The EVK4's gyro route gives no offset of its own, only a check on the lobe: an event rate
+trails the motion that causes it by a few ms (after the motion reverses, a pixel must change
+by one to two contrast thresholds before it fires again; the synthetic recordings show 4 ms
+at threshold 0.3 and 1.6 ms at 0.1, whatever the render rate), which the event-rate route,
+where both cameras share the effect, does not see. That lag is steady along a recording, so
+the gyro route's windows do measure the drift: the EVK4's drift joins them with the
+event-rate route's (``join_drift``; that route's drift inherits the DAVIS drift's error), and
+``drift_fit_ppm`` is then the joint drift before the prior (``drift_windows_ppm``: the
+event-rate route alone; ``gyro_drift_route``: the other; ``drift_routes_sigma``: how far
+apart they are).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from mmid.formats.clock_mapping import ClockMap
+from mmid.sync import gate
+from mmid.sync.correlation import Peak, Windows, find_peak, ncc_lags, window_offsets
+from mmid.sync.drift import LineFit, apply_drift_prior, drift_from, huber_line, join_drift
+from mmid.sync.gate import GateFailure
+from mmid.sync.inputs import EventStream, Imu
+from mmid.sync.signals import Series, event_counts, grid, gyro_series, highpass, smooth
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """One clock mapping found by correlation, with the evidence for it."""
+
+    name: str  # e.g. "davis: gyro |omega|"
+    offsets_us: np.ndarray  # the global correlation curve
+    ncc: np.ndarray
+    peak: Peak | None
+    windows: Windows | None
+    fit: LineFit | None
+    clock: ClockMap | None
+    evidence: dict
+    failures: list[GateFailure]
+
+
+def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict,
+                   min_peak: float, min_window_peak: float, windows: bool = True,
+                   combine: Callable[[LineFit], tuple[LineFit, dict]] | None = None
+                   ) -> Estimate:
+    """Mapping of b's clock onto a's clock from the correlation of the two signals.
+
+    The global correlation over ``centre_us +/- lag_range_s`` finds the offset; windows
+    along the recording then give local offsets and a robust line through them the drift.
+    ``failures`` lists every evidence figure below its threshold (empty: the mapping holds).
+    Without ``windows`` only the offset is estimated (drift 0). ``combine`` turns the
+    windows' line into the one to use, before the prior, and adds evidence (the EVK4 joins
+    an independent measurement of its drift: ``join_drift``).
+    """
+    step = a.step
+    base = a.t0 - b.t0
+    lc = int(round((centre_us - base) / step))
+    m = int(np.ceil(float(opts["lag_range_s"]) * 1e6 / step))
+    lags = np.arange(lc - m, lc + m + 1)
+    offs = base + lags * step
+    shorter = min(int(a.valid.sum()), int(b.valid.sum()))
+    r = ncc_lags(a, b, lags, max(int(float(opts["min_overlap"]) * shorter), 3))
+    peak = find_peak(offs, r)
+    ev: dict = {}
+    if peak is None:
+        return Estimate(name, offs, r, None, None, None, None, ev,
+                        [gate.no_overlap(centre_us, opts)])
+    ev.update(gate.peak_evidence(peak))
+    failures = gate.judge_peak(peak, min_peak, opts)
+    if not windows:
+        return Estimate(name, offs, r, peak, None, None, ClockMap(peak.offset_us, 0.0), ev,
+                        failures)
+    # Windows: as long as configured, but short enough to give min_windows of them.
+    t_lo = max(a.t0, b.t0 + peak.offset_us)
+    t_hi = min(a.times[-1], b.times[-1] + peak.offset_us)
+    span = max(t_hi - t_lo, 0.0)
+    n_min = int(opts["min_windows"])
+    length = min(float(opts["window_s"]) * 1e6, span / max(n_min, 1))
+    length = max(length, 20 * step)
+    win = window_offsets(a, b, peak.offset_us, length, float(opts["window_search_ms"]) * 1000.0,
+                         min_window_peak)
+    ev.update(window_us=round(length, 1), windows_total=int(win.ok.size),
+              windows_used=int(win.ok.sum()))
+    if win.ok.sum() < max(n_min, 2):
+        failures.append(gate.too_few_clear_windows(int(win.ok.sum()), win.ok.size,
+                                                   min_window_peak, n_min))
+        return Estimate(name, offs, r, peak, win, None, None, ev, failures)
+    raw = huber_line(win.t_sensor[win.ok], win.offset_us[win.ok], win.info[win.ok],
+                     floor=0.05 * step)
+    own = raw
+    if combine is not None:
+        raw, extra = combine(raw)
+        ev.update(extra)
+    prior = float(opts["drift_prior_ppm"]) * 1e-6
+    fit, post_se = apply_drift_prior(raw, prior)
+    clock = fit.clock()
+    good = win.offset_us[win.ok]
+    # How well the line pins the offset: the windows' spread over their square root.
+    stderr = fit.residual_us / np.sqrt(max(int(fit.inliers.sum()), 1))
+    # The mapping's uncertainty anywhere in the recording: the offset's at the middle
+    # plus the drift's over half the span (1 sigma).
+    half = 0.5 * float(win.t_sensor.max() - win.t_sensor.min() + win.length_us)
+    err_any = float(np.hypot(stderr, min(post_se, 1.0) * half))
+    ev.update(window_spread_us=round(1.4826 * float(np.median(np.abs(good - np.median(good)))), 2),
+              residual_us=round(fit.residual_us, 2),
+              drift_ppm=round(fit.slope * 1e6, 4),
+              drift_fit_ppm=round(raw.slope * 1e6, 4),
+              drift_fit_stderr_ppm=round(min(raw.slope_stderr * 1e6, 1e9), 4),
+              drift_stderr_ppm=round(min(post_se * 1e6, 1e9), 4),
+              drift_from=drift_from(post_se, prior),
+              t_mid_sensor_us=round(fit.t_mid, 1), offset_mid_us=round(fit.c0, 2),
+              windows_inliers=int(fit.inliers.sum()),
+              offset_stderr_us=round(float(stderr), 2),
+              error_anywhere_stderr_us=round(err_any, 2))
+    failures += gate.judge_line(fit, raw, own, win.ok.size, stderr, err_any, opts)
+    return Estimate(name, offs, r, peak, win, fit, clock, ev, failures)
+
+
+# --------------------------------------------------------------------------------------------
+# The DAVIS: gyro norms
+# --------------------------------------------------------------------------------------------
+
+def _gyro_pair(ref: Imu, sen: Imu, step: float, centre: float, opts: dict,
+               offset: float | None) -> tuple[Series, Series]:
+    """|omega| of both IMUs on grids that line up at ``centre``; with ``offset`` known
+    roughly, the means are taken over the time both cover."""
+    gap = float(opts["max_imu_gap_ms"]) * 1000.0
+    sig = float(opts["gyro_smooth_ms"]) * 1000.0
+    g0, n = grid(ref.t[0], ref.t[-1], step)
+    h0, m = grid(sen.t[0], sen.t[-1], step, phase=-centre)
+    span_a = span_b = None
+    if offset is not None:
+        lo, hi = max(ref.t[0], sen.t[0] + offset), min(ref.t[-1], sen.t[-1] + offset)
+        if hi > lo:
+            span_a, span_b = (lo, hi), (lo - offset, hi - offset)
+    return (gyro_series(ref.t, ref.gyro, g0, step, n, gap, sig, span_a),
+            gyro_series(sen.t, sen.gyro, h0, step, m, gap, sig, span_b))
+
+
+def _lag_centre(ref: Imu, sen: Imu, opts: dict) -> float:
+    if opts["lag_center"] == "record_time" and ref.t_record is not None \
+            and sen.t_record is not None:
+        # Both record times are the host clock, so their lags to the header stamps differ
+        # by the clock offset (plus the difference of the transport latencies).
+        return float(np.median(sen.t_record - sen.t) - np.median(ref.t_record - ref.t))
+    return 0.0
+
+
+def estimate_davis(ref: Imu, davis: Imu, opts: dict) -> Estimate:
+    """DAVIS clock from the gyro norms: a first pass finds the offset, a second one repeats
+    it with the gyro means taken over the common time span."""
+    step = 1e6 / float(opts["rate_hz"])
+    centre = _lag_centre(ref, davis, opts)
+    a, b = _gyro_pair(ref, davis, step, centre, opts, None)
+    first = estimate_clock(a, b, "davis: gyro |omega|", centre, opts,
+                           float(opts["min_gyro_peak"]), float(opts["min_window_peak"]))
+    if first.peak is None:
+        return first
+    a, b = _gyro_pair(ref, davis, step, centre, opts, first.peak.offset_us)
+    est = estimate_clock(a, b, "davis: gyro |omega|", centre, opts,
+                         float(opts["min_gyro_peak"]), float(opts["min_window_peak"]))
+    motion = float(a.values[a.valid].std()) if a.valid.any() else 0.0
+    est.evidence["motion_rad_s"] = round(motion, 4)
+    est.evidence["lag_center_us"] = round(centre, 1)
+    still = gate.too_little_motion(motion, opts)
+    if still is not None:
+        est.failures.insert(0, still)
+    return est
+
+
+# --------------------------------------------------------------------------------------------
+# The EVK4: event rates
+# --------------------------------------------------------------------------------------------
+
+# The EVK4's drift route against the gyro norm: both signals as square roots (an event count
+# is Poisson, and its square root has the same noise at any rate, so quiet and busy stretches
+# weigh by what they say) with everything slower than this removed (the texture in view
+# changes the rate's gain far more than it changes the motion's timing). Measured on the
+# synthetic recordings (benchmarks/results/sync.md); module constants, not config options.
+GYRO_DRIFT_HIGHPASS_MS = 30.0
+GYRO_DRIFT_TRANSFORM = "sqrt"
+
+
+def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
+                  davis_clock: ClockMap, opts: dict, davis_drift_stderr: float = 0.0
+                  ) -> tuple[Estimate, Estimate, Estimate | None, float | None]:
+    """EVK4 clock by two routes: its event rate against the DAVIS event rate (mapped to the
+    reference by the DAVIS clock, whose drift is known to ``davis_drift_stderr``), and
+    against the reference gyro norm. The offset is the first route's (both cameras share the
+    contrast-threshold lag); the drift joins both routes' windows (``join_drift``).
+
+    Returns the event-rate route (the mapping), the gyro route's offset check, the gyro
+    route's windows (None without a first offset) and the two routes' offset disagreement
+    over the EVK4's span (the loop closure, µs)."""
+    step = float(opts["event_bin_us"])
+    sig = float(opts["event_smooth_ms"]) * 1000.0
+    counts = event_counts(evk4_events, step)
+    hp = float(opts["event_highpass_ms"]) * 1000.0
+    tf = str(opts["event_transform"])
+    b = highpass(smooth(counts, sig), hp, tf)
+    a_events = highpass(smooth(event_counts(davis_events, step, davis_clock), sig), hp, tf)
+    name_a = "evk4: event rate vs DAVIS event rate"
+    min_peak, min_win = float(opts["min_event_peak"]), float(opts["min_event_window_peak"])
+    route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win)
+    gap = float(opts["max_imu_gap_ms"]) * 1000.0
+    g0, n = grid(ref.t[0], ref.t[-1], step)
+    span = None
+    if route_a.peak is not None:
+        o = route_a.peak.offset_us
+        span = (max(ref.t[0], evk4_events.span[0] + o), min(ref.t[-1], evk4_events.span[1] + o))
+    # The gyro norm knows nothing of the texture that modulates the event rate; smoothing the
+    # rate like the gyro leaves the motion both share. The route is a check on the offset
+    # (is it the same lobe?).
+    gsig = float(opts["gyro_smooth_ms"]) * 1000.0
+    a_gyro = gyro_series(ref.t, ref.gyro, g0, step, n, gap, gsig, span)
+    b_gyro = smooth(counts, max(gsig, sig))
+    route_b = estimate_clock(a_gyro, b_gyro, "evk4: event rate vs gyro |omega|", 0.0, opts,
+                             float(opts["min_gyro_event_peak"]), 0.0, windows=False)
+    route_g = None
+    other = None
+    if route_a.peak is not None:
+        # Its drift, windowed near the first route's offset (the lag range only has to
+        # cover the contrast-threshold lag) and without the prior, which is applied once,
+        # to the joint drift.
+        hpg = GYRO_DRIFT_HIGHPASS_MS * 1000.0
+        ga = highpass(gyro_series(ref.t, ref.gyro, g0, step, n, gap, sig, span), hpg,
+                      GYRO_DRIFT_TRANSFORM)
+        gb = highpass(smooth(counts, sig), hpg, GYRO_DRIFT_TRANSFORM)
+        g_opts = {**opts, "lag_range_s": 2.0 * float(opts["window_search_ms"]) / 1000.0,
+                  "drift_prior_ppm": 0.0}
+        route_g = estimate_clock(ga, gb, "evk4: event rate vs gyro |omega|, windows (drift)",
+                                 route_a.peak.offset_us, g_opts,
+                                 float(opts["min_gyro_event_peak"]), min_win)
+        usable = route_g.fit is not None and all(
+            f.check in gate.OFFSET_ONLY for f in route_g.failures)
+        route_g.evidence["used_for_drift"] = bool(usable)
+        if usable:
+            other = (route_g.fit.slope, route_g.fit.slope_stderr)
+        route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win,
+                                 combine=lambda fit: join_drift(fit, davis_drift_stderr, other))
+    loop = None
+    if route_a.clock is not None and route_b.clock is not None:
+        # Route b's offset holds for the middle of the recording (no drift of its own).
+        mid = 0.5 * (evk4_events.span[0] + evk4_events.span[1])
+        loop = float(abs(route_a.clock.offset_us + route_a.clock.drift * mid
+                         - route_b.clock.offset_us))
+    return route_a, route_b, route_g, loop
