@@ -8,17 +8,10 @@ import numpy as np
 import pytest
 from helpers.scene import RIG, SIZES, camera, pose, render
 
-from mmid.calibrate import (
-    Geometry,
-    Pair,
-    calibrate_camera,
-    choose_estimate,
-    depth_edges,
-    grey,
-    homography_to_rotation,
-    rotation_from_vector,
-    top_indices,
-)
+from mmid.calibrate import Geometry, Pair, Refusal, calibrate_camera, choose_estimate
+from mmid.calibrate.geometry import homography_to_rotation, rotation_from_vector
+from mmid.calibrate.images import depth_edges, grey
+from mmid.calibrate.samples import top_indices
 from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
 
 PERTURB = {
@@ -96,8 +89,10 @@ def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
     truth = invert_transform(RIG.T_rig_sensor(name) @ PERTURB[name])
     assert rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T) > 1.5
     # translation matters at this scene's depths: the pose estimate, not rotation only
-    entry = calibrate_camera(pairs, _geometry(name), prior,
-                             {"estimate": "pose", "estimate_by_camera": {}}, name)
+    fit = calibrate_camera(pairs, _geometry(name), prior,
+                           {"estimate": "pose", "estimate_by_camera": {}}, name)
+    entry = fit.entry
+    assert fit.verdict.refined and fit.verdict.refusal is None
     assert entry["refined"] and entry["flag"] is None and entry["estimate"] == "pose"
     est = np.asarray(entry["T_cam_ref"])
     assert rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.1
@@ -118,7 +113,7 @@ def test_auto_estimates_the_pose_from_a_focal_length_up():
     focal = _geometry("evk4").cam.K[0, 0]
     for bound, want in ((focal, "pose"), (focal + 1, "rotation")):
         entry = calibrate_camera(pairs, _geometry("evk4"), prior,
-                                 {**CHEAP, "pose_min_focal_px": bound}, "evk4")
+                                 {**CHEAP, "pose_min_focal_px": bound}, "evk4").entry
         assert entry["estimate"] == want and f"({want})" in entry["method"]
 
 
@@ -126,10 +121,12 @@ def test_a_correction_beyond_the_bound_is_refused_and_flagged(caplog):
     pairs, _ = _pairs("davis", 2, seed=3)
     prior = invert_transform(RIG.T_rig_sensor("davis"))
     with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
-        entry = calibrate_camera(pairs, _geometry("davis"), prior,
-                                 {**CHEAP, "max_rotation_deg": 0.5}, "davis")
+        fit = calibrate_camera(pairs, _geometry("davis"), prior,
+                               {**CHEAP, "max_rotation_deg": 0.5}, "davis")
+    entry = fit.entry
     assert not entry["refined"]
-    assert "max_rotation_deg" in entry["flag"]
+    assert fit.verdict.refusal is Refusal.ROTATION_BEYOND_BOUND
+    assert entry["flag"] == fit.verdict.flag and "max_rotation_deg" in entry["flag"]
     np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
     assert entry["after"] == entry["before"]
     assert any("max_rotation_deg" in r.getMessage() for r in caplog.records)
@@ -142,8 +139,10 @@ def test_unrelated_images_do_not_improve_the_score_and_keep_the_prior(caplog):
         p.observed = rng.uniform(0, 255, p.observed.shape).astype(np.float32)
     prior = invert_transform(RIG.T_rig_sensor("davis"))
     with caplog.at_level(logging.WARNING, logger="mmid.calibrate"):
-        entry = calibrate_camera(pairs, _geometry("davis"), prior, CHEAP, "davis")
+        fit = calibrate_camera(pairs, _geometry("davis"), prior, CHEAP, "davis")
+    entry = fit.entry
     assert not entry["refined"] and entry["flag"]
+    assert fit.verdict.refusal is not None and entry["flag"] == fit.verdict.flag
     np.testing.assert_array_equal(np.asarray(entry["T_cam_ref"]), prior)
     assert caplog.records
 
@@ -173,7 +172,7 @@ def test_top_indices_is_the_stable_argsort_head():
 
 
 def test_ecc_levels_cap_the_finer_level_at_640_px():
-    from mmid.calibrate import ecc_levels
+    from mmid.calibrate.coarse import ecc_levels
 
     assert ecc_levels(320) == (0.5, 1.0)  # the demo's EVK4: half, then full resolution
     assert ecc_levels(346) == (0.5, 1.0)  # the DAVIS
@@ -188,9 +187,9 @@ def test_each_level_stops_once_its_steps_are_below_the_tolerance():
     opts = {"blur_px": [3.0, 1.5], "iterations": 15, "max_points": 3000,
             "estimate": "pose", "estimate_by_camera": {}}
     tight = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 1e-9},
-                             "davis")
+                             "davis").entry
     loose = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 0.005},
-                             "davis")
+                             "davis").entry
     n_tight = [lv["iterations"] for lv in tight["levels"]]
     n_loose = [lv["iterations"] for lv in loose["levels"]]
     assert all(a < b for a, b in zip(n_loose, n_tight, strict=True)), (n_loose, n_tight)
@@ -202,7 +201,7 @@ def test_each_level_stops_once_its_steps_are_below_the_tolerance():
 def test_the_overlay_keeps_one_pixel_edges_when_shrunk(tmp_path):
     import cv2
 
-    from mmid.calibrate import overlay_panel
+    from mmid.calibrate.figures import overlay_panel
     from mmid.drawing import write_png
 
     obs = np.full((720, 1280), 100, np.uint8)

@@ -15,7 +15,9 @@ import pyarrow.parquet as pq
 import pytest
 from scipy import ndimage
 
-from mmid.calibrate import depth_edges, rotation_between_rays, run_calibrate
+from mmid.calibrate import run_calibrate
+from mmid.calibrate.geometry import rotation_between_rays
+from mmid.calibrate.images import depth_edges
 from mmid.reproject import run_reproject
 from mmid.rig import load_rig, make_transform, rotation_angle_deg
 
