@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import copy
 import csv
-import hashlib
+from dataclasses import dataclass
 from importlib import resources
 from importlib.resources.abc import Traversable
 from pathlib import Path
@@ -21,7 +21,7 @@ import jsonschema
 import yaml
 
 from mmid.errors import ConfigError
-from mmid.formats.files import dumps_json
+from mmid.formats.files import json_sha256
 
 SCHEMA_DIR: Traversable = resources.files("mmid") / "schemas"
 
@@ -113,7 +113,21 @@ def load_config(config: dict | str | Path | None = None,
 
 def config_hash(config: dict) -> str:
     """SHA256 of the canonical JSON form of a (validated) config."""
-    return hashlib.sha256(dumps_json(config).encode()).hexdigest()
+    return json_sha256(config)
+
+
+@dataclass(frozen=True)
+class ResolvedConfig:
+    """A config validated with its defaults filled in, and its hash, computed once."""
+
+    values: dict
+    hash: str
+
+
+def resolve_config(config: dict | str | Path | None = None) -> ResolvedConfig:
+    """:func:`load_config`, then the hash the release's manifest records."""
+    values = load_config(config)
+    return ResolvedConfig(values, config_hash(values))
 
 
 def is_synthetic(row: dict) -> bool:

@@ -121,3 +121,17 @@ class ReleaseCorrupt(ReleaseError, BadInput):
 
 class ReleaseChecksumMismatch(ReleaseError, ChecksumMismatch):
     """A release file does not match SHA256SUMS."""
+
+
+class ExportInputError(ReleaseError, BadInput):
+    """The intermediates export reads cannot be used as they are (unsorted events, a frame
+    count that disagrees with its index, samples rendered under other options)."""
+
+
+class ReleaseConfigError(ReleaseError, ConfigError):
+    """The release settings or the sequence sheet's release columns are invalid (a split pin,
+    fractions that sum to nothing)."""
+
+
+class RenderInputMissing(RenderError, Incomplete):
+    """A file render reads is missing: a camera's event store, an aligned array."""

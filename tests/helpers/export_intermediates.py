@@ -11,7 +11,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mmid.formats.files import sha256_file
-from mmid.render import SampleWriter, open_aligned, sample_members, sample_options
+from mmid.formats.sample_layout import sample_options
+from mmid.render import SampleWriter, open_aligned, sample_members
 
 CAM_SIZE = {"davis": (20, 16), "evk4": (24, 18)}  # (W, H), tiny stand-ins for speed
 CLOCKS = {"d435i": (0.0, 0.0), "davis": (1234.0, 2e-5), "evk4": (-5678.0, -3e-5)}

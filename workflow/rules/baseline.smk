@@ -25,11 +25,9 @@ rule baseline:
     params:
         release=lambda w, input: str(Path(input.sums).parent),
         out_dir=lambda w, output: str(Path(output.sums).parent),
-        options={
-            **CONFIG["baseline"],
-            "cameras": BASELINE_CAMERAS,
-            "work_dir": CONFIG["baseline"]["work_dir"] or f"{WORK}/baseline",
-        },
+        section=CONFIG["baseline"],
+        cameras=BASELINE_CAMERAS,
+        work_dir=W.baseline,
     log:
         f"logs/baseline/{VERSION}.log",
     benchmark:

@@ -4,13 +4,13 @@
 rule calibrate:
     """work/calib/{session}/calibration.json: refined extrinsics of the event cameras."""
     input:
-        ingest=lambda w: expand(f"{WORK}/{{rec}}/ingest", rec=recs_of_session(w.session)),
-        sync=lambda w: expand(f"{WORK}/{{rec}}/sync.json", rec=recs_of_session(w.session)),
+        ingest=lambda w: [W.ingest(r) for r in recs_of_session(w.session)],
+        sync=lambda w: [W.sync(r) for r in recs_of_session(w.session)],
         rig=RIG,
     output:
-        calib=f"{WORK}/calib/{{session}}/calibration.json",
+        calib=W.calibration("{session}"),
         # gathered into the workflow's report by the release rules (qa_figures)
-        figures=expand(f"{WORK}/calib/{{{{session}}}}/overlay_{{cam}}.png", cam=CAMERAS),
+        figures=[W.overlay("{session}", cam) for cam in CAMERAS],
     params:
         options=CONFIG["calibrate"],
         cameras=CAMERAS,

@@ -1,11 +1,14 @@
 # Loads and validates the config and the sequence sheet; path helpers shared by every rule file.
 from pathlib import Path
 
-from mmid.config import is_synthetic, load_config, load_sequences
+from mmid.config import is_synthetic, load_sequences, resolve_config
 from mmid.export import raw_digest
-from mmid.render import sample_options
+from mmid.formats.sample_layout import sample_options
+from mmid.formats.work_layout import SyntheticLayout, WorkLayout
 
-CONFIG = load_config(config)
+# Resolved (validated, defaults filled in) and hashed once; every rule takes its section.
+RESOLVED = resolve_config(config)
+CONFIG, CONFIG_HASH = RESOLVED.values, RESOLVED.hash
 # What a sample file holds (the export section's say, the render rule's params), checked
 # before any job runs; normalised, so a setting without effect (the deflate level when
 # nothing is deflated) renders nothing again.
@@ -13,12 +16,17 @@ SAMPLE_OPTIONS = sample_options(CONFIG["export"], CONFIG["render"]["representati
 # Raw bag paths are relative to the working directory, like every other path of the workflow.
 SEQ = load_sequences(CONFIG["sequences"], root=".")
 RECS = list(SEQ)
+RELEASED = [r for r in RECS if r not in CONFIG["release"]["exclude"]]
 WORK = CONFIG["work_dir"]
 RELEASE_DIR = CONFIG["release_dir"]
 VERSION = CONFIG["version"]
 CAMERAS = CONFIG["cameras"]
 RELEASE = f"{RELEASE_DIR}/{VERSION}"
 RIG = CONFIG["calibration"]
+# Where every intermediate goes (mmid.formats.work_layout): rules name their files through it,
+# with the wildcards as arguments.
+W = WorkLayout(WORK)
+SYN = SyntheticLayout()
 
 wildcard_constraints:
     rec="|".join(RECS) if RECS else "[^/]+",
@@ -30,7 +38,7 @@ def bag_input(wildcards):
     """The raw recording of a row: its bag path, or the synthetic bag directory."""
     row = SEQ[wildcards.rec]
     if is_synthetic(row):
-        return f"data/synthetic/{wildcards.rec}/bag"
+        return SYN.bag(wildcards.rec)
     return row["source"]
 
 
@@ -49,7 +57,7 @@ def raw_sha256(wildcards):
     """Content digest of a raw recording (cached by stat under work/.raw_digest)."""
     if is_synthetic(SEQ[wildcards.rec]):
         return "synthetic"
-    return raw_digest(Path(bag_input(wildcards)), Path(WORK) / ".raw_digest")["sha256"]
+    return raw_digest(Path(bag_input(wildcards)), W.raw_digests)["sha256"]
 
 
 def session_of(rec):

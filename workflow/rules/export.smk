@@ -4,19 +4,19 @@
 rule export:
     """work/{rec}/export/: every released file of one recording, in the reference clock."""
     input:
-        ingest=f"{WORK}/{{rec}}/ingest",
-        sync=f"{WORK}/{{rec}}/sync.json",
-        calib=lambda w: f"{WORK}/calib/{session_of(w.rec)}/calibration.json",
-        aligned=f"{WORK}/{{rec}}/aligned",
-        render=f"{WORK}/{{rec}}/render",
+        ingest=W.ingest("{rec}"),
+        sync=W.sync("{rec}"),
+        calib=lambda w: W.calibration(session_of(w.rec)),
+        aligned=W.aligned("{rec}"),
+        render=W.render("{rec}"),
         bag=raw_input,
     output:
-        directory(f"{WORK}/{{rec}}/export"),
+        directory(W.export("{rec}")),
     params:
         row=lambda w: {k: v for k, v in SEQ[w.rec].items() if k != "split"},
         options=CONFIG["export"],
         cameras=CAMERAS,
-        digest_cache=f"{WORK}/.raw_digest",
+        digest_cache=W.raw_digests,
         raw_sha256=raw_sha256,
     log:
         "logs/export/{rec}.log",
@@ -38,9 +38,9 @@ rule publish:
     Snakemake's .snakemake_timestamp, a file the release's checksums do not list.
     """
     input:
-        f"{WORK}/{{rec}}/export",
+        W.export("{rec}"),
     output:
-        f"{WORK}/publish/{VERSION}/{{rec}}.json",
+        W.publish_receipt(VERSION, "{rec}"),
     params:
         dst=f"{RELEASE}/recordings/{{rec}}",
     log:

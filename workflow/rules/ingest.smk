@@ -1,4 +1,5 @@
 # ingest: a recording's bag to work/{rec}/ingest/ (events, IMU, frames, camera_info, report).
+from mmid.ingest.stage import recording_options
 
 
 rule ingest:
@@ -6,17 +7,14 @@ rule ingest:
     input:
         bag=raw_input,
     output:
-        ingest=directory(f"{WORK}/{{rec}}/ingest"),
+        ingest=directory(W.ingest("{rec}")),
         # gathered into snakemake --report by the release rules
-        qa=f"{WORK}/{{rec}}/qa/event_rate.png",
+        qa=W.qa("{rec}", "event_rate"),
     params:
         raw_sha256=raw_sha256,
-        options=CONFIG["ingest"],
-        # this recording's own topic overrides, merged per stream onto the mapping
-        topics=lambda w: CONFIG["ingest"]["recording_topics"].get(w.rec, {}),
-        # the pipeline needs the configured event cameras and the D435i streams
-        required=lambda w: sorted(set(CONFIG["ingest"]["required_streams"]) | set(CAMERAS)
-                                  | {"d435i_color", "d435i_depth", "d435i_imu"}),
+        # the section with this recording's own topic overrides merged per stream onto the
+        # mapping; the configured event cameras and the D435i streams required
+        options=lambda w: recording_options(CONFIG["ingest"], w.rec, CAMERAS),
     log:
         "logs/ingest/{rec}.log",
     benchmark:

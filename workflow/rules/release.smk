@@ -5,40 +5,38 @@
 rule qa_figures:
     """Per recording, the other stages' QA figures, gathered for snakemake --report."""
     input:
-        event_rate=f"{WORK}/{{rec}}/qa/event_rate.png",
-        sync=f"{WORK}/{{rec}}/qa/sync.png",
-        valid_density=f"{WORK}/{{rec}}/qa/valid_density.png",
-        overlay=lambda w: expand(
-            f"{WORK}/calib/{session_of(w.rec)}/overlay_{{cam}}.png", cam=CAMERAS
-        ),
-        preview=expand(f"{WORK}/{{{{rec}}}}/qa/preview_{{cam}}.png", cam=CAMERAS),
+        event_rate=W.qa("{rec}", "event_rate"),
+        sync=W.qa("{rec}", "sync"),
+        valid_density=W.qa("{rec}", "valid_density"),
+        overlay=lambda w: [W.overlay(session_of(w.rec), cam) for cam in CAMERAS],
+        preview=[W.qa("{rec}", f"preview_{cam}") for cam in CAMERAS],
     output:
         event_rate=report(
-            f"{WORK}/report/{{rec}}/event_rate.png",
+            W.report("{rec}", "event_rate"),
             caption="../report/event_rate.rst",
             category="{rec}",
             subcategory="ingest",
         ),
         sync=report(
-            f"{WORK}/report/{{rec}}/sync.png",
+            W.report("{rec}", "sync"),
             caption="../report/sync.rst",
             category="{rec}",
             subcategory="sync",
         ),
         valid_density=report(
-            f"{WORK}/report/{{rec}}/valid_density.png",
+            W.report("{rec}", "valid_density"),
             caption="../report/valid_density.rst",
             category="{rec}",
             subcategory="reprojection",
         ),
         overlay=report(
-            expand(f"{WORK}/report/{{{{rec}}}}/overlay_{{cam}}.png", cam=CAMERAS),
+            [W.report("{rec}", f"overlay_{cam}") for cam in CAMERAS],
             caption="../report/calibration.rst",
             category="{rec}",
             subcategory="calibration",
         ),
         preview=report(
-            expand(f"{WORK}/report/{{{{rec}}}}/preview_{{cam}}.png", cam=CAMERAS),
+            [W.report("{rec}", f"preview_{cam}") for cam in CAMERAS],
             caption="../report/preview.rst",
             category="{rec}",
             subcategory="representations",
@@ -57,14 +55,8 @@ rule qa_figures:
 rule release_data:
     """release/{version}/: splits, SHA256SUMS, manifest, card, Croissant, stats, QA."""
     input:
-        published=lambda w: expand(
-            f"{WORK}/publish/{VERSION}/{{rec}}.json",
-            rec=[r for r in RECS if r not in CONFIG["release"]["exclude"]],
-        ),
-        figures=lambda w: expand(
-            f"{WORK}/report/{{rec}}/event_rate.png",
-            rec=[r for r in RECS if r not in CONFIG["release"]["exclude"]],
-        ),
+        published=[W.publish_receipt(VERSION, r) for r in RELEASED],
+        figures=[W.report(r, "event_rate") for r in RELEASED],
     output:
         sums=f"{RELEASE}/SHA256SUMS",
         manifest=f"{RELEASE}/manifest.json",
@@ -75,15 +67,16 @@ rule release_data:
         qa=f"{RELEASE}/qa.md",
         splits=expand(f"{RELEASE}/splits/{{split}}.txt", split=["train", "val", "test"]),
         figure=report(
-            f"{WORK}/report/release_{VERSION}/stats.png",
+            W.release_report(VERSION, "stats"),
             caption="../report/stats.rst",
             category="Release",
         ),
     params:
         version=VERSION,
-        rows=lambda w: {r: SEQ[r] for r in RECS if r not in CONFIG["release"]["exclude"]},
+        rows={r: SEQ[r] for r in RELEASED},
         options=CONFIG["release"],
         config=CONFIG,
+        config_hash=CONFIG_HASH,
     log:
         f"logs/release/{VERSION}.log",
     benchmark:

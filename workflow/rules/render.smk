@@ -5,13 +5,13 @@
 rule render:
     """work/{rec}/render/{cam}/: {i:06d}.npz sample files + files.json + meta.json."""
     input:
-        ingest=f"{WORK}/{{rec}}/ingest",
-        sync=f"{WORK}/{{rec}}/sync.json",
-        aligned=f"{WORK}/{{rec}}/aligned",
+        ingest=W.ingest("{rec}"),
+        sync=W.sync("{rec}"),
+        aligned=W.aligned("{rec}"),
     output:
-        render=directory(f"{WORK}/{{rec}}/render"),
+        render=directory(W.render("{rec}")),
         # gathered into the workflow's report by the release rules (qa_figures)
-        previews=expand(f"{WORK}/{{{{rec}}}}/qa/preview_{{cam}}.png", cam=CAMERAS),
+        previews=[W.qa("{rec}", f"preview_{cam}") for cam in CAMERAS],
     params:
         options=CONFIG["render"],
         # the export options that decide what a sample file holds (not the others: changing

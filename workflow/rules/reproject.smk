@@ -4,13 +4,13 @@
 rule reproject:
     """work/{rec}/aligned/{cam}/: depth.npy, rgb.npy, samples.parquet per event camera."""
     input:
-        ingest=f"{WORK}/{{rec}}/ingest",
-        sync=f"{WORK}/{{rec}}/sync.json",
-        calib=lambda w: f"{WORK}/calib/{session_of(w.rec)}/calibration.json",
+        ingest=W.ingest("{rec}"),
+        sync=W.sync("{rec}"),
+        calib=lambda w: W.calibration(session_of(w.rec)),
     output:
-        aligned=directory(f"{WORK}/{{rec}}/aligned"),
+        aligned=directory(W.aligned("{rec}")),
         # gathered into the workflow's report by the release rules (qa_figures)
-        figure=f"{WORK}/{{rec}}/qa/valid_density.png",
+        figure=W.qa("{rec}", "valid_density"),
     params:
         options=CONFIG["reproject"],
         cameras=CAMERAS,

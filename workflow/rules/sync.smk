@@ -5,11 +5,11 @@ from mmid.sync import manual_offsets
 rule sync:
     """work/{rec}/sync.json: DAVIS by gyro-norm correlation, EVK4 by event-rate correlation."""
     input:
-        ingest=f"{WORK}/{{rec}}/ingest",
+        ingest=W.ingest("{rec}"),
     output:
-        sync=f"{WORK}/{{rec}}/sync.json",
+        sync=W.sync("{rec}"),
         # gathered into snakemake --report by the release rules
-        qa=f"{WORK}/{{rec}}/qa/sync.png",
+        qa=W.qa("{rec}", "sync"),
     params:
         options=CONFIG["sync"],
         # a manual offset (µs) from the sequence sheet replaces the estimate; empty = estimate

@@ -1,4 +1,5 @@
 # synth: the synthetic recordings of the sequence sheet (rows whose source is synth:<format>).
+from mmid.synth.spec import row_spec
 
 
 rule synth:
@@ -6,17 +7,12 @@ rule synth:
     input:
         rig=RIG,
     output:
-        bag=directory("data/synthetic/{rec}/bag"),
-        truth_npz="data/synthetic/{rec}/truth.npz",
-        truth_json="data/synthetic/{rec}/truth.json",
+        bag=directory(SYN.bag("{rec}")),
+        truth_npz=SYN.truth_npz("{rec}"),
+        truth_json=SYN.truth_json("{rec}"),
     params:
         # config["synth"] merged with the row's synthesis fields (source gives the bag format)
-        spec=lambda w: {
-            **CONFIG["synth"],
-            **{k: v for k, v in SEQ[w.rec].items()
-               if k in ("seed", "environment", "lighting", "source", "evk4_driver", "rig_session")},
-            "id": w.rec,
-        },
+        spec=lambda w: row_spec(CONFIG["synth"], SEQ[w.rec], w.rec),
     log:
         "logs/synth/{rec}.log",
     benchmark:

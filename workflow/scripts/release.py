@@ -13,4 +13,5 @@ if sm.rule == "qa_figures":
     gather_figures(list(sm.input), list(sm.output))
 else:
     release_data(sm.params.version, dict(sm.params.rows), Path(sm.output.sums).parent,
-                 dict(sm.params.options), dict(sm.params.config), Path(sm.output.figure))
+                 dict(sm.params.options), dict(sm.params.config), sm.params.config_hash,
+                 Path(sm.output.figure))

@@ -46,11 +46,19 @@ from mmid.baseline.train import LOSS_NAMES, evaluate, predict_depth, train_model
 from mmid.errors import ConfigError, ReleaseError
 from mmid.formats.files import atomic_path, dumps_json
 
-__all__ = ["baseline_options", "config_section", "run_baseline", "run_baseline_on"]
+__all__ = ["baseline_options", "config_section", "run_baseline_rule", "run_baseline", "run_baseline_on"]
 
 log = logging.getLogger(__name__)
 
 DEFAULT_CAMERAS = ["davis", "evk4"]
+
+
+def run_baseline_rule(release_dir: Path, out_dir: Path, section: dict, cameras: list[str],
+                      work_dir: Path) -> dict:
+    """The baseline rule: :func:`run_baseline` with the config section, the cameras it trains on
+    and its scratch folder (the section's ``work_dir``, else ``work_dir``)."""
+    options = {**section, "cameras": cameras, "work_dir": section["work_dir"] or str(work_dir)}
+    return run_baseline(Path(release_dir), Path(out_dir), options)
 
 
 def baseline_options(section: dict | None = None) -> dict:

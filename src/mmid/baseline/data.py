@@ -29,6 +29,7 @@ import torch
 
 from mmid.dataset import open_release
 from mmid.errors import ReleaseError
+from mmid.formats.release_layout import ReleaseLayout, sample_table
 
 # modality -> (expected ndim of one released sample, channel layout)
 MODALITIES: dict[str, str] = {
@@ -58,10 +59,9 @@ def release_provider(release_dir: Path) -> Provider:
 def release_cameras(release_dir: Path) -> list[str]:
     """The event cameras that have samples in every recording of the release."""
     release = open_release(release_dir)
-    recs = release.recordings
+    recs, layout = release.recordings, ReleaseLayout(release.root)
     return [c for c in ("davis", "evk4")
-            if recs and all((release.root / "recordings" / r / "samples" / f"{c}.parquet")
-                            .exists() for r in recs)]
+            if recs and all((layout.recording(r) / sample_table(c)).exists() for r in recs)]
 
 
 def to_chw(modality: str, x: np.ndarray, where: str) -> np.ndarray:

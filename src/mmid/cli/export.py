@@ -8,12 +8,12 @@ from pathlib import Path
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from mmid.export import export_recording
+    from mmid.formats.work_layout import WorkLayout
 
-    w = args.work / args.rec
-    session = args.session or args.rec
-    export_recording(args.rec, {"id": args.rec}, w / "ingest", w / "sync.json",
-                     args.work / "calib" / session / "calibration.json", w / "aligned",
-                     w / "render", args.bag, args.out or w / "export", {}, args.cameras)
+    w, rec = WorkLayout(args.work), args.rec
+    export_recording(rec, {"id": rec}, w.ingest(rec), w.sync(rec),
+                     w.calibration(args.session or rec), w.aligned(rec), w.render(rec),
+                     args.bag, args.out or w.export(rec), {}, args.cameras)
     return 0
 
 

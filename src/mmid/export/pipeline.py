@@ -12,6 +12,7 @@ from mmid.export.meta import recording_meta
 from mmid.export.publish import remove_stale_temporaries
 from mmid.export.samples import export_samples
 from mmid.export.tables import export_events, export_frames, export_imu, export_triggers
+from mmid.formats import calibration_result
 from mmid.formats import release_layout as layout
 from mmid.formats.files import atomic_path, dumps_json, read_json
 from mmid.formats.ingest_layout import IngestLayout
@@ -92,7 +93,7 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
         (tmp / layout.SAMPLES).mkdir()
         described: dict[str, dict] = {}  # files.json entries made while writing
         for cam in cameras:
-            cam_calib = (calib_doc.get("cameras") or calib_doc).get(cam)
+            cam_calib = (calib_doc.get(calibration_result.CAMERAS) or calib_doc).get(cam)
             if cam_calib is None:
                 raise ReleaseIncomplete(f"{calib_json}: no calibration for camera {cam!r}")
             desc, entries = export_samples(cam, aligned_dir, render_dir, tmp, cam_calib, opts)

@@ -7,7 +7,7 @@ from pathlib import Path
 from mmid.errors import ExportInputError, ReleaseIncomplete
 from mmid.export.publish import link_or_copy
 from mmid.export.tables import write_table
-from mmid.formats import arrow
+from mmid.formats import arrow, calibration_result
 from mmid.formats import release_layout as layout
 from mmid.formats.aligned_layout import AlignedLayout
 from mmid.formats.files import dumps_json, read_json, sha256_file
@@ -75,7 +75,7 @@ def export_samples(cam: str, aligned_dir: Path, render_dir: Path, rec_dir: Path,
             "deflated": meta["sample_options"]["deflate"],
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
-            "T_cam_ref": calib.get("T_cam_ref"),
+            "T_cam_ref": calib.get(calibration_result.T_CAM_REF),
             "render": render_description(meta, options["representations"]),
             "time_base": "t_ref: window end, reference clock (d435i), microseconds"}
     (rec_dir / layout.sample_meta(cam)).write_text(dumps_json(desc))

@@ -74,6 +74,11 @@ def read_json(path: str | Path) -> dict:
     return json.loads(Path(path).read_text())
 
 
+def json_sha256(obj: object) -> str:
+    """SHA-256 (hex) of ``obj``'s deterministic JSON (``dumps_json``)."""
+    return hashlib.sha256(dumps_json(obj).encode()).hexdigest()
+
+
 def sha256_file(path: str | Path, chunk: int = 1 << 22) -> str:
     """The file's SHA-256, hex."""
     h = hashlib.sha256()

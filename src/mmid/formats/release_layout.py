@@ -27,6 +27,8 @@ from pathlib import Path
 
 import pyarrow as pa
 
+from mmid.formats.sample_layout import sample_file_name  # render names them; export links them
+
 SPLITS = ("train", "val", "test")
 
 # ---------------------------------------------------------------- release-wide names
@@ -112,10 +114,6 @@ def sample_meta(cam: str) -> str:
 
 def sample_dir(cam: str) -> str:
     return f"{SAMPLES}/{cam}"
-
-
-def sample_file_name(i: int) -> str:
-    return f"{int(i):06d}.npz"
 
 
 def sample_file(cam: str, i: int) -> str:

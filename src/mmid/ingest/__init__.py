@@ -15,10 +15,11 @@ from mmid.ingest.bagio import open_bag
 from mmid.ingest.pipeline import default_options, resolve_ambiguous_streams, run_ingest
 from mmid.ingest.qa import plot_event_rate
 from mmid.ingest.report import format_inspect, inspect_summary
+from mmid.ingest.stage import recording_options, run_ingest_rule
 from mmid.ingest.streams import merge_topics, plan_streams
 
 __all__ = ["format_inspect", "default_options", "inspect_bag", "merge_topics", "plot_event_rate",
-           "run_ingest"]
+           "recording_options", "run_ingest", "run_ingest_rule"]
 
 
 def inspect_bag(bag: Path, options: dict | None = None) -> dict:

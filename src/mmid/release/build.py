@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import shutil
 import subprocess
@@ -12,7 +11,7 @@ from mmid import __version__
 from mmid.errors import ReleaseCorrupt, ReleaseIncomplete
 from mmid.export import describe_file
 from mmid.formats import release_layout as layout
-from mmid.formats.files import atomic_path, dumps_json, read_json
+from mmid.formats.files import atomic_path, dumps_json, json_sha256, read_json
 from mmid.release.card import croissant, dataset_card, parquet_kinds
 from mmid.release.checksums import sums_text, text_entry
 from mmid.release.options import release_options
@@ -53,10 +52,6 @@ def code_version() -> str:
         else __version__
 
 
-def config_hash(config: dict) -> str:
-    return hashlib.sha256(dumps_json(config).encode()).hexdigest()
-
-
 def _remove_unlisted(recordings_dir: Path, out_dir: Path, rows: dict, version: str) -> None:
     """Recording folders not in ``rows``, and temporaries of a killed earlier run, removed."""
     if recordings_dir.exists():
@@ -78,8 +73,11 @@ def _remove_unlisted(recordings_dir: Path, out_dir: Path, rows: dict, version: s
 
 
 def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out_dir: Path,
-                  options: dict, config: dict) -> dict:
+                  options: dict, config: dict, config_hash: str | None = None) -> dict:
     """Write the release-wide files of ``out_dir`` from the published recordings in ``rows``.
+
+    ``config`` is the resolved config the manifest records, ``config_hash`` its hash where the
+    caller has it (the workflow computes it once, ``mmid.config.resolve_config``).
 
     Recording folders under ``recordings_dir`` that are not in ``rows`` (left from an earlier
     build, or excluded) are removed so the release holds nothing unlisted.
@@ -127,7 +125,7 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
     for rel, t in texts.items():
         manifest_files[rel] = text_entry(t)
     manifest = {
-        "version": version, "code_version": code_version(), "config_hash": config_hash(config),
+        "version": version, "code_version": code_version(), "config_hash": config_hash or json_sha256(config),
         "parameters": config, "release_options": opts, "splits": splits, "excluded": excluded,
         "raw_recordings": raw, "files": dict(sorted(manifest_files.items())),
     }
@@ -146,11 +144,11 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
 
 
 def release_data(version: str, rows: dict[str, dict], release_dir: Path, options: dict,
-                 config: dict, figure: Path) -> dict:
+                 config: dict, config_hash: str, figure: Path) -> dict:
     """The release_data rule: :func:`build_release` over ``release_dir``'s own recordings,
     then the release statistics figure for the report."""
     release = layout.ReleaseLayout(Path(release_dir))
     summary = build_release(version, rows, release.recordings_dir, release.root, options,
-                            config)
+                            config, config_hash)
     stats_figure(release.root / layout.STATS_JSON, Path(figure))
     return summary

@@ -9,7 +9,7 @@ import shutil
 from collections.abc import Iterable
 from pathlib import Path
 
-from mmid.formats import arrow
+from mmid.formats import arrow, calibration_result
 from mmid.formats import release_layout as layout
 from mmid.formats.clock_mapping import (
     DOC_CLOCKS,
@@ -64,13 +64,13 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
         elif conf < bounds["min_sync_confidence"]:
             flags.append(f"{name}: sync confidence {conf:.3f} < {bounds['min_sync_confidence']}")
     calib_err: dict[str, dict[str, float]] = {}
-    cams = calib.get("cameras") or calib
+    cams = calib.get(calibration_result.CAMERAS) or calib
     for cam in meta.get("cameras", []):
         c = cams.get(cam) or {}
-        after = {k: v for k, v in _numbers(c.get("after")).items()}
+        after = {k: v for k, v in _numbers(c.get(calibration_result.AFTER)).items()}
         calib_err[cam] = after
-        if c.get("flag"):
-            flags.append(f"{cam}: calibration flagged: {c['flag']}")
+        if c.get(calibration_result.FLAG):
+            flags.append(f"{cam}: calibration flagged: {c[calibration_result.FLAG]}")
         for k, v in after.items():
             if k.endswith("_px") and v > bounds["max_calibration_error_px"]:
                 flags.append(f"{cam}: calibration {k} = {v:.3f} px > "

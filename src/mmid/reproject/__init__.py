@@ -20,7 +20,7 @@ from mmid.reproject.reprojectors import (
     reproject_depth_numpy,
     reproject_rgb,
 )
-from mmid.reproject.stage import DEFAULTS, load_calibration, run_reproject
+from mmid.reproject.stage import DEFAULTS, run_reproject
 
-__all__ = ["DEFAULTS", "DepthReprojector", "RgbReprojector", "load_calibration",
+__all__ = ["DEFAULTS", "DepthReprojector", "RgbReprojector",
            "reproject_depth", "reproject_depth_numpy", "reproject_rgb", "run_reproject"]

@@ -14,13 +14,16 @@ import pyarrow.parquet as pq
 from mmid.errors import ConfigError, ReprojectInputError
 from mmid.formats import arrow
 from mmid.formats.aligned_layout import SAMPLE_COLUMNS, AlignedLayout
+from mmid.formats.calibration_result import CalibratedCamera, read_calibration
+from mmid.formats.clock_mapping import load_sync
 from mmid.formats.files import atomic_path, read_json
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut, NpyRows
+from mmid.formats.sample_times import sample_times
 from mmid.progress import Progress
 from mmid.reproject.figures import plot_density
 from mmid.reproject.reprojectors import DepthReprojector, RgbReprojector
-from mmid.rig import CameraModel, invert_transform
+from mmid.rig import invert_transform
 
 log = logging.getLogger(__name__)
 
@@ -32,29 +35,13 @@ DEFAULTS = {
 }
 
 
-def load_calibration(path: Path) -> dict[str, dict]:
-    """calibration.json's cameras: name -> {"model": CameraModel, "T_cam_ref": 4x4, ...}."""
-    doc = read_json(path)
-    cams = doc.get("cameras")
-    if not isinstance(cams, dict):
-        raise ConfigError(f"{path}: no 'cameras' object")
-    out: dict[str, dict] = {}
-    for name, c in cams.items():
-        try:
-            out[name] = dict(c, model=CameraModel.from_dict(c),
-                             T_cam_ref=np.asarray(c["T_cam_ref"], dtype=np.float64))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ConfigError(f"{path}: camera {name!r} is incomplete: {exc}") from exc
-    return out
-
-
-def _depth_scale(ingest_dir: Path, calib: dict) -> float:
+def _depth_scale(ingest_dir: Path, calib: CalibratedCamera) -> float:
     info = IngestLayout(ingest_dir).camera_info("d435i_depth")
     if info.exists():
         scale = read_json(info).get("depth_scale_m")
         if scale:
             return float(scale)
-    return float(calib.get("depth_scale_m", 0.001))
+    return 0.001 if calib.depth_scale_m is None else calib.depth_scale_m
 
 
 def _load_frames(ingest_dir: Path, stream: str) -> NpyRows:
@@ -66,10 +53,7 @@ def _load_frames(ingest_dir: Path, stream: str) -> NpyRows:
 
 
 def _samples(ingest_dir: Path, sync_json: Path, cameras: list[str]) -> dict[str, np.ndarray]:
-    from mmid import sync  # the single definition of a sample, shared with render and export
-
-    clocks = sync.load_sync(sync_json)
-    s = sync.sample_times(ingest_dir, clocks, cameras)
+    s = sample_times(ingest_dir, load_sync(sync_json), cameras)
     return {k: np.asarray(v) for k, v in s.items()}
 
 
@@ -85,7 +69,7 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
     unknown = sorted(set(opts) - set(DEFAULTS))
     if unknown:
         raise ConfigError(f"reproject options: unknown key(s) {', '.join(unknown)}")
-    calib = load_calibration(Path(calib_json))
+    calib = read_calibration(Path(calib_json))
     for need in ("d435i_depth", *cameras):
         if need not in calib:
             raise ConfigError(f"{calib_json}: no calibration for camera {need!r}")
@@ -95,22 +79,22 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
         raise ReprojectInputError(f"{ingest_dir}: no depth frames to reproject")
     depth = _load_frames(ingest_dir, "d435i_depth")
     scale = _depth_scale(ingest_dir, calib["d435i_depth"])
-    depth_cam = calib["d435i_depth"]["model"]
+    depth_cam = calib["d435i_depth"].model
     if depth.shape[1:] != (depth_cam.height, depth_cam.width):
         raise ReprojectInputError(f"{depth.path}: frames are "
                         f"{depth.shape[2]}x{depth.shape[1]}, calibration {calib_json} says "
                         f"{depth_cam.width}x{depth_cam.height}")
-    T_ref_depth = invert_transform(calib["d435i_depth"]["T_cam_ref"])  # noqa: N806
+    T_ref_depth = invert_transform(calib["d435i_depth"].T_cam_ref)  # noqa: N806
     do_rgb = bool(opts["rgb"])
     rgb = None
     if do_rgb:
         rgb = _load_frames(ingest_dir, "d435i_color")
         color = calib.get("d435i_color")
-        color_cam = color["model"] if color else None
+        color_cam = color.model if color else None
         if color_cam is None:
             raise ConfigError(f"{calib_json}: no calibration for camera 'd435i_color'")
         color_cam = color_cam.scaled(rgb.shape[2], rgb.shape[1])
-        T_color_ref = color["T_cam_ref"]  # noqa: N806
+        T_color_ref = color.T_cam_ref  # noqa: N806
         # The occlusion test needs depth as the colour camera sees it; at the depth stream's
         # pixel count it costs one more depth splat per frame, not a full-resolution one.
         occ_w = min(color_cam.width, depth_cam.width)
@@ -124,8 +108,8 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
         cam_setup = {}
         out = AlignedLayout(tmp)
         for cam in cameras:
-            model = calib[cam]["model"]
-            T_cam_ref = calib[cam]["T_cam_ref"]  # noqa: N806
+            model = calib[cam].model
+            T_cam_ref = calib[cam].T_cam_ref  # noqa: N806
             out.camera_dir(cam).mkdir()
             entry = {
                 "model": model,

@@ -26,11 +26,11 @@ import yaml
 from mmid.errors import ConfigError
 from mmid.rig import load_rig
 from mmid.synth.recording import SynthRecording, make_arrays
-from mmid.synth.spec import BAG_FORMATS, ENVIRONMENTS, LIGHTINGS, resolve_spec
+from mmid.synth.spec import BAG_FORMATS, ENVIRONMENTS, LIGHTINGS, resolve_spec, row_spec
 from mmid.synth.truth import write_truth
 from mmid.synth.writer import topics_for, write_bag
 
-__all__ = ["BAG_FORMATS", "ENVIRONMENTS", "LIGHTINGS", "SynthRecording", "config_section", "make_arrays", "resolve_spec", "run_synth"]
+__all__ = ["BAG_FORMATS", "ENVIRONMENTS", "LIGHTINGS", "SynthRecording", "config_section", "make_arrays", "resolve_spec", "row_spec", "run_synth"]
 
 log = logging.getLogger(__name__)
 

@@ -66,6 +66,15 @@ def _merge(base: dict, over: dict, where: str) -> dict:
     return out
 
 
+# The sequence-sheet columns that shape a synthetic recording.
+ROW_COLUMNS = ("seed", "environment", "lighting", "source", "evk4_driver", "rig_session")
+
+
+def row_spec(section: dict, row: dict, rec: str) -> dict:
+    """A synthetic row's spec: the config's ``synth`` section, the row's own columns over it."""
+    return {**section, **{k: v for k, v in row.items() if k in ROW_COLUMNS}, "id": rec}
+
+
 def resolve_spec(spec: dict) -> dict:
     """Fill defaults into ``spec`` (config["synth"] merged with the row) and check the row fields.
 
