@@ -96,3 +96,21 @@ def test_config_show_outside_the_checkout(installed):
               "--sequences", str(work / "my-sheet.tsv")], work, [installed["site"]],
              isolated=False)
     assert '"export"' in r.stdout and '"deflate_level"' in r.stdout  # defaults filled in
+
+
+def test_verify_on_the_base_install(installed, small_release):
+    release = small_release / "release"
+    r = _run(["-m", "mmid.cli", "verify", str(release)], installed["work"],
+             [installed["site"], installed["base"]], isolated=True)
+    assert "OK" in r.stdout or r.stdout.strip() == "" or "verif" in r.stdout.lower()
+    # and a damaged copy is refused, naming the file
+    import shutil as _sh
+    bad = installed["work"] / "damaged"
+    _sh.copytree(release, bad, copy_function=_sh.copy)
+    sample = sorted(bad.rglob("samples/*/*.npz"))[0]
+    data = bytearray(sample.read_bytes())
+    data[-40] ^= 0xFF
+    sample.write_bytes(bytes(data))
+    r = _run(["-m", "mmid.cli", "verify", str(bad)], installed["work"],
+             [installed["site"], installed["base"]], isolated=True, check=False)
+    assert r.returncode != 0 and sample.name in r.stdout + r.stderr

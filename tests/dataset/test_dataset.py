@@ -12,26 +12,15 @@ import zlib
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from helpers.export_intermediates import make_intermediates
 
 from mmid.dataset import open_release, read_npz
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseError, ReleaseIncomplete
-from mmid.export import export_recording
 from mmid.formats.npz import npz_bytes
-from mmid.release import build_release
 
 
-@pytest.fixture(scope="module")
-def release(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ds")
-    rows = {}
-    for i, rec in enumerate(("ra", "rb")):
-        kw = make_intermediates(root, rec, seed=10 + i)
-        kw["out_dir"] = root / "release" / "recordings" / rec
-        export_recording(**kw)
-        rows[rec] = dict(kw["row"], split="train" if rec == "ra" else "test")
-    build_release("1", rows, root / "release" / "recordings", root / "release", {}, {})
-    return root
+@pytest.fixture
+def release(small_release):
+    return small_release
 
 
 def test_samples_of_a_split(release):
@@ -77,8 +66,10 @@ def test_the_reader_imports_numpy_pyarrow_and_light_mmid_modules_only():
             "'yaml', 'matplotlib'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.split()
-    assert set(out) <= {"mmid", "mmid.dataset", "mmid.errors", "mmid.formats",
-                        "mmid.formats.release_layout"}, out
+    assert set(out) <= {"mmid", "mmid.dataset", "mmid.dataset.reader", "mmid.dataset.verify",
+                        "mmid.errors", "mmid.formats", "mmid.formats.release_layout",
+                        "mmid.formats.sample_layout", "mmid.formats.files",
+                        "mmid.formats.checksums", "mmid.formats.file_entries"}, out
 
 
 def _zip_with_crc(path, name: str, payload: bytes, crc: int) -> None:

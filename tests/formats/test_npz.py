@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from mmid.errors import ConfigError
-from mmid.export import describe_file
 from mmid.formats import npz
+from mmid.formats.file_entries import describe_file
 
 LAYOUTS = ((), ("a",), ("a", "b"))  # every member stored, one deflated, all deflated
 

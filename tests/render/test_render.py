@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 from mmid import render as R
 from mmid.cli import main as cli_main
 from mmid.errors import ConfigError, MmidError, RenderInputError
-from mmid.export import describe_file
+from mmid.formats.file_entries import describe_file
 from mmid.render import run_render, sample_options
 
 W, H = 9, 7  # small, so every window has events on the border

@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 def _cmd_verify(args: argparse.Namespace) -> int:
-    from mmid.release import verify_release
+    from mmid.dataset import verify_release
 
     problems = verify_release(args.release)
     for msg in problems:

@@ -20,10 +20,11 @@ documents every file's schema. CLI: ``mmid export REC --bag BAG``.
 
 from __future__ import annotations
 
-from mmid.export.digests import describe_file, raw_digest
+from mmid.export.digests import raw_digest
 from mmid.export.pipeline import DEFAULT_OPTIONS, export_recording
 from mmid.export.publish import publish_recording, publish_with_receipt
 from mmid.export.tables import ms_index, normalize_polarity
+from mmid.formats.file_entries import describe_file
 
 __all__ = ["DEFAULT_OPTIONS", "describe_file", "export_recording", "ms_index",
            "normalize_polarity", "publish_recording", "publish_with_receipt", "raw_digest"]

@@ -7,13 +7,14 @@ from pathlib import Path
 
 from mmid.errors import ExportInputError, ReleaseIncomplete
 from mmid.export.clocks import clock_of, load_clocks
-from mmid.export.digests import describe_file, files_under, raw_digest
+from mmid.export.digests import files_under, raw_digest
 from mmid.export.meta import recording_meta
 from mmid.export.publish import remove_stale_temporaries
 from mmid.export.samples import export_samples
 from mmid.export.tables import export_events, export_frames, export_imu, export_triggers
 from mmid.formats import calibration_result
 from mmid.formats import release_layout as layout
+from mmid.formats.file_entries import describe_file
 from mmid.formats.files import atomic_path, dumps_json, read_json
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.sample_layout import REPRESENTATIONS, SAMPLE_DEFAULTS

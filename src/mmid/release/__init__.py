@@ -11,13 +11,13 @@ as typed errors). ``assign_splits`` decides each recording's split. CLI: ``mmid 
 
 from __future__ import annotations
 
+from mmid.dataset import release_problems, verify_release
 from mmid.formats.release_layout import AGGREGATE_FILES, SPLITS
 from mmid.release.build import build_release, code_version, release_data
 from mmid.release.options import DEFAULT_OPTIONS
 from mmid.release.qa import gather_figures
 from mmid.release.splits import assign_splits
 from mmid.release.stats import stats_figure
-from mmid.release.verify import release_problems, verify_release
 
 __all__ = ["AGGREGATE_FILES", "DEFAULT_OPTIONS", "SPLITS", "assign_splits", "build_release",
            "code_version", "gather_figures", "release_data", "release_problems",

@@ -9,11 +9,11 @@ from pathlib import Path
 
 from mmid import __version__
 from mmid.errors import ReleaseCorrupt, ReleaseIncomplete
-from mmid.export import describe_file
 from mmid.formats import release_layout as layout
+from mmid.formats.checksums import sums_text, text_entry
+from mmid.formats.file_entries import describe_file
 from mmid.formats.files import atomic_path, dumps_json, json_sha256, read_json
 from mmid.release.card import croissant, dataset_card, parquet_kinds
-from mmid.release.checksums import sums_text, text_entry
 from mmid.release.options import release_options
 from mmid.release.qa import qa_markdown, recording_qa
 from mmid.release.splits import assign_splits, split_texts

@@ -14,8 +14,9 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseError, ReleaseIncomplete
-from mmid.export import describe_file
 from mmid.formats import release_layout as layout
+from mmid.formats.checksums import read_sums
+from mmid.formats.file_entries import describe_file
 from mmid.formats.files import read_json, sha256_file
 from mmid.formats.release_layout import (
     EVENT_SCHEMA,
@@ -24,7 +25,6 @@ from mmid.formats.release_layout import (
     TABLE_SCHEMAS,
     ReleaseLayout,
 )
-from mmid.release.checksums import read_sums
 
 
 def _unreadable(rel: str, exc: Exception) -> ReleaseError:
