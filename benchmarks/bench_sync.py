@@ -1,9 +1,9 @@
-"""Clock-sync accuracy over seeds on the generator of tests/test_sync_accuracy.py, and runtime.
+"""Clock-sync accuracy over seeds on the generator of tests/sync/test_sync_accuracy.py, and runtime.
 
     .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
-own trajectory, IMU model and clock draws; tests/test_sync_synth_accuracy.py) over seeds
+own trajectory, IMU model and clock draws; tests/sync/test_sync_synth_accuracy.py) over seeds
 1..N and recording lengths, instead of the in-test generator. With ``--synth-evk4 S``: both
 mappings on whole ``make_arrays`` recordings of S seconds at tiny scales (rendered events;
 about half a CPU second per recorded second), one row per seed 1..N.

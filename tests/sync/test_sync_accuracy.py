@@ -42,7 +42,7 @@ def test_evk4_accuracy_over_seeds() -> None:
 def test_evk4_accuracy_long_recordings() -> None:
     """The issue's EVK4 figures, 1 ms anywhere and 5 ppm, over five seeds of 120 s: the
     cameras' views differ, so each window's offset scatters by ~1.5 ms and the drift needs
-    the length (its precision grows with duration^1.5; benchmarks/results/sync.md). The
+    the length (its precision grows with duration^1.5; benchmarks/history/sync.md). The
     drift joins the event-rate route (on a DAVIS clock good to ~0.3 ppm) and the gyro route."""
     for seed in range(1000, 1005):
         rec = make_recording(seed, duration_s=120.0, davis_k=300_000.0, evk4_k=900_000.0,

@@ -1,7 +1,7 @@
 """Clock-sync accuracy on the project's synthetic recordings (mmid.synth), over seeds.
 
 Offsets and drifts are the synth's own draws (``clocks``: up to +/-0.5 s, +/-100 ppm). What
-meets which target, measured (benchmarks/results/sync.md has the table):
+meets which target, measured (benchmarks/history/sync.md has the table):
 - DAVIS (gyro norms): 40 s recordings meet 0.2 ms anywhere and 5 ppm; 20 s meet 0.2 ms but
   the drift only to ~7 ppm; 5 s (the demo) meet 0.2 ms but the drift only to ~45 ppm, which
   the stated drift_stderr_ppm covers.

@@ -38,7 +38,7 @@ def choose_estimate(estimate: str, focal_px: float, pose_min_focal_px: float) ->
     Why: a translation error of the mounting shows as parallax of about f * dt / z between
     near and far structure, and only where that is well above what the event image locates
     (a fraction of a pixel) does the pose fit find the translation instead of absorbing model
-    error into it. Measured on the four demo rows (benchmarks/results/calibrate.md): the EVK4
+    error into it. Measured on the four demo rows (benchmarks/history/calibrate.md): the EVK4
     at f = 250 px (320x180) is worse in pose (0.07-0.27 deg) than rotation-only (0.09-0.18);
     at its native f = 1000 px pose reaches 0.017-0.077 deg, rotation-only 0.054-0.149.
     """

@@ -77,7 +77,7 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         dt = np.zeros(t_rgb.size)
         # the fastest turn, whatever its axis: choosing pan and tilt in turn (so that both
         # edge directions show) helped estimate: pose but left the dim corridor's EVK4 edge
-        # error at 1.0 px instead of 0.76 (benchmarks/results/calibrate.md)
+        # error at 1.0 px instead of 0.76 (benchmarks/history/calibrate.md)
         cost = -rate
     chosen = pick_per_span(cost, ok, n_pairs)
     size = camera_size(layout, cam)

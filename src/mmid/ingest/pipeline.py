@@ -9,7 +9,7 @@ ROS 1 bags are read as runs (``bagio.MessageRun``: a chunk's consecutive message
 topic): an event-array run whose messages repeat no recent one goes to its handler whole,
 which batches it exactly as it would batch the messages one by one; everything else goes
 message by message, in the same order, so the results, the report and the errors are those
-of the one-by-one loop (tests/test_ingest_runs.py compares the two).
+of the one-by-one loop (tests/ingest/test_ingest_runs.py compares the two).
 """
 
 from __future__ import annotations

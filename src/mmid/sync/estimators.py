@@ -190,7 +190,7 @@ def estimate_davis(ref: Imu, davis: Imu, opts: dict) -> Estimate:
 # is Poisson, and its square root has the same noise at any rate, so quiet and busy stretches
 # weigh by what they say) with everything slower than this removed (the texture in view
 # changes the rate's gain far more than it changes the motion's timing). Measured on the
-# synthetic recordings (benchmarks/results/sync.md); module constants, not config options.
+# synthetic recordings (benchmarks/history/sync.md); module constants, not config options.
 GYRO_DRIFT_HIGHPASS_MS = 30.0
 GYRO_DRIFT_TRANSFORM = "sqrt"
 

@@ -144,7 +144,7 @@ properties:
     description: >
       CPU threads for torch, fixed so the results do not depend on the machine. One is the
       fastest for the demo's tiny networks, and several are far slower on a busy machine
-      (benchmarks/results/baseline.md).
+      (benchmarks/history/baseline.md).
   device:
     enum: [auto, cpu, cuda]
     default: auto

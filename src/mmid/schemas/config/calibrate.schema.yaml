@@ -36,7 +36,7 @@ properties:
       Per-camera override of `estimate`. The DAVIS's grey frames show edges in every
       direction, so its pose is observable: on the demo rows (translation perturbed by up to
       1 cm) pose brings it within 0.016-0.061 deg where rotation-only reaches up to 0.101
-      (benchmarks/results/calibrate.md). The EVK4's event images show only the edges across
+      (benchmarks/history/calibrate.md). The EVK4's event images show only the edges across
       the motion: at the demo's 320x180 pose makes it worse (0.07-0.27 against 0.09-0.18
       deg), at its native 1280x720 pose is what reaches 0.1 deg (0.017-0.077 against
       0.054-0.149), hence `auto`.

@@ -160,7 +160,7 @@ properties:
       trigger pages are delta-binary-packed (mmid.ingest.pqint); a column chunk whose first
       page this level shrinks by less than 1% (packed coordinate deltas) has its other pages
       compressed at the fastest level. Higher levels are smaller and slower
-      (benchmarks/results/ingest.md).
+      (benchmarks/history/ingest.md).
   decode_batch_events:
     type: integer
     minimum: 1
