@@ -29,7 +29,11 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
-from test_calibrate_synth import _edge_error_px, rotation_only_best, write_ingest  # noqa: E402
+from helpers.calibration_truth import (  # noqa: E402
+    _edge_error_px,
+    rotation_only_best,
+    write_ingest,
+)
 
 from mmid.calibrate import run_calibrate  # noqa: E402
 from mmid.config import load_sequences  # noqa: E402

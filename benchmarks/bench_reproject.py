@@ -20,12 +20,8 @@ os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from mmid.reproject import (  # noqa: E402
-    DepthReprojector,
-    RgbReprojector,
-    camera_rays,
-    max_radius2,
-)
+from mmid.reproject import DepthReprojector, RgbReprojector  # noqa: E402
+from mmid.reproject.geometry import camera_rays, max_radius2  # noqa: E402
 from mmid.rig import load_rig  # noqa: E402
 
 
