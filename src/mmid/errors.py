@@ -84,7 +84,12 @@ class BagUnsupported(BagError, Unsupported):
 
 
 class BagIncomplete(BagError, Incomplete):
-    """A stream the recording needs is missing or empty."""
+    """A file or stream the recording needs is missing or empty."""
+
+
+class IngestConfigError(BagError, ConfigError):
+    """The ingest settings cannot map the bag's topics (an unknown stream kind, a malformed
+    split-IMU candidate)."""
 
 
 class SyncEvidenceWeak(SyncError, QualityGateFailed):

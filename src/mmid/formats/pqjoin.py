@@ -20,7 +20,7 @@ from __future__ import annotations
 import struct
 from pathlib import Path
 
-from mmid.errors import BagError
+from mmid.errors import BagIncomplete
 
 MAGIC = b"PAR1"
 
@@ -213,7 +213,7 @@ class JoinedParquetFile:
     def close(self) -> None:
         try:
             if self.footer is None:
-                raise BagError(f"{self.path}: no row groups were written")
+                raise BagIncomplete(f"{self.path}: no row groups were written")
             _field(self.footer, _FMD_ROW_GROUPS)[2] = (_STRUCT, self.row_groups)  # type: ignore[index]
             _field(self.footer, _FMD_NUM_ROWS)[2] = self.rows  # type: ignore[index]
             out = bytearray()

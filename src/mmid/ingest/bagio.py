@@ -32,7 +32,7 @@ from rosbags.rosbag1 import Reader as Reader1
 from rosbags.rosbag1 import ReaderError as ReaderError1
 from rosbags.rosbag1.reader import IndexData, decompressors
 
-from mmid.errors import BagError
+from mmid.errors import BagCorrupt, BagError, BagIncomplete, BagUnsupported
 from mmid.formats.rosmsgs import typestore
 
 log = logging.getLogger(__name__)
@@ -50,10 +50,10 @@ def resolve_bag(path: Path) -> Path:
     """
     path = Path(path)
     if not path.exists():
-        raise BagError(f"{path}: no such file or directory")
+        raise BagIncomplete(f"{path}: no such file or directory")
     if path.is_file():
         if path.suffix not in (".bag", ".db3", ".mcap"):
-            raise BagError(f"{path}: unknown recording format {path.suffix!r} "
+            raise BagUnsupported(f"{path}: unknown recording format {path.suffix!r} "
                            "(expected .bag, .db3, .mcap or a rosbag2 directory)")
         return path
     if (path / "metadata.yaml").is_file():
@@ -63,9 +63,9 @@ def resolve_bag(path: Path) -> Path:
         if len(found) == 1:
             return found[0]
         if len(found) > 1:
-            raise BagError(f"{path}: holds {len(found)} {pattern} files and no metadata.yaml; "
+            raise BagUnsupported(f"{path}: holds {len(found)} {pattern} files and no metadata.yaml; "
                            "name the one to read")
-    raise BagError(f"{path}: no .bag, .db3, .mcap or metadata.yaml inside")
+    raise BagIncomplete(f"{path}: no .bag, .db3, .mcap or metadata.yaml inside")
 
 
 def bag_format(path: Path) -> str:
@@ -107,7 +107,7 @@ class Bag:
         for c in reader.connections:
             prev = topics.get(c.topic)
             if prev is not None and prev.msgtype != c.msgtype:
-                raise BagError(f"{path}: topic {c.topic} carries two types, {prev.msgtype} "
+                raise BagCorrupt(f"{path}: topic {c.topic} carries two types, {prev.msgtype} "
                                f"and {c.msgtype}")
             topics[c.topic] = Topic(c.topic, c.msgtype, (prev.count if prev else 0) + c.msgcount)
         self.topics = dict(sorted(topics.items()))
@@ -160,7 +160,7 @@ class Bag:
             except Exception as exc:  # rosbags raises several kinds for damaged storage
                 where = (f"after message {n} (record time {last} ns)" if n
                          else "before the first message")
-                raise BagError(f"{self.path}: damaged or truncated recording, reading failed "
+                raise BagCorrupt(f"{self.path}: damaged or truncated recording, reading failed "
                                f"{where}: {type(exc).__name__}: {exc}") from exc
             k, last = position(item)
             n += k
@@ -217,7 +217,7 @@ def open_bag(path: Path) -> Iterator[Bag]:
     except BagError:
         raise
     except Exception as exc:
-        raise BagError(f"{real}: cannot open as a {bag_format(real)} recording "
+        raise BagCorrupt(f"{real}: cannot open as a {bag_format(real)} recording "
                        f"(damaged, truncated or not a bag): {type(exc).__name__}: {exc}") from exc
     try:
         yield Bag(real, reader)

@@ -25,7 +25,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import yaml
 
-from mmid.errors import BagError
+from mmid.errors import BagCorrupt, BagIncomplete, BagUnsupported
 from mmid.formats import arrow
 from mmid.formats.files import atomic_path, write_json
 from mmid.formats.ingest_layout import IngestLayout
@@ -167,7 +167,7 @@ class EventHandler:
                 self.batch.append(memoryview(raw)[h.offset:h.offset + h.size])
                 self.batch_bases.append(h.time_base)
         except dec.DecodeError as exc:
-            raise BagError(self._invalid(i, t_rec, exc)) from None
+            raise BagCorrupt(self._invalid(i, t_rec, exc)) from None
         self._geometry(h.width, h.height, i)
         if self.first_stamp_us is None:
             self.first_stamp_us = h.stamp_us
@@ -253,7 +253,7 @@ class EventHandler:
             try:
                 h = dec.parse_event_array(raw, self.cdr)
             except dec.DecodeError as exc:
-                raise BagError(self._invalid(i, int(self.batch_trec[j]), exc)) from None
+                raise BagCorrupt(self._invalid(i, int(self.batch_trec[j]), exc)) from None
             self._geometry(h.width, h.height, i)
             head[j] = (h.stamp_us, h.height, h.width, h.count)
             segments.extend(dec.event_array_segments(raw, h, self.cdr))
@@ -262,10 +262,10 @@ class EventHandler:
     def _check_encoding(self, h: dec.PacketHeader, i: int) -> None:
         if self.encoding is None:
             if h.encoding not in ("evt3", "mono", "libcaer_cmp"):
-                raise BagError(f"{self.where(i)}: event encoding {h.encoding!r} is not supported "
+                raise BagUnsupported(f"{self.where(i)}: event encoding {h.encoding!r} is not supported "
                                "(supported: evt3, mono, libcaer_cmp)")
             if h.is_bigendian:
-                raise BagError(f"{self.where(i)}: big-endian {h.encoding} payloads are not "
+                raise BagUnsupported(f"{self.where(i)}: big-endian {h.encoding} payloads are not "
                                "supported")
             self.encoding = h.encoding
             if h.encoding == "evt3":
@@ -273,7 +273,7 @@ class EventHandler:
             elif h.encoding == "libcaer_cmp":
                 self.caer = dec.CaerCmpDecoder()
         elif h.encoding != self.encoding:
-            raise BagError(f"{self.where(i)}: encoding changes from {self.encoding!r} to "
+            raise BagCorrupt(f"{self.where(i)}: encoding changes from {self.encoding!r} to "
                            f"{h.encoding!r} within the topic")
 
     def _geometry(self, width: int, height: int, i: int) -> None:
@@ -282,7 +282,7 @@ class EventHandler:
         if self.width == 0:
             self.width, self.height = int(width), int(height)
         elif (width, height) != (self.width, self.height):
-            raise BagError(f"{self.where(i)}: sensor size changes from {self.width}x"
+            raise BagCorrupt(f"{self.where(i)}: sensor size changes from {self.width}x"
                            f"{self.height} to {width}x{height}")
 
     def _batch_where(self) -> str:
@@ -347,11 +347,11 @@ class EventHandler:
         delta = self.evt3.counters - before
         orphans = int(delta[dec.C_ORPHAN])
         if orphans and self.policies["evt3_orphans"] == "error":
-            raise BagError(f"{self._batch_where()}: {orphans} evt3 events before the stream "
+            raise BagCorrupt(f"{self._batch_where()}: {orphans} evt3 events before the stream "
                            "has a time base, row or vector base (starts mid-packet)")
         unknown = int(delta[dec.C_UNKNOWN])
         if unknown and self.policies["evt3_unknown_words"] == "error":
-            raise BagError(f"{self._batch_where()}: {unknown} evt3 words with undefined codes")
+            raise BagCorrupt(f"{self._batch_where()}: {unknown} evt3 words with undefined codes")
         for k, name in enumerate(dec.EVT3_COUNTERS):
             if delta[k]:
                 self.repairs.first(self.name, self.topic, f"evt3_{name}", self._batch_where())
@@ -369,7 +369,7 @@ class EventHandler:
         row = int(np.flatnonzero(bad)[0])
         where = self._row_where(row)
         if self.policies["out_of_sensor"] == "error":
-            raise BagError(f"{where}: event at x={int(cols['x'][row])} y={int(cols['y'][row])} "
+            raise BagCorrupt(f"{where}: event at x={int(cols['x'][row])} y={int(cols['y'][row])} "
                            f"outside the {self.width}x{self.height} sensor ({nbad} in the batch)")
         self.repairs.add(self.name, self.topic, "out_of_sensor", self.policies["out_of_sensor"],
                          nbad, where)
@@ -381,7 +381,7 @@ class EventHandler:
         self.flush()
         stats = self.writer.close()
         if self.width == 0 and stats["count"]:
-            raise BagError(f"{self.bag.path}: topic {self.topic}: messages carry no sensor "
+            raise BagIncomplete(f"{self.bag.path}: topic {self.topic}: messages carry no sensor "
                            f"size; set ingest.sensor_size.{self.name}")
         w = self.writer
         if w.late:
@@ -484,16 +484,16 @@ class FrameHandler:
             msg = self.bag.deserialize(raw, self.msgtype)
             img = decode_image(msg, self.msgtype)
         except Exception as exc:
-            raise BagError(f"{where}: cannot read the image: {exc}") from None
+            raise BagCorrupt(f"{where}: cannot read the image: {exc}") from None
         n = len(self.t)
         if self.out_npy is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
             self.out_npy = NpyOut(self.path, img.dtype, (self.capacity, *img.shape))
         elif img.shape != self.out_npy.shape[1:] or img.dtype != self.out_npy.dtype:
-            raise BagError(f"{where}: frame {img.shape} {img.dtype} differs from the first "
+            raise BagCorrupt(f"{where}: frame {img.shape} {img.dtype} differs from the first "
                            f"frame's {self.out_npy.shape[1:]} {self.out_npy.dtype}")
         if n >= self.capacity:
-            raise BagError(f"{where}: more frames than the {self.capacity} the index lists")
+            raise BagCorrupt(f"{where}: more frames than the {self.capacity} the index lists")
         self.out_npy.write(n, img)
         self.t.append(_stamp_us(msg.header))  # type: ignore[attr-defined]
         self.t_rec.append(t_rec // 1000)
@@ -514,7 +514,7 @@ class FrameHandler:
             first = int(np.flatnonzero(np.diff(t) < 0)[0]) + 1
             where = f"{self.bag.path}: topic {self.topic}: frame {first}"
             if pol == "error":
-                raise BagError(f"{where}: header stamp goes back in time ({back} frames)")
+                raise BagCorrupt(f"{where}: header stamp goes back in time ({back} frames)")
             self.repairs.add(self.name, self.topic, "frame_stamps_backwards", pol, back, where)
         order = np.argsort(t, kind="stable")
         table = arrow.table({"index": order, "t": t[order],
@@ -619,14 +619,14 @@ class SplitImuHandler:
                 cols[k] = cols[k][order]
         where = f"{self.bag.path}: topics {self.topics['gyro']} + {self.topics['accel']}"
         if len(a["t"]) == 0 or len(g["t"]) == 0:
-            raise BagError(f"{where}: cannot merge split IMU, gyro has {len(g['t'])} and accel "
+            raise BagCorrupt(f"{where}: cannot merge split IMU, gyro has {len(g['t'])} and accel "
                            f"{len(a['t'])} samples")
         inside = (g["t"] >= a["t"][0]) & (g["t"] <= a["t"][-1])
         outside = int((~inside).sum())
         if outside:
             pol = self.opts["policies"]["imu_merge_outside"]
             if pol == "error":
-                raise BagError(f"{where}: {outside} gyro samples outside the accel time span")
+                raise BagCorrupt(f"{where}: {outside} gyro samples outside the accel time span")
             self.repairs.add(self.name, self.topics["gyro"], "imu_merge_outside_accel", pol,
                              outside, where)
             g = {k: v[inside] for k, v in g.items()}
@@ -758,7 +758,7 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
         if recent[topic].seen(raw):
             where = f"{b.path}: topic {topic}: message {i} (record time {t_rec} ns)"
             if dup_policy == "error":
-                raise BagError(f"{where}: duplicate of a recent message on the topic")
+                raise BagCorrupt(f"{where}: duplicate of a recent message on the topic")
             pt[1] += 1
             name = _stream_of(topic, handlers, split, info_topics, unit_topics)
             repairs.add(name, topic, "duplicate_messages", dup_policy, 1, where)
@@ -932,7 +932,7 @@ def _check_required(b: Bag, plan: Plan, opts: dict) -> None:
         for kind in ("events", "frames", "imu", "imu_split"):
             for cand in (opts["topics"].get(kind) or {}).get(stream, []) or []:
                 tried.append(" + ".join(cand.values()) if isinstance(cand, dict) else cand)
-        raise BagError(f"{b.path}: required stream {stream!r} missing: none of its topics "
+        raise BagIncomplete(f"{b.path}: required stream {stream!r} missing: none of its topics "
                        f"({', '.join(tried) or 'none configured'}) is in the bag")
 
 
@@ -945,6 +945,6 @@ def _check_empty(b: Bag, plan: Plan, streams: dict, opts: dict, repairs: Repairs
             what = "no events" if kind == "events" else "no samples"
             msg = f"{b.path}: topic {topic}: stream {name!r} is empty ({what})"
             if name in opts["required_streams"] or opts["policies"]["empty_topic"] == "error":
-                raise BagError(msg)
+                raise BagIncomplete(msg)
             repairs.add(name, str(topic), "empty_topic", "warn", 1, msg)
             log.warning(msg)

@@ -28,7 +28,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from mmid.errors import BagError
+from mmid.errors import BagCorrupt, BagError
 from mmid.formats import arrow, pqint
 from mmid.formats.pqjoin import JoinedParquetFile
 
@@ -140,7 +140,7 @@ class SortedWriter:
         if nlate:
             position = where(int(first_late))
             if self.late_policy == "error":
-                raise BagError(f"{position}: {nlate} {self.what} go back in time "
+                raise BagCorrupt(f"{position}: {nlate} {self.what} go back in time "
                                f"beyond the {self.window_us} µs reorder window (to "
                                f"{int(min_late)} µs, already written up to "
                                f"{self.released_t} µs)")

@@ -15,7 +15,7 @@ import copy
 import re
 from dataclasses import dataclass, field
 
-from mmid.errors import BagError
+from mmid.errors import BagUnsupported, IngestConfigError
 from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES, EVENT_PACKET_TYPES
 
 KINDS = ("events", "frames", "imu", "imu_split", "camera_info", "depth_units")
@@ -65,7 +65,7 @@ def merge_topics(base: dict, overrides: dict | None) -> dict:
     out = copy.deepcopy(base)
     for kind, streams in (overrides or {}).items():
         if kind not in KINDS:
-            raise BagError(f"topic override: unknown stream kind {kind!r} (one of {KINDS})")
+            raise IngestConfigError(f"topic override: unknown stream kind {kind!r} (one of {KINDS})")
         for stream, topics in (streams or {}).items():
             if topics is None:
                 topics = []
@@ -94,7 +94,7 @@ def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
             for cand in candidates or []:
                 if kind == "imu_split":
                     if not isinstance(cand, dict) or set(cand) != {"gyro", "accel"}:
-                        raise BagError(f"imu_split for {stream}: each candidate needs exactly "
+                        raise IngestConfigError(f"imu_split for {stream}: each candidate needs exactly "
                                        f"'gyro' and 'accel' topics, got {cand!r}")
                     if all(t in topics for t in cand.values()) and stream not in plan.imu:
                         for role, t in cand.items():
@@ -162,5 +162,5 @@ def resolve_ambiguous(plan: Plan, seen: dict[str, str | None]) -> list[str]:
 
 def _check_type(bag: str, topic: str, msgtype: str, kind: str, stream: str) -> None:
     if msgtype not in ACCEPTED[kind]:
-        raise BagError(f"{bag}: topic {topic}: type {msgtype} cannot feed {kind} stream "
+        raise BagUnsupported(f"{bag}: topic {topic}: type {msgtype} cannot feed {kind} stream "
                        f"{stream!r} (accepted: {', '.join(ACCEPTED[kind])})")
