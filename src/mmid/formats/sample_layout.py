@@ -74,11 +74,9 @@ CONVENTIONS = {
     "eros": "uint8 (N,H,W): EROS surface (robotology/event-driven EROS::update) just before "
             "t_end, never reset during the recording; k = side of the square, decay "
             "d = p^(1/k); float64 state rounded half to even",
-    # The text is in every release's samples/{cam}.json: it names the function's old home and
-    # changes only with the release's bytes (it is mmid.render.normalize_voxel_grid now).
     "voxel": "float32 (N,B,H,W): E2VID events_to_voxel_grid of the window's events (t0, dT from "
              "its first and last event, polarity -1/+1), not normalized "
-             "(mmid.represent.normalize_voxel_grid does E2VID's normalization)",
+             "(mmid.render.normalize_voxel_grid does E2VID's normalization)",
 }
 
 # The fields of a release's samples/{cam}.json, in the order export writes them.
