@@ -6,7 +6,7 @@ history pools and the identity term) side by side with a reference: the bare ste
 same four networks (LSGAN adversarial and cycle terms only, no pool, no identity), so the
 figure separates the model's cost from the training loop's. Then one end-to-end
 ``run_baseline_on`` (loading, scaling, training, val selection, checkpoints, test metrics and
-figures) on an in-memory provider at the demo size.
+figures) on an in-memory source of datasets at the demo size.
 
     .venv/bin/python benchmarks/bench_baseline.py [--quick] [--threads 1,2] [--full]
 
@@ -27,9 +27,11 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.data import Dataset
 
 from mmid.baseline import baseline_options, run_baseline_on
 from mmid.baseline.model import CycleGAN, lsgan_loss
+from mmid.dataset import SampleKey
 
 CONFIGS = {
     "tests 32x24 ngf4 b1": {"width": 32, "height": 24, "ngf": 4, "ndf": 4, "n_blocks": 1,
@@ -105,17 +107,29 @@ def bench_end_to_end(quick: bool, threads: int) -> None:
     rng = np.random.default_rng(0)
     base = (1 + 4 * rng.random((60, 80))).astype(np.float32)
 
-    def provider(split, camera, modality):
-        for rec in splits[split]:
-            for k in range(per_rec):
-                d = np.roll(base, k, axis=1)
-                yield rec, (np.abs(np.diff(d, axis=1, prepend=0)) > 1).astype(np.uint8), d
+    class Memory(Dataset):
+        """ReleaseDataset's items (one camera, the input and the depth), made in memory."""
+
+        def __init__(self, split: str, camera: str, modality: str) -> None:
+            self.keys = [SampleKey(r, k, 0) for r in splits[split] for k in range(per_rec)]
+            self.camera, self.modality = camera, modality
+
+        def __len__(self) -> int:
+            return len(self.keys)
+
+        def __getitem__(self, i: int) -> dict:
+            rec, k, _ = self.keys[i]
+            d = np.roll(base, k, axis=1)
+            x = (np.abs(np.diff(d, axis=1, prepend=0)) > 1).astype(np.uint8)
+            return {"recording": rec, "sample": k,
+                    self.camera: {self.modality: torch.from_numpy(x),
+                                  "depth": torch.from_numpy(d)}}
 
     opts = {**CONFIGS["demo 64x48 ngf8 b2"], "modalities": ["behi"], "cameras": ["davis"],
             "epochs": 2, "train_every": 1, "threads": threads}
     with tempfile.TemporaryDirectory() as tmp:
         t0, c0 = time.perf_counter(), time.process_time()
-        run_baseline_on(provider, Path(tmp) / "out", {**opts, "work_dir": f"{tmp}/work"})
+        run_baseline_on(Memory, Path(tmp) / "out", {**opts, "work_dir": f"{tmp}/work"})
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     steps = n_train * opts["epochs"]
     print(f"end to end, {threads} thread(s) (demo size, 1 model, {n_train} train + {2 * per_rec} val/test samples, "

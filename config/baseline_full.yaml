@@ -1,8 +1,13 @@
-# The baseline at full size for the real dataset, on a GPU: the dataset paper's Table III
-# settings with the CycleGAN reference's architecture. Use it on top of config.yaml:
-#   snakemake --cores 8 --configfile config/baseline_full.yaml release
-# (Snakemake merges this section into config.yaml's; every other key is left as it is.)
+# The baseline at full size for the real dataset, on a GPU: the dataset paper's protocol
+# (Table III's training, Tables IV and V's reporting) with the CycleGAN reference's
+# architecture. Use it on top of config.yaml:
+#   snakemake --cores 12 --configfile config/baseline_full.yaml release
+# (Snakemake merges this section into config.yaml's; every other key is left as it is), or on
+# a built release alone, its tables in baseline-paper/tables.md:
+#   mmid baseline release/0.1.0 baseline-paper --config config/baseline_full.yaml
 baseline:
+  # Reported as Tables IV and V: the final epoch's generator on the val split.
+  protocol: paper
   # Table III: 100 epochs, batch 8, Adam 2e-4 for G and D, beta1 0.5, beta2 0.999.
   epochs: 100
   batch_size: 8
@@ -34,4 +39,5 @@ baseline:
   select_metric: rmse
   seed: 0
   threads: 8
+  workers: 4
   device: cuda

@@ -140,3 +140,14 @@ class ReleaseConfigError(ReleaseError, ConfigError):
 
 class RenderInputMissing(RenderError, Incomplete):
     """A file render reads is missing: a camera's event store, an aligned array."""
+
+
+class ReleaseSelectionError(ReleaseError, BadInput):
+    """A split, camera or modality asked of a release is not one it has (names it and what
+    the release has)."""
+
+
+class ClusterUnfit(ConfigError):
+    """The cluster cannot take the workflow's jobs as asked: its controller unreachable, a
+    partition or account it lacks, a job larger than its partition's nodes, or a resources
+    table that is malformed (names the job or rule, the setting and what the cluster has)."""

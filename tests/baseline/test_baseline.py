@@ -1,7 +1,9 @@
-"""The CycleGAN baseline: networks, training, resume, determinism and every output, on tiny data."""
+"""The CycleGAN baseline: networks, training, resume, determinism, the reporting protocols and
+every output, on tiny data (in memory, and in a release read through ReleaseDataset)."""
 
 import csv
 import hashlib
+import json
 import logging
 
 import numpy as np
@@ -11,12 +13,15 @@ import pytest
 import torch
 import yaml
 from helpers import ROOT as PROJECT_ROOT
+from torch.utils.data import Dataset
 
 from mmid.baseline import baseline_options, run_baseline, run_baseline_on
-from mmid.baseline.data import MODALITIES, fit_scaling, to_chw
+from mmid.baseline.data import MODALITIES, fit_scaling, load_split, release_source, to_chw
 from mmid.baseline.model import CycleGAN, ImagePool, NLayerDiscriminator, ResnetGenerator
+from mmid.baseline.protocol import PAPER_RUN, PAPER_TRAINING, reductions
 from mmid.cli import main as mmid_main
-from mmid.errors import ConfigError, ReleaseError
+from mmid.dataset import SampleKey
+from mmid.errors import ConfigError, ReleaseError, ReleaseSelectionError
 
 W, H = 32, 24
 SPLITS = {"train": ["rec_a", "rec_b"], "val": ["rec_c"], "test": ["rec_d"]}
@@ -46,13 +51,28 @@ def make_sample(rec_no: int, k: int, w: int = 40, h: int = 30, bins: int = 3) ->
     }
 
 
-def provider(per_rec: int = 2):
-    def samples(split, camera, modality):
-        for rec in SPLITS[split]:
-            for k in range(per_rec):
-                s = make_sample(ord(rec[-1]), k)
-                yield rec, s[modality], s["depth"]
-    return samples
+class Memory(Dataset):
+    """ReleaseDataset's items for one camera, input and depth, made in memory."""
+
+    def __init__(self, recs, camera, modality, per_rec=2, make=make_sample):
+        self.keys = [SampleKey(r, k, 1000 * k) for r in recs for k in range(per_rec)]
+        self.camera, self.modality, self.make = camera, modality, make
+
+    def __len__(self):
+        return len(self.keys)
+
+    def __getitem__(self, i):
+        rec, k, t = self.keys[i]
+        s = self.make(ord(rec[-1]), k)
+        return {"recording": rec, "sample": k, "t_ref_us": t,
+                self.camera: {self.modality: torch.from_numpy(s[self.modality]),
+                              "depth": torch.from_numpy(s["depth"])}}
+
+
+def provider(per_rec: int = 2, splits=SPLITS):
+    def source(split, camera, modality):
+        return Memory(splits[split], camera, modality, per_rec)
+    return source
 
 
 def sums(folder):
@@ -132,7 +152,9 @@ def test_every_modality_trains_and_every_output_is_written(tmp_path):
     rows = list(csv.DictReader((out / "metrics.csv").open()))
     assert {(r["modality"], r["recording"]) for r in rows} == {
         (m, rec) for m in MODALITIES for rec in ("rec_d", "all")}
-    assert all(r["chosen_epoch"] == "1" and r["samples"] == "2" for r in rows)
+    assert all(r["reported_epoch"] == "1" and r["samples"] == "2" for r in rows)
+    assert {(r["protocol"], r["split"], r["epochs"], r["seed"]) for r in rows} == {
+        ("best_on_val", "test", "1", "0")}
     for r in rows:
         assert 0 <= float(r["rmse"]) <= 1 and 0 <= float(r["delta1"]) <= 1
     assert len(res["metrics"]) == len(rows)
@@ -198,6 +220,17 @@ def test_more_epochs_continue_a_finished_model(tmp_path, caplog):
     assert "acc epoch 1/2" not in caplog.text and "acc epoch 2/2" in caplog.text
 
 
+def test_a_checkpoint_past_the_final_epoch_is_not_reported(tmp_path, caplog):
+    opts = {**TINY, "modalities": ["behi"], "protocol": "paper"}
+    run_baseline_on(provider(), tmp_path / "two", {**opts, "epochs": 2,
+                                                   "work_dir": str(tmp_path / "w")})
+    with caplog.at_level(logging.INFO, logger="mmid.baseline.train"):
+        run_baseline_on(provider(), tmp_path / "one", {**opts, "work_dir": str(tmp_path / "w")})
+    assert "is past epoch 1; training afresh" in caplog.text
+    run_baseline_on(provider(), tmp_path / "fresh", {**opts, "work_dir": str(tmp_path / "w1")})
+    assert sums(tmp_path / "one") == sums(tmp_path / "fresh")
+
+
 def test_checkpoint_of_other_options_is_not_resumed(tmp_path, caplog):
     opts = {**TINY, "modalities": ["behi"], "work_dir": str(tmp_path / "w")}
     run_baseline_on(provider(), tmp_path / "a", opts)
@@ -206,27 +239,70 @@ def test_checkpoint_of_other_options_is_not_resumed(tmp_path, caplog):
     assert "training afresh" in caplog.text
 
 
-def test_empty_test_split_and_bad_shapes_raise_naming_the_place(tmp_path):
-    def no_test(split, camera, modality):
-        return provider()(split, camera, modality) if split != "test" else iter(())
+def test_empty_reported_split_and_bad_shapes_raise_naming_the_place(tmp_path):
+    no_test = provider(splits={**SPLITS, "test": []})
     with pytest.raises(ReleaseError, match="test split has no samples of camera davis"):
         run_baseline_on(no_test, tmp_path / "x", {**TINY, "modalities": ["acc"]})
+    no_val = provider(splits={**SPLITS, "val": []})
+    with pytest.raises(ReleaseError, match="val split has no samples of camera davis, "
+                                           "modality acc .protocol paper reports on val"):
+        run_baseline_on(no_val, tmp_path / "x", {**TINY, "modalities": ["acc"],
+                                                 "protocol": "paper"})
 
     def bad(split, camera, modality):
-        yield "rec_z", np.zeros((3, 4, 5, 6), np.float32), np.zeros((4, 5), np.float32)
+        return Memory(["rec_z"], camera, modality, per_rec=1, make=lambda r, k: {
+            "voxel": np.zeros((3, 4, 5, 6), np.float32), "depth": np.zeros((4, 5), np.float32)})
     with pytest.raises(ReleaseError, match="recording rec_z, sample 0: voxel has shape"):
         run_baseline_on(bad, tmp_path / "y", {**TINY, "modalities": ["voxel"]})
     assert not (tmp_path / "x").exists() and not (tmp_path / "y").exists()
 
 
-def test_full_configuration_carries_the_papers_table_iii():
+def test_paper_protocol_reports_the_final_epoch_on_val(tmp_path):
+    opts = {**TINY, "modalities": ["sae"], "epochs": 3, "select_metric": "delta1"}
+    best = run_baseline_on(provider(), tmp_path / "best", {**opts, "work_dir": str(tmp_path / "w")})
+    paper = run_baseline_on(provider(), tmp_path / "paper",
+                            {**opts, "protocol": "paper", "work_dir": str(tmp_path / "w")})
+    # the same checkpoints (training does not depend on the protocol), reported two ways
+    rows = {r["recording"]: r for r in csv.DictReader((tmp_path / "paper" / "metrics.csv").open())}
+    assert set(rows) == {"rec_c", "all"}  # the val recording
+    assert {(r["protocol"], r["split"], r["reported_epoch"], r["epochs"]) for r in
+            rows.values()} == {("paper", "val", "3", "3")}
+    history = list(csv.DictReader((tmp_path / "paper" / "training.csv").open()))
+    assert float(history[-1]["val_delta1"]) == pytest.approx(float(rows["all"]["delta1"]),
+                                                             abs=1e-6)
+    assert best["models"]["davis/sae"]["best_epoch_on_val"] == \
+        paper["models"]["davis/sae"]["best_epoch_on_val"]
+    tables = (tmp_path / "paper" / "tables.md").read_text()
+    assert "Protocol **paper**: the final epoch's generator, reported on the **val** split " \
+           "(rec_c); 3 epoch(s), seed 0; **reduced**" in tables
+    assert "epochs 3 (paper 100)" in tables and "batch_size 2 (paper 8)" in tables
+    # every results table states the protocol, the split, the epochs and the seed
+    assert tables.count("Protocol paper, val split, 3 epoch(s), seed 0.") == 3
+    assert json.loads((tmp_path / "paper" / "baseline.json").read_text())["protocol"] == "paper"
+    best_tables = (tmp_path / "best" / "tables.md").read_text()
+    assert "Protocol **best_on_val**: the epoch chosen on val by delta1, reported on the " \
+           "**test** split (rec_d)" in best_tables
+    assert best_tables.count("Protocol best_on_val, test split, 3 epoch(s), seed 0.") == 3
+
+
+def test_full_configuration_carries_the_papers_protocol():
     full = yaml.safe_load((PROJECT_ROOT / "config" / "baseline_full.yaml").read_text())
     o = baseline_options(full["baseline"])
     assert (o["epochs"], o["batch_size"], o["lr_g"], o["lr_d"], o["beta1"], o["beta2"]) == (
         100, 8, 2e-4, 2e-4, 0.5, 0.999)
+    assert PAPER_TRAINING == {"epochs": 100, "batch_size": 8, "lr_g": 2e-4, "lr_d": 2e-4,
+                              "beta1": 0.5, "beta2": 0.999}
     assert (o["ngf"], o["ndf"], o["n_blocks"], o["n_layers_d"], o["pool_size"]) == (
         64, 64, 9, 3, 50)
     assert (o["lambda_cyc"], o["lambda_id"], o["train_every"]) == (10.0, 0.5, 1)
+    assert o["protocol"] == "paper" and reductions(o) == []
+    # the shipped defaults are a reduced run, and say how
+    default = baseline_options({})
+    assert default["protocol"] == "best_on_val"
+    assert {r.split()[0] for r in reductions(default)} == {
+        k for k in {**PAPER_TRAINING, **PAPER_RUN} if default[k] != {**PAPER_TRAINING,
+                                                                      **PAPER_RUN}[k]}
+    assert "epochs 3 (paper 100)" in reductions(default)
 
 
 def test_bad_options_raise_config_error():
@@ -234,12 +310,14 @@ def test_bad_options_raise_config_error():
         baseline_options({"width": 30})
     with pytest.raises(ConfigError, match="modalities"):
         baseline_options({"modalities": ["depth"]})
+    with pytest.raises(ConfigError, match="protocol"):
+        baseline_options({"protocol": "epoch_100"})
 
 
-# --- on a release folder, through mmid.dataset --------------------------------------------
+# --- on a release folder, through mmid.dataset.ReleaseDataset ------------------------------
 
 def write_release(root, per_rec=2):
-    """A minimal release in the layout that mmid.dataset reads."""
+    """A minimal release in the layout that ReleaseDataset reads, SHA256SUMS included."""
     (root / "splits").mkdir(parents=True)
     for split, recs in SPLITS.items():
         (root / "splits" / f"{split}.txt").write_text("".join(f"{r}\n" for r in recs))
@@ -249,13 +327,18 @@ def write_release(root, per_rec=2):
             for k in range(per_rec):
                 s = make_sample(ord(rec[-1]), k)
                 np.savez(sd / "davis" / f"{k:06d}.npz", **s)
+            members = {m: {"dtype": str(v.dtype), "shape": list(v.shape)} for m, v in s.items()}
+            (sd / "davis.json").write_text(json.dumps({"members": members}))
             pq.write_table(pa.table({"sample": np.arange(per_rec, dtype=np.int64),
                                      "t_ref": 1000 * np.arange(per_rec, dtype=np.int64)}),
                            sd / "davis.parquet")
-    (root / "SHA256SUMS").write_text("")
+    files = sorted(p for p in root.rglob("*") if p.is_file())
+    (root / "SHA256SUMS").write_text("".join(
+        f"{hashlib.sha256(p.read_bytes()).hexdigest()}  {p.relative_to(root).as_posix()}\n"
+        for p in files))
 
 
-def test_run_baseline_on_a_release_and_through_the_cli(tmp_path):
+def test_run_baseline_on_a_release_and_through_the_cli(tmp_path, capsys):
     rel = tmp_path / "release" / "0.1.0"
     write_release(rel)
     opts = {**TINY, "modalities": ["eros"], "cameras": None, "work_dir": str(tmp_path / "w")}
@@ -270,3 +353,49 @@ def test_run_baseline_on_a_release_and_through_the_cli(tmp_path):
                    f"  work_dir: {tmp_path / 'w'}\n")
     assert mmid_main(["baseline", str(rel), str(tmp_path / "cli_out"), "--config", str(cfg)]) == 0
     assert sums(tmp_path / "cli_out") == sums(rel / "baseline")
+    assert "davis/eros (best_on_val: test split, epoch 1 of 1, seed 0)" in capsys.readouterr().out
+
+
+def test_the_reduced_paper_protocol_on_a_release_on_the_cpu(tmp_path):
+    """What CI checks of the paper protocol where no GPU is lent: its reporting, at a size
+    a CPU trains in seconds (the tables call it reduced)."""
+    rel = tmp_path / "release"
+    write_release(rel)
+    out = tmp_path / "paper"
+    res = run_baseline(rel, out, {**TINY, "modalities": ["behi"], "protocol": "paper",
+                                  "epochs": 2, "device": "cpu", "work_dir": str(tmp_path / "w")})
+    assert res["device"] == "cpu"
+    assert res["models"]["davis/behi"]["samples"] == {"train": 4, "val": 2}  # test not read
+    rows = list(csv.DictReader((out / "metrics.csv").open()))
+    assert {(r["recording"], r["split"], r["reported_epoch"]) for r in rows} == {
+        ("rec_c", "val", "2"), ("all", "val", "2")}
+    tables = (out / "tables.md").read_text()
+    assert "**reduced**" in tables and "device cpu" in tables
+
+
+def test_load_split_gives_the_same_tensors_with_workers(tmp_path):
+    rel = tmp_path / "release"
+    write_release(rel, per_rec=3)
+    source = release_source(rel)
+    splits = [load_split(source("train", "davis", "tencode"), "train", "davis", "tencode",
+                         W, H, every=2, workers=n) for n in (0, 2)]
+    assert splits[0].recordings == splits[1].recordings == ["rec_a"] * 2 + ["rec_b"] * 2
+    for a, b in zip(splits[0].inputs, splits[1].inputs, strict=True):
+        assert a.tobytes() == b.tobytes() and a.shape == (3, H, W)
+    assert splits[0].depth.tobytes() == splits[1].depth.tobytes()
+
+
+def test_a_release_the_dataset_refuses_stops_the_baseline(tmp_path):
+    rel = tmp_path / "release"
+    write_release(rel)
+    with pytest.raises(ReleaseSelectionError, match="no camera 'evk4'"):
+        run_baseline(rel, tmp_path / "x", {**TINY, "cameras": ["evk4"], "modalities": ["acc"],
+                                           "work_dir": str(tmp_path / "w")})
+    sample = rel / "recordings" / "rec_c" / "samples" / "davis" / "000001.npz"
+    data = bytearray(sample.read_bytes())
+    data[-30] ^= 0xFF
+    sample.write_bytes(bytes(data))
+    with pytest.raises(ReleaseError, match="recordings/rec_c/samples/davis/000001.npz"):
+        run_baseline(rel, tmp_path / "x", {**TINY, "modalities": ["acc"],
+                                           "work_dir": str(tmp_path / "w")})
+    assert not (tmp_path / "x").exists()

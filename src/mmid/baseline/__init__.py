@@ -1,16 +1,20 @@
 """The baseline: a CycleGAN per input modality and event camera, from the release to the tables.
 
-``run_baseline(release_dir, out_dir, options)`` trains each model on the release's train split
-(checkpoints under ``options["work_dir"]``, resumed when a run is restarted), chooses its epoch
-on val, evaluates it on test and writes ``out_dir`` in one atomic move:
+``run_baseline(release_dir, out_dir, options)`` reads the release through
+``mmid.dataset.ReleaseDataset``, trains each model on its train split (checkpoints under
+``options["work_dir"]``, resumed when a run is restarted), reports it as the ``protocol`` says
+(:mod:`mmid.baseline.protocol`: ``paper``, the final epoch on val; ``best_on_val``, the epoch
+chosen on val, on test) and writes ``out_dir`` in one atomic move:
 
-- ``metrics.csv``: per camera, modality and test recording (plus an ``all`` row per model),
-  every metric of :mod:`mmid.baseline.metrics`;
+- ``metrics.csv``: per camera, modality and recording of the reported split (plus an ``all``
+  row per model), with the protocol, split, epochs, seed and reported epoch, and every metric
+  of :mod:`mmid.baseline.metrics`;
 - ``tables.md``: the dataset paper's Tables IV and V and the E2Depth metric set, with the
-  published numbers beside ours;
+  published numbers beside ours, each table stating the protocol, split, epochs and seed;
 - ``training.csv``: mean losses and the val metric per epoch;
 - ``figures/qualitative_{camera}.png`` and ``figures/losses_{camera}.png``;
-- ``baseline.json``: the options, device, chosen epochs, input scalings, sample counts;
+- ``baseline.json``: the options, protocol, device, reported epochs, input scalings, sample
+  counts;
 - ``SHA256SUMS``: every other file of the folder, relative paths (``sha256sum -c`` format).
 """
 
@@ -31,16 +35,17 @@ import torch
 import yaml
 
 from mmid.baseline.data import (
-    Provider,
+    Source,
     depth_tensor,
     fit_scaling,
     input_tensor,
     load_split,
     release_cameras,
-    release_provider,
+    release_source,
 )
 from mmid.baseline.figures import loss_curves, qualitative_grid
 from mmid.baseline.metrics import mean_metrics, metric_names
+from mmid.baseline.protocol import protocol
 from mmid.baseline.tables import metrics_csv, tables_md
 from mmid.baseline.train import LOSS_NAMES, evaluate, predict_depth, train_model
 from mmid.errors import ConfigError, ReleaseError
@@ -119,91 +124,107 @@ def _training_csv(histories: dict, metric: str) -> str:
     return buf.getvalue()
 
 
-def run_baseline_on(provider: Provider, out_dir: Path, options: dict,
+def _device_name(device: torch.device) -> str:
+    """The device as the tables name it: ``cpu``, or ``cuda (<the GPU's name>)``."""
+    return f"cuda ({torch.cuda.get_device_name(device)})" if device.type == "cuda" else "cpu"
+
+
+def run_baseline_on(source: Source, out_dir: Path, options: dict,
                     data: str = "the release") -> dict:
-    """:func:`run_baseline` on any sample provider (see :mod:`mmid.baseline.data`)."""
+    """:func:`run_baseline` on any source of datasets (see :mod:`mmid.baseline.data`)."""
     opts = baseline_options(options)
     cameras = opts["cameras"] or DEFAULT_CAMERAS
     modalities = opts["modalities"]
+    proto = protocol(opts)
+    needed = ("train", "val") if proto.split == "val" else ("train", "val", "test")
     work_dir = Path(opts["work_dir"] or "work/baseline")
     device = resolve_device(opts["device"])
     w, h_px, d_max, batch = opts["width"], opts["height"], opts["d_max"], opts["batch_size"]
     names = metric_names(opts["cutoffs"])
+    run = {"protocol": proto.name, "split": proto.split, "epochs": opts["epochs"],
+           "seed": opts["seed"]}
     rows: list[dict] = []
     summary: dict = {}
     histories: dict = {}
     examples: dict[str, list] = {c: [] for c in cameras}
     models: dict = {}
-    test_recs: set[str] = set()
+    reported_recs: set[str] = set()
     with deterministic_torch(opts["threads"], device):
         for cam in cameras:
             for mod in modalities:
                 label = f"{cam}/{mod}"
-                splits = {s: load_split(provider, s, cam, mod, w, h_px,
-                                        opts["train_every"] if s == "train" else 1)
-                          for s in ("train", "val", "test")}
-                for s in ("train", "test"):
+                splits = {s: load_split(source(s, cam, mod), s, cam, mod, w, h_px,
+                                        opts["train_every"] if s == "train" else 1,
+                                        opts["workers"])
+                          for s in needed}
+                for s in ("train", proto.split):
                     if not len(splits[s]):
                         raise ReleaseError(f"{data}: the {s} split has no samples of camera "
-                                           f"{cam}, modality {mod}")
+                                           f"{cam}, modality {mod} (protocol {proto.name} "
+                                           f"reports on {proto.split})")
                 c = splits["train"].channels
-                for s in ("val", "test"):
+                for s in needed[1:]:
                     if len(splits[s]) and splits[s].channels != c:
                         raise ReleaseError(f"{data}: {label} has {splits[s].channels} channels "
                                            f"in the {s} split, {c} in train")
                 scaling = fit_scaling(mod, splits["train"].inputs)
-                tr, va, te = splits["train"], splits["val"], splits["test"]
+                tr, va, rep = splits["train"], splits["val"], splits[proto.split]
                 val_h = (input_tensor(va, scaling) if len(va)
                          else torch.zeros((0, c, h_px, w)))
                 train_h, train_z = input_tensor(tr, scaling), depth_tensor(tr.depth, d_max)
-                n_train = len(tr)
+                counts = {s: len(splits[s]) for s in needed}
                 del tr, splits  # the tensors are the copy training needs; halve peak memory
-                log.info("%s: %d train, %d val, %d test samples, %d channel(s), on %s",
-                         label, n_train, len(va), len(te), c, device)
+                log.info("%s: %s samples, %d channel(s), on %s; protocol %s", label,
+                         ", ".join(f"{n} {s}" for s, n in counts.items()), c, device,
+                         proto.name)
                 trained = train_model(label, train_h, train_z, val_h, va.depth, opts,
-                                      work_dir / cam / mod, device, _model_seed(opts["seed"],
-                                                                                cam, mod))
-                pred = predict_depth(trained.model, input_tensor(te, scaling), d_max, batch)
-                per_sample = evaluate(pred, te.depth, opts)
-                base = {"camera": cam, "modality": mod, "chosen_epoch": trained.best_epoch}
-                for rec in sorted(set(te.recordings)):
-                    sel = [m for m, r in zip(per_sample, te.recordings, strict=True) if r == rec]
+                                      work_dir / cam / mod, device,
+                                      _model_seed(opts["seed"], cam, mod), final=proto.final)
+                pred = (predict_depth(trained.model, val_h, d_max, batch) if rep is va
+                        else predict_depth(trained.model, input_tensor(rep, scaling), d_max,
+                                           batch))
+                per_sample = evaluate(pred, rep.depth, opts)
+                base = {"camera": cam, "modality": mod, **run,
+                        "reported_epoch": trained.reported_epoch}
+                for rec in sorted(set(rep.recordings)):
+                    sel = [m for m, r in zip(per_sample, rep.recordings, strict=True) if r == rec]
                     rows.append({**base, "recording": rec, "samples": len(sel),
                                  **mean_metrics(sel, names)})
-                    test_recs.add(rec)
-                summary[(cam, mod)] = mean_metrics(per_sample, names)
+                    reported_recs.add(rec)
+                summary[(cam, mod)] = {**mean_metrics(per_sample, names),
+                                       "reported_epoch": trained.reported_epoch}
                 rows.append({**base, "recording": "all", "samples": len(per_sample),
                              **summary[(cam, mod)]})
                 histories[(cam, mod)] = trained.history
-                examples[cam].append((mod, te.inputs[0], pred[0], te.depth[0]))
-                models[label] = {"chosen_epoch": trained.best_epoch,
+                examples[cam].append((mod, rep.inputs[0], pred[0], rep.depth[0]))
+                models[label] = {"reported_epoch": trained.reported_epoch,
+                                 "best_epoch_on_val": trained.best_epoch,
                                  f"val_{opts['select_metric']}": trained.best_value,
                                  "channels": c, "scaling": scaling.as_dict(),
                                  "identity": "on" if trained.model.use_identity else "off",
-                                 "samples": {"train": n_train, "val": len(va),
-                                             "test": len(te)}}
-                log.info("%s on test: rmse %.4f, ssim %.4f, delta1 %.3f, abs_rel %.3f", label,
-                         summary[(cam, mod)]["rmse"], summary[(cam, mod)]["ssim"],
+                                 "samples": counts}
+                log.info("%s on %s: rmse %.4f, ssim %.4f, delta1 %.3f, abs_rel %.3f", label,
+                         proto.split, summary[(cam, mod)]["rmse"], summary[(cam, mod)]["ssim"],
                          summary[(cam, mod)]["delta1"], summary[(cam, mod)]["abs_rel"])
 
     no_val = [k for k, v in models.items() if v["samples"]["val"] == 0]
-    info = {"data": data, "device": device.type,
-            "test_recordings": ", ".join(sorted(test_recs)),
+    info = {"data": data, "device": _device_name(device),
+            "recordings": ", ".join(sorted(reported_recs)),
             "selection": "val split empty for " + ", ".join(no_val) + ": last epoch"
             if no_val else "lowest" if opts["select_metric"] in
             ("rmse", "mse", "mae", "abs_rel", "si_log", "rmse_m") else "highest"}
-    recorded = {k: v for k, v in opts.items() if k != "work_dir"}
+    recorded = {k: v for k, v in opts.items() if k not in ("work_dir", "workers")}
     with atomic_path(Path(out_dir)) as tmp:
         (tmp / "figures").mkdir(parents=True)
         (tmp / "metrics.csv").write_text(metrics_csv(rows, names))
         (tmp / "tables.md").write_text(tables_md(summary, cameras, modalities, opts, info))
         (tmp / "training.csv").write_text(_training_csv(histories, opts["select_metric"]))
         (tmp / "baseline.json").write_text(_json_safe(
-            {"options": {**recorded, "cameras": cameras}, "device": device.type,
+            {"options": {**recorded, "cameras": cameras}, **run, "device": info["device"],
              "torch": torch.__version__, "models": models}))
         for cam in cameras:
             qualitative_grid(tmp / "figures" / f"qualitative_{cam}.png", cam, examples[cam],
-                             d_max)
+                             d_max, proto.split)
             loss_curves(tmp / "figures" / f"losses_{cam}.png", cam,
                         {m: histories[(cam, m)] for m in modalities}, opts["select_metric"])
         (tmp / "SHA256SUMS").write_text(_sha256sums(tmp))
@@ -234,7 +255,7 @@ def run_baseline(release_dir: Path, out_dir: Path, options: dict) -> dict:
         options["cameras"] = release_cameras(release_dir)
         if not options["cameras"]:
             raise ReleaseError(f"{release_dir}: no event camera has samples in every recording")
-    return run_baseline_on(release_provider(release_dir), Path(out_dir), options,
+    return run_baseline_on(release_source(release_dir), Path(out_dir), options,
                            data=f"release {release_dir.name}")
 
 

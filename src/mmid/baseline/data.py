@@ -1,9 +1,15 @@
 """Release samples into tensors: one input modality and the depth, at the model's resolution.
 
-The baseline reads a release through a *provider*: a callable
-``provider(split, camera, modality)`` that yields ``(recording, input, depth)`` per sample,
-with ``input`` as released (see :data:`MODALITIES`) and ``depth`` float32 metres (0 invalid).
-:func:`release_provider` is the one adapter onto a release folder; tests pass their own.
+The baseline reads a release through PyTorch datasets: a *source*
+``source(split, camera, modality)`` returns a ``torch.utils.data.Dataset`` whose items are
+:class:`mmid.dataset.ReleaseDataset`'s (``{"recording": str, "sample": int, camera:
+{modality: tensor, "depth": tensor}}``, the input as released, see :data:`MODALITIES`, and the
+depth float32 metres, 0 invalid) and whose ``keys`` name each item's recording and sample.
+:func:`release_source` is the one onto a release folder (a ``ReleaseDataset``, which checks
+every file it reads against ``SHA256SUMS``); tests pass in-memory ones. :func:`load_split`
+reads a split through a ``DataLoader`` once, converted and resized (in ``workers`` processes
+where asked), and training draws its batches from those tensors: each sample is read once,
+not once an epoch, and the unaligned H and Z batches need two orders of the same samples.
 
 Scaling to the generators' [-1, 1] (tanh) range, from the release's documented value ranges:
 
@@ -19,17 +25,22 @@ Resizing to the model's resolution: inputs by area averaging, depth by nearest n
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Iterator
+import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
 import torch
+from torch.utils.data import DataLoader, Dataset, Subset
 
-from mmid.dataset import open_release
+from mmid.dataset import ReleaseDataset, open_release
 from mmid.errors import ReleaseError
 from mmid.formats.release_layout import ReleaseLayout, sample_table
+from mmid.progress import Progress
+
+log = logging.getLogger(__name__)
 
 # modality -> (expected ndim of one released sample, channel layout)
 MODALITIES: dict[str, str] = {
@@ -42,18 +53,15 @@ MODALITIES: dict[str, str] = {
     "voxel": "chw",    # (B, H, W) float32
 }
 
-Provider = Callable[[str, str, str], Iterable[tuple[str, np.ndarray, np.ndarray]]]
+Source = Callable[[str, str, str], Dataset]
 
 
-def release_provider(release_dir: Path) -> Provider:
-    """The adapter onto a release folder, through the release's own Python API."""
-    release = open_release(release_dir)
+def release_source(release_dir: Path) -> Source:
+    """The datasets of a release folder: ``ReleaseDataset`` of one camera, the input and depth."""
+    def source(split: str, camera: str, modality: str) -> Dataset:
+        return ReleaseDataset(release_dir, split, [camera], [modality, "depth"])
 
-    def provider(split: str, camera: str, modality: str) -> Iterator[tuple]:
-        for sample in release.samples(split, camera, modalities=[modality, "depth"]):
-            yield str(sample["rec"]), sample[modality], sample["depth"]
-
-    return provider
+    return source
 
 
 def release_cameras(release_dir: Path) -> list[str]:
@@ -140,29 +148,60 @@ class Split:
         return self.inputs[0].shape[0]
 
 
-def load_split(provider: Provider, split: str, camera: str, modality: str, width: int,
-               height: int, every: int = 1) -> Split:
-    """The samples of a split (every ``every``-th of each recording), resized; checks shapes
-    and channel counts as it goes."""
+class ModelSamples(Dataset):
+    """A source's samples as one model takes them: ``(recording, sample, input float32
+    (C, H, W), depth float32 (H, W) metres)``, resized, shapes checked."""
+
+    def __init__(self, data: Dataset, split: str, camera: str, modality: str, width: int,
+                 height: int) -> None:
+        self.data, self.split, self.camera, self.modality = data, split, camera, modality
+        self.width, self.height = width, height
+
+    def __len__(self) -> int:
+        return len(self.data)
+
+    def __getitem__(self, i: int) -> tuple[str, int, torch.Tensor, torch.Tensor]:
+        item = self.data[i]
+        rec = str(item["recording"])
+        where = (f"split {self.split}, camera {self.camera}, recording {rec}, "
+                 f"sample {item['sample']}")
+        x = to_chw(self.modality, np.asarray(item[self.camera][self.modality]), where)
+        d = np.asarray(item[self.camera]["depth"])
+        if d.ndim != 2:
+            raise ReleaseError(f"{where}: depth has shape {d.shape}, expected (H, W)")
+        return (rec, int(item["sample"]),
+                torch.from_numpy(resize_chw(x, self.width, self.height)),
+                torch.from_numpy(resize_depth(d, self.width, self.height)))
+
+
+def load_split(data: Dataset, split: str, camera: str, modality: str, width: int,
+               height: int, every: int = 1, workers: int = 0) -> Split:
+    """The samples of a split (every ``every``-th of each recording), resized, read through a
+    ``DataLoader`` in order; checks shapes and channel counts as it goes."""
+    seen: dict[str, int] = {}
+    keep = []
+    for i, key in enumerate(data.keys):
+        k = seen[key.recording] = seen.get(key.recording, -1) + 1
+        if k % every == 0:
+            keep.append(i)
+    loader = DataLoader(Subset(ModelSamples(data, split, camera, modality, width, height), keep),
+                        batch_size=None, num_workers=workers)
     recs: list[str] = []
     inputs: list[np.ndarray] = []
     depths: list[np.ndarray] = []
-    seen: dict[str, int] = {}
-    for rec, x, d in provider(split, camera, modality):
-        k = seen[rec] = seen.get(rec, -1) + 1
-        if k % every:
-            continue
-        where = f"split {split}, camera {camera}, recording {rec}, sample {k}"
-        x = to_chw(modality, x, where)
-        d = np.asarray(d)
-        if d.ndim != 2:
-            raise ReleaseError(f"{where}: depth has shape {d.shape}, expected (H, W)")
+    progress = Progress(f"{camera}/{modality}: {split} samples", total=len(keep), logger=log)
+    for rec, sample, x, d in loader:
         if inputs and x.shape[0] != inputs[0].shape[0]:
-            raise ReleaseError(f"{where}: {modality} has {x.shape[0]} channels, earlier "
+            raise ReleaseError(f"split {split}, camera {camera}, recording {rec}, sample "
+                               f"{sample}: {modality} has {x.shape[0]} channels, earlier "
                                f"samples {inputs[0].shape[0]}")
         recs.append(rec)
-        inputs.append(resize_chw(x, width, height))
-        depths.append(resize_depth(d, width, height))
+        # copies: a worker's tensor is shared memory held by an open file descriptor, and a
+        # split's thousands of them would exhaust the process's descriptors
+        inputs.append(x.numpy().copy())
+        depths.append(d.numpy().copy())
+        progress.update()
+    progress.close()
     depth = np.stack(depths) if depths else np.zeros((0, height, width), np.float32)
     return Split(recs, inputs, depth)
 

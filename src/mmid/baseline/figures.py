@@ -39,7 +39,8 @@ def _draw_input(ax: plt.Axes, modality: str, x: np.ndarray) -> None:
         ax.imshow(img, cmap=cmap, interpolation="nearest")
 
 
-def qualitative_grid(path: Path, camera: str, examples: list[tuple], d_max: float) -> None:
+def qualitative_grid(path: Path, camera: str, examples: list[tuple], d_max: float,
+                     split: str) -> None:
     """``examples``: (modality, input (C, H, W), prediction (H, W) m, ground truth (H, W) m)."""
     n = len(examples)
     fig, axes = plt.subplots(n, 3, figsize=(7.5, 1.9 * n + 0.8), squeeze=False,
@@ -56,7 +57,7 @@ def qualitative_grid(path: Path, camera: str, examples: list[tuple], d_max: floa
             ax.set_yticks([])
     for ax, title in zip(axes[0], ("input", "prediction", "ground truth"), strict=True):
         ax.set_title(title, fontsize=9)
-    fig.suptitle(f"{camera}: first test sample, depth 0-{d_max:g} m (invalid white)",
+    fig.suptitle(f"{camera}: first {split} sample, depth 0-{d_max:g} m (invalid white)",
                  fontsize=9)
     fig.colorbar(im, ax=axes[-1, :].tolist(), location="bottom", shrink=0.5,
                  label="depth (m)")

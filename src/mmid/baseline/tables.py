@@ -12,6 +12,7 @@ import io
 import math
 
 from mmid.baseline.metrics import cutoff_name
+from mmid.baseline.protocol import protocol, reductions, statement
 
 MODALITY_LABEL = {"rgb": "RGB Frame", "acc": "Acc. Events", "behi": "BEHI", "sae": "SAE",
                   "tencode": "Tencode", "eros": "EROS", "voxel": "Voxel grid"}
@@ -63,15 +64,18 @@ def fmt(v: float, digits: int = 4) -> str:
     return f"{v:.{digits}f}"
 
 
+RUN_COLUMNS = ("protocol", "split", "epochs", "seed")
+
+
 def metrics_csv(rows: list[dict], names: list[str]) -> str:
-    """One row per camera, modality and test recording (and one ``all`` row per model)."""
+    """One row per camera, modality and recording of the reported split (and one ``all`` row
+    per model), each with the protocol, split, epochs and seed it was made with."""
     buf = io.StringIO()
-    cols = ["camera", "modality", "recording", "samples", "chosen_epoch", *names]
+    head = ["camera", "modality", *RUN_COLUMNS, "reported_epoch", "recording", "samples"]
     w = csv.writer(buf, lineterminator="\n")
-    w.writerow(cols)
+    w.writerow([*head, *names])
     for r in rows:
-        w.writerow([r["camera"], r["modality"], r["recording"], r["samples"], r["chosen_epoch"],
-                    *(fmt(r[n], 6) for n in names)])
+        w.writerow([*(r[c] for c in head), *(fmt(r[n], 6) for n in names)])
     return buf.getvalue()
 
 
@@ -83,13 +87,13 @@ def _md_table(header: list[str], rows: list[list[str]]) -> list[str]:
 
 def _side_by_side(summary: dict, camera: str, modalities: list[str], keys: tuple[str, ...],
                   heads: tuple[str, ...], paper: dict, digits: tuple[int, ...]) -> list[str]:
-    header = ["Modality"]
+    header = ["Modality", "Epoch"]
     for h in heads:
         header += [f"{h} (ours)", f"{h} (paper)"]
     rows = []
     for m in modalities:
         ours = summary[(camera, m)]
-        row = [MODALITY_LABEL[m]]
+        row = [MODALITY_LABEL[m], str(ours["reported_epoch"])]
         for i, k in enumerate(keys):
             pub = paper.get(m)
             row += [fmt(ours[k], digits[i]), fmt(pub[i], digits[i]) if pub else "—"]
@@ -99,25 +103,43 @@ def _side_by_side(summary: dict, camera: str, modalities: list[str], keys: tuple
 
 def tables_md(summary: dict, cameras: list[str], modalities: list[str], options: dict,
               info: dict) -> str:
-    """The baseline's tables. ``summary[(camera, modality)]`` holds test-split means."""
+    """The baseline's tables. ``summary[(camera, modality)]`` holds the reported split's means
+    and ``reported_epoch``; ``info``: ``data``, ``recordings`` (of that split), ``device``,
+    ``selection`` (how best_on_val chose)."""
     cut = options["cutoffs"]
     d_max = options["d_max"]
+    proto = protocol(options)
+    said = statement(options, info["recordings"])
+    if proto.final:
+        epoch = f"Each model is reported at its final epoch ({options['epochs']})"
+    else:
+        epoch = (f"Each model is reported at the epoch chosen on the val split by "
+                 f"{options['select_metric']} ({info['selection']}; the Epoch column)")
     out = [
         "# Baseline: CycleGAN from event representation to depth",
         "",
-        f"Our numbers: {info['data']}, the **test** split ({info['test_recordings']}), "
-        f"{options['epochs']} epoch(s) per model, the epoch chosen on the val split by "
-        f"{options['select_metric']} ({info['selection']}). Model: ResNet generators "
+        f"{said}",
+        "",
+    ]
+    if reductions(options):
+        out += ["The paper's run (its protocol, Table III's training and the reference's "
+                "networks, config/baseline_full.yaml) is a GPU's job, one line: `mmid baseline "
+                "<release> <out> --config config/baseline_full.yaml`.", ""]
+    out += [
+        f"Our numbers: {info['data']}, the **{proto.split}** split ({info['recordings']}). "
+        f"{epoch}. Model: ResNet generators "
         f"({options['n_blocks']} blocks, ngf {options['ngf']}), 70x70-type PatchGAN "
         f"discriminators ({options['n_layers_d']} layers, ndf {options['ndf']}), LSGAN, "
         f"lambda_cyc {options['lambda_cyc']:g}, lambda_id {options['lambda_id']:g} "
         f"(identity mismatched channels: {options['identity_mismatch']}), "
         f"{options['width']}x{options['height']} pixels, batch {options['batch_size']}, "
-        f"seed {options['seed']}, device {info['device']}.",
+        f"Adam lr G {options['lr_g']:g} / D {options['lr_d']:g}, betas "
+        f"{options['beta1']:g} / {options['beta2']:g}, every {options['train_every']} train "
+        f"sample(s), seed {options['seed']}, device {info['device']}.",
         "",
         "**The paper's columns are the published numbers of the dataset paper on the real "
-        "dataset** (validation split, epoch 100, full-size model); they are there for the "
-        "layout and the order of magnitude, not as a like-for-like comparison.",
+        "dataset** (protocol paper: validation split, epoch 100, full-size model); they are "
+        "there for the layout and the order of magnitude, not as a like-for-like comparison.",
         "",
         f"Normalization: depth clipped to [0, {d_max:g}] m and divided by {d_max:g}; only "
         "pixels with valid ground truth (> 0) count. PSNR with data range 1. SSIM: 7x7 uniform "
@@ -125,30 +147,33 @@ def tables_md(summary: dict, cameras: list[str], modalities: list[str], options:
         "from the border. NCC: zero-mean normalized cross-correlation over valid pixels. "
         f"delta thresholds and the metric-set below: prediction clipped to "
         f"[{options['min_depth']:g}, {d_max:g}] m, pixels with ground truth in that range. "
-        "Each value is the mean over test samples (a per-recording breakdown is in "
-        "metrics.csv).",
+        f"Each value is the mean over the {proto.split} split's samples (a per-recording "
+        "breakdown is in metrics.csv).",
     ]
+    caption = (f"Protocol {proto.name}, {proto.split} split, {options['epochs']} epoch(s), "
+               f"seed {options['seed']}.")
     for cam in cameras:
         out += ["", f"## {cam}: pixel-wise and perceptual metrics (layout of the dataset paper's "
-                    "Table IV)", ""]
+                    "Table IV)", "", caption, ""]
         out += _side_by_side(summary, cam, modalities, TABLE_IV_KEYS,
                              ("MSE ↓", "RMSE ↓", "MAE ↓", "PSNR ↑", "SSIM ↑"), PAPER_TABLE_IV,
                              (4, 4, 4, 2, 3))
         out += ["", f"## {cam}: geometric reliability (layout of the dataset paper's Table V)",
-                ""]
+                "", caption, ""]
         out += _side_by_side(summary, cam, modalities, TABLE_V_KEYS,
                              ("NCC ↑", "δ<1.25 ↑", "δ<1.25² ↑", "δ<1.25³ ↑"), PAPER_TABLE_V,
                              (3, 3, 3, 3))
         out += ["", f"## {cam}: E2Depth metric set, metres (layout of the optical-flow-"
                     "compensation paper's Table II, with its Table I's average error at "
-                    "cut-offs)", ""]
-        heads = ["Modality", "Abs Rel ↓", "Sq Rel ↓", "RMSE ↓", "RMSE log ↓", "SI log ↓",
-                 "δ<1.25 ↑", "δ<1.25² ↑", "δ<1.25³ ↑",
+                    "cut-offs)", "", caption, ""]
+        heads = ["Modality", "Epoch", "Abs Rel ↓", "Sq Rel ↓", "RMSE ↓", "RMSE log ↓",
+                 "SI log ↓", "δ<1.25 ↑", "δ<1.25² ↑", "δ<1.25³ ↑",
                  *(f"Avg err {c:g} m ↓" for c in cut)]
         rows = []
         for m in modalities:
             s = summary[(cam, m)]
-            rows.append([MODALITY_LABEL[m], *(fmt(s[k], 3) for k in E2DEPTH_KEYS),
+            rows.append([MODALITY_LABEL[m], str(s["reported_epoch"]),
+                         *(fmt(s[k], 3) for k in E2DEPTH_KEYS),
                          *(fmt(s[cutoff_name(c)], 3) for c in cut)])
         out += _md_table(heads, rows)
     out += ["", "## Published E2Depth-set numbers (optical-flow-compensation paper, MVSEC "

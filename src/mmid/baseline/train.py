@@ -7,6 +7,10 @@ configuration and the data (a fingerprint of both) carries on after the last fin
 anything else starts afresh. Raising ``epochs`` and rerunning continues a finished model, since
 nothing in the training depends on the total number of epochs.
 
+Which generator is returned is the protocol's (:mod:`mmid.baseline.protocol`): the final
+epoch's, or the best on val. Both are tracked whatever the protocol, so a finished model can
+be reported either way from its checkpoints.
+
 Batches: each epoch draws a permutation of the train samples for H and an independent one for
 Z (the reference's unaligned sampling: CycleGAN does not use the pairing), both from a generator
 seeded by (seed, epoch), so an epoch's batches do not depend on how the run got there.
@@ -48,6 +52,7 @@ class Trained:
     history: list[dict] = field(default_factory=list)  # per epoch: losses and val metric
     best_epoch: int = 0
     best_value: float = math.nan
+    reported_epoch: int = 0  # the epoch whose G_H->Z the model holds
 
 
 def fingerprint(options: dict, tensors: list[torch.Tensor]) -> str:
@@ -85,12 +90,13 @@ def _is_better(value: float, best: float, higher: bool) -> bool:
 
 def train_model(label: str, h: torch.Tensor, z: torch.Tensor, val_h: torch.Tensor,
                 val_depth_m: np.ndarray, options: dict, work_dir: Path, device: torch.device,
-                seed: int) -> Trained:
-    """Train (or resume) one model; returns it with G_H->Z set to the chosen (best val) epoch.
+                seed: int, final: bool = False) -> Trained:
+    """Train (or resume) one model; returns it with G_H->Z of the final epoch (``final``) or
+    of the best epoch on val.
 
     ``h`` (N, C, H, W) and ``z`` (N, 1, H, W) are the scaled train tensors, ``val_h`` the val
     inputs and ``val_depth_m`` their depth in metres. Without val samples the last epoch is
-    the chosen one.
+    the best one.
     """
     metric = options["select_metric"]
     higher = SELECT[metric]
@@ -105,7 +111,11 @@ def train_model(label: str, h: torch.Tensor, z: torch.Tensor, val_h: torch.Tenso
     start = 1
     if last_path.exists():
         state = torch.load(last_path, map_location=device, weights_only=False)
-        if state.get("fingerprint") == fp and best_path.exists():
+        if state.get("fingerprint") == fp and best_path.exists() and state["epoch"] > epochs:
+            # its final generator and its history are of a longer run than this one's
+            log.info("%s: checkpoint %s is past epoch %d; training afresh", label, last_path,
+                     epochs)
+        elif state.get("fingerprint") == fp and best_path.exists():
             model.load_state_dict(state["model"])
             result.history = state["history"]
             result.best_epoch, result.best_value = state["best_epoch"], state["best_value"]
@@ -154,9 +164,10 @@ def train_model(label: str, h: torch.Tensor, z: torch.Tensor, val_h: torch.Tenso
                  row["cycle"], row["identity"], row["d_z"], row["d_h"], metric, value,
                  " (best)" if best else "", time.monotonic() - t0, n / max(train_s, 1e-9))
 
-    if result.best_epoch:
+    result.reported_epoch = epochs if final else result.best_epoch
+    if not final and result.best_epoch:
         best_state = torch.load(best_path, map_location=device, weights_only=False)
         model.G_hz.load_state_dict(best_state["G_hz"])
-    log.info("%s: chosen epoch %d (val %s %.4f)", label, result.best_epoch, metric,
-             result.best_value)
+    log.info("%s: reporting epoch %d (best on val: epoch %d, %s %.4f)", label,
+             result.reported_epoch, result.best_epoch, metric, result.best_value)
     return result

@@ -12,8 +12,9 @@ def _cli(args: argparse.Namespace) -> int:
     result = run_baseline(Path(args.release_dir), Path(args.out_dir), config_section(args.config))
     all_rows = [r for r in result["metrics"] if r["recording"] == "all"]
     for r in all_rows:
-        print(f"{r['camera']}/{r['modality']}: rmse {r['rmse']:.4f} ssim {r['ssim']:.4f} "
-              f"delta1 {r['delta1']:.3f} abs_rel {r['abs_rel']:.3f}")
+        print(f"{r['camera']}/{r['modality']} ({r['protocol']}: {r['split']} split, epoch "
+              f"{r['reported_epoch']} of {r['epochs']}, seed {r['seed']}): rmse {r['rmse']:.4f} "
+              f"ssim {r['ssim']:.4f} delta1 {r['delta1']:.3f} abs_rel {r['abs_rel']:.3f}")
     return 0
 
 
@@ -23,6 +24,7 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
                               "from the release to the tables.")
     p.add_argument("release_dir", metavar="RELEASE_DIR", help="the release, release/<version>")
     p.add_argument("out_dir", metavar="OUT_DIR", help="where the baseline folder goes")
-    p.add_argument("--config", help="YAML: a config.yaml (its baseline section) or the section")
+    p.add_argument("--config", help="YAML: a config.yaml (its baseline section) or the section "
+                   "(config/baseline_full.yaml: the paper's protocol, for a GPU)")
     p.set_defaults(func=_cli)
 

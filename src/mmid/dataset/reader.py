@@ -28,7 +28,7 @@ import pyarrow.parquet as pq
 
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomplete
 from mmid.formats import release_layout as layout
-from mmid.formats.release_layout import SPLITS, ReleaseLayout
+from mmid.formats.release_layout import EVENT_SCHEMA, SPLITS, ReleaseLayout
 
 try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
     from isal import isal_zlib as _inflate
@@ -89,18 +89,65 @@ class Release:
 
     def events(self, rec: str, camera: str, t0_us: int, t1_us: int) -> dict[str, np.ndarray]:
         """Events with ``t0_us <= t < t1_us`` (reference clock), read through the ms index."""
-        d = self.recording_dir(rec)
-        info = json.loads((d / layout.event_meta(camera)).read_text())
-        index = np.load(d / layout.event_index(camera), mmap_mode="r")
-        step, base = int(info["index_step_us"]), int(info["index_t0_us"])
-        k0 = int(np.clip((t0_us - base) // step, 0, index.size - 1))
-        k1 = int(np.clip(-(-(t1_us - base) // step), 0, index.size - 1))
-        r0, r1 = int(index[k0]), int(index[k1])
-        pf = pq.ParquetFile(d / layout.event_table(camera))
-        table = _read_rows(pf, r0, r1)
-        cols = {c: table.column(c).to_numpy() for c in ("t", "x", "y", "p")}
-        keep = (cols["t"] >= t0_us) & (cols["t"] < t1_us)
-        return {c: v[keep] for c, v in cols.items()}
+        return EventStore(self.recording_dir(rec), camera).window(t0_us, t1_us)
+
+
+EVENT_COLUMNS = tuple(EVENT_SCHEMA.names)
+
+
+class EventStore:
+    """One camera's events in a recording folder, opened for many windows.
+
+    It holds the Parquet file open and keeps the last two row groups it decoded (consecutive
+    windows mostly fall in one): make one per process, never hand one to a forked child, whose
+    file handle would be the parent's.
+    """
+
+    def __init__(self, rec_dir: Path, camera: str) -> None:
+        table = rec_dir / layout.event_table(camera)
+        for p in (rec_dir / layout.event_meta(camera), rec_dir / layout.event_index(camera),
+                  table):
+            if not p.exists():
+                raise ReleaseIncomplete(f"{p}: missing; camera {camera!r} has no events here")
+        info = json.loads((rec_dir / layout.event_meta(camera)).read_text())
+        self.step_us, self.base_us = int(info["index_step_us"]), int(info["index_t0_us"])
+        self.index = np.load(rec_dir / layout.event_index(camera), mmap_mode="r")
+        self.file = pq.ParquetFile(table)
+        meta = self.file.metadata
+        self.group_starts = np.cumsum([0] + [meta.row_group(g).num_rows
+                                             for g in range(meta.num_row_groups)])
+        self._groups: dict[int, dict[str, np.ndarray]] = {}
+
+    def _group(self, g: int) -> dict[str, np.ndarray]:
+        if g not in self._groups:
+            if len(self._groups) >= 2:
+                del self._groups[next(iter(self._groups))]
+            t = self.file.read_row_group(g, columns=list(EVENT_COLUMNS))
+            self._groups[g] = {c: t.column(c).to_numpy() for c in EVENT_COLUMNS}
+        return self._groups[g]
+
+    def window(self, t0_us: int, t1_us: int) -> dict[str, np.ndarray]:
+        """Events with ``t0_us <= t < t1_us`` (reference clock): ``t`` int64 µs, ``x``, ``y``
+        uint16 pixels, ``p`` uint8 (1 = ON), fresh writable arrays."""
+        k0 = int(np.clip((t0_us - self.base_us) // self.step_us, 0, self.index.size - 1))
+        k1 = int(np.clip(-(-(t1_us - self.base_us) // self.step_us), 0, self.index.size - 1))
+        r0, r1 = int(self.index[k0]), int(self.index[k1])
+        starts = self.group_starts
+        parts = []
+        for g in range(max(int(np.searchsorted(starts, r0, "right")) - 1, 0), starts.size - 1):
+            if starts[g] >= r1:
+                break
+            cols = self._group(g)
+            a, b = max(r0 - starts[g], 0), min(r1, starts[g + 1]) - starts[g]
+            parts.append({c: v[a:b] for c, v in cols.items()})
+        if not parts:  # a stream without events
+            empty = self.file.schema_arrow.empty_table()
+            return {c: empty.column(c).to_numpy().copy() for c in EVENT_COLUMNS}
+        # copies: the arrays handed out never alias the decoded row groups kept here
+        cols = {c: np.concatenate([q[c] for q in parts]) for c in EVENT_COLUMNS}
+        # the table is sorted by t (mmid verify checks it): the window is one run of rows
+        i0, i1 = np.searchsorted(cols["t"], [t0_us, t1_us], side="left")
+        return {c: v[i0:i1] for c, v in cols.items()}
 
 
 def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
@@ -223,25 +270,13 @@ def _inflate_npy(raw: bytes, info: zipfile.ZipInfo, path: Path, name: str) -> np
     return arr.reshape(shape, order="F" if fortran else "C")
 
 
-def _read_rows(pf: pq.ParquetFile, r0: int, r1: int):
-    """Rows ``[r0, r1)`` of a Parquet file, reading only the row groups that hold them."""
-    groups, starts, pos = [], [], 0
-    for g in range(pf.metadata.num_row_groups):
-        n = pf.metadata.row_group(g).num_rows
-        if pos < r1 and pos + n > r0:
-            groups.append(g)
-            starts.append(pos)
-        pos += n
-    if not groups:
-        return pf.schema_arrow.empty_table()
-    table = pf.read_row_groups(groups)
-    return table.slice(r0 - starts[0], r1 - r0)
-
-
 def open_release(path: str | Path) -> Release:
     """Open a release folder (the one holding ``splits/`` and ``recordings/``)."""
     release = ReleaseLayout(Path(path))
     root = release.root
+    if not root.is_dir():
+        raise ReleaseIncomplete(f"{root}: no such folder; a release folder holds splits/ and "
+                                "recordings/")
     splits = {}
     for s in SPLITS:
         p = release.split_list(s)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -25,6 +26,9 @@ from mmid.formats.release_layout import (
     TABLE_SCHEMAS,
     ReleaseLayout,
 )
+
+if TYPE_CHECKING:  # a type only: `import mmid.dataset` loads what reading needs (a test lists it)
+    from mmid.progress import Progress
 
 
 def _unreadable(rel: str, exc: Exception) -> ReleaseError:
@@ -171,6 +175,56 @@ def release_problems(path: Path) -> list[ReleaseError]:
             problems.append(ReleaseCorrupt(f"{rel_base}: in no split"))
         problems += check_recording(d, rel_base)
     return problems
+
+
+# Files whose bytes matched SHA256SUMS in this process, by (path, size, mtime, inode, digest):
+# datasets opened on the same release again (another split's, another modality's) hash
+# nothing twice, and a file rewritten since is hashed again.
+_MATCHED: set[tuple] = set()
+
+
+def check_listed(root: Path, rels: list[str], progress: Progress | None = None) -> int:
+    """Hash the release files ``rels`` (relative to ``root``) against its ``SHA256SUMS``;
+    returns how many were hashed (the others matched before, in this process).
+
+    Raises ``ReleaseIncomplete`` for a missing file, ``ReleaseCorrupt`` for one that
+    ``SHA256SUMS`` does not list and ``ReleaseChecksumMismatch`` for one whose bytes differ,
+    naming up to five files and the count.
+    """
+    release = ReleaseLayout(Path(root))
+    if not release.sums.is_file():
+        raise ReleaseIncomplete(f"{release.sums}: missing; is {release.root} a release folder?")
+    listed = read_sums(release.sums)
+    failed: dict[type, list[str]] = {}
+    hashed = 0
+    for rel in rels:
+        p = release.root / rel
+        if rel not in listed:
+            failed.setdefault(ReleaseCorrupt, []).append(rel)
+            continue
+        try:
+            st = p.stat()
+        except FileNotFoundError:
+            failed.setdefault(ReleaseIncomplete, []).append(rel)
+            continue
+        key = (str(p), st.st_size, st.st_mtime_ns, st.st_ino, listed[rel])
+        if key not in _MATCHED:
+            hashed += 1
+            if sha256_file(p) != listed[rel]:
+                failed.setdefault(ReleaseChecksumMismatch, []).append(rel)
+                continue
+            _MATCHED.add(key)
+        if progress is not None:
+            progress.update()
+    what = {ReleaseChecksumMismatch: "fail their sha256 in", ReleaseIncomplete: "are missing, "
+            "though listed in", ReleaseCorrupt: "are not listed in"}
+    for cls in (ReleaseChecksumMismatch, ReleaseIncomplete, ReleaseCorrupt):
+        if cls in failed:
+            bad = failed[cls]
+            more = f" and {len(bad) - 5} more" if len(bad) > 5 else ""
+            raise cls(f"{release.root}: {len(bad)} file(s) {what[cls]} {layout.SHA256SUMS}: "
+                      f"{', '.join(bad[:5])}{more}")
+    return hashed
 
 
 def verify_release(path: Path) -> list[str]:

@@ -1,12 +1,22 @@
 title: baseline section of config.yaml
 description: >
   The CycleGAN baseline (dataset paper, section IV) trained per input modality and event camera
-  on the release's train split, chosen on val, evaluated on test. The defaults are a tiny model
+  on the release's train split and reported as the protocol says. The defaults are a tiny model
   that trains the demo release on a CPU in minutes; config/baseline_full.yaml carries the
-  paper's Table III settings at full size for a GPU.
+  paper's Table III settings at full size, and its protocol, for a GPU.
 type: object
 additionalProperties: false
 properties:
+  protocol:
+    enum: [best_on_val, paper]
+    default: best_on_val
+    description: >
+      How results are reported. paper: as the dataset paper's Tables IV and V, the final
+      epoch's generator on the val split (the paper's run also trains as its Table III: 100
+      epochs, batch 8, Adam 2e-4; config/baseline_full.yaml). best_on_val: the epoch chosen on
+      the val split by select_metric, reported on the test split (the last epoch where val is
+      empty). Every results table states the protocol, the split, the epochs and the seed, and
+      whether the run is reduced from the paper's.
   modalities:
     type: array
     items: {enum: [rgb, acc, behi, sae, tencode, eros, voxel]}
@@ -131,7 +141,9 @@ properties:
   select_metric:
     enum: [rmse, mse, mae, abs_rel, si_log, rmse_m, psnr, ssim, ncc, delta1]
     default: rmse
-    description: Val-split metric that chooses the epoch whose generator is evaluated on test.
+    description: >
+      Val-split metric, logged per epoch (training.csv); under best_on_val it chooses the
+      epoch whose generator is evaluated on test.
   seed:
     type: integer
     minimum: 0
@@ -145,6 +157,14 @@ properties:
       CPU threads for torch, fixed so the results do not depend on the machine. One is the
       fastest for the demo's tiny networks, and several are far slower on a busy machine
       (benchmarks/history/baseline.md).
+  workers:
+    type: integer
+    minimum: 0
+    default: 0
+    description: >
+      DataLoader worker processes that read and resize the samples (0 reads them in the
+      baseline's own process). The results are the same bytes for any count; the rule
+      declares threads + workers.
   device:
     enum: [auto, cpu, cuda]
     default: auto
