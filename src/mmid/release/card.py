@@ -203,6 +203,14 @@ rel = open_release("path/to/release")
 for s in rel.samples("train", "davis", modalities=["depth", "acc"]):
     s["depth"], s["acc"]          # numpy arrays
 ```
+In PyTorch (`pip install 'mmid[torch]'`), a split as a `Dataset` of tensors, batched with the
+events' varying lengths:
+```python
+from torch.utils.data import DataLoader
+from mmid.dataset import ReleaseDataset, collate
+ds = ReleaseDataset("path/to/release", "train", ["davis"], ["depth", "voxel", "events"])
+batch = next(iter(DataLoader(ds, batch_size=8, num_workers=2, collate_fn=collate)))
+```
 Without mmid: `numpy.load(".../samples/davis/000000.npz")["depth"]` and
 `pyarrow.parquet.read_table(".../events/davis.parquet")`.
 
