@@ -1,15 +1,20 @@
 """Clock-sync accuracy over seeds on the generator of tests/sync/test_sync_accuracy.py, and runtime.
 
-    .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S]
+    .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S
+        [--environments corridor,classroom,office] [--scale tiny|demo]] [--demo ROOT]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
-own trajectory, IMU model and clock draws; tests/sync/test_sync_synth_accuracy.py) over seeds
-1..N and recording lengths, instead of the in-test generator. With ``--synth-evk4 S``: both
-mappings on whole ``make_arrays`` recordings of S seconds at tiny scales (rendered events;
-about half a CPU second per recorded second), one row per seed 1..N.
+own trajectory, IMU model and clock draws, and record times drawn by its writer's model;
+tests/sync/test_sync_synth_accuracy.py) over seeds 1..N and recording lengths, the windows'
+drift alone and joined with the record times'. With ``--synth-evk4 S``: both mappings on
+whole ``make_arrays`` recordings of S seconds (rendered events; at tiny scales about half a
+CPU second per recorded second), both ways, one row per environment, seed 1..N and way.
 
-Prints a markdown table: per case, the largest and RMS error over the seeds of the offset in
-the middle of the recording, of the mapping anywhere in the recording, and of the drift.
+With ``--demo ROOT``: the synthetic rows of ROOT/sequences.tsv as a build under ROOT left
+them (their ingest directories, from real bags with record times), against truth.json.
+
+Prints markdown tables: the error against the truth at the recording's start, middle and end,
+anywhere in it, and of the drift.
 """
 
 from __future__ import annotations
@@ -24,7 +29,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "sync"))
 from helpers.sync_recordings import make_recording, max_error_us, mid_error_us  # noqa: E402
-from test_sync_synth_accuracy import errors_us, synth_imus  # noqa: E402
+from test_sync_synth_accuracy import errors_us, synth_imu_pair, synth_imus  # noqa: E402
 
 from mmid.rig import load_rig  # noqa: E402
 from mmid.sync import ClockMap, Imu, synchronize  # noqa: E402
@@ -32,67 +37,132 @@ from mmid.sync import ClockMap, Imu, synchronize  # noqa: E402
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def synth_table(seeds: int) -> None:
-    rig = load_rig(ROOT / "calibration" / "rig.yaml")
-    print("| length | seeds ok | mid offset err max / rms (us) | err anywhere max (us) "
-          "| drift err max / rms (ppm) | stated drift stderr, median (ppm) "
-          "| max drift err / stated |")
-    print("|---|---|---|---|---|---|---|")
-    for dur in (5.0, 10.0, 20.0, 30.0, 40.0):
-        rows, stated, ok = [], [], 0
-        for seed in range(1, seeds + 1):
-            imus, clocks, span = synth_imus({"id": "b", "seed": seed, "duration_s": dur}, rig)
-            res = synchronize(Imu(imus["d435i_imu"][0].astype(float), imus["d435i_imu"][1]),
-                              Imu(imus["davis_imu"][0].astype(float), imus["davis_imu"][1]),
-                              None, None, {})
-            entry = res.doc["clocks"]["davis"]
-            ok += not [f for f in res.failures if f.clock == "davis"]
-            rows.append(errors_us(entry, clocks["davis"], span))
-            stated.append(entry["evidence"]["drift_stderr_ppm"])
-        e, st = np.array(rows), np.array(stated)
-        print(f"| {dur:.0f} s | {ok}/{seeds} | {np.abs(e[:, 0]).max():.0f} / "
-              f"{np.sqrt((e[:, 0] ** 2).mean()):.0f} | {e[:, 1].max():.0f} | "
-              f"{np.abs(e[:, 2]).max():.1f} / {np.sqrt((e[:, 2] ** 2).mean()):.1f} | "
-              f"{np.median(st):.1f} | {np.abs(e[:, 2] / st).max():.1f} |")
+def _with_records(rec, spec: dict) -> tuple[Imu, Imu]:
+    """The reference and DAVIS IMUs of a make_arrays recording with record times drawn by the
+    writer's model (what ``mmid synth`` writes into the bag, from a generator of its own)."""
+    from mmid.synth.clocks import record_times_ns
 
-def synth_evk4_rows(seeds: int, duration_s: float, speed_mps: float) -> None:
+    rng = np.random.default_rng(np.random.SeedSequence(spec["seed"]).spawn(14)[13])
+    lat, host = rec.spec["latency_us"], int(rec.spec["clocks"]["host_offset_us"])
+    out = []
+    for name, latency in (("d435i_imu", lat["d435i_imu"]), ("davis_imu", lat["davis"])):
+        im = rec.imu[name]
+        t_rec = record_times_ns(rng, im.samples.t_ref_us, host, float(latency),
+                                float(lat["jitter"])) // 1000
+        out.append(Imu(im.t.astype(float), im.samples.gyro, t_rec.astype(float)))
+    return out[0], out[1]
+
+
+def _ends(e: dict) -> str:
+    return f"{e['start']:+.0f} / {e['mid']:+.0f} / {e['end']:+.0f}"
+
+
+def synth_table(seeds: int) -> None:
+    """DAVIS on the synth's IMU streams: the windows alone and joined with the record times."""
+    rig = load_rig(ROOT / "calibration" / "rig.yaml")
+    print("| length | drift from | seeds ok | err at start, max (us) | err at end, max (us) "
+          "| err anywhere max / rms (us) | drift err max / rms (ppm) "
+          "| stated drift stderr, median (ppm) | max drift err / stated |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for dur in (5.0, 10.7, 20.0, 40.0):
+        for records in (False, True):
+            rows, stated, ok = [], [], 0
+            for seed in range(1, seeds + 1):
+                imus, clocks, span = synth_imus({"id": "b", "seed": seed, "duration_s": dur},
+                                                rig)
+                res = synchronize(*synth_imu_pair(imus), None, None,
+                                  {"record_time_drift": records})
+                entry = res.doc["clocks"]["davis"]
+                ok += not [f for f in res.failures if f.clock == "davis"]
+                rows.append(errors_us(entry, clocks["davis"], span))
+                stated.append(entry["evidence"]["drift_stderr_ppm"])
+            col = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+            st = np.array(stated)
+            print(f"| {dur:g} s | {'windows + record times' if records else 'windows'} "
+                  f"| {ok}/{seeds} | {np.abs(col['start']).max():.0f} "
+                  f"| {np.abs(col['end']).max():.0f} | {col['anywhere'].max():.0f} / "
+                  f"{np.sqrt((col['anywhere'] ** 2).mean()):.0f} | "
+                  f"{np.abs(col['drift_ppm']).max():.1f} / "
+                  f"{np.sqrt((col['drift_ppm'] ** 2).mean()):.1f} | {np.median(st):.1f} | "
+                  f"{np.abs(col['drift_ppm'] / st).max():.1f} |", flush=True)
+
+
+def synth_evk4_rows(seeds: int, duration_s: float, speed_mps: float,
+                    environments: list[str], scale: str) -> None:
     from test_sync_synth_accuracy import TINY
 
     from mmid.sync import EventStream
     from mmid.synth import make_arrays
 
     rig = load_rig(ROOT / "calibration" / "rig.yaml")
-    print("| seed | DAVIS anywhere (us), drift err (ppm) | EVK4 mid / anywhere (us) "
-          "| EVK4 drift err, stated (ppm) | event-rate route, gyro route (ppm, err +/- stated) "
-          "| routes (sigma) | sync CPU (s) |")
-    print("|---|---|---|---|---|---|---|")
-    for seed in range(1, seeds + 1):
-        # A slow walk: the corridor is 25 m long, and at the default 0.4 m/s a recording
-        # longer than about a minute walks out of its far end.
-        rec = make_arrays({"id": "b", "seed": seed, "duration_s": duration_s,
-                           "environment": "corridor", "render_rate_hz": 200.0, "scale": TINY,
-                           "trajectory": {"speed_mps": speed_mps, "yaw_rate_peak": 1.5,
-                                          "pitch_rate_peak": 0.6}}, rig)
-        imu = rec.imu
-        t = time.process_time()
-        res = synchronize(Imu(imu["d435i_imu"].t.astype(float), imu["d435i_imu"].samples.gyro),
-                          Imu(imu["davis_imu"].t.astype(float), imu["davis_imu"].samples.gyro),
-                          EventStream.from_array(rec.events["davis"].t),
-                          EventStream.from_array(rec.events["evk4"].t), {})
-        cpu = time.process_time() - t
-        span = (float(rec.t0_us), float(rec.t1_us))
-        _, d_any, d_drift = errors_us(res.doc["clocks"]["davis"], rec.clocks["davis"], span)
-        e = res.doc["clocks"]["evk4"]
-        mid, anywhere, drift = errors_us(e, rec.clocks["evk4"], span)
-        ev, true_ppm = e["evidence"], rec.clocks["evk4"].drift * 1e6
-        g = ev.get("gyro_drift_route", {})
-        print(f"| {seed}{' (refused)' if res.failures else ''} | {d_any:.0f}, {d_drift:+.1f} "
-              f"| {mid:+.0f} / {anywhere:.0f} | {drift:+.1f}, {ev.get('drift_stderr_ppm')} "
-              f"| {ev.get('drift_windows_ppm', float('nan')) - true_ppm:+.1f} +/- "
-              f"{ev.get('drift_windows_stderr_ppm')}, "
-              f"{g.get('drift_fit_ppm', float('nan')) - true_ppm:+.1f} +/- "
-              f"{g.get('drift_fit_stderr_ppm')}{'' if g.get('used_for_drift') else ' (unused)'} "
-              f"| {ev.get('drift_routes_sigma')} | {cpu:.2f} |", flush=True)
+    print("| environment | seed | drift from | DAVIS start / mid / end (us) | DAVIS drift err "
+          "(ppm) | EVK4 start / mid / end (us) | EVK4 drift err, stated (ppm) "
+          "| event-rate route, gyro route (ppm, err +/- stated) | routes (sigma) "
+          "| sync CPU (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for env in environments:
+        for seed in range(1, seeds + 1):
+            spec = {"id": "b", "seed": seed, "duration_s": duration_s, "environment": env,
+                    "render_rate_hz": 200.0 if scale == "tiny" else 400.0,
+                    "trajectory": {"speed_mps": speed_mps, "yaw_rate_peak": 1.5,
+                                   "pitch_rate_peak": 0.6}}
+            if scale == "tiny":
+                spec["scale"] = TINY
+            rec = make_arrays(spec, rig)
+            ref, dav = _with_records(rec, spec)
+            span = (float(rec.t0_us), float(rec.t1_us))
+            for records in (False, True):
+                t = time.process_time()
+                res = synchronize(ref, dav, EventStream.from_array(rec.events["davis"].t),
+                                  EventStream.from_array(rec.events["evk4"].t),
+                                  {"record_time_drift": records})
+                cpu = time.process_time() - t
+                d = errors_us(res.doc["clocks"]["davis"], rec.clocks["davis"], span)
+                e = res.doc["clocks"]["evk4"]
+                k = errors_us(e, rec.clocks["evk4"], span)
+                ev, true_ppm = e["evidence"], rec.clocks["evk4"].drift * 1e6
+                g = ev.get("gyro_drift_route", {})
+                print(f"| {env} | {seed}{' (refused)' if res.failures else ''} "
+                      f"| {'windows + record times' if records else 'windows'} "
+                      f"| {_ends(d)} | {d['drift_ppm']:+.1f} | {_ends(k)} "
+                      f"| {k['drift_ppm']:+.1f}, {ev.get('drift_stderr_ppm')} "
+                      f"| {ev.get('drift_windows_ppm', float('nan')) - true_ppm:+.1f} +/- "
+                      f"{ev.get('drift_windows_stderr_ppm')}, "
+                      f"{g.get('drift_fit_ppm', float('nan')) - true_ppm:+.1f} +/- "
+                      f"{g.get('drift_fit_stderr_ppm')}"
+                      f"{'' if g.get('used_for_drift') else ' (unused)'} "
+                      f"| {ev.get('drift_routes_sigma')} | {cpu:.2f} |", flush=True)
+
+
+def demo_rows(root: Path, recs: list[str]) -> None:
+    """The demo rows as built (``root``/work/{rec}/ingest from the bags ``mmid synth`` wrote,
+    with their record times), against ``root``/data/synthetic/{rec}/truth.json, both ways."""
+    import json
+
+    from mmid.config import load_config
+    from mmid.formats.ingest_layout import IngestLayout
+    from mmid.sync import EventStream, read_imu
+
+    opts = load_config({})["sync"]
+    print("| row | drift from | DAVIS start / mid / end (us) | DAVIS anywhere (us) "
+          "| DAVIS drift err (ppm) | EVK4 start / mid / end (us) | EVK4 anywhere (us) "
+          "| EVK4 drift err (ppm) |")
+    print("|---|---|---|---|---|---|---|---|")
+    for rec in recs:
+        lay = IngestLayout(root / "work" / rec / "ingest")
+        truth = json.loads((root / "data" / "synthetic" / rec / "truth.json").read_text())
+        true = {k: ClockMap(v["offset_us"], v["drift"]) for k, v in truth["clocks"].items()}
+        ref, dav = read_imu(lay.imu("d435i_imu")), read_imu(lay.imu("davis_imu"))
+        span = (float(ref.t[0]), float(ref.t[-1]))
+        for records in (False, True):
+            res = synchronize(ref, dav, EventStream.from_parquet(lay.events("davis")),
+                              EventStream.from_parquet(lay.events("evk4")),
+                              {**opts, "record_time_drift": records})
+            d, k = (errors_us(res.doc["clocks"][c], true[c], span) for c in ("davis", "evk4"))
+            print(f"| {rec}{' (refused)' if res.failures else ''} "
+                  f"| {'windows + record times' if records else 'windows'} | {_ends(d)} "
+                  f"| {d['anywhere']:.0f} | {d['drift_ppm']:+.1f} | {_ends(k)} "
+                  f"| {k['anywhere']:.0f} | {k['drift_ppm']:+.1f} |", flush=True)
 
 
 CASES = [
@@ -115,9 +185,25 @@ def main() -> None:
                     help="both mappings on make_arrays recordings of this length, seeds 1..N")
     ap.add_argument("--speed-mps", type=float, default=0.15,
                     help="walking speed of --synth-evk4 (default 0.15)")
+    ap.add_argument("--environments", default="corridor",
+                    help="comma-separated environments of --synth-evk4 (default corridor)")
+    ap.add_argument("--scale", choices=("tiny", "demo"), default="tiny",
+                    help="--synth-evk4 at tiny scales (render 200 Hz) or the demo's (400 Hz)")
+    ap.add_argument("--demo", type=Path, metavar="ROOT",
+                    help="the demo rows of ROOT/sequences.tsv as built under ROOT (work/ and "
+                    "data/synthetic/), against their truth")
     args = ap.parse_args()
+    if args.demo:
+        import csv
+
+        with open(args.demo / "sequences.tsv", newline="") as f:
+            rows = [r["id"] for r in csv.DictReader(f, delimiter="\t")
+                    if r["source"].startswith("synth:")]
+        demo_rows(args.demo, rows)
+        return
     if args.synth_evk4:
-        synth_evk4_rows(args.seeds, args.synth_evk4, args.speed_mps)
+        synth_evk4_rows(args.seeds, args.synth_evk4, args.speed_mps,
+                        args.environments.split(","), args.scale)
         return
     if args.synth:
         synth_table(args.seeds)

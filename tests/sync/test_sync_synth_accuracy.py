@@ -25,7 +25,7 @@ import pytest
 from mmid.rig import load_rig
 from mmid.sync import Check, ClockMap, EventStream, Imu, synchronize
 from mmid.synth import make_arrays, resolve_spec
-from mmid.synth.clocks import draw_clocks
+from mmid.synth.clocks import draw_clocks, record_times_ns
 from mmid.synth.imu import simulate_imu
 from mmid.synth.recording import _sensor_grid, true_extrinsics
 from mmid.synth.trajectory import make_trajectory
@@ -42,7 +42,10 @@ def rig():
 
 def synth_imus(spec: dict, rig) -> tuple[dict, dict, tuple[float, float]]:
     """The two IMU streams of ``make_arrays(spec, rig)`` without rendering anything: the same
-    child random generators (clocks 0, extrinsics 1, trajectory 2, IMUs 8 and 9)."""
+    child random generators (clocks 0, extrinsics 1, trajectory 2, IMUs 8 and 9). Each is
+    (stamps, gyro, record times): the record times (µs, host clock) are drawn by the writer's
+    model (``record_times_ns``, the spec's latency and jitter) from a generator of their own,
+    so they are distributed as a bag's, not equal to them."""
     spec = resolve_spec(spec)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(spec["seed"]).spawn(12)]
     clocks = draw_clocks(rngs[0], spec["clocks"])
@@ -53,24 +56,38 @@ def synth_imus(spec: dict, rig) -> tuple[dict, dict, tuple[float, float]]:
     t1 = t0 + round(spec["duration_s"] * 1e6)
     rates = spec["rates"]
     imus = {}
-    for name, clock, rng in (("d435i_imu", clocks["d435i"], rngs[8]),
-                             ("davis_imu", clocks["davis"], rngs[9])):
+    rec_rng = np.random.default_rng(np.random.SeedSequence(spec["seed"]).spawn(14)[13])
+    host = int(spec["clocks"]["host_offset_us"])
+    for name, clock, rng, latency in (
+            ("d435i_imu", clocks["d435i"], rngs[8], spec["latency_us"]["d435i_imu"]),
+            ("davis_imu", clocks["davis"], rngs[9], spec["latency_us"]["davis"])):
         stamps, t_ref = _sensor_grid(clock, t0, t1, float(rates[f"{name.split('_')[0]}_imu_hz"]),
                                      0.0)
         s = simulate_imu(rng, traj, t_ref, t0, poses[name],
                          float(rates[f"{name.split('_')[0]}_imu_hz"]), spec["imu"])
-        imus[name] = (stamps, s.gyro)
+        t_rec = record_times_ns(rec_rng, s.t_ref_us, host, float(latency),
+                                float(spec["latency_us"]["jitter"])) // 1000
+        imus[name] = (stamps, s.gyro, t_rec)
     return imus, clocks, (t0, t1)
 
 
-def errors_us(est: dict, true, span: tuple[float, float]) -> tuple[float, float, float]:
-    """(error in the middle, largest error anywhere, drift error in ppm) of a sync.json entry
-    against a true clock, over the reference span."""
+def synth_imu_pair(imus: dict, record_times: bool = True) -> tuple[Imu, Imu]:
+    """The reference and DAVIS ``Imu`` of ``synth_imus``' streams, with or without their
+    record times."""
+    return tuple(Imu(imus[n][0].astype(np.float64), imus[n][1],
+                     imus[n][2].astype(np.float64) if record_times else None)
+                 for n in ("d435i_imu", "davis_imu"))
+
+
+def errors_us(est: dict, true, span: tuple[float, float]) -> dict:
+    """A sync.json entry's error against a true clock over the reference span: at its start,
+    middle and end (µs, signed), the largest anywhere (µs) and the drift's (ppm)."""
     clock = ClockMap(est["offset_us"], est["drift"])
     t_ref = np.linspace(span[0], span[1], 201)
     t_s = true.to_sensor(t_ref)
     err = clock.offset_us + (1.0 + clock.drift) * t_s - t_ref
-    return float(err[100]), float(np.abs(err).max()), (clock.drift - true.drift) * 1e6
+    return {"start": float(err[0]), "mid": float(err[100]), "end": float(err[-1]),
+            "anywhere": float(np.abs(err).max()), "drift_ppm": (clock.drift - true.drift) * 1e6}
 
 
 def test_imu_helper_matches_make_arrays(rig) -> None:
@@ -83,23 +100,54 @@ def test_imu_helper_matches_make_arrays(rig) -> None:
     assert clocks["davis"] == rec.clocks["davis"]
 
 
+# Measured over seeds 1-15 (benchmarks/history/sync.md): with the record times the error
+# anywhere is at most 87 us at 5 s and 53 us at 10.7 s, the drift within 4.1 / 1.4 ppm; the
+# windows alone reach 166 / 138 us at the recordings' ends, 60 / 20 ppm.
 @pytest.mark.parametrize("duration_s, max_anywhere_us, max_drift_ppm",
-                         [(40.0, 200.0, 5.0), (5.0, 200.0, None)])
+                         [(40.0, 100.0, 2.0), (10.7, 100.0, 3.0), (5.0, 120.0, 8.0)])
 def test_davis_over_seeds(rig, duration_s, max_anywhere_us, max_drift_ppm) -> None:
     for seed in SEEDS:
         imus, clocks, span = synth_imus({"id": "t", "seed": seed, "duration_s": duration_s}, rig)
-        ref = Imu(imus["d435i_imu"][0].astype(np.float64), imus["d435i_imu"][1])
-        dav = Imu(imus["davis_imu"][0].astype(np.float64), imus["davis_imu"][1])
-        res = synchronize(ref, dav, None, None, {})
+        res = synchronize(*synth_imu_pair(imus), None, None, {})
         assert not [f for f in res.failures if f.clock == "davis"], (seed, res.failures)
         entry = res.doc["clocks"]["davis"]
-        mid, anywhere, drift_err = errors_us(entry, clocks["davis"], span)
-        assert anywhere <= max_anywhere_us, (seed, duration_s, mid, anywhere, drift_err)
-        stated = entry["evidence"]["drift_stderr_ppm"]
-        if max_drift_ppm is not None:
-            assert abs(drift_err) <= max_drift_ppm, (seed, duration_s, drift_err)
+        assert entry["evidence"]["record_time_route"]["used_for_drift"] is True
+        e = errors_us(entry, clocks["davis"], span)
+        # At every point of the recording, its ends included (the bound is 0.2 ms).
+        assert max(abs(e["start"]), abs(e["end"]), e["anywhere"]) <= max_anywhere_us, (seed, e)
+        assert abs(e["drift_ppm"]) <= max_drift_ppm, (seed, e)
         # The stated drift uncertainty is honest: the error lies within 3 of it.
-        assert abs(drift_err) <= 3.0 * stated, (seed, duration_s, drift_err, stated)
+        stated = entry["evidence"]["drift_stderr_ppm"]
+        assert abs(e["drift_ppm"]) <= 3.0 * stated, (seed, e, stated)
+
+
+def test_davis_windows_alone_state_their_uncertainty(rig) -> None:
+    # Without record times (a bag whose recorder kept none, or record_time_drift: false) the
+    # windows alone pin a 5 s drift only to tens of ppm, and say so.
+    for seed in SEEDS:
+        imus, clocks, span = synth_imus({"id": "t", "seed": seed, "duration_s": 5.0}, rig)
+        for imu_pair, opts in ((synth_imu_pair(imus, record_times=False), {}),
+                               (synth_imu_pair(imus), {"record_time_drift": False})):
+            res = synchronize(*imu_pair, None, None, opts)
+            entry = res.doc["clocks"]["davis"]
+            assert "record_time_route" not in entry["evidence"]
+            e = errors_us(entry, clocks["davis"], span)
+            assert e["anywhere"] <= 200.0, (seed, e)
+            assert abs(e["drift_ppm"]) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (seed, e)
+
+
+def test_record_times_that_contradict_the_windows_are_left_out(rig) -> None:
+    # A latency floor creeping by 300 ppm along the DAVIS IMU's messages: the record times
+    # then say a drift the motion contradicts, and the windows decide alone.
+    imus, clocks, span = synth_imus({"id": "t", "seed": 2, "duration_s": 5.0}, rig)
+    ref, dav = synth_imu_pair(imus)
+    creeping = Imu(dav.t, dav.gyro, dav.t_record + 300e-6 * (dav.t - dav.t[0]))
+    res = synchronize(ref, creeping, None, None, {})
+    alone = synchronize(ref, dav, None, None, {"record_time_drift": False})
+    route = res.doc["clocks"]["davis"]["evidence"]["record_time_route"]
+    assert route["used_for_drift"] is False and route["sigma_from_windows"] > 5.0
+    for key in ("offset_us", "drift"):
+        assert res.doc["clocks"]["davis"][key] == alone.doc["clocks"]["davis"][key]
 
 
 @pytest.fixture(scope="module")
@@ -124,9 +172,9 @@ def test_evk4_on_a_20s_recording(rec20) -> None:
     span = (float(rec20.t0_us), float(rec20.t1_us))
     for name, tol in (("davis", 200.0), ("evk4", 1000.0)):
         entry = res.doc["clocks"][name]
-        mid, anywhere, drift_err = errors_us(entry, rec20.clocks[name], span)
-        assert anywhere <= tol, (name, mid, anywhere, drift_err)
-        assert abs(drift_err) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (name, drift_err)
+        e = errors_us(entry, rec20.clocks[name], span)
+        assert e["anywhere"] <= tol, (name, e)
+        assert abs(e["drift_ppm"]) <= 3.0 * entry["evidence"]["drift_stderr_ppm"], (name, e)
     # The gyro route (EVK4 rate against |omega|) is a coarse check: the contrast threshold
     # makes the rate trail the motion by a few ms (the module docstring of mmid.sync.estimators).
     assert res.doc["clocks"]["evk4"]["evidence"]["loop_closure_us"] < 10_000

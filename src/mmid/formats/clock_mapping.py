@@ -44,6 +44,16 @@ DRIFT_SOURCE = "drift_source"
 # The evidence's normalised correlation peak height (per route for the EVK4: ``*.peak``),
 # the figure the release's quality table reads.
 EVIDENCE_PEAK = "peak"
+# The line the mapping was made from: its offset (t_ref - t_sensor, µs) at the windows' middle
+# (sensor clock, µs) and drift (ppm), its windows' length and number (so their span), and the
+# mapping's stated uncertainty (µs, 1 sigma) at the recording's ends; the release QA checks
+# the mapping against them.
+EVIDENCE_OFFSET_MID = "offset_mid_us"
+EVIDENCE_T_MID = "t_mid_sensor_us"
+EVIDENCE_DRIFT_PPM = "drift_ppm"
+EVIDENCE_WINDOW_US = "window_us"
+EVIDENCE_WINDOWS = "windows_total"
+EVIDENCE_ERROR_ENDS = "error_anywhere_stderr_us"
 
 # How each clock was mapped.
 METHOD_REFERENCE = "reference"

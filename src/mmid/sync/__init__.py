@@ -14,6 +14,8 @@ and its QA figure; weak evidence without a manual offset raises ``SyncEvidenceWe
 - ``signals``: signals on uniform grids (resampled gyro norms, binned events, filters);
 - ``correlation``: the offset search (normalized cross-correlation, peaks, windows);
 - ``drift``: the robust line through the windows, joined drifts, the prior;
+- ``record_times``: the DAVIS drift from the bag's record times (the lower envelope of
+  record time minus stamp against the host clock both IMUs share);
 - ``estimators``: the DAVIS and EVK4 mappings (the method, in its docstring);
 - ``gate``: the quality gate, its checks as values (``Check``, ``GateFailure``);
 - ``mappings``: all mappings of a recording, manual offsets (``synchronize``);

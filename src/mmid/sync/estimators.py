@@ -10,6 +10,12 @@ unless the sequence sheet gives a manual offset. Event rates are compared as log
 their slow part removed, since the two cameras see different parts of the scene and so differ
 by a slowly changing gain.
 
+The DAVIS drift is measured a second way, without motion: from the bag's record times
+(``mmid.sync.record_times``; the lower envelope of record time minus stamp of each IMU against
+the host clock both share), which pins it to a few ppm in 5 s where the windows pin it to tens;
+the two are joined (``join_drift``) unless they disagree grossly (``MAX_RECORD_ROUTE_SIGMA``),
+so the offset measured in the middle holds to the recording's ends.
+
 The EVK4's gyro route gives no offset of its own, only a check on the lobe: an event rate
 trails the motion that causes it by a few ms (after the motion reverses, a pixel must change
 by one to two contrast thresholds before it fires again; the synthetic recordings show 4 ms
@@ -29,12 +35,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmid.formats.clock_mapping import ClockMap
+from mmid.formats.clock_mapping import (
+    EVIDENCE_DRIFT_PPM,
+    EVIDENCE_ERROR_ENDS,
+    EVIDENCE_OFFSET_MID,
+    EVIDENCE_T_MID,
+    EVIDENCE_WINDOW_US,
+    EVIDENCE_WINDOWS,
+    ClockMap,
+)
 from mmid.sync import gate
 from mmid.sync.correlation import Peak, Windows, find_peak, ncc_lags, window_offsets
 from mmid.sync.drift import LineFit, apply_drift_prior, drift_from, huber_line, join_drift
 from mmid.sync.gate import GateFailure
 from mmid.sync.inputs import EventStream, Imu
+from mmid.sync.record_times import record_time_drift
 from mmid.sync.signals import Series, event_counts, grid, gyro_series, highpass, smooth
 
 
@@ -93,8 +108,8 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     length = max(length, 20 * step)
     win = window_offsets(a, b, peak.offset_us, length, float(opts["window_search_ms"]) * 1000.0,
                          min_window_peak)
-    ev.update(window_us=round(length, 1), windows_total=int(win.ok.size),
-              windows_used=int(win.ok.sum()))
+    ev.update({EVIDENCE_WINDOW_US: round(length, 1), EVIDENCE_WINDOWS: int(win.ok.size),
+               "windows_used": int(win.ok.sum())})
     if win.ok.sum() < max(n_min, 2):
         failures.append(gate.too_few_clear_windows(int(win.ok.sum()), win.ok.size,
                                                    min_window_peak, n_min))
@@ -115,17 +130,18 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     # plus the drift's over half the span (1 sigma).
     half = 0.5 * float(win.t_sensor.max() - win.t_sensor.min() + win.length_us)
     err_any = float(np.hypot(stderr, min(post_se, 1.0) * half))
-    ev.update(window_spread_us=round(1.4826 * float(np.median(np.abs(good - np.median(good)))), 2),
-              residual_us=round(fit.residual_us, 2),
-              drift_ppm=round(fit.slope * 1e6, 4),
-              drift_fit_ppm=round(raw.slope * 1e6, 4),
-              drift_fit_stderr_ppm=round(min(raw.slope_stderr * 1e6, 1e9), 4),
-              drift_stderr_ppm=round(min(post_se * 1e6, 1e9), 4),
-              drift_from=drift_from(post_se, prior),
-              t_mid_sensor_us=round(fit.t_mid, 1), offset_mid_us=round(fit.c0, 2),
-              windows_inliers=int(fit.inliers.sum()),
-              offset_stderr_us=round(float(stderr), 2),
-              error_anywhere_stderr_us=round(err_any, 2))
+    ev.update({"window_spread_us": round(1.4826 * float(np.median(np.abs(good - np.median(good)))),
+                                         2),
+               "residual_us": round(fit.residual_us, 2),
+               EVIDENCE_DRIFT_PPM: round(fit.slope * 1e6, 4),
+               "drift_fit_ppm": round(raw.slope * 1e6, 4),
+               "drift_fit_stderr_ppm": round(min(raw.slope_stderr * 1e6, 1e9), 4),
+               "drift_stderr_ppm": round(min(post_se * 1e6, 1e9), 4),
+               "drift_from": drift_from(post_se, prior),
+               EVIDENCE_T_MID: round(fit.t_mid, 1), EVIDENCE_OFFSET_MID: round(fit.c0, 2),
+               "windows_inliers": int(fit.inliers.sum()),
+               "offset_stderr_us": round(float(stderr), 2),
+               EVIDENCE_ERROR_ENDS: round(err_any, 2)})
     failures += gate.judge_line(fit, raw, own, win.ok.size, stderr, err_any, opts)
     return Estimate(name, offs, r, peak, win, fit, clock, ev, failures)
 
@@ -160,6 +176,30 @@ def _lag_centre(ref: Imu, sen: Imu, opts: dict) -> float:
     return 0.0
 
 
+# The record times' drift is left out where it disagrees with the windows' by more than this
+# many standard errors: then one of the two routes is grossly wrong (a latency floor that
+# creeps along the recording, a driver that buffers more and more), and the windows, which
+# measure the motion itself, decide alone, as they did before the record times were used.
+# Not less: the windows' stated error is optimistic by up to ~3x on the synthetic recordings
+# (benchmarks/history/sync.md), and 20 seeds at 3-20 s disagree by up to 4.2 of it.
+MAX_RECORD_ROUTE_SIGMA = 5.0
+
+
+def _join_record_drift(fit: LineFit, by_records: tuple[float, float, dict] | None
+                       ) -> tuple[LineFit, dict]:
+    """The DAVIS windows' drift joined with the record times' (``mmid.sync.record_times``)."""
+    if by_records is None:
+        return join_drift(fit, 0.0, None)
+    drift, stderr, ev = by_records
+    z = abs(fit.slope - drift) / float(np.hypot(fit.slope_stderr, stderr)) \
+        if np.isfinite(fit.slope_stderr) else 0.0
+    used = bool(z <= MAX_RECORD_ROUTE_SIGMA)
+    line, extra = join_drift(fit, 0.0, (drift, stderr) if used else None)
+    extra["record_time_route"] = {**ev, "sigma_from_windows": round(z, 3),
+                                  "used_for_drift": used}
+    return line, extra
+
+
 def estimate_davis(ref: Imu, davis: Imu, opts: dict) -> Estimate:
     """DAVIS clock from the gyro norms: a first pass finds the offset, a second one repeats
     it with the gyro means taken over the common time span."""
@@ -171,8 +211,10 @@ def estimate_davis(ref: Imu, davis: Imu, opts: dict) -> Estimate:
     if first.peak is None:
         return first
     a, b = _gyro_pair(ref, davis, step, centre, opts, first.peak.offset_us)
+    by_records = record_time_drift(ref, davis) if opts["record_time_drift"] else None
     est = estimate_clock(a, b, "davis: gyro |omega|", centre, opts,
-                         float(opts["min_gyro_peak"]), float(opts["min_window_peak"]))
+                         float(opts["min_gyro_peak"]), float(opts["min_window_peak"]),
+                         combine=lambda fit: _join_record_drift(fit, by_records))
     motion = float(a.values[a.valid].std()) if a.valid.any() else 0.0
     est.evidence["motion_rad_s"] = round(motion, 4)
     est.evidence["lag_center_us"] = round(centre, 1)

@@ -28,6 +28,7 @@ DEFAULT_OPTIONS: dict = {
     "max_drift_ppm": 200.0,
     "max_error_stderr_us": 2000.0,
     "drift_prior_ppm": 100.0,
+    "record_time_drift": True,
     "event_bin_us": 1000,
     "event_smooth_ms": 5.0,
     "event_highpass_ms": 100.0,

@@ -121,6 +121,13 @@ properties:
       Spread (ppm) of a Gaussian prior on the drift: the fitted drift is shrunk towards 0 by
       prior^2 / (prior^2 + stderr^2), which matters only when the recording is too short to pin
       the drift; the stated drift_stderr_ppm is then the posterior's. 0 = the fit as it is.
+  record_time_drift:
+    type: boolean
+    default: true
+    description: >
+      Also measure the DAVIS drift from the bag's record times (the lower envelope of record
+      time minus header stamp of each IMU, against the host clock both share) and join it with
+      the correlation windows' drift; false = the windows alone.
   event_bin_us:
     type: integer
     minimum: 1
