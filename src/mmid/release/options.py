@@ -18,7 +18,9 @@ DEFAULT_OPTIONS: dict = {
     "fractions": {"train": 0.7, "val": 0.15, "test": 0.15},
     "fractions_by_environment": {},
     "exclude": [],
-    "qa": {"min_sync_confidence": 0.5, "max_calibration_error_px": 3.0,
+    "qa": {"min_sync_confidence": 0.5,
+           "max_clock_error_us": {"davis": 200.0, "evk4": 1000.0},
+           "max_alignment_px": {"davis": 3.0, "evk4": 2.5},
            "min_valid_density": 0.3},
 }
 
@@ -26,5 +28,8 @@ DEFAULT_OPTIONS: dict = {
 def release_options(options: dict | None) -> dict:
     """``options`` over the defaults; the QA bounds merged key by key."""
     opts = {**DEFAULT_OPTIONS, **(options or {})}
-    opts["qa"] = {**DEFAULT_OPTIONS["qa"], **(options or {}).get("qa", {})}
+    given = (options or {}).get("qa", {})
+    opts["qa"] = {**DEFAULT_OPTIONS["qa"], **given}
+    for key in ("max_clock_error_us", "max_alignment_px"):  # per camera, merged per camera
+        opts["qa"][key] = {**DEFAULT_OPTIONS["qa"][key], **given.get(key, {})}
     return opts

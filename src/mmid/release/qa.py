@@ -1,4 +1,8 @@
-"""The release's quality page (qa.md): sync confidence, calibration error, valid-depth density.
+"""The release's quality page (qa.md): each recording judged against the bounds the truth is
+held to where there is one (clock error anywhere in the recording, residual misalignment in
+pixels), with figures that measure the recording rather than its scene: the clock mapping
+against its own evidence and stated uncertainty, the shift of the depth edges onto the event
+edges in the released samples (``mmid.release.alignment``), the valid-depth density.
 
 Also the other stages' QA figures, gathered for ``snakemake --report``.
 """
@@ -13,13 +17,22 @@ from mmid.formats import arrow, calibration_result
 from mmid.formats import release_layout as layout
 from mmid.formats.clock_mapping import (
     DOC_CLOCKS,
+    DRIFT,
     EVIDENCE,
+    EVIDENCE_DRIFT_PPM,
+    EVIDENCE_ERROR_ENDS,
+    EVIDENCE_OFFSET_MID,
     EVIDENCE_PEAK,
+    EVIDENCE_T_MID,
+    EVIDENCE_WINDOW_US,
+    EVIDENCE_WINDOWS,
     METHOD,
     METHOD_REFERENCE,
+    OFFSET_US,
     OVERRIDE,
 )
 from mmid.formats.files import atomic_path, read_json
+from mmid.release.alignment import Alignment, measure_alignment
 
 
 def _numbers(d: object, prefix: str = "") -> dict[str, float]:
@@ -46,8 +59,41 @@ def _sync_confidence(clock: dict) -> float | None:
     return min(peaks) if peaks else None
 
 
+def _clock_checks(name: str, c: dict, bound_us: float | None) -> list[str]:
+    """A mapping against the line its evidence describes, and its stated uncertainty at the
+    recording's ends, both against the clock's bound (µs anywhere in the recording).
+
+    The line's offset in the middle and its drift are what the windows measured; a mapping
+    that departs from them by more than the bound at the ends of the windows' span was not
+    made from that evidence (a hand-edited or wrongly applied clock). A mapping whose stated
+    1-sigma uncertainty at the ends is more than half the bound cannot be shown to be inside
+    it. Evidence without these figures (an older sync.json) is not judged on them.
+    """
+    ev = c.get(EVIDENCE) or {}
+    out: list[str] = []
+    if bound_us is None:
+        return out
+    need = (EVIDENCE_OFFSET_MID, EVIDENCE_T_MID, EVIDENCE_DRIFT_PPM, EVIDENCE_WINDOW_US,
+            EVIDENCE_WINDOWS)
+    if all(isinstance(ev.get(k), int | float) for k in need):
+        t_mid = float(ev[EVIDENCE_T_MID])
+        half = 0.5 * float(ev[EVIDENCE_WINDOW_US]) * float(ev[EVIDENCE_WINDOWS])
+        mid = float(c[OFFSET_US]) + float(c[DRIFT]) * t_mid - float(ev[EVIDENCE_OFFSET_MID])
+        slope = float(c[DRIFT]) - float(ev[EVIDENCE_DRIFT_PPM]) * 1e-6
+        apart = abs(mid) + abs(slope) * half
+        if apart > bound_us:
+            out.append(f"{name}: clock mapping {apart:.0f} us from the line its evidence "
+                       f"measured (> {bound_us:g} us)")
+    err = ev.get(EVIDENCE_ERROR_ENDS)
+    if isinstance(err, int | float) and 2.0 * float(err) > bound_us:
+        out.append(f"{name}: stated clock uncertainty at the recording's ends 2 x {err:.0f} us "
+                   f"> {bound_us:g} us")
+    return out
+
+
 def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
-    """Sync confidence, calibration error and valid-depth density of one recording, flagged."""
+    """Sync confidence, calibration figures, the residual misalignment measured in the
+    samples and valid-depth density of one recording, flagged against ``bounds``."""
     flags: list[str] = []
     sync = read_json(rec_dir / layout.SYNC)
     calib = read_json(rec_dir / layout.CALIBRATION)
@@ -59,22 +105,29 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
         sync_conf[name] = None if conf is None else float(conf)
         if c.get(OVERRIDE):
             flags.append(f"{name}: manual clock override")
-        elif conf is None:
+            continue
+        if conf is None:
             flags.append(f"{name}: sync confidence not recorded")
         elif conf < bounds["min_sync_confidence"]:
             flags.append(f"{name}: sync confidence {conf:.3f} < {bounds['min_sync_confidence']}")
+        flags += _clock_checks(name, c, bounds["max_clock_error_us"].get(name))
     calib_err: dict[str, dict[str, float]] = {}
+    residual: dict[str, Alignment | None] = {}
     cams = calib.get(calibration_result.CAMERAS) or calib
     for cam in meta.get("cameras", []):
         c = cams.get(cam) or {}
-        after = {k: v for k, v in _numbers(c.get(calibration_result.AFTER)).items()}
-        calib_err[cam] = after
+        calib_err[cam] = dict(_numbers(c.get(calibration_result.AFTER)))
         if c.get(calibration_result.FLAG):
             flags.append(f"{cam}: calibration flagged: {c[calibration_result.FLAG]}")
-        for k, v in after.items():
-            if k.endswith("_px") and v > bounds["max_calibration_error_px"]:
-                flags.append(f"{cam}: calibration {k} = {v:.3f} px > "
-                             f"{bounds['max_calibration_error_px']}")
+        # The calibration's own figures (edge distance, alignment score) depend on the
+        # scene as much as on the alignment, so they are shown, not judged; the residual
+        # measured in the samples is judged (mmid.release.alignment).
+        a = residual[cam] = measure_alignment(rec_dir, cam)
+        bound = bounds["max_alignment_px"].get(cam)
+        if a is not None and a.residual_px is not None and bound is not None \
+                and a.residual_px > bound:
+            flags.append(f"{cam}: depth edges {a.residual_px:.2f} px from the event edges "
+                         f"(shift {a.shift[0]:+.2f}, {a.shift[1]:+.2f} px) > {bound:g} px")
     density: dict[str, float] = {}
     for cam in meta.get("cameras", []):
         p = rec_dir / layout.sample_table(cam)
@@ -84,26 +137,46 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
             flags.append(f"{cam}: valid-depth density {density[cam]:.3f} < "
                          f"{bounds['min_valid_density']}")
     return {"sync_confidence": sync_conf, "calibration_error": calib_err,
+            "alignment_px": {cam: None if a is None else a.residual_px
+                             for cam, a in residual.items()},
+            "alignment_unmeasured": {cam: [] if a is None else list(a.unmeasured)
+                                     for cam, a in residual.items()},
             "valid_density": density, "flags": flags}
+
+
+def _only(unmeasured: list[str]) -> str:
+    """Which axis a residual stands for when the scene measures only one."""
+    return "" if not unmeasured else f" ({'y' if unmeasured == ['x'] else 'x'} only)"
+
+
+def _bounds_text(d: dict, unit: str) -> str:
+    return ", ".join(f"{k} {v:g} {unit}" for k, v in sorted(d.items()))
 
 
 def qa_markdown(qa: dict[str, dict], bounds: dict, version: str, excluded: list[str]) -> str:
     """qa.md: one row per recording with its figures and flags, then the excluded ones."""
     lines = [f"# Release {version}: quality summary", "",
-             f"Bounds: sync confidence >= {bounds['min_sync_confidence']}, calibration error "
-             f"<= {bounds['max_calibration_error_px']} px, valid-depth density >= "
-             f"{bounds['min_valid_density']}.", "",
-             "| recording | sync confidence | calibration error (after) | valid-depth density "
-             "| flags |", "|---|---|---|---|---|"]
+             f"Bounds: sync confidence >= {bounds['min_sync_confidence']}; clock error anywhere "
+             f"in a recording ({_bounds_text(bounds['max_clock_error_us'], 'us')}): the mapping "
+             "within it of its evidence's line, twice its stated uncertainty within it; "
+             f"residual misalignment ({_bounds_text(bounds['max_alignment_px'], 'px')}): the "
+             "shift of the reprojected depth edges onto the event edges in the samples; "
+             f"valid-depth density >= {bounds['min_valid_density']}. The calibration's own "
+             "figures are shown, not judged (they depend on the scene).", "",
+             "| recording | sync confidence | calibration (after) | residual misalignment (px) "
+             "| valid-depth density | flags |", "|---|---|---|---|---|---|"]
     for rec in sorted(qa):
         q = qa[rec]
         sc = ", ".join(f"{k} {'n/a' if v is None else f'{v:.3f}'}"
                        for k, v in q["sync_confidence"].items())
         ce = "; ".join(f"{cam}: " + ", ".join(f"{k} {v:.3g}" for k, v in d.items())
                        for cam, d in q["calibration_error"].items())
+        al = ", ".join(f"{k} {'n/a' if v is None else f'{v:.2f}'}" + _only(
+            q["alignment_unmeasured"][k] if v is not None else [])
+            for k, v in q["alignment_px"].items())
         vd = ", ".join(f"{k} {v:.3f}" for k, v in q["valid_density"].items())
         fl = "; ".join(q["flags"]) or "ok"
-        lines.append(f"| {rec} | {sc} | {ce} | {vd} | {fl} |")
+        lines.append(f"| {rec} | {sc} | {ce} | {al} | {vd} | {fl} |")
     n_flag = sum(1 for q in qa.values() if q["flags"])
     lines += ["", f"{n_flag} of {len(qa)} recordings flagged."]
     if excluded:

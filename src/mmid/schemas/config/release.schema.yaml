@@ -75,21 +75,38 @@ properties:
   qa:
     type: object
     additionalProperties: false
-    default: {min_sync_confidence: 0.5, max_calibration_error_px: 3.0, min_valid_density: 0.3}
+    default: {min_sync_confidence: 0.5, max_clock_error_us: {davis: 200.0, evk4: 1000.0},
+              max_alignment_px: {davis: 3.0, evk4: 2.5}, min_valid_density: 0.3}
     description: Bounds past which qa.md flags a recording.
     properties:
       min_sync_confidence:
         type: number
         default: 0.5
         description: Flag a clock whose sync evidence confidence is below this.
-      max_calibration_error_px:
-        type: number
-        default: 3.0
+      max_clock_error_us:
+        type: object
+        additionalProperties: {type: number, exclusiveMinimum: 0}
+        default: {davis: 200.0, evk4: 1000.0}
         description: >-
-          Flag a camera whose calibration 'after' figure named *_px exceeds this. The figure is
-          the median distance from the depth edges projected into the camera to the nearest
-          observed edge (Canny on the grey frame or event image), a proxy that stays around
-          1-3 px on well-aligned synthetic recordings because the two edge maps differ in kind.
+          Per clock, the error (us) its mapping must stay within anywhere in the recording.
+          Flagged: a mapping further than this from the line its evidence measured (at the ends
+          of the windows' span), or a stated 1-sigma uncertainty at the recording's ends above
+          half of it.
+      max_alignment_px:
+        type: object
+        additionalProperties: {type: number, exclusiveMinimum: 0}
+        default: {davis: 3.0, evk4: 2.5}
+        description: >-
+          Per camera, the residual misalignment (px) flagged: the shift that brings the
+          reprojected depth edges of the released samples closest to the pixels whose events
+          came last (mmid.release.alignment). It moves one for one with a misalignment, but
+          the events' lag and the scene leave it up to 2.3 px (DAVIS) / 1.3 px (EVK4) off the
+          truth on the demo rows, whose true depth-edge errors are at most 0.26 / 0.68 px
+          (benchmarks/history/release_qa.md); the defaults are the truth's bounds at the
+          demo's resolution (0.5 / 1 px) plus that, so the page catches a misalignment of
+          about 0.5 deg and more, not the truth's 0.1 deg. The calibration's own edge distance
+          is shown, not judged: its level depends on how many silhouettes show as edges (the
+          dim corridor reads 4.7 px at 0.26 px of true depth-edge error).
       min_valid_density:
         type: number
         default: 0.3

@@ -1,0 +1,130 @@
+"""The QA page judges what the truth is held to: a recording with a perturbed extrinsic or
+clock is flagged, one without is not, whatever the scene makes of the calibration's figures."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from mmid.formats import release_layout as layout
+from mmid.release.alignment import measure_alignment
+from mmid.release.options import release_options
+from mmid.release.qa import qa_markdown, recording_qa
+
+H, W = 180, 320
+BOUNDS = release_options({})["qa"]
+
+
+def _sample(rng: np.random.Generator, shift: tuple[int, int], noise: float, seen: float
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """A reprojected depth with two boxes in front of a wall, and the SAE of its window: the
+    boxes' outlines displaced by ``shift`` (x, y; a rotation of the extrinsic) fired last, in
+    a band a few pixels wide, each side seen with probability ``seen`` (a dim scene shows
+    fewer), plus noise events at any time of the window."""
+    depth = np.full((H, W), 4.0, np.float32)
+    sae = np.zeros((H, W), np.float32)
+    for _ in range(2):
+        x0, y0 = int(rng.integers(20, W - 100)), int(rng.integers(15, H - 70))
+        w, h = int(rng.integers(30, 70)), int(rng.integers(25, 50))
+        depth[y0:y0 + h, x0:x0 + w] = float(rng.uniform(1.0, 2.5))
+        band = int(rng.integers(1, 3))
+        xa, ya = x0 + shift[0], y0 + shift[1]
+        for side in (np.s_[ya:ya + h, xa - band:xa + band],
+                     np.s_[ya:ya + h, xa + w - band:xa + w + band],
+                     np.s_[ya - band:ya + band, xa:xa + w],
+                     np.s_[ya + h - band:ya + h + band, xa:xa + w]):
+            if rng.random() < seen:
+                sae[side] = 0.9
+    noisy = rng.random((H, W)) < noise
+    sae[noisy] = rng.random(int(noisy.sum()))
+    return depth, sae
+
+
+def _recording(root: Path, shift: tuple[int, int] = (0, 0), noise: float = 0.02,
+               clocks: dict | None = None, n: int = 12, seen: float = 1.0) -> Path:
+    rec = root / "rec"
+    rng = np.random.default_rng(3)
+    for cam in ("davis", "evk4"):
+        d = rec / layout.sample_dir(cam)
+        d.mkdir(parents=True)
+        for i in range(n):
+            depth, sae = _sample(rng, shift, noise, seen)
+            np.savez(d / f"{i:06d}.npz", depth=depth, sae=sae)
+        pq.write_table(pa.table({"valid_fraction": np.full(n, 0.9)}),
+                       rec / layout.sample_table(cam))
+    (rec / layout.SYNC).write_text(json.dumps({"reference": "d435i", "clocks": clocks or {
+        "d435i": {"offset_us": 0, "drift": 0.0, "method": "reference"},
+        "davis": _clock(-36000.0, -65e-6, 60.0),
+        "evk4": _clock(144000.0, -36e-6, 300.0)}}))
+    cal = {cam: {"refined": True, "flag": None,
+                 # what the dim corridor's calibration reads at 0.06 deg of true error
+                 "after": {"edge_alignment": 0.4, "edge_distance_px": 4.68}}
+           for cam in ("davis", "evk4")}
+    (rec / layout.CALIBRATION).write_text(json.dumps(cal))
+    return rec
+
+
+def _clock(offset_mid: float, drift: float, stated: float, off_by: float = 0.0) -> dict:
+    """A sync.json entry whose evidence describes its own line (``off_by`` µs added to the
+    mapping afterwards: a perturbed clock)."""
+    t_mid = 16.5e6
+    ev = {"peak": 0.95, "offset_mid_us": offset_mid, "t_mid_sensor_us": t_mid,
+          "drift_ppm": drift * 1e6, "window_us": 500000.0, "windows_total": 9,
+          "error_anywhere_stderr_us": stated}
+    return {"offset_us": offset_mid - drift * t_mid + off_by, "drift": drift,
+            "method": "gyro_xcorr", "evidence": ev, "override": False}
+
+
+def test_measure_alignment_finds_the_shift_not_the_scene(tmp_path: Path) -> None:
+    found = {}
+    for shift, seen in (((0, 0), 1.0), ((2, -1), 1.0), ((0, 0), 0.5), ((-1, 2), 0.5)):
+        rec = _recording(tmp_path / f"{shift}_{seen}", shift, seen=seen)
+        a = found[shift, seen] = measure_alignment(rec, "davis")
+        assert a.shift is not None, (shift, seen, a)
+        assert abs(a.shift[0] - shift[0]) <= 0.35 and abs(a.shift[1] - shift[1]) <= 0.35, a
+    # A dim scene (half the silhouettes without events): the distance is several times the
+    # bright scene's at the same (zero) misalignment; the shift is not.
+    assert found[(0, 0), 0.5].best_distance_px > 3 * found[(0, 0), 1.0].best_distance_px
+    # Events that are noise only: no minimum to measure, and no guess.
+    rec = _recording(tmp_path / "flat", seen=0.0, noise=0.3)
+    assert measure_alignment(rec, "davis").shift is None
+
+
+def test_qa_flags_perturbed_extrinsics_and_clocks_only(tmp_path: Path) -> None:
+    meta = {"cameras": ["davis", "evk4"]}
+    good = recording_qa(_recording(tmp_path / "good"), meta, BOUNDS)
+    # The calibration's edge distance of 4.68 px is shown, no longer a flag.
+    assert good["flags"] == [], good["flags"]
+    assert good["calibration_error"]["davis"]["edge_distance_px"] == 4.68
+    assert good["alignment_px"]["davis"] <= 0.5
+    # 2 px: inside both bounds.
+    slight = recording_qa(_recording(tmp_path / "slight", shift=(0, 2)), meta, BOUNDS)
+    assert slight["flags"] == [], slight["flags"]
+
+    # Bounds: DAVIS 3 px, EVK4 2.5 px (the truth's 0.5 / 1 px and the measure's own error).
+    moved = recording_qa(_recording(tmp_path / "moved", shift=(4, 1)), meta, BOUNDS)
+    assert any(f.startswith("davis: depth edges") for f in moved["flags"]), moved["flags"]
+    assert any(f.startswith("evk4: depth edges") for f in moved["flags"]), moved["flags"]
+
+    ref = {"offset_us": 0, "drift": 0.0, "method": "reference"}
+    perturbed = {"d435i": ref, "davis": _clock(-36000.0, -65e-6, 60.0, off_by=500.0),
+                 "evk4": _clock(144000.0, -36e-6, 300.0, off_by=-1500.0)}
+    q = recording_qa(_recording(tmp_path / "clock", clocks=perturbed), meta, BOUNDS)
+    assert [f.split(":")[0] for f in q["flags"]] == ["davis", "evk4"], q["flags"]
+    assert all("from the line its evidence measured" in f for f in q["flags"])
+    # Within the bound: 150 us on the DAVIS (bound 200) is not flagged.
+    within = {**perturbed, "davis": _clock(-36000.0, -65e-6, 60.0, off_by=150.0),
+              "evk4": _clock(144000.0, -36e-6, 300.0)}
+    assert recording_qa(_recording(tmp_path / "within", clocks=within), meta,
+                        BOUNDS)["flags"] == []
+    # A mapping its evidence cannot show to be inside the bound.
+    weak = {**within, "evk4": _clock(144000.0, -36e-6, 620.0)}
+    q = recording_qa(_recording(tmp_path / "weak", clocks=weak), meta, BOUNDS)
+    assert q["flags"] == ["evk4: stated clock uncertainty at the recording's ends 2 x 620 us "
+                          "> 1000 us"]
+    page = qa_markdown({"good": good, "moved": moved}, BOUNDS, "9.9.9", [])
+    assert "| good |" in page and "1 of 2 recordings flagged." in page
