@@ -1,7 +1,7 @@
 """Ingest throughput and peak memory, side by side with rosbags' generic deserialize.
 
     .venv/bin/python benchmarks/bench_ingest.py [--events 20e6] [--big 100e6] [--out DIR]
-        [--before OLD/src] [--repeat N]
+        [--before OLD/src] [--repeat N] [--sections throughput,memory,twin,process]
 
 Writes synthetic bags made of numpy-built raw messages (no Python object per event), then for
 each case runs, in a fresh subprocess each:
@@ -24,6 +24,17 @@ EventArray in 100 µs packets at 10 Mev/s (a fast head turn: 1000 events a packe
 dataset's mean EVK4 rate, 2.65 Mev/s (265 events a packet); ROS 2 mcap
 dvs_msgs/EventArray (CDR); ROS 2 mcap event_camera_msgs/EventPacket evt3, 1 ms packets.
 Then peak RSS of ingesting a 100M-event ROS 1 recording. Prints a Markdown table.
+
+``twin``: a compressed recording against its raw twin (the same mmid.synth recording, colour
+as JPEG and depth as compressedDepth PNG through image_transport, or rgb8 and 16UC1), each
+ingested in a fresh process as above, in turns; the ratio of their times.
+
+``process``: the whole ``mmid ingest BAG OUT`` process, as a user runs it (the console
+script, from its start to its exit, imports included), on a recording of the paper's length
+(10.7 s, 28M EVK4 events, prophesee_event_msgs EventArray in 265-event packets and in 50k-event
+messages), against rosbags' generic deserialize of the same topic (its rate over the first
+``--generic-events`` events, in a process of its own after its imports, for the whole topic);
+and the fixed per-process cost: the same command on a one-message recording of the topic.
 """
 
 from __future__ import annotations
@@ -98,6 +109,13 @@ def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
         "ros1_prophesee_100us_mean": dict(ros2=False, per=265, rate=2.65e6, w=1280, h=720,
                                           topic="/prophesee/camera/cd_events_buffer",
                                           type="prophesee_event_msgs/msg/EventArray"),
+        # the paper's EVK4 recording: 28M events over 10.7 s
+        "evk4_paper_265": dict(ros2=False, per=265, rate=28e6 / 10.7, w=1280, h=720,
+                               topic="/prophesee/camera/cd_events_buffer",
+                               type="prophesee_event_msgs/msg/EventArray"),
+        "evk4_paper_50k": dict(ros2=False, per=50_000, rate=28e6 / 10.7, w=1280, h=720,
+                               topic="/prophesee/camera/cd_events_buffer",
+                               type="prophesee_event_msgs/msg/EventArray"),
         "mcap_dvs_cdr": dict(ros2=True, per=10_000, rate=2e6, w=346, h=260,
                              topic="/dvs/events", type="dvs_msgs/msg/EventArray"),
         "mcap_evt3_1ms": dict(ros2=True, per=10_000, rate=10e6, w=1280, h=720,
@@ -112,7 +130,7 @@ def write_case(path: Path, case: str, n_events: int, seed: int = 0) -> dict:
     ts = typestore(ros2)
     if case == "mcap_evt3_1ms":
         from mmid.synth.messages import event_packet, evt3_encode
-    per, t0, n_msgs = spec["per"], 100_000_000, n_events // spec["per"]
+    per, t0, n_msgs = spec["per"], 100_000_000, max(1, n_events // spec["per"])
     with writer:
         conn = writer.add_connection(spec["topic"], spec["type"], typestore=ts)
         for k in range(n_msgs):
@@ -272,6 +290,104 @@ def _generic(bag: Path, limit: int) -> int:
     return n
 
 
+def run_process(bag: Path, out: Path) -> dict:
+    """``mmid ingest BAG OUT`` as a user runs it: wall seconds from start to exit, and the
+    CPU-seconds of the process (all threads)."""
+    import resource
+
+    exe = Path(sys.executable).with_name("mmid")
+    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "mmid.cli"]
+    shutil.rmtree(out, ignore_errors=True)
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    subprocess.run([*cmd, "ingest", str(bag), str(out)], check=True, capture_output=True,
+                   env={**os.environ, "PYTHONWARNINGS": "ignore"})
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    report = json.loads((out / "report.json").read_text())
+    shutil.rmtree(out, ignore_errors=True)
+    return {"seconds": wall, "cpu_seconds": cpu,
+            "events": sum(s["count"] for s in report["streams"]["events"].values())}
+
+
+def write_twins(scratch: Path, seconds: float, scale: float) -> dict[str, Path]:
+    """One mmid.synth recording written raw (rgb8, 16UC1) and compressed (image_transport
+    JPEG colour, compressedDepth PNG depth): the same messages otherwise."""
+    import dataclasses
+
+    from mmid.rig import load_rig
+    from mmid.synth import make_arrays
+    from mmid.synth.spec import resolve_recorder
+    from mmid.synth.writer import write_bag
+
+    spec = {"id": "twin", "seed": 7, "duration_s": seconds, "bag_format": "ros1",
+            "scale": {"d435i_color": scale, "d435i_depth": scale, "davis": 1.0, "evk4": 0.25}}
+    rec = make_arrays(spec, load_rig(ROOT / "calibration" / "rig.yaml"))
+    bags = {}
+    for name, recorder in (("raw", None), ("compressed", "color=jpeg;depth=png")):
+        r = rec if recorder is None else dataclasses.replace(
+            rec, spec=dict(rec.spec, recorder=resolve_recorder(recorder, "bench")))
+        bags[name], _ = write_bag(r, scratch / f"twin_{name}")
+    return bags
+
+
+def twin_section(scratch: Path, seconds: float, scale: float, repeat: int) -> None:
+    bags = write_twins(scratch, seconds, scale)
+    res: dict[str, dict | None] = {"raw": None, "compressed": None}
+    for _ in range(repeat):  # in turns
+        for name, bag in bags.items():
+            res[name] = _best(res[name], run_child("ingest", bag, scratch / f"twin_{name}_out"))
+            shutil.rmtree(scratch / f"twin_{name}_out", ignore_errors=True)
+    raw, comp = res["raw"], res["compressed"]
+    size = {n: sum(f.stat().st_size for f in b.parent.glob("*.bag")) for n, b in bags.items()}
+    print(f"\nCompressed vs raw twin: {seconds:g} s mmid.synth recording, D435i colour "
+          f"{int(1920 * scale)}x{int(1080 * scale)} and depth {int(1280 * scale)}x"
+          f"{int(720 * scale)} at 30 Hz, DAVIS and EVK4 events ({raw['events']:,}); best of "
+          f"{repeat}, in turns\n")
+    print("| twin | bag MiB | ingest s (wall) | ingest CPU-s | compressed / raw (wall) "
+          "| compressed / raw (CPU) |\n|---|---|---|---|---|---|")
+    for name, r in (("raw (rgb8, 16UC1)", raw), ("compressed (JPEG, compressedDepth PNG)", comp)):
+        ratio = ("-", "-") if r is raw else (f"{comp['seconds'] / raw['seconds']:.2f}x",
+                                            f"{comp['cpu_seconds'] / raw['cpu_seconds']:.2f}x")
+        key = "raw" if r is raw else "compressed"
+        print(f"| {name} | {size[key] / 2**20:.1f} | {r['seconds']:.2f} | {r['cpu_seconds']:.2f} "
+              f"| {ratio[0]} | {ratio[1]} |", flush=True)
+
+
+def process_section(scratch: Path, events: int, generic_events: int, repeat: int) -> None:
+    print(f"\nWhole process: `mmid ingest BAG OUT` from start to exit, best of {repeat} in turns; "
+          "generic: rosbags' deserialize (its rate over the first "
+          f"{generic_events:,} events, after its imports) for the whole topic; start-up: the "
+          "same command on a one-message recording of the topic\n")
+    print("| case | events | messages | process s (CPU-s) | start-up s (CPU-s) "
+          "| in-process ingest s | generic s for the topic (CPU-s) | process / generic, wall "
+          "(CPU) | in-process / generic |\n|---|---|---|---|---|---|---|---|---|")
+    for case in ("evk4_paper_50k", "evk4_paper_265"):
+        bag = scratch / f"{case}.bag"
+        one = scratch / f"{case}_one.bag"
+        desc = write_case(bag, case, events)
+        write_case(one, case, 1)
+        out = scratch / f"{case}_out"
+        proc = start = inproc = gen = None
+        for _ in range(repeat):
+            proc = _best(proc, run_process(bag, out))
+            start = _best(start, run_process(one, out))
+            inproc = _best(inproc, run_child("ingest", bag, out))
+            shutil.rmtree(out, ignore_errors=True)
+            gen = _best(gen, run_child("generic", bag, out, generic_events))
+        n = desc["events"]
+        gen_s = n * gen["seconds"] / gen["events"]
+        gen_cpu = n * gen["cpu_seconds"] / gen["events"]
+        print(f"| {case} | {n:,} | {desc['messages']:,} | {proc['seconds']:.2f} "
+              f"({proc['cpu_seconds']:.2f}) | {start['seconds']:.2f} ({start['cpu_seconds']:.2f}) "
+              f"| {inproc['seconds']:.2f} | {gen_s:.1f} ({gen_cpu:.1f}) "
+              f"| {gen_s / proc['seconds']:.0f}x ({gen_cpu / proc['cpu_seconds']:.0f}x) "
+              f"| {gen_s / inproc['seconds']:.0f}x |", flush=True)
+        _remove(bag)
+        _remove(one)
+
+
 def run_child(mode: str, bag: Path, out: Path, limit: int = 0, src: Path | None = None) -> dict:
     """One measurement in a fresh interpreter; ``src``: import mmid from that tree instead."""
     cmd = [sys.executable, __file__, "--child", mode, str(bag), str(out), str(limit)]
@@ -299,6 +415,14 @@ def main() -> None:
     ap.add_argument("--before", type=Path, default=None,
                     help="also time ingest with mmid imported from this older src/ tree "
                          "(e.g. a `git archive` of an earlier commit), same bags, same run")
+    ap.add_argument("--sections", default="throughput,memory,twin,process",
+                    help="comma-separated: throughput (the cases), memory (--big), twin "
+                         "(compressed vs raw), process (whole mmid ingest vs generic)")
+    ap.add_argument("--twin-seconds", type=float, default=2.0, help="twin recording length")
+    ap.add_argument("--twin-scale", type=float, default=0.5,
+                    help="D435i scale of the twins (1: colour 1920x1080, depth 1280x720)")
+    ap.add_argument("--process-events", type=float, default=28e6,
+                    help="events of the whole-process recordings (the paper's: 28M in 10.7 s)")
     ap.add_argument("--child", nargs=4, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -307,22 +431,16 @@ def main() -> None:
         return
     scratch = Path(args.out or tempfile.mkdtemp(prefix="bench_ingest_"))
     scratch.mkdir(parents=True, exist_ok=True)
+    sections = set(args.sections.split(","))
     print(f"# ingest benchmark, {platform.node()}, {os.cpu_count()} cores, "
           f"load {os.getloadavg()[0]:.1f}, python {platform.python_version()}, "
           f"best of {args.repeat}")
+    cases = args.cases.split(",") if "throughput" in sections else []
     print()
-    print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
-          "(all threads; much less sensitive to other load on a shared box). `2-core bound`: "
-          "events / max(CPU-seconds of the reading/decoding thread, half the process's "
-          "CPU-seconds), the wall rate on two otherwise idle cores if the reading thread and "
-          "the two Parquet writer threads overlap fully.")
-    print()
-    print("| case | events | ev/msg | ingest Mev/s | ingest 2-core bound | decode Mev/s "
-          "| generic Mev/s | ingest / generic | 2-core bound / generic (CPU) "
-          "| ingest peak RSS MiB |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
+    if cases:
+        print_throughput_header()
     before: list[str] = []
-    for case in args.cases.split(","):
+    for case in cases:
         bag = scratch / (case + (".bag" if case.startswith("ros1") else ""))
         desc = write_case(bag, case, int(args.events))
         out = scratch / (case + "_out")
@@ -354,7 +472,7 @@ def main() -> None:
         print(f"\nThe same bags, ingest with mmid from {args.before}:\n")
         print("| case | ingest Mev/s | 2-core bound | peak RSS MiB |\n|---|---|---|---|")
         print("\n".join(before), flush=True)
-    if args.big:
+    if args.big and "memory" in sections:
         bag = scratch / "big.bag"
         desc = write_case(bag, "ros1_dvs_50k", int(args.big), seed=1)
         size = bag.stat().st_size
@@ -367,9 +485,26 @@ def main() -> None:
               f"{_bound(ing):.1f})")
         shutil.rmtree(scratch / "big_out", ignore_errors=True)
         _remove(bag)
+    if "twin" in sections:
+        twin_section(scratch, args.twin_seconds, args.twin_scale, args.repeat)
+    if "process" in sections:
+        process_section(scratch, int(args.process_events), int(args.generic_events), args.repeat)
     print(f"\nload average at the end: {os.getloadavg()[0]:.1f}")
     if args.out is None:
         shutil.rmtree(scratch, ignore_errors=True)
+
+
+def print_throughput_header() -> None:
+    print("Rates in Mev per second of wall time, and in brackets per CPU-second of the process "
+          "(all threads; much less sensitive to other load on a shared box). `2-core bound`: "
+          "events / max(CPU-seconds of the reading/decoding thread, half the process's "
+          "CPU-seconds), the wall rate on two otherwise idle cores if the reading thread and "
+          "the two Parquet writer threads overlap fully.")
+    print()
+    print("| case | events | ev/msg | ingest Mev/s | ingest 2-core bound | decode Mev/s "
+          "| generic Mev/s | ingest / generic | 2-core bound / generic (CPU) "
+          "| ingest peak RSS MiB |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
 
 
 def _best(a: dict | None, b: dict) -> dict:

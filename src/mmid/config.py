@@ -138,6 +138,12 @@ def synth_format(row: dict) -> str:
     return str(row["source"]).split(":", 1)[1]
 
 
+def source_files(row: dict) -> list[str]:
+    """A raw row's recording: its one path, or the files of a split recording listed
+    separated by ';' (in the order given; ingest reads them in time order)."""
+    return [p.strip() for p in str(row["source"]).split(";") if p.strip()]
+
+
 def load_sequences(path: str | Path, root: str | Path | None = None,
                    schema_dir: Path | Traversable = SCHEMA_DIR) -> dict[str, dict]:
     """Read and validate the sequence sheet; returns id -> row (ordered as in the sheet).
@@ -190,8 +196,12 @@ def load_sequences(path: str | Path, root: str | Path | None = None,
             if "seed" not in row:
                 raise ConfigError(f"{where} (recording {rid}): a synthetic row needs a seed")
         else:
-            bag = root / row["source"]
-            if not bag.exists():
-                raise ConfigError(f"{where} (recording {rid}): raw recording {bag} does not exist")
+            if "recorder" in row:
+                raise ConfigError(f"{where} (recording {rid}): recorder is for synthetic rows "
+                                  "only (how mmid.synth records them)")
+            for bag in source_files(row):
+                if not (root / bag).exists():
+                    raise ConfigError(f"{where} (recording {rid}): raw recording {root / bag} "
+                                      "does not exist")
         rows[rid] = row
     return rows

@@ -30,3 +30,23 @@ def limit_threads(n: int) -> None:
     n = max(1, int(n))
     cv2.setNumThreads(n)
     threadpool_limits(limits=n)
+
+
+def import_numba() -> None:
+    """Import numba without the scipy.linalg it imports only to see whether a BLAS is there
+    (0.2-0.3 s of every process that imports it, half of numba's own import).
+
+    numba uses that answer only to pick the inner product of np.correlate and np.convolve,
+    which no kernel here calls; a kernel calling BLAS (np.dot) still imports scipy when it
+    is compiled, and a later ``import scipy.linalg`` is unaffected. Without effect where
+    numba or scipy.linalg is loaded already.
+    """
+    blas = "scipy.linalg.cython_blas"
+    if "numba" in sys.modules or blas in sys.modules:
+        return
+    sys.modules[blas] = None  # type: ignore[assignment]  # numba's probe: ImportError
+    try:
+        import numba  # noqa: F401
+        import numba.np.arraymath  # noqa: F401  # the probe, else run at the first kernel
+    finally:
+        del sys.modules[blas]

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -10,8 +11,10 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
 from mmid.formats.rosmsgs import typestore
+from mmid.synth.bags import Container, write_container
 
 REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "data" / "real"
+T0 = 1_000_000_000  # µs, sensor clocks of a synthetic rig
 
 
 def store(ros2: bool):
@@ -78,12 +81,26 @@ def camera_info(ts, width: int, height: int, stamp_us: int = 0):
 
 
 def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]],
-              compression: str | None = None, chunk_bytes: int | None = None) -> Path:
+              compression: str | None = None, chunk_bytes: int | None = None,
+              container: Container | None = None, serialization: dict | None = None,
+              definitions: dict | None = None) -> Path:
     """messages: (topic, msgtype, record time ns, message object | raw bytes). fmt ros1/mcap/db3;
     ``compression`` (ROS 1 only): None, 'lz4' or 'bz2' chunks; ``chunk_bytes`` (ROS 1): the
-    chunk size (rosbags' default 1 MiB)."""
+    chunk size (rosbags' default 1 MiB). ``container``: the recorder's storage variant
+    (mmid.synth.bags), written by the synthetic writer's containers; ``serialization`` and
+    ``definitions`` per topic, as write_container takes them."""
     ros2 = fmt != "ros1"
     ts = store(ros2)
+    if container is not None:
+        conns: dict = {}
+        items = []
+        for topic, msgtype, t_ns, msg in messages:
+            conns.setdefault(topic, (topic, msgtype))
+            items.append((t_ns, topic, _raw(ts, ros2, msg, msgtype)))
+        write_container(Path(path), items, conns, replace(container, format=fmt),
+                        name=Path(path).stem, serialization=serialization,
+                        definitions=definitions)
+        return path
     if fmt == "ros1":
         w = Writer1(path)
         if compression:
@@ -99,14 +116,81 @@ def write_bag(path: Path, fmt: str, messages: list[tuple[str, str, int, object]]
             if topic not in conns:
                 conns[topic] = w.add_connection(topic, msgtype, typestore=ts)
         for topic, msgtype, t_ns, msg in messages:
-            if isinstance(msg, bytes | bytearray | memoryview):
-                raw = bytes(msg)
-            elif ros2:
-                raw = ts.serialize_cdr(msg, msgtype)
-            else:
-                raw = ts.serialize_ros1(msg, msgtype)
-            w.write(conns[topic], t_ns, raw)
+            w.write(conns[topic], t_ns, _raw(ts, ros2, msg, msgtype))
     return path
+
+
+def _raw(ts, ros2: bool, msg: object, msgtype: str) -> bytes:
+    if isinstance(msg, bytes | bytearray | memoryview):
+        return bytes(msg)
+    return bytes(ts.serialize_cdr(msg, msgtype) if ros2 else ts.serialize_ros1(msg, msgtype))
+
+
+def _events(rng, n, t_start, t_len, w, h):
+    t = np.sort(rng.integers(t_start, t_start + t_len, n))
+    return t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n)
+
+
+def rig_messages(fmt, split_imu=False, seed=0):
+    """Two event cameras, three frame streams, IMUs and camera_info, 0.2 s: the messages
+    (topic, type, record ns, message) in record order, and what they hold."""
+    ts = store(fmt != "ros1")
+    rng = np.random.default_rng(seed)
+    msgs, truth = [], {"davis": [], "evk4": [], "rgb": [], "depth": []}
+    for k in range(20):  # 10 ms event messages, slightly overlapping in time
+        rec = (T0 + 10_000 * k + 12_000) * 1000
+        t, x, y, p = _events(rng, 300, T0 + 10_000 * k - 500, 10_500, 346, 260)
+        msgs.append(("/dvs/events", "dvs_msgs/msg/EventArray", rec,
+                     event_array(ts, "dvs_msgs", t, x, y, p)))
+        truth["davis"].append((t, x, y, p))
+        t, x, y, p = _events(rng, 500, T0 + 10_000 * k, 10_000, 1280, 720)
+        if fmt == "ros1":
+            msgs.append(("/prophesee/camera/cd_events_buffer",
+                         "prophesee_event_msgs/msg/EventArray", rec + 1,
+                         event_array(ts, "prophesee_event_msgs", t, x, y, p, 1280, 720)))
+        else:
+            msgs.append(("/event_camera/events", "event_camera_msgs/msg/EventPacket", rec + 1,
+                         packet(ts, evt3_encode(t, x, y, p), "evt3", int(t[0]))))
+        truth["evk4"].append((t, x, y, p))
+    for k in range(6):
+        stamp = T0 + 33_333 * k
+        rgb = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
+        depth = rng.integers(0, 5000, (24, 32), dtype=np.uint16)
+        grey = rng.integers(0, 256, (26, 34), dtype=np.uint8)
+        rec = (stamp + 5000) * 1000
+        msgs += [("/camera/color/image_raw", "sensor_msgs/msg/Image", rec,
+                  image(ts, rgb[:, :, ::-1].copy(), "bgr8", stamp)),
+                 ("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image", rec + 1,
+                  image(ts, depth, "16UC1", stamp)),
+                 ("/dvs/image_raw", "sensor_msgs/msg/Image", rec + 2, image(ts, grey, "mono8", stamp))]
+        truth["rgb"].append(rgb)
+        truth["depth"].append(depth)
+    msgs += [("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
+              camera_info(ts, 32, 24)),
+             ("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
+              camera_info(ts, 32, 24))]
+    for k in range(100):  # 500 Hz
+        stamp = T0 + 2000 * k
+        msgs.append(("/dvs/imu", "sensor_msgs/msg/Imu", (stamp + 300) * 1000,
+                     imu(ts, stamp, g=(0.01 * k, 0, 0))))
+        if split_imu:
+            msgs.append(("/camera/gyro/sample", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
+                         imu(ts, stamp + 1000, g=(0, 0.02 * k, 0), a=(0, 0, 0))))
+            if k % 2 == 0:  # accel at half the rate, 1 ms earlier
+                msgs.append(("/camera/accel/sample", "sensor_msgs/msg/Imu", (stamp + 100) * 1000,
+                             imu(ts, stamp, g=(0, 0, 0), a=(0.001 * stamp, 0, 9.8))))
+        else:
+            msgs.append(("/camera/imu", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
+                         imu(ts, stamp, g=(0, 0.02 * k, 0))))
+    msgs.sort(key=lambda m: m[2])
+    return msgs, truth
+
+
+def rig_bag(path, fmt, split_imu=False, seed=0, compression=None, container=None):
+    """``rig_messages`` written as a bag; returns (the path, what it holds)."""
+    msgs, truth = rig_messages(fmt, split_imu, seed)
+    return write_bag(path, fmt, msgs, compression, container=container), truth
+
 
 
 def evt3_encode(t_us, x, y, p, triggers=()) -> bytes:

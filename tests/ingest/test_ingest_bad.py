@@ -31,13 +31,23 @@ def repairs(report, kind):
     return [r for r in report["repairs"] if r["kind"] == kind]
 
 
-def test_truncated_bag_is_refused_naming_the_file(tmp_path):
+def test_truncated_bag_is_indexed_in_memory_or_refused_with_the_reindex_hint(tmp_path):
     bag = dvs_bag(tmp_path / "a.bag", [chunk(1000 * k) for k in range(50)])
     cut = tmp_path / "cut.bag"
-    cut.write_bytes(bag.read_bytes()[: bag.stat().st_size // 2])
-    with pytest.raises(BagError, match=r"cut\.bag.*(damaged|truncated)"):
-        run_ingest(cut, tmp_path / "out", {})
-    assert not (tmp_path / "out").exists()
+    data = bag.read_bytes()[: bag.stat().st_size // 2]
+    cut.write_bytes(data)
+    # its index lay past the cut: the whole messages of the cut chunk are read, and said
+    report = run_ingest(cut, tmp_path / "out", {})
+    (rep,) = repairs(report, "ros1_indexed_in_memory")
+    assert rep["policy"] == "repair" and "cut short" in rep["first_position"]
+    (note,) = report["container"]["notes"]
+    assert note["messages"] == 16 and "past its end" in note["meaning"]
+    t = pq.read_table(tmp_path / "out" / "events" / "davis.parquet")["t"].to_numpy()
+    assert t.tolist() == np.concatenate([chunk(1000 * k)[0] for k in range(16)]).tolist()
+    assert cut.read_bytes() == data  # read, never written
+    with pytest.raises(BagError, match=r"cut\.bag: the bag has no index.*rosbag reindex"):
+        run_ingest(cut, tmp_path / "out2", {"policies": {"unindexed": "error"}})
+    assert not (tmp_path / "out2").exists()
 
 
 def test_corrupt_sqlite_bag_is_refused(tmp_path):
@@ -228,8 +238,16 @@ def test_bag_path_errors(tmp_path):
     bag = dvs_bag(tmp_path / "a.bag", [chunk(0)])
     shutil.copy(bag, d / "a.bag")
     shutil.copy(bag, d / "b.bag")
-    with pytest.raises(BagError, match="holds 2"):
-        run_ingest(d, tmp_path / "out", {})
+    # two files of one recording that overlap entirely: the overlap is said, and the
+    # second file's messages are duplicates of the first's (dropped and counted)
+    report = run_ingest(d, tmp_path / "out", {})
+    splits = report["container"]["splits"]
+    assert [s["gap_ns"] for s in splits] == [None, -(splits[0]["end_ns"] - splits[0]["start_ns"])]
+    assert report["topics"]["/dvs/events"]["duplicates"] == 1
+    dvs_bag(d / "c", [chunk(0)], fmt="db3")
+    shutil.copy(next((d / "c").glob("*.db3")), d / "c.db3")
+    with pytest.raises(BagError, match="holds ROS 1 bags and rosbag2 storage files"):
+        run_ingest(d, tmp_path / "out2", {})
 
 
 def test_duplicate_memory_is_bounded():

@@ -7,81 +7,12 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
-from helpers.ingest_bags import (
-    camera_info,
-    event_array,
-    evt3_encode,
-    image,
-    imu,
-    packet,
-    store,
-    write_bag,
-)
+from helpers.ingest_bags import T0, event_array, image, packet, rig_bag, store, write_bag
 
 from mmid.errors import BagError, ConfigError
 from mmid.ingest import run_ingest
 
-T0 = 1_000_000_000  # µs, sensor clocks of a synthetic rig
 REQUIRED = ["davis", "evk4", "d435i_color", "d435i_depth", "d435i_imu", "davis_imu"]
-
-
-def _events(rng, n, t_start, t_len, w, h):
-    t = np.sort(rng.integers(t_start, t_start + t_len, n))
-    return t, rng.integers(0, w, n), rng.integers(0, h, n), rng.integers(0, 2, n)
-
-
-def rig_bag(path, fmt, split_imu=False, seed=0, compression=None):
-    """Two event cameras, three frame streams, IMUs and camera_info, 0.2 s."""
-    ts = store(fmt != "ros1")
-    rng = np.random.default_rng(seed)
-    msgs, truth = [], {"davis": [], "evk4": [], "rgb": [], "depth": []}
-    for k in range(20):  # 10 ms event messages, slightly overlapping in time
-        rec = (T0 + 10_000 * k + 12_000) * 1000
-        t, x, y, p = _events(rng, 300, T0 + 10_000 * k - 500, 10_500, 346, 260)
-        msgs.append(("/dvs/events", "dvs_msgs/msg/EventArray", rec,
-                     event_array(ts, "dvs_msgs", t, x, y, p)))
-        truth["davis"].append((t, x, y, p))
-        t, x, y, p = _events(rng, 500, T0 + 10_000 * k, 10_000, 1280, 720)
-        if fmt == "ros1":
-            msgs.append(("/prophesee/camera/cd_events_buffer",
-                         "prophesee_event_msgs/msg/EventArray", rec + 1,
-                         event_array(ts, "prophesee_event_msgs", t, x, y, p, 1280, 720)))
-        else:
-            msgs.append(("/event_camera/events", "event_camera_msgs/msg/EventPacket", rec + 1,
-                         packet(ts, evt3_encode(t, x, y, p), "evt3", int(t[0]))))
-        truth["evk4"].append((t, x, y, p))
-    for k in range(6):
-        stamp = T0 + 33_333 * k
-        rgb = rng.integers(0, 256, (24, 32, 3), dtype=np.uint8)
-        depth = rng.integers(0, 5000, (24, 32), dtype=np.uint16)
-        grey = rng.integers(0, 256, (26, 34), dtype=np.uint8)
-        rec = (stamp + 5000) * 1000
-        msgs += [("/camera/color/image_raw", "sensor_msgs/msg/Image", rec,
-                  image(ts, rgb[:, :, ::-1].copy(), "bgr8", stamp)),
-                 ("/camera/depth/image_rect_raw", "sensor_msgs/msg/Image", rec + 1,
-                  image(ts, depth, "16UC1", stamp)),
-                 ("/dvs/image_raw", "sensor_msgs/msg/Image", rec + 2, image(ts, grey, "mono8", stamp))]
-        truth["rgb"].append(rgb)
-        truth["depth"].append(depth)
-    msgs += [("/camera/color/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
-              camera_info(ts, 32, 24)),
-             ("/camera/depth/camera_info", "sensor_msgs/msg/CameraInfo", T0 * 1000,
-              camera_info(ts, 32, 24))]
-    for k in range(100):  # 500 Hz
-        stamp = T0 + 2000 * k
-        msgs.append(("/dvs/imu", "sensor_msgs/msg/Imu", (stamp + 300) * 1000,
-                     imu(ts, stamp, g=(0.01 * k, 0, 0))))
-        if split_imu:
-            msgs.append(("/camera/gyro/sample", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
-                         imu(ts, stamp + 1000, g=(0, 0.02 * k, 0), a=(0, 0, 0))))
-            if k % 2 == 0:  # accel at half the rate, 1 ms earlier
-                msgs.append(("/camera/accel/sample", "sensor_msgs/msg/Imu", (stamp + 100) * 1000,
-                             imu(ts, stamp, g=(0, 0, 0), a=(0.001 * stamp, 0, 9.8))))
-        else:
-            msgs.append(("/camera/imu", "sensor_msgs/msg/Imu", (stamp + 200) * 1000,
-                         imu(ts, stamp, g=(0, 0.02 * k, 0))))
-    msgs.sort(key=lambda m: m[2])
-    return write_bag(path, fmt, msgs, compression), truth
 
 
 def _table(out, rel):
@@ -189,16 +120,18 @@ def test_evt3_from_the_synth_writer_comes_back_in_the_evk4_clock(tmp_path):
     assert ev["t"] == t[order].tolist() and ev["x"] == x[order].tolist()
 
 
-def test_mcap_fast_path_reads_what_rosbags_reads(tmp_path):
+def test_mcap_reader_reads_what_rosbags_reads(tmp_path):
+    from rosbags.highlevel import AnyReader
+
+    from mmid.formats.rosmsgs import typestore
     from mmid.ingest.bagio import open_bag
 
     bag, _ = rig_bag(tmp_path / "rig", "mcap")
-    with open_bag(bag) as b:
+    with open_bag(bag) as b, AnyReader([bag], default_typestore=typestore(True)) as r:
         topics = set(b.topics)
         fast = [(t, ts, bytes(raw)) for t, ts, raw in b.messages(topics)]
-        conns = [c for c in b.reader.connections if c.topic in topics]
-        generic = [(t, ts, bytes(raw)) for t, ts, raw in b._rosbags_messages(conns)]
-    assert b.mcap_files() and len(fast) == len(generic) == 260
+        generic = [(c.topic, ts, bytes(raw)) for c, ts, raw in r.messages()]
+    assert b.recording.storage == "mcap" and len(fast) == len(generic) == 260
     assert sorted(fast) == sorted(generic)
 
 
@@ -269,7 +202,8 @@ def test_inspect_reports_span_rates_and_plan(tmp_path):
     s = inspect_bag(bag)
     assert s["topics"]["/dvs/events"] | {"rate_hz": None} == {
         "type": "dvs_msgs/msg/EventArray", "messages": 20, "kind": "events", "stream": "davis",
-        "rate_hz": None}
+        "rate_hz": None, "definition": "known",
+        "layout": "event array (x, y, ts, polarity per event)"}
     assert s["topics"]["/camera/gyro/sample"]["role"] == "gyro"
     assert 90 < s["topics"]["/dvs/events"]["rate_hz"] < 110 and s["span"]["duration_s"] > 0.19
     text = format_inspect(s)

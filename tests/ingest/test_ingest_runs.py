@@ -11,7 +11,8 @@ from mmid.errors import BagError
 from mmid.formats.rosmsgs import typestore
 from mmid.ingest import run_ingest
 from mmid.ingest.bagio import Bag, MessageRun, open_bag
-from mmid.ingest.pipeline import DUPLICATE_MEMORY, EventHandler, RecentMessages
+from mmid.ingest.events import EventHandler
+from mmid.ingest.pipeline import DUPLICATE_MEMORY, RecentMessages
 from mmid.ingest.store import SortedWriter
 
 DVS = ("/dvs/events", "dvs_msgs/msg/EventArray")
@@ -74,7 +75,7 @@ def test_runs_give_the_one_by_one_results(tmp_path, monkeypatch, opts):
     report = run_ingest(bag, tmp_path / "runs", opts)
     assert sum(fed) > 100 and max(fed) >= 8  # many messages went as runs
     runs_added = list(added)
-    monkeypatch.setattr(Bag, "has_runs", property(lambda self: False))  # rosbags' iterator
+    monkeypatch.setattr(Bag, "has_runs", property(lambda self: False))  # message by message
     fed.clear()
     added.clear()
     one = run_ingest(bag, tmp_path / "one", opts)
@@ -105,8 +106,8 @@ def test_lean_ros1_index_is_rosbags_index(tmp_path, compression):
                         chunk_bytes=6000)
     with AnyReader([bag], default_typestore=typestore(False)) as r, open_bag(bag) as b:
         assert [(c.id, c.topic, c.msgcount) for c in r.connections] == \
-            [(c.id, c.topic, c.msgcount) for c in b.reader.connections]
-        lean = b.reader.readers[0]
+            [(c.id, c.topic, c.count) for c in b.sources[0].connections]
+        lean = b.sources[0].reader
         for cid, entries in r.readers[0].indexes.items():
             assert [tuple(e) for e in entries] == [tuple(e) for e in lean.indexes[cid]]
         for topics in ({DVS[0]}, {DVS[0], EVK4[0], IMU[0]}):

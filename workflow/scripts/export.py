@@ -12,9 +12,11 @@ sm = snakemake  # noqa: F821
 if sm.rule == "publish":
     publish_with_receipt(sm.wildcards.rec, Path(sm.input[0]), sm.params.dst, Path(sm.output[0]))
 else:
+    bag = sm.input.bag  # a recording, or the split files a row lists
+    bags = [Path(bag)] if isinstance(bag, str) else [Path(b) for b in bag]
     export_recording(
         sm.wildcards.rec, dict(sm.params.row), Path(sm.input.ingest), Path(sm.input.sync),
         Path(sm.input.calib), Path(sm.input.aligned), Path(sm.input.render),
-        Path(sm.input.bag), Path(sm.output[0]),
+        bags[0] if len(bags) == 1 else bags, Path(sm.output[0]),
         {**sm.params.options, "digest_cache": sm.params.digest_cache}, list(sm.params.cameras),
     )

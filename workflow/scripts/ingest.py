@@ -9,5 +9,7 @@ from pathlib import Path  # noqa: E402
 from mmid.ingest import run_ingest_rule  # noqa: E402
 
 sm = snakemake  # noqa: F821
-run_ingest_rule(Path(sm.input.bag), Path(sm.output.ingest), Path(sm.output.qa),
-                dict(sm.params.options))
+bag = sm.input.bag  # a recording, or the split files a row lists
+bags = [Path(bag)] if isinstance(bag, str) else [Path(b) for b in bag]
+run_ingest_rule(bags[0] if len(bags) == 1 else bags, Path(sm.output.ingest),
+                Path(sm.output.qa), dict(sm.params.options), Path(sm.input.rig))

@@ -10,7 +10,7 @@ CLOCK_MAPPING = ("t_ref = offset_us + (1 + drift) * t_sensor; "
                  "t_sensor = (t_ref - offset_us) / (1 + drift)")
 
 
-def recording_meta(rec_id: str, row: dict, sync_doc: dict, raw: dict, bag: Path,
+def recording_meta(rec_id: str, row: dict, sync_doc: dict, raw: dict, bag: Path | list[Path],
                    counts: dict, opts: dict, cameras: list[str]) -> dict:
     """The recording's metadata: sheet row (no release-wide values), clocks, raw digest."""
     clocks = {}
@@ -25,7 +25,9 @@ def recording_meta(rec_id: str, row: dict, sync_doc: dict, raw: dict, bag: Path,
         "lighting": row.get("lighting"),
         "session": row.get("rig_session") or rec_id,
         "cameras": list(cameras),
-        "raw": {"name": bag.name, "size": raw["size"], "sha256": raw["sha256"]},
+        # a split recording listed file by file: its files' names, as the sheet lists them
+        "raw": {"name": ";".join(b.name for b in bag) if isinstance(bag, list) else bag.name,
+                "size": raw["size"], "sha256": raw["sha256"]},
         "clocks": clocks,
         "clock_mapping": CLOCK_MAPPING,
         "overrides": overrides,

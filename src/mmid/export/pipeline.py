@@ -43,8 +43,9 @@ def export_options(options: dict | None) -> dict:
 
 
 def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
-                     calib_json: Path, aligned_dir: Path, render_dir: Path, bag: Path,
-                     out_dir: Path, options: dict, cameras: list[str]) -> dict:
+                     calib_json: Path, aligned_dir: Path, render_dir: Path,
+                     bag: Path | list[Path], out_dir: Path, options: dict,
+                     cameras: list[str]) -> dict:
     """Write ``out_dir`` (the recording's release folder) from its intermediates.
 
     ``aligned_dir``/``render_dir`` hold one sub-folder per camera. Returns the recording's
@@ -52,8 +53,8 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
     """
     ingest = IngestLayout(Path(ingest_dir))
     sync_json, calib_json = Path(sync_json), Path(calib_json)
-    aligned_dir, render_dir, bag, out_dir = (Path(aligned_dir), Path(render_dir), Path(bag),
-                                             Path(out_dir))
+    aligned_dir, render_dir, out_dir = Path(aligned_dir), Path(render_dir), Path(out_dir)
+    bag = [Path(b) for b in bag] if isinstance(bag, list | tuple) else Path(bag)
     opts = export_options(options)
     clocks = load_clocks(sync_json)
     sync_doc = read_json(sync_json)

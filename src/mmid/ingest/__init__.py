@@ -12,6 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from mmid.ingest.bagio import open_bag
+from mmid.ingest.layouts import stream_layouts
 from mmid.ingest.pipeline import default_options, resolve_ambiguous_streams, run_ingest
 from mmid.ingest.qa import plot_event_rate
 from mmid.ingest.report import format_inspect, inspect_summary
@@ -22,15 +23,19 @@ __all__ = ["format_inspect", "default_options", "inspect_bag", "merge_topics", "
            "recording_options", "run_ingest", "run_ingest_rule"]
 
 
-def inspect_bag(bag: Path, options: dict | None = None) -> dict:
-    """Topics (type, count, rate over the bag's span), the record-time span, and the plan."""
+def inspect_bag(bag: Path | list[Path], options: dict | None = None) -> dict:
+    """Topics (type, count, rate over the bag's span, which are unreadable and why), the
+    record-time span, the container and the plan."""
     opts = default_options(options)
-    with open_bag(Path(bag)) as b:
+    src = [Path(p) for p in bag] if isinstance(bag, list | tuple) else Path(bag)
+    with open_bag(src, opts["policies"]["unindexed"]) as b:
         topics = {t: info.msgtype for t, info in b.topics.items()}
-        plan = plan_streams(topics, opts["topics"], str(b.path))
+        plan = plan_streams(topics, opts["topics"], str(b.path), b.unreadable)
         resolve_ambiguous_streams(b, plan)
         summary = inspect_summary(b, plan)
-        start, end = b.reader.start_time, b.reader.end_time
+        for topic, layout in stream_layouts(b, plan).items():
+            summary["topics"][topic]["layout"] = layout
+        start, end = b.start_time, b.end_time
         if b.topics and end > start:
             dur = (end - start) / 1e9
             summary["span"] = {"start_ns": start, "end_ns": end, "duration_s": dur}

@@ -1,78 +1,47 @@
-"""Opening recordings read-only: ROS 1 ``.bag``, rosbag2 directories, bare ``.db3``/``.mcap``.
+"""Opening recordings read-only, whatever wrote them, as one ``Bag``.
 
-rosbags' AnyReader opens the containers (ROS 1 chunks and index, sqlite3, mcap), lists the
-connections and deserializes the few non-event messages; the project's typestore supplies
-the event-camera types that bags without embedded definitions (real ROS 2 bags) lack. Raw
-messages come from the mcap package for mcap files, from rosbags' own iterator for sqlite3,
-and for ROS 1 .bag files from a chunk-at-a-time reader: the message index is read into numpy
-arrays (rosbags builds a Python object per message), and each decompressed chunk's records
-are located and checked by one compiled pass, which hands out *runs*: consecutive messages
-of one topic in one chunk, as offsets into the chunk (``MessageRun``), so per-message work
-can stay out of Python. Reader errors are re-raised as BagError naming the file and, while
-iterating, the last good position.
+A recording is a ROS 1 ``.bag`` (indexed or not; ``mmid.ingest.ros1``), a rosbag2
+directory (``metadata.yaml`` versions 1-9, or none; sqlite3 or mcap storage;
+``mmid.ingest.rosbag2``), a bare ``.db3`` or ``.mcap``, a directory of the split files of
+one recording (``rosbag record --split``: ``NAME_0.bag``, ``NAME_1.bag``, ...), or a list of
+such files. Its storage files are *sources* (``mmid.ingest.sources``), joined here in time
+order: messages come out in record-time order (one file after the other, or merged where
+two overlap), and the gaps and overlaps between files are reported.
+
+Message definitions: the rig's types are always the project's own (``mmid.formats.rosmsgs``);
+other types are read from the definitions the bag carries (ROS 1 connection headers,
+rosbag2 ``ros2msg`` or ``ros2idl`` schemas). A topic whose type is neither known nor
+carried, whose carried definition does not parse or whose serialization is not CDR is
+*unreadable*: listed with the reason, and an error only where a stream needs it.
+
+ROS 1 bags are read as runs (``ros1.MessageRun``). Reader errors are re-raised as BagError
+naming the file and, while iterating, the last good position.
 """
 
 from __future__ import annotations
 
 import contextlib
+import heapq
 import logging
-import mmap
-import struct
-from collections import defaultdict
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
-import numba
-import numpy as np
-import yaml
-from rosbags.highlevel import AnyReader
-from rosbags.rosbag1 import Reader as Reader1
-from rosbags.rosbag1 import ReaderError as ReaderError1
-from rosbags.rosbag1.reader import IndexData, decompressors
+from rosbags.typesys.store import Typestore
 
 from mmid.errors import BagCorrupt, BagError, BagIncomplete, BagUnsupported
-from mmid.formats.rosmsgs import typestore
+from mmid.formats.rosmsgs import DefinitionError, bag_typestore, carried_types, typestore
+from mmid.ingest import rosbag2
+from mmid.ingest.ros1 import UNINDEXED_POLICIES, MessageRun, Ros1Source
+from mmid.ingest.sources import Source, storage_of
 
 log = logging.getLogger(__name__)
 
+__all__ = ["Bag", "MessageRun", "Topic", "bag_format", "open_bag", "resolve_bag"]
+
 # The RealSense SDK writes its own ROS 1 layout; its /file_version topic marks it.
 REALSENSE_SDK_MARKER = "/file_version"
-
-
-def resolve_bag(path: Path) -> Path:
-    """The path rosbags should open for ``path``.
-
-    Accepts a ROS 1 ``.bag`` file, a rosbag2 directory (with ``metadata.yaml``), a bare
-    ``.db3`` or ``.mcap`` file, or a directory holding exactly one ``.bag`` (or, without
-    metadata, exactly one ``.db3``/``.mcap``).
-    """
-    path = Path(path)
-    if not path.exists():
-        raise BagIncomplete(f"{path}: no such file or directory")
-    if path.is_file():
-        if path.suffix not in (".bag", ".db3", ".mcap"):
-            raise BagUnsupported(f"{path}: unknown recording format {path.suffix!r} "
-                           "(expected .bag, .db3, .mcap or a rosbag2 directory)")
-        return path
-    if (path / "metadata.yaml").is_file():
-        return path
-    for pattern in ("*.bag", "*.mcap", "*.db3"):
-        found = sorted(path.glob(pattern))
-        if len(found) == 1:
-            return found[0]
-        if len(found) > 1:
-            raise BagUnsupported(f"{path}: holds {len(found)} {pattern} files and no metadata.yaml; "
-                           "name the one to read")
-    raise BagIncomplete(f"{path}: no .bag, .db3, .mcap or metadata.yaml inside")
-
-
-def bag_format(path: Path) -> str:
-    """'ros1', 'rosbag2' (a directory), 'db3' or 'mcap'."""
-    if path.is_dir():
-        return "rosbag2"
-    return {".bag": "ros1", ".db3": "db3", ".mcap": "mcap"}[path.suffix]
+SUFFIXES = (".bag", ".db3", ".mcap")
 
 
 @dataclass(frozen=True)
@@ -82,70 +51,154 @@ class Topic:
     count: int
 
 
-class MessageRun(NamedTuple):
-    """Consecutive messages of one topic stored in one ROS 1 chunk, in record-time order."""
+@dataclass
+class Recording:
+    """Where a recording's files are and how they are stored (before opening them)."""
 
-    topic: str
-    times: np.ndarray  # record time, ns (int64)
-    data: bytes | memoryview  # the decompressed chunk
-    starts: np.ndarray  # message j is data[starts[j]:ends[j]] (int64)
-    ends: np.ndarray
+    path: Path  # what was named: a file, a directory, or the first of a list
+    format: str  # 'ros1', 'rosbag2', 'db3' or 'mcap'
+    storage: str  # 'ros1', 'sqlite3' or 'mcap'
+    files: list[Path]
+    metadata: rosbag2.Rosbag2Metadata | None = None
 
-    def raw(self, j: int) -> memoryview:
-        return memoryview(self.data)[int(self.starts[j]):int(self.ends[j])]
+
+def _is_ros1_name(p: Path) -> bool:
+    return p.suffix == ".bag" or p.name.endswith(".bag.active")
+
+
+def resolve_bag(path: Path | list[Path] | tuple[Path, ...]) -> Recording:
+    """What ``path`` holds: a recording file, a directory (rosbag2, or ROS 1 split files), or
+    a list of the files of one recording."""
+    if isinstance(path, list | tuple):
+        files = [Path(p) for p in path]
+        if len(files) == 1:
+            return resolve_bag(files[0])
+        if not files:
+            raise BagIncomplete("an empty list of recording files")
+        for f in files:
+            if not f.is_file():
+                raise BagIncomplete(f"{f}: no such file (one of the recording's files)")
+        kinds = {storage_of(f) for f in files}
+        if len(kinds) != 1 or None in kinds:
+            raise BagUnsupported(f"{files[0]}: the listed files are not all bags of one kind "
+                                 f"({', '.join(sorted(str(k) for k in kinds))})")
+        kind = kinds.pop()
+        fmt = "ros1" if kind == "ros1" else ("db3" if kind == "sqlite3" else "mcap")
+        return Recording(files[0], fmt, str(kind), files)
+    path = Path(path)
+    if not path.exists():
+        raise BagIncomplete(f"{path}: no such file or directory")
+    if path.is_file():
+        if _is_ros1_name(path):
+            return Recording(path, "ros1", "ros1", [path])
+        if path.suffix not in SUFFIXES:
+            raise BagUnsupported(f"{path}: unknown recording format {path.suffix!r} "
+                                 "(expected .bag, .db3, .mcap or a rosbag2 directory)")
+        return Recording(path, bag_format(path), rosbag2.STORAGES[path.suffix], [path])
+    if (path / rosbag2.METADATA).is_file():
+        meta = rosbag2.read_metadata(path)
+        return Recording(path, "rosbag2", meta.storage, meta.files, meta)
+    bags = sorted((p for p in path.iterdir() if p.is_file() and _is_ros1_name(p)),
+                  key=rosbag2.split_key)
+    stores = rosbag2.storage_files(path)
+    if bags and stores:
+        raise BagUnsupported(f"{path}: holds ROS 1 bags and rosbag2 storage files; name the "
+                             "one recording to read")
+    if bags:
+        return Recording(path, "ros1", "ros1", bags)
+    if stores:
+        meta = rosbag2.read_metadata(path)  # no metadata.yaml: inferred from the files
+        return Recording(path, "rosbag2", meta.storage, meta.files, meta)
+    raise BagIncomplete(f"{path}: no .bag, .db3, .mcap or metadata.yaml inside")
+
+
+def bag_format(path: Path) -> str:
+    """'ros1', 'rosbag2' (a directory), 'db3' or 'mcap'."""
+    if path.is_dir():
+        return "rosbag2"
+    if path.name.endswith(".bag.active"):
+        return "ros1"
+    return {".bag": "ros1", ".db3": "db3", ".mcap": "mcap"}[path.suffix]
 
 
 class Bag:
-    """An open recording: its topics and a raw message stream."""
+    """An open recording: its topics, which of them can be read, and a raw message stream."""
 
-    def __init__(self, path: Path, reader: AnyReader) -> None:
-        self.path = path
-        self.reader = reader
-        self.ros2 = reader.is2
-        self.format = bag_format(path)
+    def __init__(self, rec: Recording, sources: list[Source], notes: list[dict]) -> None:
+        self.path = rec.files[0] if rec.format in ("db3", "mcap") or (
+            rec.format == "ros1" and len(rec.files) == 1) else rec.path
+        self.recording = rec
+        self.format = rec.format
+        self.ros2 = rec.storage != "ros1"
+        # files in time order (ties: as named)
+        order = sorted(range(len(sources)), key=lambda k: (
+            sources[k].start_ns if sources[k].start_ns is not None else 1 << 62, k))
+        self.sources = [sources[k] for k in order]
+        self.notes = list(notes) + [n for s in self.sources for n in s.notes]
         topics: dict[str, Topic] = {}
-        for c in reader.connections:
-            prev = topics.get(c.topic)
-            if prev is not None and prev.msgtype != c.msgtype:
-                raise BagCorrupt(f"{path}: topic {c.topic} carries two types, {prev.msgtype} "
-                               f"and {c.msgtype}")
-            topics[c.topic] = Topic(c.topic, c.msgtype, (prev.count if prev else 0) + c.msgcount)
+        definitions: dict[str, tuple[str, str]] = {}
+        serializations: dict[str, set[str]] = {}
+        for s in self.sources:
+            for c in s.connections:
+                prev = topics.get(c.topic)
+                if prev is not None and prev.msgtype != c.msgtype:
+                    raise BagCorrupt(f"{self.path}: topic {c.topic} carries two types, "
+                                     f"{prev.msgtype} and {c.msgtype}")
+                topics[c.topic] = Topic(c.topic, c.msgtype, (prev.count if prev else 0) + c.count)
+                # an empty text is no definition (rosbag2 records one where it had none)
+                if c.definition_format and c.definition.strip() and c.topic not in definitions:
+                    definitions[c.topic] = (c.definition_format, c.definition)
+                serializations.setdefault(c.topic, set()).add(c.serialization)
         self.topics = dict(sorted(topics.items()))
+        self.store, self.definitions, self.unreadable = _types(
+            self.ros2, self.topics, definitions, serializations)
+        self.splits = _splits(self.sources)
+        self.overlapping = any(s["gap_ns"] is not None and s["gap_ns"] <= 0
+                               for s in self.splits[1:])
+
+    @property
+    def start_time(self) -> int:
+        starts = [s.start_ns for s in self.sources if s.start_ns is not None]
+        return min(starts) if starts else 0
+
+    @property
+    def end_time(self) -> int:
+        ends = [s.end_ns for s in self.sources if s.end_ns is not None]
+        return max(ends) + 1 if ends else 0
 
     @property
     def is_realsense_sdk(self) -> bool:
         return REALSENSE_SDK_MARKER in self.topics and any(
             t.startswith("/device_0/") for t in self.topics)
 
-    def mcap_files(self) -> list[Path]:
-        """The .mcap files of an mcap recording (bare file or rosbag2 directory), else []."""
-        if self.format == "mcap":
-            return [self.path]
-        if self.format == "rosbag2":
-            loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-            try:
-                meta = yaml.load((self.path / "metadata.yaml").read_text(), Loader=loader)
-                info = meta["rosbag2_bagfile_information"]
-                if info.get("storage_identifier") == "mcap":
-                    return [self.path / Path(f).name for f in info["relative_file_paths"]]
-            except (OSError, KeyError, TypeError, yaml.YAMLError):
-                return []  # rosbags opened it; let rosbags read it
-        return []
+    def container(self) -> dict:
+        """How the recording was stored and read: for the ingest report."""
+        rec = self.recording
+        out: dict = {"format": rec.format, "storage": rec.storage,
+                     "files": [s["file"] for s in self.splits]}
+        if rec.metadata is not None:
+            out["metadata_version"] = rec.metadata.version
+            if rec.metadata.compression_mode:
+                out["compression"] = f"{rec.metadata.compression_format} per " \
+                                     f"{rec.metadata.compression_mode}"
+        if len(self.splits) > 1:
+            out["splits"] = self.splits
+        out["notes"] = self.notes
+        return out
 
     @property
     def has_runs(self) -> bool:
-        """Whether ``message_runs`` can read this recording (a ROS 1 bag)."""
-        readers = getattr(self.reader, "readers", None)
-        return (self.format == "ros1" and readers is not None and len(readers) == 1
-                and isinstance(readers[0], LeanRos1Reader))
+        """Whether ``message_runs`` can read this recording (ROS 1, files not overlapping)."""
+        return (not self.ros2 and not self.overlapping
+                and all(isinstance(s, Ros1Source) for s in self.sources))
 
     def message_runs(self, topics: set[str]) -> Iterator[MessageRun]:
         """The messages of ``topics`` as runs (see MessageRun), in record-time order; ROS 1."""
-        conns = [c for c in self.reader.connections if c.topic in topics]
-        if not conns:
-            return
-        yield from self._guarded(_ros1_runs(self.reader.readers[0], conns),
-                                 lambda run: (len(run.times), int(run.times[-1])))
+        def runs() -> Iterator[MessageRun]:
+            for s in self.sources:
+                yield from s.runs(topics)  # type: ignore[attr-defined]
+
+        yield from self._guarded(runs(), lambda run: (len(run.times), int(run.times[-1])))
 
     def _guarded(self, it: Iterator, position: Callable) -> Iterator:
         """The items of ``it``; a reader error becomes a BagError naming the last good
@@ -157,277 +210,144 @@ class Bag:
                 item = next(it)
             except StopIteration:
                 return
-            except Exception as exc:  # rosbags raises several kinds for damaged storage
+            except BagError:
+                raise
+            except Exception as exc:  # the readers raise several kinds for damaged storage
                 where = (f"after message {n} (record time {last} ns)" if n
                          else "before the first message")
                 raise BagCorrupt(f"{self.path}: damaged or truncated recording, reading failed "
-                               f"{where}: {type(exc).__name__}: {exc}") from exc
+                                 f"{where}: {type(exc).__name__}: {exc}") from exc
             k, last = position(item)
             n += k
             yield item
 
     def messages(self, topics: set[str]) -> Iterator[tuple[str, int, bytes | memoryview]]:
-        """(topic, record time ns, raw bytes) in record-time order, for ``topics``.
-
-        mcap files are read with the mcap package, ROS 1 bags chunk by chunk (both faster
-        than the generic path); the rest through rosbags' iterator.
-        """
+        """(topic, record time ns, raw bytes) in record-time order, for ``topics``: the files
+        one after the other, merged by record time where they overlap."""
         if self.has_runs:
             for run in self.message_runs(topics):
                 for j in range(len(run.times)):
                     yield run.topic, int(run.times[j]), run.raw(j)
             return
-        conns = [c for c in self.reader.connections if c.topic in topics]
-        if not conns:
-            return
-        files = self.mcap_files()
-        it = self._mcap_messages(files, topics) if files else self._rosbags_messages(conns)
+        if len(self.sources) == 1 or not self.overlapping:
+            def chained() -> Iterator:
+                for s in self.sources:
+                    yield from s.messages(topics)
+            it: Iterator = chained()
+        else:
+            # ties: the earlier file first (heapq.merge is stable across its inputs)
+            it = heapq.merge(*(s.messages(topics) for s in self.sources), key=lambda m: m[1])
         yield from self._guarded(it, lambda item: (1, item[1]))
 
-    def _rosbags_messages(self, conns: list) -> Iterator[tuple[str, int, bytes]]:
-        for conn, t, raw in self.reader.messages(connections=conns):
-            yield conn.topic, t, raw
+    def deserialize(self, raw: bytes | memoryview, msgtype: str) -> object:
+        if self.ros2:
+            return self.store.deserialize_cdr(raw, msgtype)
+        return self.store.deserialize_ros1(raw, msgtype)
 
-    @staticmethod
-    def _mcap_messages(files: list[Path], topics: set[str]) -> Iterator[tuple[str, int, bytes]]:
-        from mcap.reader import make_reader
+    def close(self) -> None:
+        for s in self.sources:
+            s.close()
 
-        # a split recording's files follow each other in time
-        for path in files:
-            with open(path, "rb") as f:
-                reader = make_reader(f)
-                for _, channel, msg in reader.iter_messages(topics=sorted(topics),
-                                                            log_time_order=True):
-                    yield channel.topic, msg.log_time, msg.data
 
-    def deserialize(self, raw: bytes, msgtype: str) -> object:
-        return self.reader.deserialize(raw, msgtype)
+def _types(ros2: bool, topics: dict[str, Topic], definitions: dict[str, tuple[str, str]],
+           serializations: dict[str, set[str]]
+           ) -> tuple[Typestore, dict[str, str], dict[str, str]]:
+    """The typestore for a bag, where each topic's definition comes from ('known' or
+    'carried <format>'), and the unreadable topics with the reason."""
+    store = typestore(ros2)
+    where: dict[str, str] = {}
+    unreadable: dict[str, str] = {}
+    extra: dict = {}
+    for name, t in topics.items():
+        sers = serializations.get(name, set())
+        want = "cdr" if ros2 else "ros1"
+        if sers - {want}:
+            unreadable[name] = (f"serialization {', '.join(sorted(sers - {want}))!r} is not "
+                                f"{'CDR' if ros2 else 'ROS 1'}")
+            continue
+        if t.msgtype in store.fielddefs:
+            where[name] = "known"
+            continue
+        fmt, text = definitions.get(name, ("", ""))
+        if not fmt:
+            unreadable[name] = (f"type {t.msgtype} is not known and the recording carries no "
+                                "definition of it")
+            continue
+        try:
+            types = carried_types(fmt, text, t.msgtype)
+        except DefinitionError as exc:
+            unreadable[name] = f"its carried {fmt} definition of {t.msgtype} does not parse: {exc}"
+            continue
+        extra.update({k: v for k, v in types.items() if k not in store.fielddefs})
+        where[name] = f"carried {fmt}"
+    if extra:
+        store = bag_typestore(ros2)
+        try:
+            store.register(extra)
+        except Exception as exc:  # two carried definitions that disagree
+            for name, src in list(where.items()):
+                if src != "known":
+                    where.pop(name)
+                    unreadable[name] = f"its carried definitions conflict: {exc}"
+            store = typestore(ros2)
+    return store, where, unreadable
+
+
+def _splits(sources: list[Source]) -> list[dict]:
+    """Per file: its span and messages, and the gap (negative: overlap) after the previous."""
+    out = []
+    prev_end = None
+    for s in sources:
+        n = sum(c.count for c in s.connections)
+        row = {"file": str(s.path), "messages": n, "start_ns": s.start_ns, "end_ns": s.end_ns,
+               "gap_ns": None}
+        if prev_end is not None and s.start_ns is not None:
+            row["gap_ns"] = int(s.start_ns - prev_end)
+        if s.end_ns is not None:
+            prev_end = s.end_ns if prev_end is None else max(prev_end, s.end_ns)
+        out.append(row)
+    return out
 
 
 @contextlib.contextmanager
-def open_bag(path: Path) -> Iterator[Bag]:
-    """Open a recording read-only (rosbags opens every storage read-only)."""
-    real = resolve_bag(path)
-    ros2 = real.suffix != ".bag"
+def open_bag(path: Path | list[Path], unindexed: str = "repair") -> Iterator[Bag]:
+    """Open a recording read-only (every reader opens its files read-only)."""
+    if unindexed not in UNINDEXED_POLICIES:
+        raise ValueError(f"unindexed policy {unindexed!r} not in {UNINDEXED_POLICIES}")
+    rec = resolve_bag(path)
+    notes = list(rec.metadata.notes) if rec.metadata is not None else []
+    sources: list[Source] = []
+    unzipped = None
+    files = rec.files
+    zstd_messages = False
+    if rec.metadata is not None and rec.metadata.compression_mode == "file":
+        unzipped = rosbag2.Unzipped(files)
+        files = unzipped.files
+    elif rec.metadata is not None and rec.metadata.compression_mode == "message":
+        zstd_messages = True
     try:
-        reader = AnyReader([real], default_typestore=typestore(ros2))
-        if not ros2:
-            reader.readers = [LeanRos1Reader(real)]  # opened by AnyReader.open()
-        reader.open()
-    except BagError:
+        for f in files:
+            try:
+                if rec.storage == "ros1":
+                    sources.append(Ros1Source(f, unindexed))
+                else:
+                    sources.append(rosbag2.open_storage(f, rec.storage, zstd_messages))
+            except BagError:
+                raise
+            except Exception as exc:
+                raise BagCorrupt(f"{f}: cannot open as a {bag_format(f)} recording "
+                                 f"(damaged, truncated or not a bag): {type(exc).__name__}: "
+                                 f"{exc}") from exc
+        bag = Bag(rec, sources, notes)
+    except BaseException:
+        for s in sources:
+            s.close()
+        if unzipped is not None:
+            unzipped.close()
         raise
-    except Exception as exc:
-        raise BagCorrupt(f"{real}: cannot open as a {bag_format(real)} recording "
-                       f"(damaged, truncated or not a bag): {type(exc).__name__}: {exc}") from exc
     try:
-        yield Bag(real, reader)
+        yield bag
     finally:
-        with contextlib.suppress(Exception):
-            reader.close()
-
-
-# ---------------------------------------------------------------------------------------------
-# ROS 1: the index as arrays, chunks scanned by a compiled loop
-
-# chunks are read in place from a memory map; the pages more than this far behind the chunk
-# being read are unmapped (the messages a decode batch or the duplicate check still holds
-# lie within it, or are faulted in again)
-RELEASE_LAG = 32 << 20
-
-_INDEX_ENTRY = np.dtype([("sec", "<u4"), ("nsec", "<u4"), ("offset", "<u4")])
-
-
-def _header_fields(header: bytes) -> dict[bytes, bytes]:
-    """A ROS 1 record header: ``u32 length, name=value`` fields."""
-    fields, pos = {}, 0
-    while pos + 4 <= len(header):
-        (n,) = struct.unpack_from("<I", header, pos)
-        name, _, value = header[pos + 4:pos + 4 + n].partition(b"=")
-        fields[name] = value
-        pos += 4 + n
-    return fields
-
-
-class _LazyIndexes(dict):
-    """rosbags' per-connection IndexData lists, built only for a connection rosbags' own
-    iterator reads (that iterator serves none of ingest's ROS 1 reads)."""
-
-    def __init__(self, arrays: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]]) -> None:
-        super().__init__()
-        self.arrays = arrays
-
-    def __missing__(self, cid: int) -> list:
-        times, chunks, offsets = self.arrays[cid]
-        entries = [IndexData(int(t), int(c), int(o))
-                   for t, c, o in zip(times, chunks, offsets, strict=True)]
-        self[cid] = entries
-        return entries
-
-
-class LeanRos1Reader(Reader1):
-    """rosbags' ROS 1 reader, its message index read into numpy arrays.
-
-    ``index_arrays[conn id]`` = (record time ns int64, chunk position int64, offset in the
-    chunk uint32), sorted by time (stable, as rosbags sorts its index). rosbags' reader
-    builds and sorts a Python object per message at open: a third of the read cost of a bag
-    of 100 µs event packets.
-    """
-
-    def open(self) -> None:
-        self._index_parts: dict[int, list[tuple[int, np.ndarray]]] = defaultdict(list)
-        super().open()
-        arrays = {}
-        for c in self.connections:
-            parts = self._index_parts.get(c.id, [])
-            if parts:
-                e = np.concatenate([a for _, a in parts])
-                times = e["sec"].astype(np.int64) * 1_000_000_000 + e["nsec"]
-                chunks = np.repeat(np.array([p for p, _ in parts], dtype=np.int64),
-                                   [len(a) for _, a in parts])
-                offsets = np.ascontiguousarray(e["offset"])
-                order = np.argsort(times, kind="stable")
-                if (np.diff(order) != 1).any():
-                    times, chunks, offsets = times[order], chunks[order], offsets[order]
-            else:
-                times, chunks = np.zeros(0, np.int64), np.zeros(0, np.int64)
-                offsets = np.zeros(0, np.uint32)
-            arrays[c.id] = (times, chunks, offsets)
-            # the chunk infos count each connection's messages too: a check of the index
-            listed = sum(i.connection_counts.get(c.id, 0) for i in self.chunk_infos)
-            if listed != len(times):
-                raise ReaderError1(f"the index lists {len(times)} messages of connection "
-                                   f"{c.id}, the chunk infos {listed}")
-        del self._index_parts
-        # uncompressed chunks are read in place, no copy (and madvise reads ahead)
-        self.map: mmap.mmap | None = None
-        with contextlib.suppress(OSError, ValueError):  # a file that cannot be mapped: read()
-            self.map = mmap.mmap(self.bio.fileno(), 0, access=mmap.ACCESS_READ)  # type: ignore[union-attr]
-        with contextlib.suppress(AttributeError, OSError):
-            self.map.madvise(mmap.MADV_SEQUENTIAL)  # type: ignore[union-attr]
-        self.released = 0
-        self.index_arrays = arrays
-        self.indexes = _LazyIndexes(arrays)
-        self.connections = [type(x)(*x[0:5], len(arrays[x.id][0]), *x[6:])
-                            for x in self.connections]
-
-    def release_before(self, pos: int) -> None:
-        """Unmap the bag's pages before byte ``pos`` (they stay valid: a later read faults
-        them in again from the page cache), so resident memory does not grow with the bag."""
-        end = pos - pos % mmap.PAGESIZE
-        if end - self.released < RELEASE_LAG // 2:
-            return
-        with contextlib.suppress(AttributeError, OSError, ValueError):
-            self.map.madvise(mmap.MADV_DONTNEED, 0, end)
-        self.released = end
-
-    def close(self) -> None:
-        super().close()
-        with contextlib.suppress(AttributeError, BufferError):  # views left: closed when freed
-            self.map.close()
-
-    def read_index_data(self, pos: int, indexes: dict) -> None:
-        assert self.bio
-        head = self.bio.read(4)
-        (hlen,) = struct.unpack("<I", head) if len(head) == 4 else (None,)
-        header = self.bio.read(hlen or 0)
-        size_raw = self.bio.read(4)
-        if hlen is None or len(header) != hlen or len(size_raw) != 4:
-            raise ReaderError1(f"index data record at byte {pos} is cut short")
-        fields = _header_fields(header)
-        try:
-            ver, conn, count = (struct.unpack("<I", fields[k])[0]
-                                for k in (b"ver", b"conn", b"count"))
-        except (KeyError, struct.error):
-            raise ReaderError1(f"index data record after the chunk at byte {pos} is "
-                               "damaged") from None
-        if ver != 1:
-            raise ReaderError1(f"IDXDATA version {ver} is not supported.")
-        (size,) = struct.unpack("<I", size_raw)
-        data = self.bio.read(size)
-        if size != 12 * count or len(data) != size:
-            raise ReaderError1(f"index data of the chunk at byte {pos} is damaged")
-        self._index_parts[conn].append((pos, np.frombuffer(data, dtype=_INDEX_ENTRY)))
-
-
-@numba.njit(cache=True, nogil=True)
-def _locate_records(data, offsets, starts, ends):  # pragma: no cover
-    """Message records at ``offsets`` of a chunk: each one's data span; stops at the first
-    one that is not a message record or runs past the chunk: (its index, why) or (-1, 0)."""
-    size = data.shape[0]
-    for k in range(offsets.shape[0]):
-        off = np.int64(offsets[k])
-        if off + 4 > size:
-            return k, 1
-        hlen = (np.int64(data[off]) | (np.int64(data[off + 1]) << 8)
-                | (np.int64(data[off + 2]) << 16) | (np.int64(data[off + 3]) << 24))
-        head_end = off + 4 + hlen
-        if head_end + 4 > size:
-            return k, 1
-        found = False
-        for q in range(off + 4, head_end - 3):  # the header holds op=0x02
-            if (data[q] == 111 and data[q + 1] == 112 and data[q + 2] == 61
-                    and data[q + 3] == 2):
-                found = True
-                break
-        if not found:
-            return k, 2
-        dlen = (np.int64(data[head_end]) | (np.int64(data[head_end + 1]) << 8)
-                | (np.int64(data[head_end + 2]) << 16) | (np.int64(data[head_end + 3]) << 24))
-        start = head_end + 4
-        if start + dlen > size:
-            return k, 1
-        starts[k] = start
-        ends[k] = start + dlen
-    return -1, 0
-
-
-def _read_chunk(r1: LeanRos1Reader, chunk_pos: int) -> bytes | memoryview:
-    info = r1.chunks[chunk_pos]
-    if r1.map is None:
-        r1.bio.seek(info.datapos)  # type: ignore[union-attr]
-        raw: bytes | memoryview = r1.bio.read(info.datasize)  # type: ignore[union-attr]
-    else:
-        raw = memoryview(r1.map)[info.datapos:info.datapos + info.datasize]
-    if len(raw) != info.datasize:
-        raise OSError(f"chunk at byte {info.datapos} is cut short")
-    if info.decompressor is decompressors["none"]:
-        return raw
-    return bytes(info.decompressor(bytes(raw)))
-
-
-def _ros1_runs(r1: LeanRos1Reader, conns: list) -> Iterator[MessageRun]:
-    """Runs of ``conns``' messages in record-time order (ties: in ``conns`` order, as a merge
-    of the per-connection indexes gives them)."""
-    parts = [r1.index_arrays[c.id] for c in conns]
-    times = np.concatenate([p[0] for p in parts])
-    chunks = np.concatenate([p[1] for p in parts])
-    offsets = np.concatenate([p[2] for p in parts])
-    which = np.repeat(np.arange(len(conns)), [len(p[0]) for p in parts])
-    if len(conns) > 1:
-        order = np.argsort(times, kind="stable")
-        times, chunks, offsets, which = times[order], chunks[order], offsets[order], which[order]
-    # a new run wherever the chunk or the topic changes
-    cuts = np.flatnonzero((chunks[1:] != chunks[:-1]) | (which[1:] != which[:-1])) + 1
-    bounds = [0, *cuts.tolist(), len(times)]
-    chunk_pos, data, buf = None, b"", np.zeros(0, np.uint8)
-    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
-        if a == b:
-            continue
-        if chunks[a] != chunk_pos:
-            chunk_pos = int(chunks[a])
-            data = _read_chunk(r1, chunk_pos)
-            r1.release_before(r1.chunks[chunk_pos].datapos - RELEASE_LAG)
-            buf = np.frombuffer(data, dtype=np.uint8)
-        starts = np.empty(b - a, np.int64)
-        ends = np.empty(b - a, np.int64)
-        bad, why = _locate_records(buf, offsets[a:b], starts, ends)
-        good = b - a if bad < 0 else int(bad)
-        if good:
-            yield MessageRun(conns[which[a]].topic, times[a:a + good], data, starts[:good],
-                             ends[:good])
-        if bad >= 0:
-            off = int(offsets[a + bad])
-            if why == 2:
-                raise OSError(f"no message record at chunk byte {off} (chunk at {chunk_pos})")
-            raise OSError(f"message record at chunk byte {off} runs past its chunk "
-                          f"(chunk at {chunk_pos})")
+        bag.close()
+        if unzipped is not None:
+            unzipped.close()

@@ -29,7 +29,27 @@ POLICY_DOC = {
     "imu_merge_outside_accel": "gyro samples outside the accel time span when merging split "
                                "IMU topics: dropped (policies.imu_merge_outside)",
     "empty_topic": "a mapped stream without messages or events: no data (policies.empty_topic)",
+    "undecodable_messages": "frame, IMU or camera_info messages that do not decode (a corrupt "
+                            "JPEG, a bad PNG or RVL, a message cut short): left out "
+                            "(policies.undecodable)",
+    "duplicate_stamps": "frames or IMU samples whose header stamp repeats an earlier one: "
+                        "dropped (policies.duplicate_stamps)",
+    "stream_gaps": "gaps longer than stream_checks.gap_periods nominal periods between "
+                   "header stamps: counted, samples lost in the recording "
+                   "(policies.stream_gaps)",
+    "record_outliers": "header stamps further than stream_checks.record_bound_us from their "
+                       "record time, against the stream's median lag (policies.record_outliers)",
+    "clock_jumps": "the sensor's stamps jump against the record time and stay there "
+                   "(policies.clock_jumps)",
+    "camera_info_mismatch": "a camera_info that disagrees with the rig beyond "
+                            "camera_info_tolerance (policies.camera_info_mismatch)",
+    "ros1_indexed_in_memory": "a ROS 1 bag without a usable index, indexed in memory by "
+                              "walking its chunks; what a cut-off last chunk lost is in the "
+                              "position (policies.unindexed)",
 }
+
+# container notes that are repairs of the recording (listed with the repairs too)
+REPAIR_NOTES = {"ros1_indexed_in_memory": "unindexed"}
 
 
 def rate_hz(count: int, t0_us: int | None, t1_us: int | None) -> float | None:
@@ -67,13 +87,19 @@ class Repairs:
 
 
 def topic_table(b: Bag, plan: Plan) -> dict[str, dict]:
+    """Per topic: type, messages, the stream it feeds (kind, stream, role), where its
+    definition comes from, and why it is ignored where no stream takes it."""
     mapped = plan.topic_streams()
     out = {}
     for name, t in b.topics.items():
         kind, stream, role = mapped.get(name, (None, None, ""))
-        out[name] = {"type": t.msgtype, "messages": t.count, "kind": kind, "stream": stream}
+        row = {"type": t.msgtype, "messages": t.count, "kind": kind, "stream": stream,
+               "definition": b.definitions.get(name)}
         if role:
-            out[name]["role"] = role
+            row["role"] = role
+        if stream is None:
+            row["ignored"] = b.unreadable.get(name, "no stream reads it")
+        out[name] = row
     return out
 
 
@@ -89,10 +115,21 @@ def build_report(b: Bag, plan: Plan, per_topic: dict, streams: dict, repairs: Re
         row["t_record_last_us"] = la // 1000 if la is not None else None
         row["rate_hz"] = rate_hz(pt["messages"], row["t_record_first_us"],
                                  row["t_record_last_us"])
+    for kind in ("events", "frames", "imu"):
+        for info in streams[kind].values():
+            faults = info.get("faults")
+            if isinstance(faults, dict) and "topics" in info:  # split IMU: per role
+                for role, topic in info["topics"].items():
+                    topics[topic]["faults"] = faults[role]
+                    topics[topic]["layout"] = info["layout"]
+            elif faults is not None:
+                topics[info["topic"]]["faults"] = faults
+                topics[info["topic"]]["layout"] = info.get("layout") or info.get("encoding")
     ignored = sorted(t for t, r in topics.items() if r["stream"] is None)
     return {
         "bag": str(b.path),
         "format": b.format,
+        "container": b.container(),
         "realsense_sdk_bag": b.is_realsense_sdk,
         "plan": plan.as_dict(),
         "topics": topics,
@@ -107,7 +144,8 @@ def build_report(b: Bag, plan: Plan, per_topic: dict, streams: dict, repairs: Re
 
 def inspect_summary(b: Bag, plan: Plan) -> dict:
     """Topics, types, counts, record-time span and rates, and the mapping ingest would use."""
-    return {"bag": str(b.path), "format": b.format, "realsense_sdk_bag": b.is_realsense_sdk,
+    return {"bag": str(b.path), "format": b.format, "container": b.container(),
+            "realsense_sdk_bag": b.is_realsense_sdk,
             "topics": topic_table(b, plan), "plan": plan.as_dict()}
 
 
@@ -124,8 +162,24 @@ def format_inspect(summary: dict) -> str:
         stream = f"{row['kind']}:{row['stream']}" if row["stream"] else "(ignored)"
         if row.get("role"):
             stream += f" ({row['role']})"
+        if row.get("layout"):
+            stream += f" [{row['layout']}]"
         lines.append(f"{name:50s} {row['type']:42s} {row['messages']:8d} {rate_s}  {stream}")
     auto = summary["plan"].get("auto_events")
     if auto:
         lines.append(f"event streams named after their topic: {', '.join(auto)}")
+    why = {n: r["ignored"] for n, r in summary["topics"].items()
+           if r.get("ignored") and r["ignored"] != "no stream reads it"}
+    if why:
+        lines.append("ignored, cannot be read:")
+        lines += [f"  {n}: {reason}" for n, reason in why.items()]
+    container = summary.get("container") or {}
+    for s in container.get("splits", []):
+        gap = s["gap_ns"]
+        text = "" if gap is None else (f", {gap / 1e6:.3f} ms after the previous file" if gap > 0
+                                       else f", overlaps the previous file by {-gap / 1e6:.3f} ms")
+        lines.append(f"file {s['file']}: {s['messages']} messages{text}")
+    for note in container.get("notes", []):
+        lines.append(f"note: {note['kind']}: {note['meaning']}"
+                     + (f" ({note['stopped']})" if note.get("stopped") else ""))
     return "\n".join(lines)

@@ -24,8 +24,11 @@ def recording_options(section: dict, rec: str, cameras: list[str]) -> dict:
     return options
 
 
-def run_ingest_rule(bag: Path, out_dir: Path, figure: Path, options: dict) -> dict:
-    """Ingest ``bag`` into ``out_dir`` and draw its event-rate figure; returns the report."""
-    report = run_ingest(Path(bag), Path(out_dir), options)
+def run_ingest_rule(bag: Path | list[Path], out_dir: Path, figure: Path, options: dict,
+                    rig: Path | None = None) -> dict:
+    """Ingest ``bag`` (a recording, or the list of its split files) into ``out_dir``, its
+    camera_info checked against ``rig``, and draw its event-rate figure; returns the report."""
+    src = [Path(p) for p in bag] if isinstance(bag, list | tuple) else Path(bag)
+    report = run_ingest(src, Path(out_dir), options, Path(rig) if rig else None)
     plot_event_rate(Path(out_dir), Path(figure))
     return report

@@ -81,12 +81,16 @@ def topic_stream_name(topic: str) -> str:
     return name or "events"
 
 
-def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
+def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "",
+                 unreadable: dict[str, str] | None = None) -> Plan:
     """Resolve ``mapping`` (kind -> stream -> candidate topics) against a bag's topics.
 
-    ``topics`` is topic -> message type. A topic the config names explicitly for a stream must
-    carry a type that stream can read, else the bag is refused (unknown type).
+    ``topics`` is topic -> message type; ``unreadable`` topic -> why it cannot be read (an
+    unknown type, a definition that does not parse, a serialization other than CDR). The
+    topic a stream takes must carry a type that stream can read and be readable, else the
+    bag is refused naming topic and type; unreadable topics no stream takes are listed only.
     """
+    unreadable = unreadable or {}
     plan = Plan()
     claimed: set[str] = set()
     for kind in KINDS:
@@ -98,13 +102,14 @@ def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
                                        f"'gyro' and 'accel' topics, got {cand!r}")
                     if all(t in topics for t in cand.values()) and stream not in plan.imu:
                         for role, t in cand.items():
-                            _check_type(bag, t, topics[t], kind, stream + "." + role)
+                            _check_type(bag, t, topics[t], kind, stream + "." + role,
+                                        unreadable)
                         plan.imu_split[stream] = dict(cand)
                         claimed.update(cand.values())
                         break
                     continue
                 if cand in topics:
-                    _check_type(bag, cand, topics[cand], kind, stream)
+                    _check_type(bag, cand, topics[cand], kind, stream, unreadable)
                     getattr(plan, kind)[stream] = cand
                     claimed.add(cand)
                     break
@@ -114,7 +119,7 @@ def plan_streams(topics: dict[str, str], mapping: dict, bag: str = "") -> Plan:
             for t in plan.imu_split.pop(stream).values():
                 claimed.discard(t)
     for topic, msgtype in sorted(topics.items()):
-        if topic not in claimed and msgtype in EVENT_TYPES:
+        if topic not in claimed and msgtype in EVENT_TYPES and topic not in unreadable:
             name = topic_stream_name(topic)
             while name in plan.events:
                 name += "_"
@@ -160,7 +165,11 @@ def resolve_ambiguous(plan: Plan, seen: dict[str, str | None]) -> list[str]:
     return renamed
 
 
-def _check_type(bag: str, topic: str, msgtype: str, kind: str, stream: str) -> None:
+def _check_type(bag: str, topic: str, msgtype: str, kind: str, stream: str,
+                unreadable: dict[str, str]) -> None:
+    if topic in unreadable:
+        raise BagUnsupported(f"{bag}: topic {topic}: type {msgtype} cannot be read for "
+                             f"{kind} stream {stream!r}: {unreadable[topic]}")
     if msgtype not in ACCEPTED[kind]:
         raise BagUnsupported(f"{bag}: topic {topic}: type {msgtype} cannot feed {kind} stream "
                        f"{stream!r} (accepted: {', '.join(ACCEPTED[kind])})")

@@ -18,7 +18,7 @@ from mmid.formats.release_layout import (
     sample_files_glob,
     split_list,
 )
-from mmid.release.stats import TABLE_II
+from mmid.release.stats import TABLE_II, UNSTATED, breakdown_tables
 
 CROISSANT_CONTEXT = {
     "@language": "en", "@vocab": "https://schema.org/", "citeAs": "cr:citeAs",
@@ -128,6 +128,7 @@ def dataset_card(opts: dict, version: str, splits: dict[str, str], kinds: list[t
     t = stats["total"]
     yml = yaml.safe_dump(front, sort_keys=True, default_flow_style=False, allow_unicode=True)
     table = "\n".join(f"| {label} | {t[k]} |" for label, k in TABLE_II)
+    breakdown = breakdown_tables(stats)
     split_lines = "\n".join(f"- `{s}`: {stats['by_split'][s]['recordings']} recordings "
                             f"(`{split_list(s)}`)" for s in SPLITS)
     cams = ", ".join(f"`{c}`" for c in cameras)
@@ -144,6 +145,11 @@ def dataset_card(opts: dict, version: str, splits: dict[str, str], kinds: list[t
 |---|---:|
 {table}
 
+The same by lighting and by activity (`static`: nothing moves but the robot; `people`: people
+move through the scene), from the sequence sheet's `lighting` and `activity` columns; a
+synthetic recording without `activity` is static, a real one `{UNSTATED}`:
+
+{breakdown}
 Splits are by recording (a recording is never in two splits), stratified by environment and
 stable when recordings are added (a hash of the recording id against the configured
 fractions; the sequence sheet's `split` column pins a recording):
@@ -184,7 +190,7 @@ fractions; the sequence sheet's `split` column pins a recording):
 | `samples/{{cam}}.json` | member dtypes/shapes, the camera model (`K`, `D`, size), `T_cam_ref`, render parameters |
 | `sync.json` | clock mappings with their evidence (method, correlation peak figures, residuals, override) |
 | `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, the fit used (`estimate`: pose or rotation), before/after error figures, flags |
-| `ingest_report.json` | per topic message counts, spans, rates, and every drop or repair |
+| `ingest_report.json` | per topic message counts, spans, rates, the layout read (raw, compressed, compressedDepth), stream faults (gaps, repeated or backward stamps, stamps far from their record time, clock jumps), every drop or repair with its policy, the topics ignored and why, the bag's container, and camera_info checked against the rig |
 | `meta.json` | sheet row, environment, lighting, rig session, clocks, overrides, counts, raw bag size and sha256, export options |
 | `files.json` | size, sha256 and rows/shape of every other file of the recording |
 

@@ -15,13 +15,22 @@ properties:
   source:
     type: string
     pattern: "^(synth:(ros1|mcap|db3)|[^:]+)$"
-    description: Raw bag path, or synth:ros1 / synth:mcap / synth:db3.
+    description: >
+      Raw bag path, or synth:ros1 / synth:mcap / synth:db3. A recording split into several
+      files (rosbag record --split, rosbag2 splits) is its directory, or its files listed
+      separated by ';' (read as one recording, in time order).
   environment:
     enum: [corridor, classroom, office]
     description: Indoor environment; splits are stratified by it.
   lighting:
     enum: [bright, dim]
     description: Lighting condition.
+  activity:
+    enum: [static, people]
+    description: >
+      What moves in the scene besides the rig: static (nothing) or people. Real rows: metadata
+      (absent: not stated). Synthetic rows: absent means static; people is refused while the
+      synthetic world cannot draw them (mmid.errors.SynthUnsupported).
   seed:
     type: integer
     minimum: 0
@@ -42,6 +51,14 @@ properties:
   evk4_driver:
     enum: [prophesee, metavision_evt3]
     description: Synthetic rows only, the EVK4 driver whose messages are written.
+  recorder:
+    type: string
+    description: >
+      Synthetic rows only: how the recording was recorded, as key=value pairs separated by
+      ';' (mmid.synth.spec.RECORDER): the realsense2_camera layouts (color=rgb8|bgr8|yuyv|jpeg|png,
+      depth=16UC1|32FC1|png|rvl|png_ros1, aligned_depth, imu=unified|split), the container
+      (chunks, chunked, indexed, schemas, metadata, metadata_version, split_s) and injected
+      faults. Empty: recorded as the other rows.
   notes:
     type: string
     description: Free text.

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import struct
 
+import numba
 import numpy as np
 
 from mmid.formats.rosmsgs import typestore
@@ -39,14 +40,19 @@ def serialize(ros2: bool, msg: object, msgtype: str) -> bytes:
     return bytes(store.serialize_ros1(msg, msgtype))
 
 
-def image(ros2: bool, t_us: int, frame_id: str, seq: int, img: np.ndarray, encoding: str) -> bytes:
-    """sensor_msgs/Image; ``img`` (H, W[, C]) uint8 or uint16 (little-endian)."""
+def image(ros2: bool, t_us: int, frame_id: str, seq: int, img: np.ndarray, encoding: str,
+          cut: bool = False) -> bytes:
+    """sensor_msgs/Image; ``img`` (H, W[, C]) uint8 or uint16 (little-endian). ``cut``: the
+    data cut to half (a damaged frame)."""
     store = typestore(ros2)
     h, w = img.shape[:2]
     data = np.ascontiguousarray(img).view(np.uint8).reshape(-1)
+    step = data.size // h
+    if cut:
+        data = data[:data.size // 2].copy()
     msg = store.types["sensor_msgs/msg/Image"](
         header=_header(ros2, t_us, frame_id, seq), height=h, width=w, encoding=encoding,
-        is_bigendian=0, step=data.size // h, data=data)
+        is_bigendian=0, step=step, data=data)
     return serialize(ros2, msg, "sensor_msgs/msg/Image")
 
 
@@ -216,3 +222,148 @@ def event_packet(ros2: bool, t_us: int, frame_id: str, seq: int, height: int, wi
         header=_header(ros2, t_us, frame_id, seq), height=height, width=width, seq=seq,
         time_base=0, encoding="evt3", is_bigendian=False, events=payload)
     return serialize(ros2, msg, "event_camera_msgs/msg/EventPacket")
+
+
+# ----------------------------------------------------------------------------- image layouts
+# What realsense2_camera publishes besides rgb8 / 16UC1, directly or through image_transport.
+
+def yuyv_from_rgb(rgb: np.ndarray) -> np.ndarray:
+    """(H, W, 3) RGB -> (H, W, 2) YUYV 4:2:2 (Y0 U Y1 V), BT.601 limited range, the chroma of
+    each pixel pair averaged (what the camera's ISP sends as YUYV)."""
+    f = np.asarray(rgb, dtype=np.float64) / 255.0
+    r, g, b = f[..., 0], f[..., 1], f[..., 2]
+    y = 16.0 + 65.481 * r + 128.553 * g + 24.966 * b
+    u = 128.0 - 37.797 * r - 74.203 * g + 112.0 * b
+    v = 128.0 + 112.0 * r - 93.786 * g - 18.214 * b
+    h, w = y.shape
+    out = np.empty((h, w, 2), dtype=np.uint8)
+    out[..., 0] = np.clip(np.rint(y), 0, 255)
+    uu = (u[:, 0::2] + u[:, 1::2]) / 2
+    vv = (v[:, 0::2] + v[:, 1::2]) / 2
+    out[:, 0::2, 1] = np.clip(np.rint(uu), 0, 255)
+    out[:, 1::2, 1] = np.clip(np.rint(vv), 0, 255)
+    return out
+
+
+def depth_metres(counts: np.ndarray, scale_m: float) -> np.ndarray:
+    """uint16 depth counts as 32FC1 metres (0 stays 0: invalid)."""
+    return (np.asarray(counts, dtype=np.float64) * scale_m).astype(np.float32)
+
+
+def compressed_image(ros2: bool, t_us: int, frame_id: str, seq: int, rgb: np.ndarray,
+                     codec: str, quality: int = 95, cut: bool = False) -> bytes:
+    """sensor_msgs/CompressedImage as image_transport's ``compressed`` plugin publishes an
+    rgb8 image: coded BGR, format ``"rgb8; jpeg compressed bgr8"`` (or png). ``cut``: the
+    file cut to 60 % (a damaged frame)."""
+    import cv2
+
+    store = typestore(ros2)
+    bgr = np.ascontiguousarray(np.asarray(rgb)[:, :, ::-1])
+    params = [cv2.IMWRITE_JPEG_QUALITY, int(quality)] if codec == "jpeg" else \
+        [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    ok, buf = cv2.imencode(".jpg" if codec == "jpeg" else ".png", bgr, params)
+    if not ok:
+        raise ValueError(f"OpenCV could not encode a {codec} image")
+    data = np.asarray(buf, dtype=np.uint8).ravel()
+    if cut:
+        data = data[:data.size * 3 // 5].copy()
+    msg = store.types["sensor_msgs/msg/CompressedImage"](
+        header=_header(ros2, t_us, frame_id, seq), format=f"rgb8; {codec} compressed bgr8",
+        data=data)
+    return serialize(ros2, msg, "sensor_msgs/msg/CompressedImage")
+
+
+def compressed_depth(ros2: bool, t_us: int, frame_id: str, seq: int, counts: np.ndarray,
+                     codec: str, encoding: str = "16UC1", scale_m: float = 0.001,
+                     ros1_format: bool = False, depth_max: float = 10.0,
+                     depth_quantization: float = 100.0) -> bytes:
+    """sensor_msgs/CompressedImage as compressed_depth_image_transport publishes depth: the
+    12-byte ConfigHeader (format INV_DEPTH = 0, depthParam[2]) then a 16-bit PNG or RVL
+    (``uint32 cols, rows``, RVL words). 16UC1 pixels beyond ``depth_max`` become 0, as the
+    plugin does; 32FC1 depth goes as quantized inverse depth. ``ros1_format``: the format
+    string of the ROS 1 plugin before it named its codec (``"16UC1; compressedDepth"``)."""
+    import cv2
+
+    store = typestore(ros2)
+    counts = np.asarray(counts, dtype=np.uint16)
+    if encoding == "32FC1":
+        z = depth_metres(counts, scale_m)
+        a = np.float32(depth_quantization * (depth_quantization + 1.0))
+        b = np.float32(1.0 - a / np.float32(depth_max))
+        with np.errstate(divide="ignore"):
+            inv = np.where((z > 0) & (z < depth_max), a / z + b, 0.0)
+        pixels = inv.astype(np.uint16)  # the plugin's float to unsigned short: truncation
+        header = struct.pack("<iff", 0, float(a), float(b))
+    else:
+        pixels = counts.copy()
+        pixels[pixels > int(depth_max * 1000.0)] = 0
+        header = struct.pack("<iff", 0, 0.0, 0.0)
+    if codec == "png":
+        ok, buf = cv2.imencode(".png", pixels, [cv2.IMWRITE_PNG_COMPRESSION, 1])
+        if not ok:
+            raise ValueError("OpenCV could not encode a 16-bit png")
+        body = np.asarray(buf, dtype=np.uint8).tobytes()
+    else:
+        body = struct.pack("<II", pixels.shape[1], pixels.shape[0]) + rvl_encode(pixels)
+    fmt = f"{encoding}; compressedDepth" if ros1_format else f"{encoding}; compressedDepth {codec}"
+    msg = store.types["sensor_msgs/msg/CompressedImage"](
+        header=_header(ros2, t_us, frame_id, seq), format=fmt,
+        data=np.frombuffer(header + body, dtype=np.uint8).copy())
+    return serialize(ros2, msg, "sensor_msgs/msg/CompressedImage")
+
+
+def rvl_encode(pixels: np.ndarray) -> bytes:
+    """RvlCodec::CompressRVL of a uint16 image: runs of zeros and of non-zero pixels (zigzag
+    deltas), 3-bit groups in 4-bit codes, eight to a little-endian 32-bit word, the first
+    code in the word's top nibble."""
+    flat = np.ascontiguousarray(pixels, dtype=np.uint16).ravel()
+    out = np.zeros(2 * flat.size + 16, dtype=np.uint32)  # the worst case is 1.5 words a pixel
+    n = _rvl_encode_kernel(flat, out)
+    return out[:n].astype("<u4").tobytes()
+
+
+@numba.njit(cache=True)
+def _rvl_encode_kernel(px, out):  # pragma: no cover
+    state = np.zeros(3, dtype=np.int64)  # word, nibbles in it, words written
+
+    def put(value):
+        while True:
+            nib = value & 7
+            value >>= 3
+            if value:
+                nib |= 8
+            state[0] = ((state[0] << 4) | nib) & 0xFFFFFFFF
+            state[1] += 1
+            if state[1] == 8:
+                out[state[2]] = state[0]
+                state[2] += 1
+                state[1] = 0
+                state[0] = 0
+            if not value:
+                break
+
+    n = px.shape[0]
+    i = 0
+    prev = 0
+    while i < n:
+        zeros = 0
+        while i < n and px[i] == 0:
+            zeros += 1
+            i += 1
+        put(zeros)
+        nonzeros = 0
+        j = i
+        while j < n and px[j] != 0:
+            nonzeros += 1
+            j += 1
+        put(nonzeros)
+        for _ in range(nonzeros):
+            cur = np.int64(px[i])
+            delta = cur - prev
+            put(2 * delta if delta >= 0 else -2 * delta - 1)  # zigzag: (d << 1) ^ (d >> 31)
+            prev = cur
+            i += 1
+    if state[1]:
+        out[state[2]] = (state[0] << (4 * (8 - state[1]))) & 0xFFFFFFFF
+        state[2] += 1
+    return state[2]

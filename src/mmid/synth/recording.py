@@ -9,7 +9,6 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
-from mmid.errors import ConfigError
 from mmid.progress import Progress
 from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
@@ -17,7 +16,7 @@ from mmid.synth.clocks import Clock, draw_clocks
 from mmid.synth.imu import ImuSamples, simulate_imu
 from mmid.synth.scene import Scene, make_scene, render, shade_rgb
 from mmid.synth.spec import resolve_spec
-from mmid.synth.trajectory import Trajectory, make_trajectory
+from mmid.synth.trajectory import Trajectory, check_path, make_trajectory
 
 log = logging.getLogger(__name__)
 
@@ -68,6 +67,7 @@ class SynthRecording:
     imu: dict[str, ImuStream] = field(default_factory=dict)
     events: dict[str, EventStream] = field(default_factory=dict)
     truth_depth: dict[str, np.ndarray] = field(default_factory=dict)  # (N, H, W) float32 m
+    depth_scale_m: float = 0.001  # metres per depth count (rig.yaml's d435i_depth)
 
     @property
     def t0_us(self) -> int:
@@ -236,13 +236,11 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
         pert_rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
     poses, pert = true_extrinsics(pert_rng, rig, spec["perturbation"])
     cams = scaled_cameras(rig, spec["scale"])
-    try:
-        traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
-                               spec["trajectory"])
-    except ConfigError as exc:
-        raise ConfigError(f"synthetic recording {spec['id']}: {exc}") from exc
+    traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
+                           spec["trajectory"])
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),
                        float(spec["events"]["texture_contrast"]))
+    check_path(traj, scene, float(spec["duration_s"]), f"synthetic recording {spec['id']!r}")
     rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene)
     t0, t1 = float(rec.t0_us), float(rec.t1_us)
     rates = spec["rates"]
@@ -261,6 +259,7 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     truth = {c: np.empty((len(stamps), cams[c].height, cams[c].width), dtype=np.float32)
              for c in EVENT_CAMERAS}
     dx = rig.extras.get("d435i_depth", {})
+    rec.depth_scale_m = float(dx.get("depth_scale_m", 0.001))
     prog = Progress("synth d435i frames", total=len(stamps), logger=log)
     for k, tr in enumerate(t_ref):
         tau = _tau(tr, t0)

@@ -8,10 +8,15 @@ from __future__ import annotations
 
 import copy
 
-from mmid.errors import ConfigError
+from mmid.errors import ConfigError, SynthUnsupported
 
 ENVIRONMENTS = ("corridor", "classroom", "office")
 LIGHTINGS = ("bright", "dim")
+# What moves in the scene besides the rig (the sheet's ``activity`` column): nothing, or
+# people. The synthetic world draws static rooms only, so a synthetic row asking for people
+# is refused rather than made without them.
+ACTIVITIES = ("static", "people")
+SYNTH_ACTIVITIES = ("static",)
 BAG_FORMATS = ("ros1", "mcap", "db3")
 EVK4_DRIVERS = ("auto", "prophesee", "metavision_evt3")
 
@@ -49,7 +54,76 @@ DEFAULTS: dict = {
     "evk4_driver": "auto",
 }
 
-ROW_FIELDS = ("id", "seed", "environment", "lighting", "bag_format")
+ROW_FIELDS = ("id", "seed", "environment", "lighting", "activity", "bag_format")
+
+# How the recording was recorded: which layout realsense2_camera and image_transport wrote,
+# how the recorder stored it, and what went wrong (faults). A row gives only what differs
+# (the sheet's ``recorder`` column, ``key=value`` pairs separated by ``;``); a row without it
+# is recorded as before (and its resolved spec has no ``recorder``).
+RECORDER: dict = {
+    "color": "rgb8",  # rgb8, bgr8, yuyv (sensor_msgs/Image); jpeg, png (compressed)
+    "depth": "16UC1",  # 16UC1, 32FC1 (Image); png, rvl, png_ros1 (compressedDepth)
+    "aligned_depth": False,  # also /camera/aligned_depth_to_color/image_raw + camera_info
+    "imu": "unified",  # unified (/camera/imu) or split (/camera/gyro/sample + accel/sample)
+    "accel_every": 3,  # split: one accel sample per this many gyro samples
+    "jpeg_quality": 95,
+    # the container (mmid.synth.bags.Container)
+    "chunks": "default", "chunked": True, "indexed": True, "schemas": "ros2msg",
+    "metadata": "full", "metadata_version": 8, "split_s": 0.0,
+    # faults, each at a fixed place of the recording (0: none)
+    "drop_frames": 0,  # this many consecutive colour frames (and their camera_info) lost, mid-way
+    "duplicate_stamps": 0,  # colour frames stamped with the frame before's stamp
+    "corrupt_frames": 0,  # colour frames whose image data is cut short (a JPEG or PNG without its end)
+    "late_imu_us": 0,  # the recorder stalls the D435i IMU once, mid-way, by this much
+    "clock_jump_us": 0,  # the DAVIS IMU's clock steps forward by this much mid-way
+}
+COLOR_LAYOUTS = ("rgb8", "bgr8", "yuyv", "jpeg", "png")
+DEPTH_LAYOUTS = ("16UC1", "32FC1", "png", "rvl", "png_ros1")
+IMU_LAYOUTS = ("unified", "split")
+
+
+def _typed(key: str, text: str, like: object, where: str) -> object:
+    try:
+        if isinstance(like, bool):
+            if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
+                raise ValueError(text)
+            return text.lower() in ("true", "1", "yes")
+        if isinstance(like, int):
+            return int(text)
+        if isinstance(like, float):
+            return float(text)
+    except ValueError:
+        raise ConfigError(f"{where}: recorder {key}={text!r} is not a {type(like).__name__}") from None
+    return text
+
+
+def resolve_recorder(value: str | dict, where: str) -> dict:
+    """The recorder settings of a row (``"color=jpeg;depth=png"`` or a mapping) over
+    RECORDER; unknown keys and values name the key."""
+    if isinstance(value, str):
+        pairs = {}
+        for part in filter(None, (p.strip() for p in value.split(";"))):
+            key, eq, text = part.partition("=")
+            if not eq:
+                raise ConfigError(f"{where}: recorder {part!r} is not key=value")
+            key = key.strip()
+            if key not in RECORDER:
+                raise ConfigError(f"{where}: unknown recorder key {key!r} "
+                                  f"(known: {', '.join(RECORDER)})")
+            pairs[key] = _typed(key, text.strip(), RECORDER[key], where)
+        value = pairs
+    out = _merge(RECORDER, dict(value), "recorder.")
+    for key, allowed in (("color", COLOR_LAYOUTS), ("depth", DEPTH_LAYOUTS), ("imu", IMU_LAYOUTS)):
+        if out[key] not in allowed:
+            raise ConfigError(f"{where}: recorder {key} {out[key]!r} not in {list(allowed)}")
+    if out["accel_every"] < 1 or out["split_s"] < 0 or not 1 <= out["jpeg_quality"] <= 100:
+        raise ConfigError(f"{where}: recorder accel_every >= 1, split_s >= 0 and jpeg_quality "
+                          "1-100")
+    for key in ("drop_frames", "duplicate_stamps", "corrupt_frames", "late_imu_us",
+                "clock_jump_us"):
+        if out[key] < 0:
+            raise ConfigError(f"{where}: recorder {key} must be >= 0")
+    return out
 
 
 def _merge(base: dict, over: dict, where: str) -> dict:
@@ -67,7 +141,8 @@ def _merge(base: dict, over: dict, where: str) -> dict:
 
 
 # The sequence-sheet columns that shape a synthetic recording.
-ROW_COLUMNS = ("seed", "environment", "lighting", "source", "evk4_driver", "rig_session")
+ROW_COLUMNS = ("seed", "environment", "lighting", "activity", "source", "evk4_driver",
+               "rig_session", "recorder")
 
 
 def row_spec(section: dict, row: dict, rec: str) -> dict:
@@ -92,8 +167,11 @@ def resolve_spec(spec: dict) -> dict:
         spec.pop(k, None)
     if spec.get("evk4_driver") in (None, ""):
         spec.pop("evk4_driver", None)
+    recorder = spec.pop("recorder", None)
     out = _merge(DEFAULTS, spec, "")
     out["id"] = str(row.get("id", "synthetic"))
+    if recorder not in (None, "", {}):
+        out["recorder"] = resolve_recorder(recorder, f"synth spec {out['id']!r}")
     # Recordings of one rig session share one mounting, hence one true perturbation.
     out["rig_session"] = str(session) if session not in (None, "") else None
     try:
@@ -102,11 +180,17 @@ def resolve_spec(spec: dict) -> dict:
         raise ConfigError(f"synth spec {out['id']!r}: seed {row.get('seed')!r} is no integer") from exc
     for key, allowed, default in (("environment", ENVIRONMENTS, "corridor"),
                                   ("lighting", LIGHTINGS, "bright"),
+                                  ("activity", ACTIVITIES, "static"),
                                   ("bag_format", BAG_FORMATS, "ros1")):
         value = row.get(key) or default
         if value not in allowed:
             raise ConfigError(f"synth spec {out['id']!r}: {key} {value!r} not in {list(allowed)}")
         out[key] = value
+    if out["activity"] not in SYNTH_ACTIVITIES:
+        raise SynthUnsupported(
+            f"synth spec {out['id']!r}: activity {out['activity']!r}: the synthetic world cannot "
+            f"draw people yet (it renders static rooms: activity {list(SYNTH_ACTIVITIES)}); "
+            "give the row activity static, or record it")
     if out["evk4_driver"] not in EVK4_DRIVERS:
         raise ConfigError(f"synth spec {out['id']!r}: evk4_driver {out['evk4_driver']!r} "
                           f"not in {list(EVK4_DRIVERS)}")

@@ -18,10 +18,18 @@ Topics, types and stamps follow the drivers:
 The bag's record time of every message is the host clock when it arrived: the moment the
 sensor had it (an event packet: the end of its time slice) plus latency and jitter. Messages
 are written in record-time order, as a recorder writes them.
+
+A row's ``recorder`` settings (``mmid.synth.spec.RECORDER``) record the same recording in
+another layout: colour as bgr8, YUYV or through image_transport's ``compressed`` (JPEG, PNG),
+depth as 32FC1 metres or through ``compressedDepth`` (PNG, RVL; ROS 2 or ROS 1 format
+string), ``aligned_depth_to_color`` besides, split gyro and accel topics, and any container
+of ``mmid.synth.bags``. The messages every layout shares keep their record times, so a
+variant and its plain twin differ only in what the variant changes.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import heapq
 import logging
 import os
@@ -37,14 +45,16 @@ from rosbags.rosbag2 import Writer as Writer2
 from mmid.errors import ConfigError
 from mmid.formats.rosmsgs import typestore
 from mmid.progress import Progress
-from mmid.rig import CameraModel
+from mmid.rig import CameraModel, invert_transform
 from mmid.synth import messages as msgs
+from mmid.synth.bags import Container, write_container
 from mmid.synth.clocks import record_times_ns
 from mmid.synth.recording import EventStream, FrameStream, ImuStream, SynthRecording
 
 log = logging.getLogger(__name__)
 
 IMAGE = "sensor_msgs/msg/Image"
+COMPRESSED = "sensor_msgs/msg/CompressedImage"
 INFO = "sensor_msgs/msg/CameraInfo"
 IMU = "sensor_msgs/msg/Imu"
 
@@ -67,11 +77,53 @@ EVK4_TOPICS = {
 }
 
 
+# realsense2_camera's other layouts of the same streams
+VARIANT_TOPICS: dict[str, tuple[str, str, str]] = {
+    "d435i_color_compressed": ("/camera/color/image_raw/compressed", COMPRESSED,
+                               "camera_color_optical_frame"),
+    "d435i_depth_compressed": ("/camera/depth/image_rect_raw/compressedDepth", COMPRESSED,
+                               "camera_depth_optical_frame"),
+    "d435i_aligned_depth": ("/camera/aligned_depth_to_color/image_raw", IMAGE,
+                            "camera_color_optical_frame"),
+    "d435i_aligned_depth_info": ("/camera/aligned_depth_to_color/camera_info", INFO,
+                                 "camera_color_optical_frame"),
+    "d435i_gyro": ("/camera/gyro/sample", IMU, "camera_gyro_optical_frame"),
+    "d435i_accel": ("/camera/accel/sample", IMU, "camera_accel_optical_frame"),
+}
+
+
 def topics_for(spec: dict) -> dict[str, tuple[str, str, str]]:
     """The stream -> (topic, type, frame_id) table of a recording."""
     out = dict(TOPICS)
     out["evk4_events"] = EVK4_TOPICS[spec["evk4_driver"]]
+    r = spec.get("recorder")
+    if r is None:
+        return out
+    if r["color"] in ("jpeg", "png"):
+        out["d435i_color"] = VARIANT_TOPICS["d435i_color_compressed"]
+    if r["depth"] in ("png", "rvl", "png_ros1"):
+        out["d435i_depth"] = VARIANT_TOPICS["d435i_depth_compressed"]
+    if r["imu"] == "split":
+        del out["d435i_imu"]
+        out["d435i_gyro"] = VARIANT_TOPICS["d435i_gyro"]
+        out["d435i_accel"] = VARIANT_TOPICS["d435i_accel"]
+    if r["aligned_depth"]:
+        out["d435i_aligned_depth"] = VARIANT_TOPICS["d435i_aligned_depth"]
+        out["d435i_aligned_depth_info"] = VARIANT_TOPICS["d435i_aligned_depth_info"]
     return out
+
+
+def container_for(spec: dict) -> Container:
+    """How the row's recorder stored the bag (the defaults: rosbags' writers)."""
+    r = spec.get("recorder")
+    c = Container(format=spec["bag_format"])
+    if r is None:
+        return c
+    c = Container(format=spec["bag_format"], chunks=r["chunks"], chunked=r["chunked"],
+                  indexed=r["indexed"], schemas=r["schemas"], metadata=r["metadata"],
+                  metadata_version=r["metadata_version"], split_ns=int(round(r["split_s"] * 1e9)))
+    c.check(f"synth {spec['id']!r}")
+    return c
 
 
 def _packets(t: np.ndarray, slice_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -127,20 +179,44 @@ def build_messages(rec: SynthRecording) -> tuple[Iterator[tuple[int, str, bytes]
     def rec_ns(t_ready_ref: np.ndarray, latency: float) -> np.ndarray:
         return record_times_ns(rng, t_ready_ref, host, float(latency), jit)
 
+    r = spec.get("recorder") or {}
+    scale = rec.depth_scale_m
     # Frames and their camera_info (one per frame, as realsense-ros and rpg_dvs_ros publish).
-    for stream, enc, latency in (("d435i_color", "rgb8", lat["d435i_image"]),
-                                 ("d435i_depth", "16UC1", lat["d435i_image"]),
+    for stream, enc, latency in (("d435i_color", r.get("color", "rgb8"), lat["d435i_image"]),
+                                 ("d435i_depth", r.get("depth", "16UC1"), lat["d435i_image"]),
                                  ("davis", "mono8", lat["davis"])):
         fs = rec.frames[stream]
         frame_id = topics[stream][2]
         cam = rec.cameras[stream]
-        out.add(rec_ns(fs.t_ref, latency), stream, _images(ros2, fs, frame_id, enc))
-        out.add(rec_ns(fs.t_ref, latency), f"{stream}_info", _infos(ros2, fs, frame_id, cam))
+        t_img, t_info = rec_ns(fs.t_ref, latency), rec_ns(fs.t_ref, latency)
+        keep, cut = np.ones(len(fs.t), dtype=bool), frozenset()
+        if stream == "d435i_color" and r:
+            fs, keep, cut = _colour_faults(fs, r)
+        out.add(t_img[keep], stream, _kept(keep, _images(
+            ros2, fs, frame_id, enc, scale, int(r.get("jpeg_quality", 95)),
+            depth=stream == "d435i_depth", cut=cut)))
+        out.add(t_info[keep], f"{stream}_info", _kept(keep, _infos(ros2, fs, frame_id, cam)))
 
     for stream, latency in (("d435i_imu", lat["d435i_imu"]), ("davis_imu", lat["davis"])):
         im = rec.imu[stream]
-        frame_id = topics[stream][2]
-        out.add(rec_ns(im.samples.t_ref_us, latency), stream, _imus(ros2, im, frame_id))
+        frame_id = topics[stream if stream in topics else "d435i_gyro"][2]
+        t_rec = rec_ns(im.samples.t_ref_us, latency)
+        half = len(im.t) // 2
+        if stream == "d435i_imu" and r.get("late_imu_us"):  # the recorder stalls once
+            t_rec[half] += int(r["late_imu_us"]) * 1000
+            t_rec = np.maximum.accumulate(t_rec)  # a topic is a FIFO
+        if stream == "davis_imu" and r.get("clock_jump_us"):  # the sensor's clock steps
+            im = dataclasses.replace(im, t=im.t + np.where(
+                np.arange(len(im.t)) >= half, int(r["clock_jump_us"]), 0))
+        if stream == "d435i_imu" and r.get("imu") == "split":
+            # realsense2_camera with unite_imu_method off: gyro at the IMU rate, accel at a
+            # lower one, each message carrying its own sensor only
+            every = int(r["accel_every"])
+            out.add(t_rec, "d435i_gyro", _imus(ros2, im, frame_id, part="gyro"))
+            out.add(t_rec[::every], "d435i_accel",
+                    _imus(ros2, im, topics["d435i_accel"][2], part="accel", every=every))
+        else:
+            out.add(t_rec, stream, _imus(ros2, im, frame_id))
 
     # Event packets.
     for cam in ("davis", "evk4"):
@@ -157,13 +233,105 @@ def build_messages(rec: SynthRecording) -> tuple[Iterator[tuple[int, str, bytes]
         ready = rec.clocks[cam].to_ref(slice_end)
         out.add(rec_ns(ready, lat[cam]), stream,
                 _event_packets(ros2, e, kind, frame_id, starts, ends, cam))
+
+    if r.get("aligned_depth"):  # drawn after every other stream: those keep their times
+        fs = rec.frames["d435i_depth"]
+        color = rec.cameras["d435i_color"]
+        t_rec = rec_ns(fs.t_ref, lat["d435i_image"])
+        out.add(t_rec, "d435i_aligned_depth", _aligned(ros2, rec, topics["d435i_aligned_depth"][2]))
+        out.add(t_rec, "d435i_aligned_depth_info",
+                _infos(ros2, fs, topics["d435i_aligned_depth_info"][2], color))
     return out.ordered(), out.counts()
 
 
+def _colour_faults(fs: FrameStream, r: dict) -> tuple[FrameStream, np.ndarray, frozenset]:
+    """The recorder's colour faults: frames lost mid-way (``keep``), frames stamped with
+    the frame before's stamp, frames whose data is cut (``cut``: their indices)."""
+    n = len(fs.t)
+    keep = np.ones(n, dtype=bool)
+    lost = int(r["drop_frames"])
+    keep[n // 2:n // 2 + lost] = False
+    t = fs.t.copy()
+    for j in range(int(r["duplicate_stamps"])):
+        i = n // 2 + lost + 2 + 2 * j
+        if i < n:
+            t[i] = t[i - 1]
+    cut = frozenset(n // 4 + j for j in range(int(r["corrupt_frames"])))
+    return dataclasses.replace(fs, t=t), keep, cut
+
+
+def _kept(keep: np.ndarray, raws: Iterator[bytes]) -> Iterator[bytes]:
+    for k, raw in zip(keep, raws, strict=True):
+        if k:
+            yield raw
+
+
 # Lazy serializers (functions, so each binds its own arguments).
-def _images(ros2: bool, fs: FrameStream, frame_id: str, enc: str) -> Iterator[bytes]:
+def _images(ros2: bool, fs: FrameStream, frame_id: str, enc: str, scale_m: float = 0.001,
+            quality: int = 95, depth: bool = False, cut: frozenset = frozenset()
+            ) -> Iterator[bytes]:
     for k, (t, img) in enumerate(zip(fs.t, fs.images, strict=True)):
-        yield msgs.image(ros2, int(t), frame_id, k, img, enc)
+        t, bad = int(t), k in cut
+        if depth and enc in ("png", "rvl", "png_ros1"):
+            yield msgs.compressed_depth(ros2, t, frame_id, k, img, enc.removesuffix("_ros1"),
+                                        scale_m=scale_m, ros1_format=enc == "png_ros1")
+        elif enc in ("jpeg", "png"):
+            yield msgs.compressed_image(ros2, t, frame_id, k, img, enc, quality, cut=bad)
+        elif enc == "bgr8":
+            yield msgs.image(ros2, t, frame_id, k, img[:, :, ::-1], enc, cut=bad)
+        elif enc == "yuyv":  # realsense-ros 4 names YUYV yuv422_yuy2
+            yield msgs.image(ros2, t, frame_id, k, msgs.yuyv_from_rgb(img), "yuv422_yuy2",
+                             cut=bad)
+        elif enc == "32FC1":
+            yield msgs.image(ros2, t, frame_id, k, msgs.depth_metres(img, scale_m), enc)
+        else:
+            yield msgs.image(ros2, t, frame_id, k, img, enc, cut=bad)
+
+
+def aligned_depth(depth_mm: np.ndarray, depth_cam: CameraModel, color_cam: CameraModel,
+                  T_color_depth: np.ndarray) -> np.ndarray:  # noqa: N803 - the transform's name
+    """A depth frame as librealsense's align-to-colour makes it: each valid depth pixel's
+    corners (u -/+ 0.5, v -/+ 0.5) lifted to its depth, moved into the colour camera and
+    projected; the colour pixels between them take its depth, the nearest where several do
+    (uint16 counts in the colour camera's geometry, 0 where no depth pixel lands)."""
+    h, w = depth_mm.shape
+    z = depth_mm.astype(np.float64).ravel()
+    ok = np.flatnonzero(z > 0)
+    u = (ok % w).astype(np.float64)
+    v = (ok // w).astype(np.float64)
+    corners = []
+    for du in (-0.5, 0.5):
+        rays = depth_cam.undistort_points(np.stack([u + du, v + du], axis=1))
+        pts = np.column_stack([rays * z[ok, None], z[ok]])
+        pts = pts @ T_color_depth[:3, :3].T + T_color_depth[:3, 3]
+        corners.append(color_cam.project(pts))
+    (uv0, zc), (uv1, _) = corners
+    with np.errstate(invalid="ignore"):
+        u0 = np.rint(np.minimum(uv0[:, 0], uv1[:, 0])).astype(np.int64)
+        u1 = np.rint(np.maximum(uv0[:, 0], uv1[:, 0])).astype(np.int64)
+        v0 = np.rint(np.minimum(uv0[:, 1], uv1[:, 1])).astype(np.int64)
+        v1 = np.rint(np.maximum(uv0[:, 1], uv1[:, 1])).astype(np.int64)
+    good = (zc > 0) & np.isfinite(uv0).all(axis=1) & np.isfinite(uv1).all(axis=1)
+    val = np.clip(np.rint(zc), 1, 65534).astype(np.uint16)
+    out = np.full(color_cam.height * color_cam.width, 65535, dtype=np.uint16)
+    span = int(max(1, (u1 - u0)[good].max(initial=0) + 1, (v1 - v0)[good].max(initial=0) + 1))
+    for dv in range(span):
+        for du in range(span):
+            x, y = u0 + du, v0 + dv
+            hit = good & (x <= u1) & (y <= v1) & (x >= 0) & (x < color_cam.width) & (y >= 0) \
+                & (y < color_cam.height)
+            np.minimum.at(out, y[hit] * color_cam.width + x[hit], val[hit])
+    out[out == 65535] = 0
+    return out.reshape(color_cam.height, color_cam.width)
+
+
+def _aligned(ros2: bool, rec: SynthRecording, frame_id: str) -> Iterator[bytes]:
+    fs = rec.frames["d435i_depth"]
+    T = invert_transform(rec.T_rig_sensor["d435i_color"]) @ rec.T_rig_sensor["d435i_depth"]  # noqa: N806
+    for k, (t, img) in enumerate(zip(fs.t, fs.images, strict=True)):
+        yield msgs.image(ros2, int(t), frame_id, k,
+                         aligned_depth(img, rec.cameras["d435i_depth"],
+                                       rec.cameras["d435i_color"], T), "16UC1")
 
 
 def _infos(ros2: bool, fs: FrameStream, frame_id: str, cam: CameraModel) -> Iterator[bytes]:
@@ -171,9 +339,13 @@ def _infos(ros2: bool, fs: FrameStream, frame_id: str, cam: CameraModel) -> Iter
         yield msgs.camera_info(ros2, int(t), frame_id, k, cam)
 
 
-def _imus(ros2: bool, im: ImuStream, frame_id: str) -> Iterator[bytes]:
-    for k, (t, g, a) in enumerate(zip(im.t, im.samples.gyro, im.samples.accel, strict=True)):
-        yield msgs.imu(ros2, int(t), frame_id, k, g, a)
+def _imus(ros2: bool, im: ImuStream, frame_id: str, part: str = "both", every: int = 1
+          ) -> Iterator[bytes]:
+    zero = np.zeros(3)
+    rows = zip(im.t[::every], im.samples.gyro[::every], im.samples.accel[::every], strict=True)
+    for k, (t, g, a) in enumerate(rows):
+        yield msgs.imu(ros2, int(t), frame_id, k, zero if part == "accel" else g,
+                       zero if part == "gyro" else a)
 
 
 def _event_packets(ros2: bool, e: EventStream, kind: str, frame_id: str, starts: np.ndarray,
@@ -224,6 +396,7 @@ def write_bag(rec: SynthRecording, bag_dir: Path) -> tuple[Path, dict[str, int]]
     fmt = spec["bag_format"]
     items, counts = build_messages(rec)
     topics = topics_for(spec)
+    container = container_for(spec)
     bag_dir = Path(bag_dir)
     stage = bag_dir.parent / f".{bag_dir.name}.stage-{os.getpid()}"
     if stage.exists():
@@ -232,7 +405,19 @@ def write_bag(rec: SynthRecording, bag_dir: Path) -> tuple[Path, dict[str, int]]
     try:
         # rosbag2 names its storage file after the directory, so stage under the final name.
         inner = stage / bag_dir.name
-        if fmt == "ros1":
+        conns = {k: (v[0], v[1]) for k, v in topics.items()}
+        if not container.is_default:
+            if fmt == "ros1":
+                inner.mkdir()
+                target = inner / (spec["id"] if container.split_ns else f"{spec['id']}.bag")
+                write_container(target, items, conns, container, name=spec["id"])
+                if container.split_ns:  # the split files beside each other in the bag folder
+                    for f in sorted(target.iterdir()):
+                        os.replace(f, inner / f.name)
+                    target.rmdir()
+            else:
+                write_container(inner, items, conns, container)
+        elif fmt == "ros1":
             inner.mkdir()
             _write_ros1(inner / f"{spec['id']}.bag", items, topics)
         elif fmt == "mcap":
@@ -246,4 +431,5 @@ def write_bag(rec: SynthRecording, bag_dir: Path) -> tuple[Path, dict[str, int]]
         os.replace(inner, bag_dir)
     finally:
         shutil.rmtree(stage, ignore_errors=True)
-    return (bag_dir / f"{spec['id']}.bag" if fmt == "ros1" else bag_dir), counts
+    single_ros1 = fmt == "ros1" and not container.split_ns
+    return (bag_dir / f"{spec['id']}.bag" if single_ros1 else bag_dir), counts

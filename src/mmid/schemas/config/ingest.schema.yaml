@@ -11,7 +11,10 @@ properties:
     additionalProperties: false
     description: >
       Stream name -> candidate topics, per kind. Defaults are the drivers' topics
-      (realsense-ros, RealSense SDK bags, rpg_dvs_ros, prophesee_ros_driver, metavision_driver).
+      (realsense-ros 2 and 4, whose ROS 2 releases from 4.54 put them under /camera/camera/,
+      RealSense SDK bags, rpg_dvs_ros, prophesee_ros_driver, metavision_driver).
+      d435i_aligned_depth is realsense-ros' depth aligned to the colour camera (its geometry and
+      intrinsics: camera_info d435i_aligned_depth), ingested beside d435i_depth where a bag has it.
       What is given here is merged onto the defaults per stream (a listed stream replaces its
       candidates, [] switches it off). Event topics no stream claims become camera streams
       named after their topic.
@@ -21,26 +24,37 @@ properties:
         evk4: [/prophesee/camera/cd_events_buffer, /event_camera/events]
       frames:
         d435i_color: [/camera/color/image_raw, /camera/color/image_raw/compressed,
-                      /device_0/sensor_1/Color_0/image/data]
+                      /device_0/sensor_1/Color_0/image/data, /camera/camera/color/image_raw,
+                      /camera/camera/color/image_raw/compressed]
         d435i_depth: [/camera/depth/image_rect_raw, /camera/depth/image_rect_raw/compressedDepth,
-                      /device_0/sensor_0/Depth_0/image/data]
+                      /device_0/sensor_0/Depth_0/image/data, /camera/camera/depth/image_rect_raw,
+                      /camera/camera/depth/image_rect_raw/compressedDepth]
+        d435i_aligned_depth: [/camera/aligned_depth_to_color/image_raw,
+                              /camera/aligned_depth_to_color/image_raw/compressedDepth,
+                              /camera/camera/aligned_depth_to_color/image_raw,
+                              /camera/camera/aligned_depth_to_color/image_raw/compressedDepth]
         davis: [/dvs/image_raw]
       imu:
-        d435i_imu: [/camera/imu]
+        d435i_imu: [/camera/imu, /camera/camera/imu]
         davis_imu: [/dvs/imu]
       imu_split:
         d435i_imu:
           - {gyro: /camera/gyro/sample, accel: /camera/accel/sample}
           - {gyro: /device_0/sensor_2/Gyro_0/imu/data, accel: /device_0/sensor_2/Accel_0/imu/data}
+          - {gyro: /camera/camera/gyro/sample, accel: /camera/camera/accel/sample}
       camera_info:
-        d435i_color: [/camera/color/camera_info, /device_0/sensor_1/Color_0/info/camera_info]
-        d435i_depth: [/camera/depth/camera_info, /device_0/sensor_0/Depth_0/info/camera_info]
+        d435i_color: [/camera/color/camera_info, /device_0/sensor_1/Color_0/info/camera_info,
+                      /camera/camera/color/camera_info]
+        d435i_depth: [/camera/depth/camera_info, /device_0/sensor_0/Depth_0/info/camera_info,
+                      /camera/camera/depth/camera_info]
+        d435i_aligned_depth: [/camera/aligned_depth_to_color/camera_info,
+                              /camera/camera/aligned_depth_to_color/camera_info]
         davis: [/dvs/camera_info]
       depth_units:
         d435i_depth: ["/device_0/sensor_0/option/Depth Units/value"]
     properties:
       events: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Event camera streams (dvs/prophesee EventArray, EventPacket)."}
-      frames: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Image streams (sensor_msgs/Image or CompressedImage)."}
+      frames: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "Image streams (sensor_msgs/Image: rgb8, bgr8, rgba8, bgra8, mono8, 16UC1, mono16, 32FC1, yuv422_yuy2/yuyv, yuv422/uyvy; CompressedImage: image_transport compressed jpeg/png, compressedDepth png/rvl)."}
       imu: {type: object, default: {}, additionalProperties: {type: array, items: {type: string}}, description: "IMU streams from one sensor_msgs/Imu topic."}
       imu_split:
         type: object
@@ -88,7 +102,9 @@ properties:
     type: number
     exclusiveMinimum: 0
     default: 0.001
-    description: Metres per depth count when the bag does not say (D435i default 1 mm).
+    description: >
+      Metres per depth count when the bag does not say (D435i default 1 mm); 32FC1 depth (in
+      metres) is stored as counts of it (rounded; NaN, 0 and what does not fit 16 bits: 0).
   sensor_size:
     type: object
     default: {}
@@ -140,6 +156,77 @@ properties:
         enum: [drop, error]
         default: drop
         description: Gyro samples outside the accel time span when merging split IMU topics.
+      undecodable:
+        enum: [skip, error]
+        default: skip
+        description: >
+          A frame, IMU or camera_info message that does not decode (a corrupt JPEG, a bad
+          PNG or RVL, a message cut short): 'skip' leaves it out (never in the release) and
+          counts it with its position. Event messages always refuse (their decoder state runs
+          across messages).
+      duplicate_stamps:
+        enum: [drop, error]
+        default: drop
+        description: >
+          A frame or IMU sample whose header stamp repeats an earlier one of its stream (not a
+          byte-identical re-send, which 'duplicates' handles): the later one is dropped.
+      stream_gaps:
+        enum: [warn, error]
+        default: warn
+        description: Frame and IMU streams with gaps longer than stream_checks.gap_periods nominal periods.
+      record_outliers:
+        enum: [warn, error]
+        default: warn
+        description: Header stamps further than stream_checks.record_bound_us from their record time (against the stream's median lag).
+      clock_jumps:
+        enum: [warn, error]
+        default: error
+        description: >
+          A sensor's header stamps jump against the record time by more than
+          stream_checks.clock_jump_us and stay there (its clock was reset or stepped): such a
+          stream cannot be synchronized.
+      camera_info_mismatch:
+        enum: [warn, error]
+        default: warn
+        description: A camera_info that disagrees with calibration/rig.yaml beyond camera_info_tolerance (checked where the rig is given).
+      unindexed:
+        enum: [repair, error]
+        default: repair
+        description: >
+          A ROS 1 bag without an index (a recording that was not closed, never `rosbag
+          reindex`ed): 'repair' indexes it in memory by walking its chunks (the file is not
+          touched; the report notes it and what a cut-off last chunk lost), 'error' refuses it
+          with the reindex hint.
+  stream_checks:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: Bounds of the stream fault checks on header stamps and record times (counted per topic in report.json).
+    properties:
+      gap_periods:
+        type: number
+        exclusiveMinimum: 1
+        default: 2.5
+        description: A frame or IMU stream has a gap where two stamps are more than this many nominal periods (the median step) apart.
+      record_bound_us:
+        type: integer
+        minimum: 1
+        default: 1000000
+        description: A header stamp this far (µs) from its record time, against the stream's median lag, is a record outlier.
+      clock_jump_us:
+        type: integer
+        minimum: 1
+        default: 100000
+        description: A step of the record-minus-stamp lag larger than this (µs) that persists is a clock jump.
+  camera_info_tolerance:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: How far camera_info may be from rig.yaml's camera (scaled to the camera_info's resolution).
+    properties:
+      focal_rel: {type: number, minimum: 0, default: 0.03, description: "Focal length, relative."}
+      principal_rel: {type: number, minimum: 0, default: 0.02, description: "Principal point, as a fraction of the image width / height."}
+      distortion_abs: {type: number, minimum: 0, default: 0.05, description: "Each plumb_bob coefficient, absolute."}
   sort_window_us:
     type: integer
     minimum: 0
