@@ -188,13 +188,3 @@ def test_cli_refuses_a_bad_config_key(tmp_path, capsys):
     assert rc == 1
     assert "events.'contrast'" in capsys.readouterr().err
     assert not (tmp_path / "out").exists()
-
-
-def test_a_walk_past_the_far_wall_is_refused():
-    from mmid.synth.trajectory import make_trajectory
-
-    spec = resolve_spec({"duration_s": 20.0, "environment": "office"})
-    with pytest.raises(ConfigError, match="past 4.0 m"):
-        make_trajectory(np.random.default_rng(0), "office", 20.0, spec["trajectory"])
-    # the same walk fits the 25 m corridor
-    make_trajectory(np.random.default_rng(0), "corridor", 20.0, spec["trajectory"])

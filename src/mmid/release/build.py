@@ -103,7 +103,7 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
         for rel, entry in rfiles.items():
             files[f"{prefix}/{rel}"] = entry
         files[f"{prefix}/{layout.FILES}"] = describe_file(rec_dir / layout.FILES, layout.FILES)
-        per_rec[rec] = recording_stats(rfiles)
+        per_rec[rec] = recording_stats(rfiles, rec_dir)
         qa[rec] = recording_qa(rec_dir, meta, opts["qa"])
         raw[rec] = meta["raw"]
         cameras.update(meta["cameras"])

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmid.errors import ConfigError
-from mmid.synth.scene import FAR_WALL_Z
+from mmid.synth.scene import FLOOR_Y, Scene
 
 GRAVITY_W = np.array([0.0, 9.80665, 0.0])
 
@@ -159,31 +159,72 @@ _START = {"corridor": (0.0, 0.0, 0.5), "classroom": (0.4, 0.0, 0.8), "office": (
 
 def make_trajectory(rng: np.random.Generator, environment: str, duration_s: float,
                     traj_spec: dict) -> Trajectory:
-    """Draw a trajectory from ``rng`` (deterministic per seed)."""
+    """Draw a trajectory from ``rng`` (deterministic per seed); :func:`check_path` says
+    whether it fits the room."""
     peak_yaw = float(traj_spec["yaw_rate_peak"])
     peak_pitch = float(traj_spec["pitch_rate_peak"])
     yaw = _draw_angle(rng, duration_s, peak_yaw, 2, 0.7)
     pitch = _draw_angle(rng, duration_s, peak_pitch, 1, 0.25)
     roll = _draw_angle(rng, duration_s, 0.15 * peak_pitch, 1, 0.05)
-    traj = Trajectory(
+    return Trajectory(
         start=np.array(_START[environment], dtype=np.float64),
         speed=float(traj_spec["speed_mps"]) * rng.uniform(0.8, 1.2),
         yaw=yaw, pitch=pitch, roll=roll,
         sway_amp=rng.uniform(0.02, 0.06), sway_freq=rng.uniform(0.2, 0.5),
         bob_amp=rng.uniform(0.003, 0.01), bob_freq=rng.uniform(1.2, 2.0),
     )
-    # The walk goes straight ahead; past the far wall the cameras would render the room from
-    # outside (or from inside the wall), so such a spec is refused rather than rendered.
-    end_z = float(traj.position(np.array([duration_s]))[0, 2])
-    limit = FAR_WALL_Z[environment] - WALL_CLEARANCE_M
-    if end_z > limit:
-        raise ConfigError(
-            f"a {duration_s:g} s walk in the {environment} at {traj.speed:.2f} m/s (this seed's "
-            f"draw from trajectory.speed_mps={traj_spec['speed_mps']}) ends at z={end_z:.1f} m, "
-            f"past {limit:.1f} m ({WALL_CLEARANCE_M} m before the far wall); lower "
-            f"trajectory.speed_mps or duration_s")
-    return traj
 
 
-# How close to the far wall a walk may end (m).
+# How close to the far wall the rig may come (m): the walk looks at it, and nearer than this
+# the depth camera's view is mostly wall (or, past it, the room seen from outside).
 WALL_CLEARANCE_M = 1.0
+# The robot's body seen from above: a disc of this radius under the rig (a humanoid's
+# shoulders), from the floor to the head; no wall or piece of furniture may reach into it.
+BODY_RADIUS_M = 0.3
+# Footprint samples per second: at walking speed (<= 1 m/s) the 0.6 m wide body moves at most
+# 2 cm between samples, so no box can slip between two of them.
+PATH_RATE_HZ = 50.0
+
+
+def check_path(traj: Trajectory, scene: Scene, duration_s: float, where: str) -> None:
+    """Refuse a walk that leaves the room or passes through furniture (ConfigError naming
+    ``where``, the sequence-sheet row, and the first time it does), over the whole recording.
+
+    The footprint is the rig's (x, z) at every sample, widened by BODY_RADIUS_M: against the
+    side and back walls by that radius, against the far wall by WALL_CLEARANCE_M, and against
+    every box (furniture, doors, posters) whose height reaches the body, the disc must not
+    touch the box's floor rectangle.
+    """
+    tau = np.linspace(0.0, duration_s, int(np.ceil(duration_s * PATH_RATE_HZ)) + 1)
+    p = traj.position(tau)
+    x, y, z = p[:, 0], p[:, 1], p[:, 2]
+    r = BODY_RADIUS_M
+    x0, x1, _, _, z0, z1 = scene.room
+    outside = ((x < x0 + r) | (x > x1 - r) | (z < z0 + r) | (z > z1 - WALL_CLEARANCE_M))
+    # y is down: a box reaches the body when its bottom is below the head and its top above
+    # the floor. Per box, the first sample whose disc touches its floor rectangle.
+    hits = []
+    for b in np.flatnonzero((scene.boxes[:, 3] > y.min()) & (scene.boxes[:, 2] < FLOOR_Y)):
+        bx0, bx1, _, _, bz0, bz1 = scene.boxes[b]
+        dx = np.maximum(np.maximum(bx0 - x, x - bx1), 0.0)
+        dz = np.maximum(np.maximum(bz0 - z, z - bz1), 0.0)
+        hit = dx * dx + dz * dz < r * r
+        if hit.any():
+            hits.append((int(np.argmax(hit)), int(b)))
+    k_out = int(np.argmax(outside)) if outside.any() else tau.size
+    # Whichever the walk meets first is what the row is told.
+    if hits and min(hits)[0] < k_out:
+        k, b = min(hits)
+        bx0, bx1, _, _, bz0, bz1 = scene.boxes[b]
+        raise ConfigError(
+            f"{where}: the {duration_s:g} s walk in the {scene.environment} passes through "
+            f"furniture at t={tau[k]:.2f} s: the robot (body radius {r} m) at x={x[k]:.2f}, "
+            f"z={z[k]:.2f} m overlaps box {b} (x {bx0:.2f}..{bx1:.2f}, z {bz0:.2f}..{bz1:.2f} m)")
+    if k_out < tau.size:
+        k = k_out
+        raise ConfigError(
+            f"{where}: the {duration_s:g} s walk in the {scene.environment} leaves the room at "
+            f"t={tau[k]:.2f} s (rig at x={x[k]:.2f}, z={z[k]:.2f} m; the room spans x "
+            f"{x0:.2f}..{x1:.2f}, z {z0:.2f}..{z1:.2f} m, and the robot keeps {r} m from the "
+            f"walls and {WALL_CLEARANCE_M} m from the far wall); lower trajectory.speed_mps "
+            f"(now {traj.speed:.2f} m/s for this seed) or duration_s")
