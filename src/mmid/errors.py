@@ -4,7 +4,7 @@ Two axes, so a caller can catch either:
 - the **stage** that failed (``ConfigError``, ``BagError``, ``SyncError``, ``CalibrationError``,
   ``ReprojectError``, ``RenderError``, ``ReleaseError``), as before;
 - the **kind** of failure (``BadInput``, ``Unsupported``, ``QualityGateFailed``,
-  ``Incomplete``, ``ChecksumMismatch``, ``MissingDependency``).
+  ``Incomplete``, ``ChecksumMismatch``, ``MissingDependency``, ``DiskFull``).
 
 The concrete classes are both, e.g. ``BagCorrupt(BagError, BadInput)``. Code decides on
 the class, never on the message text; the message is for the person reading the log.
@@ -43,10 +43,20 @@ class MissingDependency(MmidError):
     """A command needs an optional extra that is not installed (names the extra)."""
 
 
+class DiskFull(MmidError):
+    """The file system ran out of space (or quota) while an output was written (names the
+    output and the file system); nothing of that output is left behind."""
+
+
 # --- stages -------------------------------------------------------------------------------
 
 class ConfigError(BadInput):
     """config.yaml or sequences.tsv is invalid (names the key or the row)."""
+
+
+class SynthUnsupported(ConfigError, Unsupported):
+    """A synthetic row asks for something the synthetic world cannot make yet (names the row
+    and what it asked for)."""
 
 
 class BagError(MmidError):
@@ -151,3 +161,9 @@ class ClusterUnfit(ConfigError):
     """The cluster cannot take the workflow's jobs as asked: its controller unreachable, a
     partition or account it lacks, a job larger than its partition's nodes, or a resources
     table that is malformed (names the job or rule, the setting and what the cluster has)."""
+
+
+class ClusterSetupError(MmidError):
+    """The single-node test cluster (mmid.cluster.testbed) could not be started, used or
+    stopped: not root, a package missing, a daemon that did not come up (names it and its
+    log)."""
