@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -82,6 +83,10 @@ def _row(rec: str, env: str = "corridor") -> str:
 def _setup(d: Path, recs: list[str], bad: tuple[str, ...] = (), extra_config: str = "") -> None:
     d.mkdir(parents=True, exist_ok=True)
     (d / "Snakefile").write_text(HARNESS)
+    # The project's workflow profile, which Snakemake loads from beside the Snakefile.
+    (d / "profiles" / "default").mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(ROOT / "profiles" / "default" / "config.yaml",
+                    d / "profiles" / "default" / "config.yaml")
     (d / "config.yaml").write_text(CONFIG + extra_config)
     (d / "raw").mkdir(exist_ok=True)
     envs = ("corridor", "office", "classroom")
@@ -98,6 +103,19 @@ def _setup(d: Path, recs: list[str], bad: tuple[str, ...] = (), extra_config: st
 def _smk(d: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:
     r = subprocess.run([SNAKEMAKE, "--cores", "1", "--quiet", "rules", *args], cwd=d,
                        capture_output=True, text=True, timeout=300)
+    if check and r.returncode != 0:
+        raise AssertionError(r.stdout[-3000:] + r.stderr[-3000:])
+    return r
+
+
+# The README's `snakemake --cores 2 data`, as a maintainer types it: no flags of a test's own.
+README_COMMAND = ["--cores", "2", "data"]
+
+
+def _build(d: Path, check: bool = True) -> subprocess.CompletedProcess:
+    """The README's command in ``d``."""
+    r = subprocess.run([SNAKEMAKE, *README_COMMAND], cwd=d, capture_output=True, text=True,
+                       timeout=300)
     if check and r.returncode != 0:
         raise AssertionError(r.stdout[-3000:] + r.stderr[-3000:])
     return r

@@ -7,6 +7,7 @@ the real Snakefile's dry run once every rule file exists."""
 
 from __future__ import annotations
 
+import json
 import os
 import signal
 import subprocess
@@ -16,14 +17,20 @@ from pathlib import Path
 import pytest
 from helpers.release_harness import (
     CONFIG,
+    README_COMMAND,
     ROOT,
     SNAKEMAKE,
     _assert_same_release,
+    _build,
     _jobs,
     _raw_hashes,
     _setup,
     _smk,
 )
+from helpers.small_fs import fill, small_fs
+
+from mmid.buildlock import stale_locks
+from mmid.formats.files import sha256_file
 
 
 @pytest.fixture(scope="module")
@@ -76,6 +83,28 @@ def test_touching_raw_rebuilds_nothing_adding_a_row_rebuilds_only_it(built):
     _setup(d, ["rec_a", "rec_b"])
 
 
+def _start(d: Path) -> subprocess.Popen:
+    """The README's command in ``d``, in a process group of its own (as a terminal runs it)."""
+    return subprocess.Popen([SNAKEMAKE, *README_COMMAND], cwd=d, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+
+
+def _when_exporting(d: Path, rec: str, proc: subprocess.Popen) -> bool:
+    """Wait until ``rec``'s export runs with part of its output written aside."""
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and proc.poll() is None:
+        if list((d / "work" / rec).glob(".export.tmp-*")):
+            time.sleep(0.05)
+            return True
+        time.sleep(0.02)
+    return False
+
+
+def _leftovers(d: Path) -> list[Path]:
+    return [p for p in (d / "work").rglob("*.tmp-*")] + \
+        [p for p in (d / "release").rglob("*.tmp-*")]
+
+
 def test_two_clean_builds_and_a_killed_build_give_the_same_sums(built, tmp_path):
     d, _ = built
     recs = ["rec_a", "rec_b"]
@@ -84,32 +113,73 @@ def test_two_clean_builds_and_a_killed_build_give_the_same_sums(built, tmp_path)
     _smk(b)
     _assert_same_release(d, b)
 
-    # Kill inside the heavy export of a big recording, then resume.
-    k = tmp_path / "k"
-    _setup(k, ["rec_big"])
+    # The uninterrupted build; the same command typed again while it runs is refused, and
+    # takes nothing of the running build with it.
     c = tmp_path / "c"
     _setup(c, ["rec_big"])
-    _smk(c)
-    proc = subprocess.Popen([SNAKEMAKE, "--cores", "1", "--quiet", "rules"], cwd=k,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
-    deadline = time.monotonic() + 240
-    killed = False
-    while time.monotonic() < deadline and proc.poll() is None:
-        if list((k / "work" / "rec_big").glob(".export.tmp-*")):
-            time.sleep(0.05)  # inside the rule, with part of its output written aside
-            os.killpg(proc.pid, signal.SIGKILL)
-            killed = True
-            break
-        time.sleep(0.02)
+    running = _start(c)
+    assert _when_exporting(c, "rec_big", running), "the export job was never caught running"
+    os.killpg(running.pid, signal.SIGSTOP)  # held mid-export while the second command runs
+    try:
+        second = _build(c, check=False)
+    finally:
+        os.killpg(running.pid, signal.SIGCONT)
+    assert second.returncode != 0
+    assert "cannot be locked" in second.stdout + second.stderr
+    assert running.wait(timeout=300) == 0
+    assert (c / "release" / "0.0.1" / "SHA256SUMS").is_file()
+
+    # A power loss inside the heavy export of a big recording: every process of the build
+    # killed with SIGKILL, then the README's command again, exactly as typed.
+    k = tmp_path / "k"
+    _setup(k, ["rec_big"])
+    proc = _start(k)
+    killed = _when_exporting(k, "rec_big", proc)
+    if killed:
+        os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     assert killed, "the export job was never caught running"
     assert not (k / "work" / "rec_big" / "export").exists()
     assert not (k / "release" / "0.0.1" / "SHA256SUMS").exists()
-    _smk(k, "--unlock")
-    _smk(k, "--rerun-incomplete")
-    assert not list((k / "work" / "rec_big").glob(".export.tmp-*"))
+    # What refused the same command twice before: Snakemake's mark of the killed job's
+    # output as incomplete, and its lock files.
+    assert list((k / ".snakemake" / "incomplete").iterdir())
+    assert stale_locks(k)
+    r = _build(k)
+    assert "lock files a killed build left" in r.stderr
+    assert _leftovers(k) == []
+    assert stale_locks(k) == []
     _assert_same_release(k, c)
+
+
+def test_a_disk_that_fills_mid_build_names_the_output_and_a_rerun_completes(built, tmp_path):
+    d_clean, _ = built
+    with small_fs(tmp_path / "fs", 16) as fs:
+        d = fs / "wf"
+        _setup(d, ["rec_a", "rec_b"])
+        # Everything before the exports first, then the disk fills up while they write.
+        figures = [f"work/report/{r}/event_rate.png" for r in ("rec_a", "rec_b")]
+        subprocess.run([SNAKEMAKE, "--cores", "2", *figures], cwd=d, check=True,
+                       capture_output=True, timeout=300)
+        # Less than the two exports write, more than Snakemake's own files need meanwhile
+        # (measured: with 100-200 kB left both exports stop at a full disk).
+        filler = fill(fs, 150_000)
+        r = _build(d, check=False)
+        out = r.stdout + r.stderr
+        assert r.returncode != 0
+        named = [ln for ln in out.splitlines() if "mmid.errors.DiskFull: " in ln]
+        assert named, out[-3000:]
+        assert all("work/rec_" in ln and f"no space left on {fs}" in ln for ln in named), named
+        # nothing half-written: no temporaries, and an export there is one that completed
+        assert _leftovers(d) == []
+        for export in (d / "work").glob("rec_*/export"):
+            listed = json.loads((export / "files.json").read_text())
+            assert all(sha256_file(export / f) == e["sha256"] for f, e in listed.items())
+        assert not (d / "release" / "0.0.1" / "SHA256SUMS").exists()
+        # Space freed, the same command again: the release a clean build makes.
+        filler.unlink()
+        _build(d)
+        _assert_same_release(d, d_clean)
 
 
 def test_keep_going_with_a_bad_recording(tmp_path):

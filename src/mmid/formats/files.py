@@ -7,6 +7,7 @@ gives the same JSON bytes (``dumps_json``): the two properties a byte-stable rel
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import os
@@ -16,6 +17,12 @@ from pathlib import Path
 
 import numpy as np
 
+from mmid.errors import DiskFull
+
+# A full disk, or a full quota: the same for a build, and for the person who must free space.
+_NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
+_NEARLY_FULL = 1 << 20  # bytes
+
 
 @contextlib.contextmanager
 def atomic_path(target: str | Path) -> Iterator[Path]:
@@ -23,20 +30,72 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
 
     Works for files and directories: write into the yielded path, and on a clean exit it
     replaces ``target`` in one rename. On an exception the temporary is removed, so a failed
-    step never leaves a half-written output behind.
+    step never leaves a half-written output behind; a full file system raises
+    :class:`mmid.errors.DiskFull` naming ``target``. Temporaries of ``target`` that a killed
+    earlier run left (``.{name}.tmp-{pid}``) are removed first: only one job writes an output
+    at a time, so any that exist are dead.
     """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
-    _remove(tmp)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        _remove_temporaries(target)
+        tmp = target.with_name(f".{target.name}.tmp-{os.getpid()}")
+    except OSError as e:
+        if e.errno in _NO_SPACE:
+            raise _disk_full(target, e, target) from e
+        raise
     try:
         yield tmp
         if target.exists() and target.is_dir() and not target.is_symlink():
             shutil.rmtree(target)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as e:
+        full = isinstance(e, OSError) and _out_of_space(e, target)
+        writing = _being_written(target, tmp, e) if full else target
         _remove(tmp)
+        if full:
+            raise _disk_full(target, e, writing) from e
         raise
+
+
+def _out_of_space(e: OSError, target: Path) -> bool:
+    # Some writers lose the errno: numpy's tofile says only "N requested and M written". A
+    # write that failed while the file system has next to nothing left ran out of space.
+    if e.errno is not None:
+        return e.errno in _NO_SPACE
+    return shutil.disk_usage(target.parent).free < _NEARLY_FULL
+
+
+def _remove_temporaries(target: Path) -> None:
+    prefix = f".{target.name}.tmp-"
+    with os.scandir(target.parent) as entries:
+        stale = [Path(e.path) for e in entries if e.name.startswith(prefix)]
+    for p in stale:
+        _remove(p)
+
+
+def _being_written(target: Path, tmp: Path, e: OSError) -> Path:
+    """The file the failed write was into, under its final name: the error's own file, or a
+    directory output's newest file (the writers fill one file at a time)."""
+    if e.filename:
+        f = Path(e.filename)
+        return target / f.relative_to(tmp) if f.is_relative_to(tmp) else f
+    if not tmp.is_dir():
+        return target
+    files = [(p.stat().st_mtime_ns, p) for p in tmp.rglob("*") if p.is_file()]
+    return target / max(files)[1].relative_to(tmp) if files else target
+
+
+def _disk_full(target: Path, e: OSError, writing: Path) -> DiskFull:
+    fs = target.resolve().parent
+    while not os.path.ismount(fs):
+        fs = fs.parent
+    free_mb = shutil.disk_usage(fs).free / 1e6
+    what = "it" if writing == target else str(writing)
+    return DiskFull(f"{target}: no space left on {fs} while writing {what} "
+                    f"[{errno.errorcode.get(e.errno, 'no errno')}]; the partial output was "
+                    f"removed ({free_mb:.1f} MB free now). Free some space and run the same "
+                    f"command again.")
 
 
 def _remove(p: Path) -> None:
