@@ -9,7 +9,6 @@ from mmid.errors import ExportInputError, ReleaseIncomplete
 from mmid.export.clocks import clock_of, load_clocks
 from mmid.export.digests import files_under, raw_digest
 from mmid.export.meta import recording_meta
-from mmid.export.publish import remove_stale_temporaries
 from mmid.export.samples import export_samples
 from mmid.export.tables import export_events, export_frames, export_imu, export_triggers
 from mmid.formats import calibration_result
@@ -60,7 +59,6 @@ def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
     sync_doc = read_json(sync_json)
     calib_doc = read_json(calib_json)
     raw = raw_digest(bag, opts.get("digest_cache"))
-    remove_stale_temporaries(out_dir)
     with atomic_path(out_dir) as tmp:
         tmp.mkdir(parents=True)
         counts: dict = {"events": {}, "imu": {}, "frames": {}, "samples": {}, "triggers": {}}

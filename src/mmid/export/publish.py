@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import logging
 import os
 import shutil
 from pathlib import Path
@@ -11,8 +10,6 @@ from mmid.errors import ReleaseIncomplete
 from mmid.formats import release_layout as layout
 from mmid.formats.files import atomic_path, read_json, write_json
 
-log = logging.getLogger(__name__)
-
 
 def link_or_copy(src: Path, dst: Path) -> None:
     """Hard-link ``src`` to ``dst``, or copy it where a link cannot cross file systems."""
@@ -20,13 +17,6 @@ def link_or_copy(src: Path, dst: Path) -> None:
         os.link(src, dst)
     except OSError:
         shutil.copyfile(src, dst)
-
-
-def remove_stale_temporaries(target: Path) -> None:
-    """Drop atomic_path temporaries a killed earlier run left next to ``target``."""
-    for stale in target.parent.glob(f".{target.name}.tmp-*"):
-        log.warning("removing %s, left by an interrupted run", stale)
-        shutil.rmtree(stale, ignore_errors=True)
 
 
 def publish_recording(export_dir: Path, dst: Path) -> int:
@@ -42,7 +32,6 @@ def publish_recording(export_dir: Path, dst: Path) -> int:
     # Only what files.json lists (and itself): Snakemake's .snakemake_timestamp in the
     # directory output is bookkeeping, not data.
     files = [export_dir / rel for rel in sorted(listed)] + [export_dir / layout.FILES]
-    remove_stale_temporaries(dst)
     with atomic_path(dst) as tmp:
         for f in files:
             target = tmp / f.relative_to(export_dir)

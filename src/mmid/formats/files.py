@@ -10,6 +10,7 @@ import contextlib
 import errno
 import hashlib
 import json
+import logging
 import os
 import shutil
 from collections.abc import Iterator
@@ -18,6 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from mmid.errors import DiskFull
+
+log = logging.getLogger(__name__)
 
 # A full disk, or a full quota: the same for a build, and for the person who must free space.
 _NO_SPACE = (errno.ENOSPC, errno.EDQUOT)
@@ -71,6 +74,7 @@ def _remove_temporaries(target: Path) -> None:
     with os.scandir(target.parent) as entries:
         stale = [Path(e.path) for e in entries if e.name.startswith(prefix)]
     for p in stale:
+        log.warning("removing %s, left by an interrupted run", p)
         _remove(p)
 
 
