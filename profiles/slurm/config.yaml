@@ -1,32 +1,36 @@
-# Run the mmid workflow on a SLURM cluster through Snakemake 9's executor plugin:
-#   pip install snakemake-executor-plugin-slurm
-#   snakemake --profile profiles/slurm release
-# Each rule already declares `threads` and `resources: mem_mb`; the plugin turns them into
-# sbatch --cpus-per-task / --mem. Adapt the partition/account below to your cluster
-# (or override on the command line: --default-resources slurm_account=myproj).
+# The mmid workflow on a SLURM cluster, through Snakemake's executor plugin (pinned in
+# requirements.lock):   snakemake --profile profiles/slurm release
+# Each rule declares its threads, mem_mb and runtime from workflow/resources.yaml (measured, see
+# docs/cluster.md); the plugin turns them into sbatch --cpus-per-task / --mem / --time. Before
+# the first job is submitted the workflow checks every job's partition, account and size
+# against the cluster (mmid.cluster) and stops with a message naming what does not fit.
+# A site sets its own partition and account below (or on the command line:
+#   --default-resources slurm_partition=short slurm_account=myproj).
 executor: slurm
 jobs: 64                 # jobs queued at once
 latency-wait: 60         # shared file systems lag: wait for outputs to appear
-retries: 1               # resubmit a job once (node failures)
+retries: 1               # resubmit a failed job once: a node failure, or a job killed for
+                         # memory, which the retry runs with twice its mem_mb
 rerun-incomplete: true   # a killed job's outputs are redone, never trusted
 keep-going: true         # one bad recording does not stop the others
+slurm-no-requeue: true   # Snakemake owns reruns: SLURM must not run a job again behind it
 printshellcmds: true
+# Job states are read with squeue, not sacct (the plugin's default where accounting is on):
+# plugin 2.8.0 takes sacct's "CANCELLED by <uid>", the state of a job someone scancelled, for
+# a job still running and waits for it forever. squeue says CANCELLED, and keeps a finished
+# job MinJobAge seconds (300 by default; the plugin checks at least every 180 s). The first
+# check comes 10 s after a submission; while nothing ends the plugin backs off to 180 s.
+slurm-status-command: squeue
+seconds-between-status-checks: 10
+slurm-init-seconds-before-status-checks: 10
 default-resources:
   slurm_partition: "cpu"
   slurm_account: "mmid"
-  runtime: 60            # minutes
-  mem_mb: 2048
-  cpus_per_task: 1
 set-resources:
-  export:
-    runtime: 120
-  release_data:
-    runtime: 60
-    mem_mb: 2048
-  baseline:              # CycleGAN training: one GPU node
+  # The CycleGAN baseline on a GPU node. A site names its GPU partition and GRES here; on a
+  # cluster without GPUs (the test cluster), run it on the CPU partition instead:
+  #   --set-resources baseline:slurm_partition=cpu
+  # (given on the command line, --set-resources replaces this whole section).
+  baseline:
     slurm_partition: "gpu"
     gres: "gpu:1"
-    runtime: 480
-    mem_mb: 16384
-set-threads:
-  export: 1

@@ -1,0 +1,155 @@
+"""Each rule's request on a cluster, measured: ``workflow/resources.yaml``.
+
+- ``load_resources(path)`` reads the table: per rule its ``threads`` (where not a config
+  setting), ``mem_mb`` and ``runtime`` (minutes). ``retry_mem_mb(mem_mb, attempt)`` is what a
+  retried job gets: a job SLURM killed for memory runs once more with twice as much.
+- ``measure(bench_dir)`` reads a local build's ``benchmarks/out/<rule>/*.tsv`` (Snakemake's
+  benchmark files) and ``derive(measured)`` turns each rule's largest figures into its request
+  with the margins below; ``render_table`` writes the file, margins stated in its header.
+
+The margins:
+
+- ``mem_mb``  = MEM_FACTOR x the largest max_rss + JOB_OVERHEAD_MB, rounded up to 64 MB. The
+  overhead is what a SLURM job holds besides the stage: the executor plugin runs Snakemake twice
+  in it (the batch step's process, and the ``srun`` step's that starts the stage), each about
+  150 MB resident with this workflow parsed (sacct's MaxRSS of the two steps on the test
+  cluster, docs/cluster.md), and the job's cgroup counts both.
+- ``runtime`` = RUNTIME_FACTOR x the longest wall time, whole minutes, at least
+  RUNTIME_FLOOR_MIN (a 2-core shared machine's wall times move by 40% run to run, and a job over
+  its --time is killed, not retried with more).
+- ``threads`` = the CPU time per wall second of the busiest job, rounded to a whole CPU (at
+  least 1); left out for the rules in CONFIG_THREADS, whose threads are a config setting that
+  decides their output bytes (the baseline's torch threads).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import yaml
+
+from mmid.errors import ClusterUnfit
+
+RESOURCE_KEYS = ("threads", "mem_mb", "runtime")
+MEM_FACTOR = 1.5
+JOB_OVERHEAD_MB = 320
+RUNTIME_FACTOR = 3.0
+RUNTIME_FLOOR_MIN = 5
+# benchmark directories named otherwise than their rule
+RULE_OF_DIR = {"release": "release_data"}
+CONFIG_THREADS = frozenset({"baseline"})
+
+
+@dataclass(frozen=True)
+class RuleResources:
+    """One rule's request: CPUs, memory (MB) and wall time (minutes) of a first attempt.
+
+    ``threads`` is None for a rule whose threads are a config setting (the baseline's).
+    """
+
+    mem_mb: int
+    runtime: int
+    threads: int | None = None
+
+
+def load_resources(path: str | Path) -> dict[str, RuleResources]:
+    """The ``rules`` table of a resources file, every value a positive integer."""
+    path = Path(path)
+    try:
+        doc = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as e:
+        raise ClusterUnfit(f"{path}: cannot read the resources table: {e}") from None
+    rules = doc.get("rules") if isinstance(doc, dict) else None
+    if not isinstance(rules, dict) or not rules:
+        raise ClusterUnfit(f"{path}: no 'rules' table")
+    table = {}
+    for rule, entry in rules.items():
+        if not isinstance(entry, dict):
+            raise ClusterUnfit(f"{path}: rules.{rule} is not a mapping")
+        values = {}
+        for key in RESOURCE_KEYS:
+            v = entry.get(key)
+            if key == "threads" and v is None:
+                continue
+            if isinstance(v, bool) or not isinstance(v, int) or v < 1:
+                raise ClusterUnfit(f"{path}: rules.{rule}.{key} must be a positive integer, "
+                                   f"got {v!r}")
+            values[key] = v
+        table[rule] = RuleResources(**values)
+    return table
+
+
+def retry_mem_mb(mem_mb: int, attempt: int) -> int:
+    """Memory of attempt ``attempt`` (1, 2, ...): the first asks the table's, a retry twice it."""
+    return mem_mb if attempt <= 1 else 2 * mem_mb
+
+
+# --- from a local build's benchmarks ----------------------------------------------------------
+
+def read_benchmark(path: Path) -> dict[str, float]:
+    """Wall seconds ``s``, ``max_rss`` (MB) and ``cpu_time`` (s) of a Snakemake benchmark file."""
+    with path.open() as f:
+        rows = list(csv.DictReader(f, delimiter="\t"))
+    if not rows:
+        raise ClusterUnfit(f"{path}: no benchmark row")
+    row = rows[-1]
+    try:
+        return {k: float(row[k]) for k in ("s", "max_rss", "cpu_time")}
+    except (KeyError, TypeError, ValueError) as e:
+        raise ClusterUnfit(f"{path}: not a Snakemake benchmark file ({e})") from None
+
+
+def measure(bench_dir: Path) -> dict[str, dict[str, float]]:
+    """Per rule: jobs, the largest max_rss and wall time, the busiest CPU time per wall second,
+    and the CPU time of all its jobs."""
+    out: dict[str, dict[str, float]] = {}
+    for d in sorted(p for p in Path(bench_dir).iterdir() if p.is_dir()):
+        rows = [read_benchmark(p) for p in sorted(d.rglob("*.tsv"))]
+        if not rows:
+            continue
+        out[RULE_OF_DIR.get(d.name, d.name)] = {
+            "jobs": len(rows),
+            "max_rss_mb": max(r["max_rss"] for r in rows),
+            "max_wall_s": max(r["s"] for r in rows),
+            "max_cpu_s": max(r["cpu_time"] for r in rows),
+            "max_cpu_per_wall": max(r["cpu_time"] / max(r["s"], 1e-3) for r in rows),
+            "sum_cpu_s": sum(r["cpu_time"] for r in rows),
+        }
+    return out
+
+
+def derive(m: dict[str, float], rule: str) -> dict[str, int]:
+    """One rule's request from its measured figures, with the margins of this module."""
+    mem = MEM_FACTOR * m["max_rss_mb"] + JOB_OVERHEAD_MB
+    res = {"mem_mb": int(math.ceil(mem / 64) * 64),
+           "runtime": max(RUNTIME_FLOOR_MIN, math.ceil(RUNTIME_FACTOR * m["max_wall_s"] / 60))}
+    if rule not in CONFIG_THREADS:
+        res = {"threads": max(1, round(m["max_cpu_per_wall"])), **res}
+    return res
+
+
+def render_table(measured: dict[str, dict[str, float]], source: str) -> str:
+    """The text of workflow/resources.yaml; ``source`` says which build was measured."""
+    lines = [
+        "# Each rule's request on a cluster: threads, mem_mb (MB) and runtime (minutes).",
+        "# Generated by tools/resources_from_benchmarks.py (mmid.cluster.resources) from",
+        f"# {source}; regenerate, do not edit.",
+        f"# mem_mb  = {MEM_FACTOR:g} x the largest max_rss + {JOB_OVERHEAD_MB} MB (the job's "
+        "two Snakemake processes), up to 64 MB",
+        f"# runtime = {RUNTIME_FACTOR:g} x the longest wall time, whole minutes, at least "
+        f"{RUNTIME_FLOOR_MIN}",
+        "# threads = CPU time per wall second of the busiest job, rounded (baseline: from "
+        "config.yaml)",
+        "# A job killed for memory is retried once with twice its mem_mb (mmid.cluster).",
+        "rules:",
+    ]
+    for rule, m in measured.items():
+        lines.append(f"  {rule}:")
+        lines += [f"    {k}: {v}" for k, v in derive(m, rule).items()]
+        lines.append("    measured: {" + ", ".join(
+            f"{k}: {int(v) if k == 'jobs' else round(v, 2)}" for k, v in m.items()
+            if k != "sum_cpu_s") + "}")
+    return "\n".join(lines) + "\n"

@@ -1,0 +1,56 @@
+"""What the scheduler recorded, read back; and the projection's two bounds."""
+
+from __future__ import annotations
+
+import pytest
+
+from mmid.cluster.accounting import _cpu_s, _mb, chain_gaps, summary
+from mmid.cluster.projection import CHAIN, StageCost, project
+
+
+@pytest.mark.parametrize(("text", "mb"), [("2048K", 2.0), ("1.5G", 1536.0), ("100M", 100.0),
+                                          ("", 0.0)])
+def test_sacct_sizes(text, mb):
+    assert _mb(text) == mb
+
+
+@pytest.mark.parametrize(("text", "s"), [("00:01.500", 1.5), ("01:02:03", 3723.0),
+                                         ("1-00:00:01", 86401.0)])
+def test_sacct_cpu_times(text, s):
+    assert _cpu_s(text) == s
+
+
+def rec_job(rule: str, rec: str, start: float, end: float, state: str = "COMPLETED") -> dict:
+    return {"id": int(start), "rule": rule, "comment": f"rule_{rule}_wildcards_{rec}",
+            "state": state, "submit": start - 1, "start": start, "end": end,
+            "queued_s": 1.0, "elapsed_s": int(end - start), "cpu_s": end - start,
+            "req_mem_mb": 100.0, "max_rss_mb": 50.0}
+
+
+def test_the_gap_between_dependent_jobs_of_a_recording():
+    jobs = [rec_job("synth", "a", 0, 10), rec_job("ingest", "a", 13, 20),
+            rec_job("ingest", "b", 5, 9), rec_job("sync", "a", 20, 30, state="FAILED")]
+    assert chain_gaps(jobs, CHAIN) == [3.0]
+    s = summary(jobs)
+    assert s["jobs"] == 4 and s["states"] == {"COMPLETED": 3, "FAILED": 1}
+    assert s["by_rule"]["ingest"]["jobs"] == 2
+
+
+COSTS = {rule: StageCost(cpu_s=10.0, overhead_s=2.0) for rule in CHAIN}
+COSTS["render"] = StageCost(cpu_s=100.0, overhead_s=2.0)
+COSTS["release_data"] = StageCost(cpu_s=0.5, overhead_s=2.0)  # a recording's share
+
+
+def test_few_cpus_are_bound_by_the_cpus_and_the_largest_stage():
+    p = project(COSTS, recordings=500, nodes=1, cores=32, latency_s=5)
+    work = 500 * (7 * 12 + 102) / 32
+    assert p.work_s == pytest.approx(work) and p.wall_s > work
+    assert p.bound.startswith("CPUs (largest: render")
+
+
+def test_many_cpus_are_bound_by_one_recordings_chain():
+    p = project(COSTS, recordings=50, nodes=64, cores=32, latency_s=5)
+    assert p.chain_s == pytest.approx(7 * 17 + 107)
+    assert p.release_wide_s == pytest.approx(0.5 * 50 + 2 + 5)
+    assert p.bound == "one recording's chain of jobs"
+    assert p.wall_s == pytest.approx(p.chain_s + p.release_wide_s)

@@ -1,0 +1,92 @@
+"""Each rule's cluster request: the measured table, its margins, and a retry's memory."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from mmid.cluster import load_resources, retry_mem_mb
+from mmid.cluster.resources import (
+    JOB_OVERHEAD_MB,
+    MEM_FACTOR,
+    RUNTIME_FACTOR,
+    derive,
+    measure,
+    render_table,
+)
+from mmid.errors import ClusterUnfit
+
+ROOT = Path(__file__).resolve().parents[2]
+HEADER = "s\th:m:s\tmax_rss\tmax_vms\tmax_uss\tmax_pss\tio_in\tio_out\tmean_load\tcpu_time\n"
+
+
+def bench(path: Path, s: float, rss: float, cpu: float) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(HEADER + f"{s}\t0:00:01\t{rss}\t0\t0\t0\t0\t0\t0\t{cpu}\n")
+
+
+def test_every_rule_with_resources_has_an_entry():
+    table = load_resources(ROOT / "workflow" / "resources.yaml")
+    rules_text = "".join(p.read_text() for p in (ROOT / "workflow" / "rules").glob("*.smk"))
+    asked = set(re.findall(r'RESOURCES\["(\w+)"\]', rules_text)) \
+        | set(re.findall(r'mem_mb\("(\w+)"\)', rules_text))
+    assert asked and asked <= set(table)
+    # every rule that declares resources takes them from the table, none a number of its own
+    assert not re.search(r"mem_mb=\d", rules_text)
+
+
+def test_the_table_is_what_the_margins_give_of_its_measurements():
+    import yaml
+
+    doc = yaml.safe_load((ROOT / "workflow" / "resources.yaml").read_text())["rules"]
+    for rule, entry in doc.items():
+        assert "measured" in entry, f"{rule}: no measured figures"
+        want = derive(entry["measured"], rule)
+        assert {k: entry[k] for k in want} == want, rule
+
+
+def test_margins_from_benchmark_files(tmp_path):
+    bench(tmp_path / "render" / "a.tsv", s=50.0, rss=400.0, cpu=45.0)
+    bench(tmp_path / "render" / "b.tsv", s=70.0, rss=300.0, cpu=30.0)
+    bench(tmp_path / "release" / "0.1.0.tsv", s=2.0, rss=100.0, cpu=1.0)
+    bench(tmp_path / "baseline" / "0.1.0.tsv", s=300.0, rss=700.0, cpu=500.0)
+    m = measure(tmp_path)
+    assert set(m) == {"render", "release_data", "baseline"}
+    assert m["render"]["max_rss_mb"] == 400.0 and m["render"]["max_wall_s"] == 70.0
+    r = derive(m["render"], "render")
+    assert r["mem_mb"] >= MEM_FACTOR * 400 + JOB_OVERHEAD_MB and r["mem_mb"] % 64 == 0
+    assert r["runtime"] >= RUNTIME_FACTOR * 70 / 60 and r["threads"] == 1
+    assert "threads" not in derive(m["baseline"], "baseline")  # a config setting
+    assert derive(m["baseline"], "baseline")["runtime"] == 15
+    text = render_table(m, "test")
+    out = tmp_path / "resources.yaml"
+    out.write_text(text)
+    assert load_resources(out)["render"].mem_mb == r["mem_mb"]
+
+
+def test_a_retry_gets_twice_the_memory_once():
+    assert [retry_mem_mb(900, a) for a in (1, 2)] == [900, 1800]
+
+
+@pytest.mark.parametrize(("text", "says"), [
+    ("rules: {}\n", "no 'rules' table"),
+    ("rules: {render: {mem_mb: 0, runtime: 5}}\n", "rules.render.mem_mb must be a positive"),
+    ("rules: {render: {mem_mb: 100}}\n", "rules.render.runtime must be a positive"),
+    ("rules: {render: 3}\n", "rules.render is not a mapping"),
+])
+def test_a_bad_table_is_named(tmp_path, text, says):
+    p = tmp_path / "resources.yaml"
+    p.write_text(text)
+    with pytest.raises(ClusterUnfit, match=re.escape(says)) as e:
+        load_resources(p)
+    assert str(p) in str(e.value)
+
+
+def test_a_bad_benchmark_file_is_named(tmp_path):
+    p = tmp_path / "render" / "a.tsv"
+    p.parent.mkdir()
+    p.write_text("s\tmax_rss\n1.0\n")
+    with pytest.raises(ClusterUnfit, match="a.tsv"):
+        measure(tmp_path)
