@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 CORES  ?= 2
 
-.PHONY: release data test lint bench report clean
+.PHONY: release release-slurm data test test-slurm lint bench report clean
 
 $(VENV)/.installed: pyproject.toml requirements.lock
 	$(PYTHON) -m venv $(VENV)
@@ -17,13 +17,24 @@ $(VENV)/.installed: pyproject.toml requirements.lock
 release: $(VENV)/.installed
 	$(BIN)/snakemake --cores $(CORES) release
 
+## release-slurm: the release built locally and by a single-node SLURM cluster (root; Debian's
+## packages installed when missing), the two SHA256SUMS compared; FAULTS=--faults adds a
+## scancel and a node set DOWN mid-build, and a rerun. Exits non-zero on any difference.
+release-slurm: $(VENV)/.installed
+	$(BIN)/python tools/slurm_release.py $(FAULTS)
+
 ## data: the release without the baseline
 data: $(VENV)/.installed
 	$(BIN)/snakemake --cores $(CORES) data
 
-## test: the test suite (ruff and snakemake --lint run inside it)
+## test: the test suite (ruff and snakemake --lint run inside it), the real cluster aside
 test: $(VENV)/.installed
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -m "not cluster"
+
+## test-slurm: the reduced release-slurm (two short recordings, faults, a job killed for
+## memory) on a single-node SLURM cluster made here (root); 8 min at best, too long for CI
+test-slurm: $(VENV)/.installed
+	$(BIN)/python -m pytest -q -m cluster tests/cluster
 
 ## lint: ruff and snakemake --lint alone
 lint: $(VENV)/.installed

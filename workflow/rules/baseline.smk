@@ -1,5 +1,6 @@
 # The baseline (final rule of the release): a CycleGAN per input modality and event camera,
-# trained on the release's train split, chosen on val, evaluated on test (mmid.baseline).
+# trained on the release's train split and reported as baseline.protocol says (mmid.baseline),
+# read through mmid.dataset.ReleaseDataset.
 
 
 BASELINE_CAMERAS = CONFIG["baseline"]["cameras"] or CAMERAS
@@ -32,9 +33,11 @@ rule baseline:
         f"logs/baseline/{VERSION}.log",
     benchmark:
         f"benchmarks/out/baseline/{VERSION}.tsv"
-    threads: CONFIG["baseline"]["threads"]
+    # torch's threads, plus the DataLoader's worker processes
+    threads: CONFIG["baseline"]["threads"] + CONFIG["baseline"]["workers"]
     resources:
-        mem_mb=4000,
+        mem_mb=mem_mb("baseline"),
+        runtime=RESOURCES["baseline"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

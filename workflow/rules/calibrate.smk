@@ -18,9 +18,10 @@ rule calibrate:
         "logs/calibrate/{session}.log",
     benchmark:
         "benchmarks/out/calibrate/{session}.tsv"
-    threads: 1
+    threads: RESOURCES["calibrate"].threads
     resources:
-        mem_mb=3000,
+        mem_mb=mem_mb("calibrate"),
+        runtime=RESOURCES["calibrate"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -1,10 +1,20 @@
 # Loads and validates the config and the sequence sheet; path helpers shared by every rule file.
+import os
+import tempfile
 from pathlib import Path
 
-from mmid.config import is_synthetic, load_sequences, resolve_config
+from mmid.buildlock import claim_workdir, note_build
+from mmid.cluster import check_slurm, job_requests, load_resources, retry_mem_mb
+from mmid.config import is_synthetic, load_sequences, resolve_config, source_files
 from mmid.export import raw_digest
 from mmid.formats.sample_layout import sample_options
 from mmid.formats.work_layout import SyntheticLayout, WorkLayout
+
+# A build killed outright (SIGKILL, a power loss) leaves Snakemake's lock files, and the same
+# command would be refused although nothing runs. The main process holds the directory for its
+# life and clears lock files only where no build of it is alive (mmid.buildlock).
+if workflow.is_main_process:
+    claim_workdir(".")
 
 # Resolved (validated, defaults filled in) and hashed once; every rule takes its section.
 RESOLVED = resolve_config(config)
@@ -27,6 +37,33 @@ RIG = CONFIG["calibration"]
 # with the wildcards as arguments.
 W = WorkLayout(WORK)
 SYN = SyntheticLayout()
+# Each rule's threads, mem_mb and runtime, measured on a local build (workflow/resources.yaml,
+# written by tools/resources_from_benchmarks.py; docs/cluster.md): one table, not numbers in
+# the rule files.
+RESOURCES = load_resources(workflow.source_path("../resources.yaml"))
+
+
+def mem_mb(rule):
+    """The rule's measured memory; a retried job (a second attempt) gets twice as much."""
+    first = RESOURCES[rule].mem_mb
+    return lambda wildcards, attempt: retry_mem_mb(first, attempt)
+
+
+# Inside a cluster job the stage's tool caches (matplotlib's font list) go to the job's own
+# scratch, not to a home directory the node may not share or many jobs write at once.
+if workflow.remote_exec:
+    os.environ.setdefault("MPLCONFIGDIR", os.path.join(tempfile.gettempdir(), "matplotlib"))
+
+
+onstart:
+    # Who runs the jobs, so a rerun after a crash knows whether they died with this process.
+    note_build(".", "local" if workflow.local_exec else workflow.executor_plugin.name)
+    # On a SLURM cluster: every job's partition, account and size checked against the
+    # cluster before the first is submitted; a misfit stops here with its name.
+    if workflow.executor_plugin is not None and workflow.executor_plugin.name == "slurm":
+        check_slurm(job_requests(workflow.dag.needrun_jobs()),
+                    check_accounts=not workflow.executor_settings.no_account)
+
 
 wildcard_constraints:
     rec="|".join(RECS) if RECS else "[^/]+",
@@ -35,11 +72,13 @@ wildcard_constraints:
 
 
 def bag_input(wildcards):
-    """The raw recording of a row: its bag path, or the synthetic bag directory."""
+    """The raw recording of a row: its bag path (or the list of its split files), or the
+    synthetic bag directory."""
     row = SEQ[wildcards.rec]
     if is_synthetic(row):
         return SYN.bag(wildcards.rec)
-    return row["source"]
+    files = source_files(row)
+    return files[0] if len(files) == 1 else files
 
 
 def raw_input(wildcards):
@@ -57,7 +96,9 @@ def raw_sha256(wildcards):
     """Content digest of a raw recording (cached by stat under work/.raw_digest)."""
     if is_synthetic(SEQ[wildcards.rec]):
         return "synthetic"
-    return raw_digest(Path(bag_input(wildcards)), W.raw_digests)["sha256"]
+    bag = bag_input(wildcards)
+    return raw_digest([Path(b) for b in bag] if isinstance(bag, list) else Path(bag),
+                      W.raw_digests)["sha256"]
 
 
 def session_of(rec):

@@ -22,9 +22,10 @@ rule export:
         "logs/export/{rec}.log",
     benchmark:
         "benchmarks/out/export/{rec}.tsv"
-    threads: 1
+    threads: RESOURCES["export"].threads
     resources:
-        mem_mb=2048,
+        mem_mb=mem_mb("export"),
+        runtime=RESOURCES["export"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:
@@ -45,9 +46,12 @@ rule publish:
         dst=f"{RELEASE}/recordings/{{rec}}",
     log:
         f"logs/publish/{VERSION}/{{rec}}.log",
-    threads: 1
+    benchmark:
+        f"benchmarks/out/publish/{VERSION}/{{rec}}.tsv"
+    threads: RESOURCES["publish"].threads
     resources:
-        mem_mb=256,
+        mem_mb=mem_mb("publish"),
+        runtime=RESOURCES["publish"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -6,6 +6,8 @@ rule ingest:
     """work/{rec}/ingest/: every event, frame and IMU sample of the bag, in each sensor's clock."""
     input:
         bag=raw_input,
+        # camera_info is checked against the rig (ingest.policies.camera_info_mismatch)
+        rig=RIG,
     output:
         ingest=directory(W.ingest("{rec}")),
         # gathered into snakemake --report by the release rules
@@ -19,9 +21,10 @@ rule ingest:
         "logs/ingest/{rec}.log",
     benchmark:
         "benchmarks/out/ingest/{rec}.tsv"
-    threads: 2
+    threads: RESOURCES["ingest"].threads
     resources:
-        mem_mb=1500,
+        mem_mb=mem_mb("ingest"),
+        runtime=RESOURCES["ingest"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

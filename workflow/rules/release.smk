@@ -43,9 +43,12 @@ rule qa_figures:
         ),
     log:
         "logs/qa_figures/{rec}.log",
-    threads: 1
+    benchmark:
+        "benchmarks/out/qa_figures/{rec}.tsv"
+    threads: RESOURCES["qa_figures"].threads
     resources:
-        mem_mb=256,
+        mem_mb=mem_mb("qa_figures"),
+        runtime=RESOURCES["qa_figures"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:
@@ -81,9 +84,10 @@ rule release_data:
         f"logs/release/{VERSION}.log",
     benchmark:
         f"benchmarks/out/release/{VERSION}.tsv"
-    threads: 1
+    threads: RESOURCES["release_data"].threads
     resources:
-        mem_mb=1024,
+        mem_mb=mem_mb("release_data"),
+        runtime=RESOURCES["release_data"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -22,9 +22,10 @@ rule render:
         "logs/render/{rec}.log",
     benchmark:
         "benchmarks/out/render/{rec}.tsv"
-    threads: 1
+    threads: RESOURCES["render"].threads
     resources:
-        mem_mb=3000,
+        mem_mb=mem_mb("render"),
+        runtime=RESOURCES["render"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -18,9 +18,10 @@ rule reproject:
         "logs/reproject/{rec}.log",
     benchmark:
         "benchmarks/out/reproject/{rec}.tsv"
-    threads: 1
+    threads: RESOURCES["reproject"].threads
     resources:
-        mem_mb=2000,
+        mem_mb=mem_mb("reproject"),
+        runtime=RESOURCES["reproject"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

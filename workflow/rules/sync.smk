@@ -18,9 +18,10 @@ rule sync:
         "logs/sync/{rec}.log",
     benchmark:
         "benchmarks/out/sync/{rec}.tsv"
-    threads: 1
+    threads: RESOURCES["sync"].threads
     resources:
-        mem_mb=1000,
+        mem_mb=mem_mb("sync"),
+        runtime=RESOURCES["sync"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -17,9 +17,10 @@ rule synth:
         "logs/synth/{rec}.log",
     benchmark:
         "benchmarks/out/synth/{rec}.tsv"
-    threads: 1
+    threads: RESOURCES["synth"].threads
     resources:
-        mem_mb=3000,
+        mem_mb=mem_mb("synth"),
+        runtime=RESOURCES["synth"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:
