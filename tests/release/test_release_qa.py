@@ -128,3 +128,8 @@ def test_qa_flags_perturbed_extrinsics_and_clocks_only(tmp_path: Path) -> None:
                           "> 1000 us"]
     page = qa_markdown({"good": good, "moved": moved}, BOUNDS, "9.9.9", [])
     assert "| good |" in page and "1 of 2 recordings flagged." in page
+    # A camera whose samples pin neither axis has no residual, and the page says why.
+    blind = {**good, "alignment_px": {**good["alignment_px"], "davis": None},
+             "alignment_unmeasured": {**good["alignment_unmeasured"], "davis": ["x", "y"]}}
+    assert "davis n/a (the scene pins neither axis)" in qa_markdown({"blind": blind}, BOUNDS,
+                                                                    "9.9.9", [])

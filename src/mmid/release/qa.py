@@ -149,6 +149,11 @@ def _only(unmeasured: list[str]) -> str:
     return "" if not unmeasured else f" ({'y' if unmeasured == ['x'] else 'x'} only)"
 
 
+def _unmeasured(axes: list[str] | None) -> str:
+    """Why a camera has no residual: too few edges in its samples for either axis, or none."""
+    return "n/a (the scene pins neither axis)" if axes else "n/a"
+
+
 def _bounds_text(d: dict, unit: str) -> str:
     return ", ".join(f"{k} {v:g} {unit}" for k, v in sorted(d.items()))
 
@@ -171,9 +176,9 @@ def qa_markdown(qa: dict[str, dict], bounds: dict, version: str, excluded: list[
                        for k, v in q["sync_confidence"].items())
         ce = "; ".join(f"{cam}: " + ", ".join(f"{k} {v:.3g}" for k, v in d.items())
                        for cam, d in q["calibration_error"].items())
-        al = ", ".join(f"{k} {'n/a' if v is None else f'{v:.2f}'}" + _only(
-            q["alignment_unmeasured"][k] if v is not None else [])
-            for k, v in q["alignment_px"].items())
+        al = ", ".join(f"{k} {_unmeasured(q['alignment_unmeasured'].get(k)) if v is None else f'{v:.2f}'}"
+                       + _only(q["alignment_unmeasured"][k] if v is not None else [])
+                       for k, v in q["alignment_px"].items())
         vd = ", ".join(f"{k} {v:.3f}" for k, v in q["valid_density"].items())
         fl = "; ".join(q["flags"]) or "ok"
         lines.append(f"| {rec} | {sc} | {ce} | {al} | {vd} | {fl} |")
