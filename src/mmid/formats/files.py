@@ -61,6 +61,15 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
         raise
 
 
+def raise_if_disk_full(e: OSError, target: str | Path) -> None:
+    """Raise :class:`mmid.errors.DiskFull` naming ``target`` where ``e`` is a full file system;
+    for writers that must stage outside ``atomic_path`` (e.g. a rosbag2 directory, whose
+    storage file is named after it). Returns where ``e`` is some other failure."""
+    target = Path(target)
+    if _out_of_space(e, target):
+        raise _disk_full(target, e, target) from e
+
+
 def _out_of_space(e: OSError, target: Path) -> bool:
     # Some writers lose the errno: numpy's tofile says only "N requested and M written". A
     # write that failed while the file system has next to nothing left ran out of space.

@@ -43,6 +43,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
 from mmid.errors import ConfigError
+from mmid.formats.files import raise_if_disk_full
 from mmid.formats.rosmsgs import typestore
 from mmid.progress import Progress
 from mmid.rig import CameraModel, invert_transform
@@ -398,11 +399,13 @@ def write_bag(rec: SynthRecording, bag_dir: Path) -> tuple[Path, dict[str, int]]
     topics = topics_for(spec)
     container = container_for(spec)
     bag_dir = Path(bag_dir)
+    bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    # One synth job writes a bag at a time: stages of other processes are a killed run's.
+    for stale in bag_dir.parent.glob(f".{bag_dir.name}.stage-*"):
+        shutil.rmtree(stale, ignore_errors=True)
     stage = bag_dir.parent / f".{bag_dir.name}.stage-{os.getpid()}"
-    if stage.exists():
-        shutil.rmtree(stage)
-    stage.mkdir(parents=True)
     try:
+        stage.mkdir()
         # rosbag2 names its storage file after the directory, so stage under the final name.
         inner = stage / bag_dir.name
         conns = {k: (v[0], v[1]) for k, v in topics.items()}
@@ -429,6 +432,9 @@ def write_bag(rec: SynthRecording, bag_dir: Path) -> tuple[Path, dict[str, int]]
         if bag_dir.exists():
             shutil.rmtree(bag_dir)
         os.replace(inner, bag_dir)
+    except OSError as e:
+        raise_if_disk_full(e, bag_dir)
+        raise
     finally:
         shutil.rmtree(stage, ignore_errors=True)
     single_ros1 = fmt == "ros1" and not container.split_ns
