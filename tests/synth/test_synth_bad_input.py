@@ -10,7 +10,7 @@ import pytest
 import yaml
 
 from mmid.config import load_sequences
-from mmid.errors import ConfigError, SynthUnsupported, Unsupported
+from mmid.errors import ConfigError
 from mmid.rig import load_rig
 from mmid.synth import make_arrays
 from mmid.synth.scene import FLOOR_Y, make_scene
@@ -39,11 +39,11 @@ def test_a_bad_row_value_names_the_row(bad, key):
     assert "'row_x'" in str(err.value)
 
 
-def test_a_synthetic_row_asking_for_people_is_unsupported():
-    with pytest.raises(SynthUnsupported) as err:
-        resolve_spec({"id": "row_p", "seed": 1, "activity": "people"})
-    assert isinstance(err.value, Unsupported) and isinstance(err.value, ConfigError)
-    assert "'row_p'" in str(err.value) and "people" in str(err.value)
+def test_a_synthetic_row_asks_for_people_by_its_activity():
+    assert resolve_spec({"id": "row_p", "seed": 1, "activity": "people"})["people"]["count"] == 2
+    with pytest.raises(ConfigError, match="people.count") as err:
+        resolve_spec({"id": "row_p", "seed": 1, "activity": "people", "people": {"count": 0}})
+    assert "'row_p'" in str(err.value)
     # without the column a synthetic row is static
     assert resolve_spec({"id": "row_s", "seed": 1})["activity"] == "static"
 

@@ -175,7 +175,7 @@ def test_box_bounds_do_not_change_the_render():
         sc._cast(pose[:3, 3].copy(), pose[:3, :3].copy(), rays, float(cam.K[0, 0]), scene.room,
                  scene.boxes, unbounded, scene.surf_tex, scene.surf_texel, scene.surf_offset,
                  scene.surf_albedo, scene.textures, scene.level_offset, scene.illumination,
-                 True, d2, g2, s2)
+                 True, *sc._NO_PARTS, np.zeros((0, 4)), d2, g2, s2)
         assert np.array_equal(d, d2) and np.array_equal(g, g2) and np.array_equal(s, s2)
         assert (d > 0).all() and (s >= 6).any()  # closed room, some furniture in view
 

@@ -51,7 +51,7 @@ class Scene:
 
 # ----------------------------------------------------------------------------- textures
 
-def _octave_noise(rng: np.random.Generator, size: int, sigmas: tuple[float, ...],
+def octave_noise(rng: np.random.Generator, size: int, sigmas: tuple[float, ...],
                   slope: float = 0.8, aspect: float = 1.0) -> np.ndarray:
     """Zero-mean, unit-std periodic noise summed over Gaussian scales (a pink-ish spectrum)."""
     out = np.zeros((size, size))
@@ -73,31 +73,31 @@ def make_textures(rng: np.random.Generator, contrast: float) -> np.ndarray:
     """(N_TEX, S, S) albedo variations around 0 (the surface adds its mean albedo)."""
     s = TEX_SIZE
     tex = np.zeros((N_TEX, s, s))
-    tex[PLASTER] = 0.10 * _octave_noise(rng, s, (1, 3, 8, 24, 64))
+    tex[PLASTER] = 0.10 * octave_noise(rng, s, (1, 3, 8, 24, 64))
     # Floor tiles of 64 texels, each its own shade, grout lines and speckle.
     shades = rng.normal(0, 0.08, (s // 64, s // 64))
     tiles = np.kron(shades, np.ones((64, 64)))
-    tex[TILES] = tiles + 0.07 * _octave_noise(rng, s, (0.7, 2, 5)) - 0.25 * _grid_lines(s, 64, 2)
+    tex[TILES] = tiles + 0.07 * octave_noise(rng, s, (0.7, 2, 5)) - 0.25 * _grid_lines(s, 64, 2)
     # Ceiling panels with dark frames and a few bright light fixtures.
-    ceil = 0.04 * _octave_noise(rng, s, (1, 4)) - 0.2 * _grid_lines(s, 128, 3)
+    ceil = 0.04 * octave_noise(rng, s, (1, 4)) - 0.2 * _grid_lines(s, 128, 3)
     ceil[16:48, 32:224] += 0.35
     ceil[272:304, 288:480] += 0.35
     tex[CEILING] = ceil
     tape = np.zeros((s, s))
     tape[:, 240:272] = 0.12
-    tex[CARDBOARD] = 0.09 * _octave_noise(rng, s, (1, 2, 6, 20), aspect=3.0) + tape
+    tex[CARDBOARD] = 0.09 * octave_noise(rng, s, (1, 2, 6, 20), aspect=3.0) + tape
     # Door: wood grain stretched along v (vertical) with a dark frame and a handle.
-    door = 0.12 * _octave_noise(rng, s, (1, 3, 10), aspect=6.0)
+    door = 0.12 * octave_noise(rng, s, (1, 3, 10), aspect=6.0)
     door -= 0.25 * _grid_lines(s, 256, 6)
     door[240:256, 60:80] -= 0.4
     tex[DOOR] = door
     # Posters: large high-contrast blobs plus text-like bars.
-    blobs = np.tanh(3 * _octave_noise(rng, s, (6, 16, 40)))
+    blobs = np.tanh(3 * octave_noise(rng, s, (6, 16, 40)))
     bars = (rng.random((s // 16, s // 4)) < 0.3).astype(np.float64)
     bars = np.kron(bars, np.ones((16, 4)))
     bars[np.arange(s) % 16 >= 8] = 0
     tex[POSTER] = 0.3 * blobs - 0.35 * bars
-    tex[WOOD] = 0.1 * _octave_noise(rng, s, (1, 2, 6), aspect=8.0)
+    tex[WOOD] = 0.1 * octave_noise(rng, s, (1, 2, 6), aspect=8.0)
     return tex * contrast
 
 
@@ -260,15 +260,24 @@ def _bump(x: float) -> float:
 
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
-          surf_albedo, textures, level_offset, illumination, shade, depth_out, grey_out, sid_out):
+          surf_albedo, textures, level_offset, illumination, shade, part_rot, part_centre,
+          part_half, part_rects, depth_out, grey_out, sid_out):
     n = rays.shape[0]
     nb = boxes.shape[0]
+    n_parts = part_rot.shape[0]
     n_levels = level_offset.shape[0]
     # Box slabs relative to the camera, once per view.
     rel = np.empty((nb, 6))
     for b in range(nb):
         for k in range(6):
             rel[b, k] = boxes[b, k] - origin[k // 2]
+    # Oriented boxes (people): the camera's origin in each box's own frame, once per view.
+    rel_part = np.empty((n_parts, 3))
+    for q in range(n_parts):
+        for k in range(3):
+            rel_part[q, k] = (part_rot[q, 0, k] * (origin[0] - part_centre[q, 0])
+                              + part_rot[q, 1, k] * (origin[1] - part_centre[q, 1])
+                              + part_rot[q, 2, k] * (origin[2] - part_centre[q, 2]))
     for i in range(n):
         rx, ry, rz = rays[i, 0], rays[i, 1], rays[i, 2]
         d0 = rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2] * rz
@@ -306,7 +315,33 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
                 tmin, amin = lo2, 2
             if tmin <= tmax and tmin > 1e-6 and tmin < best:
                 best, axis, sid = tmin, amin, 6 + b
+        hit_part = -1
+        q0 = q1 = q2 = 0.0  # the ray in the hit part's frame
+        for q in range(n_parts):
+            if (rx < part_rects[q, 0] or rx > part_rects[q, 1] or ry < part_rects[q, 2]
+                    or ry > part_rects[q, 3]):
+                continue
+            e0 = part_rot[q, 0, 0] * d0 + part_rot[q, 1, 0] * d1 + part_rot[q, 2, 0] * d2
+            e1 = part_rot[q, 0, 1] * d0 + part_rot[q, 1, 1] * d1 + part_rot[q, 2, 1] * d2
+            e2 = part_rot[q, 0, 2] * d0 + part_rot[q, 1, 2] * d1 + part_rot[q, 2, 2] * d2
+            tlo, thi, alo = -1e30, 1e30, 0
+            for k in range(3):
+                e = e0 if k == 0 else (e1 if k == 1 else e2)
+                if abs(e) < 1e-12:
+                    e = 1e-12
+                ta = (-part_half[q, k] - rel_part[q, k]) / e
+                tb = (part_half[q, k] - rel_part[q, k]) / e
+                if ta > tb:
+                    ta, tb = tb, ta
+                if ta > tlo:
+                    tlo, alo = ta, k
+                if tb < thi:
+                    thi = tb
+            if tlo <= thi and tlo > 1e-6 and tlo < best:
+                best, axis, sid, hit_part = tlo, alo, 6 + nb + q, q
+                q0, q1, q2 = e0, e1, e2
         d = (d0, d1, d2)
+        qd = (q0, q1, q2)
         if sid < 0:
             depth_out[i] = 0.0
             grey_out[i] = 0.0
@@ -320,18 +355,31 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
         px = origin[0] + best * d0
         py = origin[1] + best * d1
         pz = origin[2] + best * d2
-        if axis == 0:
-            u, v = pz, py
-        elif axis == 1:
-            u, v = px, pz
+        dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+        if hit_part >= 0:
+            # Texture in the part's own frame, so the cloth moves with the limb.
+            l0_ = rel_part[hit_part, 0] + best * q0
+            l1_ = rel_part[hit_part, 1] + best * q1
+            l2_ = rel_part[hit_part, 2] + best * q2
+            if axis == 0:
+                u, v = l2_, l1_
+            elif axis == 1:
+                u, v = l0_, l2_
+            else:
+                u, v = l0_, l1_
+            cosi = abs(qd[axis]) / dn
         else:
-            u, v = px, py
+            if axis == 0:
+                u, v = pz, py
+            elif axis == 1:
+                u, v = px, pz
+            else:
+                u, v = px, py
+            cosi = abs(d[axis]) / dn
         texel = surf_texel[sid]
         u = (u + surf_offset[sid, 0]) / texel
         v = (v + surf_offset[sid, 1]) / texel
         # Footprint of the pixel on the surface in texels picks the mip level (trilinear).
-        dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        cosi = abs(d[axis]) / dn
         foot = best * dn / focal / max(cosi, 0.15) / texel
         lv = np.log2(max(foot, 1.0))
         l0 = int(np.floor(lv))
@@ -350,11 +398,19 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
             alb = 0.02
         # Light from the ceiling: faces looking up are lit best; lamps every 3 m along z.
         ny = 0.0
-        if axis == 1:
-            ny = 1.0 if d1 > 0 else -1.0
-        face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
-        if axis == 0:
-            face += 0.08 if d0 > 0 else -0.04
+        if hit_part >= 0:
+            # The face's outward normal in the world; ny, nx as for the room's faces.
+            sgn = -1.0 if qd[axis] > 0 else 1.0
+            ny = -sgn * part_rot[hit_part, 1, axis]
+            nx = -sgn * part_rot[hit_part, 0, axis]
+            face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
+            face += 0.08 * nx if nx > 0 else 0.04 * nx
+        else:
+            if axis == 1:
+                ny = 1.0 if d1 > 0 else -1.0
+            face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
+            if axis == 0:
+                face += 0.08 if d0 > 0 else -0.04
         lamp = 0.6 + 0.4 * _bump(pz / 3.0) * _bump(px / 4.0)
         grey_out[i] = illumination * alb * face * lamp
 
@@ -370,7 +426,24 @@ def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
         return np.zeros((0, 4))
     sel = np.array([[0, 2, 4], [0, 2, 5], [0, 3, 4], [0, 3, 5],
                     [1, 2, 4], [1, 2, 5], [1, 3, 4], [1, 3, 5]])
-    corners = b[:, sel]  # (M, 8, 3)
+    return _corner_rects(b[:, sel], t_w_cam)
+
+
+_SIGNS = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
+
+
+def part_rects(parts: tuple[np.ndarray, np.ndarray, np.ndarray], t_w_cam: np.ndarray
+               ) -> np.ndarray:
+    """:func:`box_rects` for oriented boxes ``parts`` = (R_w_part, centres, half sizes)."""
+    rot, centre, half = parts
+    if len(rot) == 0:
+        return np.zeros((0, 4))
+    local = _SIGNS[None, :, :] * half[:, None, :]  # (P, 8, 3)
+    corners = centre[:, None, :] + np.einsum("pij,pkj->pki", rot, local)
+    return _corner_rects(corners, t_w_cam)
+
+
+def _corner_rects(corners: np.ndarray, t_w_cam: np.ndarray) -> np.ndarray:
     r, o = t_w_cam[:3, :3], t_w_cam[:3, 3]
     c = (corners - o) @ r  # camera frame: R^T (p - o), row-wise
     z = c[..., 2]
@@ -378,7 +451,7 @@ def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         xn = c[..., 0] / z
         yn = c[..., 1] / z
-    rects = np.empty((len(b), 4))
+    rects = np.empty((len(corners), 4))
     rects[:, 0] = np.where(front, xn.min(1), -np.inf)
     rects[:, 1] = np.where(front, xn.max(1), np.inf)
     rects[:, 2] = np.where(front, yn.min(1), -np.inf)
@@ -389,14 +462,21 @@ def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
     return rects
 
 
+_NO_PARTS = (np.zeros((0, 3, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
+
+
 def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float,
-           shade: bool = True) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+           shade: bool = True, parts: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ray cast one view: z-depth (m), grey radiance (~[0, 1]) and surface id per ray.
 
     ``rays`` are (N, 3) camera-frame rays with z = 1 (CameraModel.rays() flattened), so the
     hit distance along a ray is the z-depth; ``focal`` (pixels) sets the mip level. With
-    ``shade`` False only depth and surface ids are computed (grey is 0).
+    ``shade`` False only depth and surface ids are computed (grey is 0). ``parts`` are the
+    oriented boxes of the moving people at this view's time (``mmid.synth.people.parts_at``);
+    their surface ids follow the scene's, from ``scene.n_surfaces`` on.
     """
+    parts = _NO_PARTS if parts is None else parts
     n = rays.shape[0]
     depth = np.empty(n, dtype=np.float64)
     grey = np.empty(n, dtype=np.float64)
@@ -405,7 +485,8 @@ def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float,
     rot = np.ascontiguousarray(t_w_cam[:3, :3], dtype=np.float64)
     _cast(origin, rot, rays, float(focal), scene.room, scene.boxes, box_rects(scene, t_w_cam),
           scene.surf_tex, scene.surf_texel, scene.surf_offset, scene.surf_albedo,
-          scene.textures, scene.level_offset, scene.illumination, shade, depth, grey, sid)
+          scene.textures, scene.level_offset, scene.illumination, shade, parts[0], parts[1],
+          parts[2], part_rects(parts, t_w_cam), depth, grey, sid)
     return depth, grey, sid
 
 
