@@ -59,6 +59,13 @@ properties:
       depth=16UC1|32FC1|png|rvl|png_ros1, aligned_depth, imu=unified|split), the container
       (chunks, chunked, indexed, schemas, metadata, metadata_version, split_s) and injected
       faults. Empty: recorded as the other rows.
+  lights:
+    type: string
+    description: >
+      Synthetic rows only: the room's light over time, as key=value pairs separated by ';'
+      (mmid.synth.lights): flicker (ripple amplitude, 0-1, at twice mains_hz, 50 or 60),
+      switch_s (comma-separated times in s at which the lamps go off, on, off ...), off_level
+      (light left when off, 0-1), ramp_ms. Empty: the config's synth.lights (steady by default).
   notes:
     type: string
     description: Free text.

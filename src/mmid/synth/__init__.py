@@ -5,7 +5,8 @@
 the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside it. The pieces
 are pure and usable alone: ``trajectory.make_trajectory`` (pose, angular velocity and
 acceleration as functions of time), ``imu.simulate_imu``, ``clocks.Clock``/``draw_clocks``,
-``events.step_events`` (the contrast-threshold model) and ``scene.render`` (ray casting).
+``events.step_events`` (the contrast-threshold model), ``scene.render`` (ray casting),
+``people.draw_people``/``parts_at`` (walking figures) and ``lights.Lights`` (flicker, switches).
 
 A tiny recording for a test takes a second or two::
 
@@ -14,6 +15,7 @@ A tiny recording for a test takes a second or two::
     rec.events["evk4"].t            # int64 µs in the EVK4 clock; rec.clocks["evk4"].to_ref(...)
     rec.imu["davis_imu"].samples    # gyro/accel in the DAVIS IMU frame, true times t_ref_us
     rec.truth_depth["davis"]        # (N, H, W) float32 m at rec.frames["d435i_depth"].t
+    rec.dynamic["davis"]            # (N, H, W) bool: a moving person (rows with activity people)
 """
 
 from __future__ import annotations

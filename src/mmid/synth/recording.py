@@ -14,6 +14,8 @@ from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
 from mmid.synth.clocks import Clock, draw_clocks
 from mmid.synth.imu import ImuSamples, simulate_imu
+from mmid.synth.lights import Lights, make_lights
+from mmid.synth.people import Person, draw_people, dress, parts_at
 from mmid.synth.scene import Scene, make_scene, render, shade_rgb
 from mmid.synth.spec import resolve_spec
 from mmid.synth.trajectory import Trajectory, check_path, make_trajectory
@@ -67,6 +69,10 @@ class SynthRecording:
     imu: dict[str, ImuStream] = field(default_factory=dict)
     events: dict[str, EventStream] = field(default_factory=dict)
     truth_depth: dict[str, np.ndarray] = field(default_factory=dict)  # (N, H, W) float32 m
+    # Per camera, (N, H, W) bool at the depth frames' times: the pixel sees a moving person.
+    dynamic: dict[str, np.ndarray] = field(default_factory=dict)
+    people: tuple[Person, ...] = ()
+    lights: Lights | None = None
     depth_scale_m: float = 0.001  # metres per depth count (rig.yaml's d435i_depth)
 
     @property
@@ -174,8 +180,12 @@ def _sensor_grid(clock: Clock, t0_ref: float, t1_ref: float, rate_hz: float, pha
 
 def simulate_events(rng: np.random.Generator, scene: Scene, traj: Trajectory, cam: CameraModel,
                     t_rig_cam: np.ndarray, clock: Clock, t0: float, t1: float, spec: dict,
-                    light: dict, name: str) -> EventStream:
-    """Render the camera at the render rate and run the contrast-threshold model over it."""
+                    light: dict, name: str, people: tuple[Person, ...] = (),
+                    lights: Lights | None = None) -> EventStream:
+    """Render the camera at the render rate and run the contrast-threshold model over it.
+
+    Between two renders the scene's radiance is interpolated linearly; flickering or switched
+    lights (``lights``) are followed at their own, finer steps between the renders."""
     rays = _rays(cam)
     focal = float(cam.K[0, 0])
     evs = spec["events"]
@@ -185,25 +195,43 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Trajectory, ca
     times[-1] = t1
     sigma = float(light["log_noise_sigma"])
     refractory = float(evs["refractory_us"])
+    steady = lights is None or lights.steady
 
-    def frame(t: float) -> np.ndarray:
-        _, grey, _ = render(scene, traj.sensor_pose(_tau(t, t0), t_rig_cam), rays, focal)
-        li = ev.log_intensity(grey)
-        return li + rng.normal(0, sigma, li.shape) if sigma > 0 else li
+    def view(t: float) -> tuple[np.ndarray, np.ndarray | float]:
+        tau = float(_tau(t, t0))
+        _, grey, _ = render(scene, traj.sensor_pose(tau, t_rig_cam), rays, focal,
+                            parts=parts_at(people, tau))
+        return grey, (rng.normal(0, sigma, grey.shape) if sigma > 0 else 0.0)
 
-    l_prev = frame(times[0])
+    def log_i(grey: np.ndarray, noise: np.ndarray | float, t: float) -> np.ndarray:
+        li = ev.log_intensity(grey if steady else grey * lights.level(float(_tau(t, t0))))
+        return li + noise if sigma > 0 else li
+
+    g_prev, n_prev = view(times[0])
+    l_prev = log_i(g_prev, n_prev, times[0])
     threshold = evs["camera_thresholds"].get(name) or evs["contrast_threshold"]
     state = ev.init_state(rng, l_prev, float(threshold), float(evs["threshold_sigma"]))
     ts, idx, pol = [], [], []
     prog = Progress(f"synth events {name}", total=n_steps, logger=log)
     for k in range(n_steps):
-        l_next = frame(times[k + 1])
-        t, i, p = ev.step_events(l_prev, l_next, state.ref, state.t_last, state.c_on,
-                                 state.c_off, times[k], times[k + 1], refractory)
-        ts.append(t)
-        idx.append(i)
-        pol.append(p)
-        l_prev = l_next
+        g_next, n_next = view(times[k + 1])
+        m = 1 if steady else lights.substeps(float(_tau(times[k], t0)),
+                                             float(_tau(times[k + 1], t0)))
+        t_a = times[k]
+        for j in range(1, m + 1):
+            if j == m:
+                t_b, l_b = times[k + 1], log_i(g_next, n_next, times[k + 1])
+            else:
+                w = j / m
+                t_b = times[k] + w * (times[k + 1] - times[k])
+                l_b = log_i((1 - w) * g_prev + w * g_next, (1 - w) * n_prev + w * n_next, t_b)
+            t, i, p = ev.step_events(l_prev, l_b, state.ref, state.t_last, state.c_on,
+                                     state.c_off, t_a, t_b, refractory)
+            ts.append(t)
+            idx.append(i)
+            pol.append(p)
+            l_prev, t_a = l_b, t_b
+        g_prev, n_prev = g_next, n_next
         prog.update()
     prog.close()
     bt, bi, bp = ev.background_events(rng, rays.shape[0], float(light["background_rate_hz"]), t0, t1)
@@ -226,7 +254,9 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     with the same ``rig_session`` share the true extrinsics (drawn from the session name).
     """
     spec = resolve_spec(spec)
-    seeds = np.random.SeedSequence(spec["seed"]).spawn(12)
+    # Children are drawn by position, so adding one (people the 13th, lights the 14th)
+    # leaves the others as they were.
+    seeds = np.random.SeedSequence(spec["seed"]).spawn(14)
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
     clocks = draw_clocks(rngs[0], spec["clocks"])
@@ -240,8 +270,17 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
                            spec["trajectory"])
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),
                        float(spec["events"]["texture_contrast"]))
-    check_path(traj, scene, float(spec["duration_s"]), f"synthetic recording {spec['id']!r}")
-    rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene)
+    where = f"synthetic recording {spec['id']!r}"
+    check_path(traj, scene, float(spec["duration_s"]), where)
+    n_static = scene.n_surfaces
+    people: tuple[Person, ...] = ()
+    if spec["activity"] == "people":
+        people = _draw_people(rngs[12], spec, scene, traj, cams["d435i_color"], where)
+        scene = dress(rngs[12], scene, people)
+    lights = make_lights(rngs[13], spec["lights"])
+    rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene, people=people,
+                         lights=lights)
+    exposure_s = float(light["exposure_ms"]) * 1e-3
     t0, t1 = float(rec.t0_us), float(rec.t1_us)
     rates = spec["rates"]
     ref = clocks["d435i"]
@@ -258,28 +297,38 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     dmm = np.empty((len(stamps), depth.height, depth.width), dtype=np.uint16)
     truth = {c: np.empty((len(stamps), cams[c].height, cams[c].width), dtype=np.float32)
              for c in EVENT_CAMERAS}
+    dynamic = {c: np.zeros((len(stamps), cams[c].height, cams[c].width), dtype=bool)
+               for c in ("d435i_color", "d435i_depth", *EVENT_CAMERAS)}
     dx = rig.extras.get("d435i_depth", {})
     rec.depth_scale_m = float(dx.get("depth_scale_m", 0.001))
     prog = Progress("synth d435i frames", total=len(stamps), logger=log)
     for k, tr in enumerate(t_ref):
         tau = _tau(tr, t0)
-        _, g, sid = render(scene, traj.sensor_pose(tau, poses["d435i_color"]), rays_c, color.K[0, 0])
+        parts = parts_at(people, float(tau))
+        _, g, sid = render(scene, traj.sensor_pose(tau, poses["d435i_color"]), rays_c,
+                           color.K[0, 0], parts=parts)
+        if not lights.steady:
+            g = g * lights.exposure_mean(float(tau), exposure_s)
         rgb[k] = _to_uint8(gain * shade_rgb(scene, g, sid), rngs[5], noise * 0.5).reshape(
             color.height, color.width, 3)
-        z, _, _ = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d,
-                         depth.K[0, 0], shade=False)
+        dynamic["d435i_color"][k] = (sid >= n_static).reshape(color.height, color.width)
+        z, _, sid = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d,
+                           depth.K[0, 0], shade=False, parts=parts)
+        dynamic["d435i_depth"][k] = (sid >= n_static).reshape(depth.height, depth.width)
         dmm[k] = _depth_mm(rngs[6], z.reshape(depth.height, depth.width), spec["depth"],
                            float(dx.get("min_range_m", 0.2)), float(dx.get("max_range_m", 8.0)),
                            float(dx.get("depth_scale_m", 0.001)))
         for c in EVENT_CAMERAS:
-            zc, _, _ = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c], cams[c].K[0, 0],
-                              shade=False)
+            zc, _, sid = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c],
+                                cams[c].K[0, 0], shade=False, parts=parts)
             truth[c][k] = zc.reshape(cams[c].height, cams[c].width)
+            dynamic[c][k] = (sid >= n_static).reshape(cams[c].height, cams[c].width)
         prog.update()
     prog.close()
     rec.frames["d435i_color"] = FrameStream(stamps, t_ref, rgb)
     rec.frames["d435i_depth"] = FrameStream(stamps.copy(), t_ref.copy(), dmm)
     rec.truth_depth = truth
+    rec.dynamic = dynamic
 
     # DAVIS APS frames, regular in the DAVIS clock.
     davis = cams["davis"]
@@ -287,8 +336,11 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
                                  rngs[4].uniform(0, 1e6 / float(rates["davis_frames_hz"])))
     aps = np.empty((len(stamps), davis.height, davis.width), dtype=np.uint8)
     for k, tr in enumerate(t_ref):
-        _, g, _ = render(scene, traj.sensor_pose(_tau(tr, t0), poses["davis"]), ev_rays["davis"],
-                         davis.K[0, 0])
+        tau = float(_tau(tr, t0))
+        _, g, _ = render(scene, traj.sensor_pose(tau, poses["davis"]), ev_rays["davis"],
+                         davis.K[0, 0], parts=parts_at(people, tau))
+        if not lights.steady:
+            g = g * lights.exposure_mean(tau, exposure_s)
         aps[k] = _to_uint8(gain * g, rngs[7], noise).reshape(davis.height, davis.width)
     rec.frames["davis"] = FrameStream(stamps, t_ref, aps)
 
@@ -302,5 +354,21 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
 
     for k, c in enumerate(EVENT_CAMERAS):
         rec.events[c] = simulate_events(rngs[10 + k], scene, traj, cams[c], poses[c], clocks[c],
-                                        t0, t1, spec, light, c)
+                                        t0, t1, spec, light, c, people, lights)
     return rec
+
+
+def _draw_people(rng: np.random.Generator, spec: dict, scene: Scene, traj: Trajectory,
+                 color: CameraModel, where: str) -> tuple[Person, ...]:
+    """The row's people, on paths clear of the room, its furniture and the robot's walk."""
+
+    def rig_xz(tau: np.ndarray) -> np.ndarray:
+        return traj.position(tau)[:, [0, 2]]
+
+    def rig_forward(tau: np.ndarray) -> np.ndarray:
+        f = traj.rotation(tau)[:, :, 2][:, [0, 2]]
+        return f / np.linalg.norm(f, axis=1, keepdims=True)
+
+    half_fov = float(np.arctan(0.5 * color.width / color.K[0, 0]))
+    return draw_people(rng, int(spec["people"]["count"]), scene.room, scene.boxes, rig_xz,
+                       rig_forward, half_fov, float(spec["duration_s"]), where)

@@ -8,15 +8,13 @@ from __future__ import annotations
 
 import copy
 
-from mmid.errors import ConfigError, SynthUnsupported
+from mmid.errors import ConfigError
 
 ENVIRONMENTS = ("corridor", "classroom", "office")
 LIGHTINGS = ("bright", "dim")
 # What moves in the scene besides the rig (the sheet's ``activity`` column): nothing, or
-# people. The synthetic world draws static rooms only, so a synthetic row asking for people
-# is refused rather than made without them.
+# people walking through the room (``people.count`` of them, mmid.synth.people).
 ACTIVITIES = ("static", "people")
-SYNTH_ACTIVITIES = ("static",)
 BAG_FORMATS = ("ros1", "mcap", "db3")
 EVK4_DRIVERS = ("auto", "prophesee", "metavision_evt3")
 
@@ -35,9 +33,9 @@ DEFAULTS: dict = {
                "camera_thresholds": {"davis": None, "evk4": None}},
     "lighting_presets": {
         "bright": {"illumination": 1.0, "log_noise_sigma": 0.005, "background_rate_hz": 0.05,
-                   "image_noise_sigma": 1.5},
+                   "image_noise_sigma": 1.5, "exposure_ms": 4.0},
         "dim": {"illumination": 0.15, "log_noise_sigma": 0.02, "background_rate_hz": 0.5,
-                "image_noise_sigma": 5.0},
+                "image_noise_sigma": 5.0, "exposure_ms": 16.0},
     },
     "imu": {"gyro_noise_density": 0.0003, "gyro_bias_max": 0.01,
             "accel_noise_density": 0.004, "accel_bias_max": 0.1},
@@ -50,6 +48,10 @@ DEFAULTS: dict = {
     "latency_us": {"d435i_image": 12_000, "d435i_imu": 1_500, "davis": 2_500, "evk4": 1_500,
                    "jitter": 800},
     "perturbation": {"max_rotation_deg": 2.0, "max_translation_m": 0.01},
+    "people": {"count": 2},
+    # mmid.synth.lights: mains flicker and lights switched mid-recording (none by default)
+    "lights": {"mains_hz": 50.0, "flicker": 0.0, "switch_s": [], "off_level": 0.2,
+               "ramp_ms": 5.0},
     "packets": {"davis_us": 1000, "prophesee_us": 100, "evt3_us": 1000},
     "evk4_driver": "auto",
 }
@@ -82,7 +84,7 @@ DEPTH_LAYOUTS = ("16UC1", "32FC1", "png", "rvl", "png_ros1")
 IMU_LAYOUTS = ("unified", "split")
 
 
-def _typed(key: str, text: str, like: object, where: str) -> object:
+def _typed(key: str, text: str, like: object, where: str, label: str) -> object:
     try:
         if isinstance(like, bool):
             if text.lower() not in ("true", "false", "1", "0", "yes", "no"):
@@ -92,26 +94,34 @@ def _typed(key: str, text: str, like: object, where: str) -> object:
             return int(text)
         if isinstance(like, float):
             return float(text)
+        if isinstance(like, list):
+            return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise ConfigError(f"{where}: recorder {key}={text!r} is not a {type(like).__name__}") from None
+        kind = "list of numbers" if isinstance(like, list) else type(like).__name__
+        raise ConfigError(f"{where}: {label} {key}={text!r} is not a {kind}") from None
     return text
+
+
+def key_values(value: str, known: dict, where: str, label: str) -> dict:
+    """A sheet cell of ``key=value`` pairs separated by ``;`` (lists: comma-separated), each
+    typed like its entry of ``known``; unknown keys and bad values name the key."""
+    pairs = {}
+    for part in filter(None, (p.strip() for p in value.split(";"))):
+        key, eq, text = part.partition("=")
+        if not eq:
+            raise ConfigError(f"{where}: {label} {part!r} is not key=value")
+        key = key.strip()
+        if key not in known:
+            raise ConfigError(f"{where}: unknown {label} key {key!r} (known: {', '.join(known)})")
+        pairs[key] = _typed(key, text.strip(), known[key], where, label)
+    return pairs
 
 
 def resolve_recorder(value: str | dict, where: str) -> dict:
     """The recorder settings of a row (``"color=jpeg;depth=png"`` or a mapping) over
     RECORDER; unknown keys and values name the key."""
     if isinstance(value, str):
-        pairs = {}
-        for part in filter(None, (p.strip() for p in value.split(";"))):
-            key, eq, text = part.partition("=")
-            if not eq:
-                raise ConfigError(f"{where}: recorder {part!r} is not key=value")
-            key = key.strip()
-            if key not in RECORDER:
-                raise ConfigError(f"{where}: unknown recorder key {key!r} "
-                                  f"(known: {', '.join(RECORDER)})")
-            pairs[key] = _typed(key, text.strip(), RECORDER[key], where)
-        value = pairs
+        value = key_values(value, RECORDER, where, "recorder")
     out = _merge(RECORDER, dict(value), "recorder.")
     for key, allowed in (("color", COLOR_LAYOUTS), ("depth", DEPTH_LAYOUTS), ("imu", IMU_LAYOUTS)):
         if out[key] not in allowed:
@@ -142,12 +152,19 @@ def _merge(base: dict, over: dict, where: str) -> dict:
 
 # The sequence-sheet columns that shape a synthetic recording.
 ROW_COLUMNS = ("seed", "environment", "lighting", "activity", "source", "evk4_driver",
-               "rig_session", "recorder")
+               "rig_session", "recorder", "lights")
 
 
 def row_spec(section: dict, row: dict, rec: str) -> dict:
-    """A synthetic row's spec: the config's ``synth`` section, the row's own columns over it."""
-    return {**section, **{k: v for k, v in row.items() if k in ROW_COLUMNS}, "id": rec}
+    """A synthetic row's spec: the config's ``synth`` section, the row's own columns over it
+    (its ``lights`` cell over the section's ``lights``)."""
+    spec = {**section, **{k: v for k, v in row.items() if k in ROW_COLUMNS and k != "lights"},
+            "id": rec}
+    cell = row.get("lights")
+    if cell not in (None, ""):
+        spec["lights"] = {**section.get("lights", {}),
+                          **key_values(str(cell), DEFAULTS["lights"], f"row {rec!r}", "lights")}
+    return spec
 
 
 def resolve_spec(spec: dict) -> dict:
@@ -168,6 +185,9 @@ def resolve_spec(spec: dict) -> dict:
     if spec.get("evk4_driver") in (None, ""):
         spec.pop("evk4_driver", None)
     recorder = spec.pop("recorder", None)
+    if isinstance(spec.get("lights"), str):
+        spec["lights"] = key_values(spec["lights"], DEFAULTS["lights"],
+                                    f"synth spec {row.get('id', 'synthetic')!r}", "lights")
     out = _merge(DEFAULTS, spec, "")
     out["id"] = str(row.get("id", "synthetic"))
     if recorder not in (None, "", {}):
@@ -186,11 +206,8 @@ def resolve_spec(spec: dict) -> dict:
         if value not in allowed:
             raise ConfigError(f"synth spec {out['id']!r}: {key} {value!r} not in {list(allowed)}")
         out[key] = value
-    if out["activity"] not in SYNTH_ACTIVITIES:
-        raise SynthUnsupported(
-            f"synth spec {out['id']!r}: activity {out['activity']!r}: the synthetic world cannot "
-            f"draw people yet (it renders static rooms: activity {list(SYNTH_ACTIVITIES)}); "
-            "give the row activity static, or record it")
+    if out["activity"] == "people" and int(out["people"]["count"]) < 1:
+        raise ConfigError(f"synth spec {out['id']!r}: activity people needs people.count >= 1")
     if out["evk4_driver"] not in EVK4_DRIVERS:
         raise ConfigError(f"synth spec {out['id']!r}: evk4_driver {out['evk4_driver']!r} "
                           f"not in {list(EVK4_DRIVERS)}")
@@ -202,6 +219,13 @@ def resolve_spec(spec: dict) -> dict:
             abs(out["clocks"][f"{c}_offset_us"] or 0) >= out["t0_us"] for c in ("davis", "evk4")):
         raise ConfigError(f"synth spec {out['id']!r}: t0_us must exceed every clock offset, "
                           "or sensor stamps would be negative")
+    lt = out["lights"]
+    if (not 0 <= float(lt["flicker"]) <= 1 or not float(lt["mains_hz"]) > 0
+            or not 0 <= float(lt["off_level"]) < 1 or not float(lt["ramp_ms"]) > 0
+            or any(not 0 <= float(t) <= out["duration_s"] for t in lt["switch_s"])):
+        raise ConfigError(f"synth spec {out['id']!r}: lights: flicker in [0, 1], mains_hz > 0, "
+                          "off_level in [0, 1), ramp_ms > 0 and every switch_s within the "
+                          f"recording (0-{out['duration_s']:g} s); got {lt}")
     for name, s in out["scale"].items():
         if not 0 < float(s) <= 1:
             raise ConfigError(f"synth spec {out['id']!r}: scale.{name} = {s} not in (0, 1]")

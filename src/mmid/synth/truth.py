@@ -9,11 +9,16 @@ truth.json: ``id``, ``seed``, ``spec`` (resolved), ``bag_format``, ``evk4_driver
 (true, 4x4, ref = rig = ``d435i_color``), ``T_rig_sensor_nominal`` (rig.yaml), ``perturbation``
 (per event camera: rotation in degrees, translation in metres, ``T_nominal_true``),
 ``intrinsics`` (per camera as rendered, after scaling: width, height, K, D), ``imu_bias``,
-``counts`` (events per camera, frames, IMU samples, messages per stream), ``t0_us``, ``t1_us``.
+``counts`` (events per camera, frames, IMU samples, messages per stream), ``t0_us``, ``t1_us``,
+``lights`` (flicker frequency, amplitude and phase, switch times, off level, ramp;
+mmid.synth.lights), ``people`` (per person: height, peak speed, stride and the timeline of walks, stands and waves
+with times in s since the start and floor positions (x, z) in the world frame).
 
 truth.npz: ``depth_t_ref`` (N,) the D435i depth header stamps (= reference clock);
 ``depth_{davis,evk4}`` (N, H, W) float32 metres rendered directly in the event camera at each
-depth time (0 = no surface); ``traj_t_ref`` (M,) float64, ``traj_T_w_rig`` (M, 4, 4),
+depth time (0 = no surface); ``dynamic_{d435i_color,d435i_depth,davis,evk4}`` (N, H, W) bool, at
+the same depth times: the pixel sees a moving person (all False in a static recording); a
+person's surfaces are in ``depth_*`` like any other; ``traj_t_ref`` (M,) float64, ``traj_T_w_rig`` (M, 4, 4),
 ``traj_omega_rig`` (M, 3) rad/s body frame; ``{stream}_t`` header stamps (sensor clock) and
 ``{stream}_t_ref`` (float64 true times) for ``d435i_color``, ``d435i_depth``, ``davis``,
 ``d435i_imu``, ``davis_imu``; ``T_cam_ref_{cam}`` for every camera.
@@ -39,6 +44,8 @@ def truth_arrays(rec: SynthRecording) -> dict[str, np.ndarray]:
     out["depth_t_ref"] = rec.frames["d435i_depth"].t.astype(np.int64)
     for cam, depth in rec.truth_depth.items():
         out[f"depth_{cam}"] = depth.astype(np.float32)
+    for cam, mask in rec.dynamic.items():
+        out[f"dynamic_{cam}"] = mask.astype(bool)
     n = int(np.floor((rec.t1_us - rec.t0_us) * 1e-6 * TRAJ_RATE_HZ)) + 1
     t = rec.t0_us + np.arange(n) * (1e6 / TRAJ_RATE_HZ)
     tau = (t - rec.t0_us) * 1e-6
@@ -82,6 +89,14 @@ def truth_document(rec: SynthRecording, rig: Rig, topics: dict, counts: dict) ->
                    "messages": counts},
         "t0_us": rec.t0_us,
         "t1_us": rec.t1_us,
+        "lights": rec.lights.to_dict() if rec.lights is not None else None,
+        "people": [{"height_m": p.height, "peak_speed_mps": p.speed, "stride_m": p.stride,
+                    "timeline": [{"t0_s": leg.t0, "t1_s": leg.t1,
+                                  "action": "walk" if leg.walk else ("wave" if leg.wave
+                                                                     else "stand"),
+                                  "from_xz_m": list(leg.a), "to_xz_m": list(leg.b)}
+                                 for leg in p.legs]}
+                   for p in rec.people],
     }
 
 

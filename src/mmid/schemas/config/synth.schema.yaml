@@ -91,6 +91,7 @@ properties:
           log_noise_sigma: {type: number, minimum: 0, default: 0.005, description: "Temporal noise (std) of each pixel's log intensity per render step."}
           background_rate_hz: {type: number, minimum: 0, default: 0.05, description: "Background-activity noise events per pixel per second."}
           image_noise_sigma: {type: number, minimum: 0, default: 1.5, description: "Std of the APS/RGB read noise in grey levels (RGB gets half)."}
+          exposure_ms: {type: number, exclusiveMinimum: 0, default: 4.0, description: "Frame cameras' exposure (ms): they see the light's mean over it."}
       dim:
         type: object
         additionalProperties: false
@@ -100,6 +101,7 @@ properties:
           log_noise_sigma: {type: number, minimum: 0, default: 0.02, description: "Temporal noise (std) of each pixel's log intensity per render step."}
           background_rate_hz: {type: number, minimum: 0, default: 0.5, description: "Background-activity noise events per pixel per second."}
           image_noise_sigma: {type: number, minimum: 0, default: 5.0, description: "Std of the APS/RGB read noise in grey levels (RGB gets half)."}
+          exposure_ms: {type: number, exclusiveMinimum: 0, default: 16.0, description: "Frame cameras' exposure (ms): they see the light's mean over it."}
   imu:
     type: object
     additionalProperties: false
@@ -149,6 +151,22 @@ properties:
     properties:
       max_rotation_deg: {type: number, minimum: 0, default: 2.0, description: "Largest rotation of the perturbation (degrees)."}
       max_translation_m: {type: number, minimum: 0, default: 0.01, description: "Largest translation of the perturbation (m)."}
+  people:
+    type: object
+    additionalProperties: false
+    description: People walking through the room in a row whose activity is people (articulated figures on paths clear of the furniture and the robot, drawn from the seed).
+    properties:
+      count: {type: integer, minimum: 1, default: 2, description: "How many people walk through the scene."}
+  lights:
+    type: object
+    additionalProperties: false
+    description: The room's light over time (mmid.synth.lights); a row's lights column overrides it key by key.
+    properties:
+      mains_hz: {type: number, exclusiveMinimum: 0, default: 50.0, description: "Mains frequency; the lamps ripple at twice it."}
+      flicker: {type: number, minimum: 0, maximum: 1, default: 0.0, description: "Ripple amplitude as a fraction of the lamps' mean light (0 = steady)."}
+      switch_s: {type: array, items: {type: number, minimum: 0}, default: [], description: "Times (s since the start) at which the lamps go off, on, off, ..."}
+      off_level: {type: number, minimum: 0, exclusiveMaximum: 1, default: 0.2, description: "Fraction of the light left while the lamps are off."}
+      ramp_ms: {type: number, exclusiveMinimum: 0, default: 5.0, description: "How long a switch takes (ms)."}
   packets:
     type: object
     additionalProperties: false
