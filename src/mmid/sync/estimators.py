@@ -50,7 +50,17 @@ from mmid.sync.drift import LineFit, apply_drift_prior, drift_from, huber_line, 
 from mmid.sync.gate import GateFailure
 from mmid.sync.inputs import EventStream, Imu
 from mmid.sync.record_times import record_time_drift
-from mmid.sync.signals import Series, event_counts, grid, gyro_series, highpass, smooth
+from mmid.sync.signals import (
+    Series,
+    event_counts,
+    grid,
+    gyro_series,
+    highpass,
+    light_changes,
+    per_stretch_gain,
+    smooth,
+    without,
+)
 
 
 @dataclass(frozen=True)
@@ -235,6 +245,14 @@ def estimate_davis(ref: Imu, davis: Imu, opts: dict) -> Estimate:
 # synthetic recordings (benchmarks/history/sync.md); module constants, not config options.
 GYRO_DRIFT_HIGHPASS_MS = 30.0
 GYRO_DRIFT_TRANSFORM = "sqrt"
+# A lamp switched on or off fires the whole sensor at once: a burst in the event rate that no
+# motion explains, so the routes against the gyro leave it out (the route against the DAVIS
+# keeps it: both cameras see the same light at the same instant), and the light level
+# between two switches sets the rate's gain, which those routes then divide out.
+LIGHT_CHANGE_SHORT_MS = 2.0
+LIGHT_CHANGE_LONG_MS = 50.0
+LIGHT_CHANGE_RATIO = 4.0
+LIGHT_CHANGE_PAD_MS = 100.0
 
 
 def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
@@ -268,10 +286,14 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
     # rate like the gyro leaves the motion both share. The route is a check on the offset
     # (is it the same lobe?).
     gsig = float(opts["gyro_smooth_ms"]) * 1000.0
+    flashes = light_changes(counts, LIGHT_CHANGE_SHORT_MS * 1000.0, LIGHT_CHANGE_LONG_MS * 1000.0,
+                            LIGHT_CHANGE_RATIO, LIGHT_CHANGE_PAD_MS * 1000.0)
     a_gyro = gyro_series(ref.t, ref.gyro, g0, step, n, gap, gsig, span)
-    b_gyro = smooth(counts, max(gsig, sig))
+    b_gyro = per_stretch_gain(without(smooth(counts, max(gsig, sig)), flashes), flashes)
     route_b = estimate_clock(a_gyro, b_gyro, "evk4: event rate vs gyro |omega|", 0.0, opts,
                              float(opts["min_gyro_event_peak"]), 0.0, windows=False)
+    if flashes:
+        route_b.evidence["light_changes_left_out_us"] = [[round(a), round(b)] for a, b in flashes]
     route_g = None
     other = None
     if route_a.peak is not None:
@@ -281,7 +303,7 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
         hpg = GYRO_DRIFT_HIGHPASS_MS * 1000.0
         ga = highpass(gyro_series(ref.t, ref.gyro, g0, step, n, gap, sig, span), hpg,
                       GYRO_DRIFT_TRANSFORM)
-        gb = highpass(smooth(counts, sig), hpg, GYRO_DRIFT_TRANSFORM)
+        gb = without(highpass(smooth(counts, sig), hpg, GYRO_DRIFT_TRANSFORM), flashes)
         g_opts = {**opts, "lag_range_s": 2.0 * float(opts["window_search_ms"]) / 1000.0,
                   "drift_prior_ppm": 0.0}
         route_g = estimate_clock(ga, gb, "evk4: event rate vs gyro |omega|, windows (drift)",
@@ -290,6 +312,9 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
         usable = route_g.fit is not None and all(
             f.check in gate.OFFSET_ONLY for f in route_g.failures)
         route_g.evidence["used_for_drift"] = bool(usable)
+        if flashes:
+            route_g.evidence["light_changes_left_out_us"] = [[round(a), round(b)]
+                                                            for a, b in flashes]
         if usable:
             other = (route_g.fit.slope, route_g.fit.slope_stderr)
         route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win,

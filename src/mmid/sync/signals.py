@@ -148,3 +148,58 @@ def event_counts(stream: EventStream, step: float, clock: ClockMap | None = None
         lo, hi = (float(clock.offset_us + (1.0 + clock.drift) * v) for v in (lo, hi))
     g0, n = grid(lo, hi, step)
     return bin_events(stream.chunks(), g0, step, n, (lo, hi), clock)
+
+
+def light_changes(counts: Series, short_us: float, long_us: float, ratio: float, pad_us: float
+                  ) -> list[tuple[float, float]]:
+    """Where the whole scene fired at once: a lamp switched on or off. The rate over
+    ``short_us`` (Gaussian) jumps to more than ``ratio`` times the rate over ``long_us``, and
+    by more than six Poisson deviations; motion cannot do that, a head's acceleration spreads
+    its rise over tens of milliseconds (on the synthetic rows, motion reaches 1.8x, a switch
+    18-21x). Each stretch is widened by ``pad_us`` on both sides. Returns the stretches
+    (start, end) in the series' clock."""
+    short, long = smooth(counts, short_us), smooth(counts, long_us)
+    bins = max(2.0 * np.sqrt(np.pi) * short_us / counts.step, 1.0)  # the short window, in bins
+    excess = (short.values - long.values) * bins
+    hot = (counts.valid & (short.values > ratio * long.values)
+           & (excess > 6.0 * np.sqrt(np.maximum(long.values * bins, 1.0))))
+    if not hot.any():
+        return []
+    t = counts.times
+    edges = np.flatnonzero(np.diff(np.concatenate([[0], hot.astype(np.int8), [0]])))
+    out: list[tuple[float, float]] = []
+    for a, b in zip(edges[0::2], edges[1::2], strict=True):
+        lo, hi = float(t[a]) - pad_us, float(t[b - 1]) + pad_us
+        if out and lo <= out[-1][1]:
+            out[-1] = (out[-1][0], hi)
+        else:
+            out.append((lo, hi))
+    return out
+
+
+def without(s: Series, stretches: list[tuple[float, float]]) -> Series:
+    """``s`` with the samples inside ``stretches`` (its clock) no longer valid."""
+    if not stretches:
+        return s
+    t = s.times
+    keep = np.ones(t.size, dtype=bool)
+    for lo, hi in stretches:
+        keep &= (t < lo) | (t > hi)
+    return Series(np.where(keep, s.values, 0.0), s.valid & keep, s.t0, s.step)
+
+
+def per_stretch_gain(s: Series, cuts: list[tuple[float, float]]) -> Series:
+    """``s`` divided, between consecutive ``cuts``, by its mean there: a gain that changes at
+    the cuts (the room's light level between two switches) no longer shows. Without cuts,
+    ``s`` as it is."""
+    if not cuts:
+        return s
+    t = s.times
+    v = s.values.copy()
+    bounds = [-np.inf] + [c for cut in cuts for c in cut] + [np.inf]
+    for lo, hi in zip(bounds[0::2], bounds[1::2], strict=True):
+        sel = s.valid & (t > lo) & (t < hi)
+        if sel.any():
+            mean = float(v[sel].mean())
+            v[sel] = v[sel] / mean if mean > 0 else 0.0
+    return Series(np.where(s.valid, v, 0.0), s.valid, s.t0, s.step)
