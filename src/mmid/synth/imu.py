@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmid.synth.trajectory import GRAVITY_W, Trajectory
+from mmid.synth.trajectory import GRAVITY_W, Motion
 
 
 @dataclass(frozen=True)
@@ -20,7 +20,7 @@ class ImuSamples:
     accel_bias: np.ndarray
 
 
-def ideal_imu(traj: Trajectory, tau: np.ndarray, t_rig_imu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def ideal_imu(traj: Motion, tau: np.ndarray, t_rig_imu: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Noise-free gyro (rad/s) and specific force (m/s^2) in the IMU frame at times ``tau``."""
     r_rig_imu = t_rig_imu[:3, :3]
     omega_rig = traj.angular_velocity(tau)
@@ -32,7 +32,7 @@ def ideal_imu(traj: Trajectory, tau: np.ndarray, t_rig_imu: np.ndarray) -> tuple
     return gyro, accel
 
 
-def simulate_imu(rng: np.random.Generator, traj: Trajectory, t_ref_us: np.ndarray, t0_us: float,
+def simulate_imu(rng: np.random.Generator, traj: Motion, t_ref_us: np.ndarray, t0_us: float,
                  t_rig_imu: np.ndarray, rate_hz: float, imu_spec: dict) -> ImuSamples:
     """Readings with a constant bias (drawn per run) and white noise of the given densities."""
     tau = (np.asarray(t_ref_us, dtype=np.float64) - t0_us) * 1e-6

@@ -18,7 +18,8 @@ from mmid.synth.lights import Lights, make_lights
 from mmid.synth.people import Person, draw_people, dress, parts_at
 from mmid.synth.scene import Scene, make_scene, render, shade_rgb
 from mmid.synth.spec import resolve_spec
-from mmid.synth.trajectory import Trajectory, check_path, make_trajectory
+from mmid.synth.teleop import make_teleop
+from mmid.synth.trajectory import Motion, check_path, make_trajectory, start_xz
 
 log = logging.getLogger(__name__)
 
@@ -63,7 +64,7 @@ class SynthRecording:
     cameras: dict[str, CameraModel]  # as rendered (scaled)
     T_rig_sensor: dict[str, np.ndarray]  # true poses, rig = d435i_color
     perturbation: dict[str, dict]
-    trajectory: Trajectory
+    trajectory: Motion
     scene: Scene
     frames: dict[str, FrameStream] = field(default_factory=dict)
     imu: dict[str, ImuStream] = field(default_factory=dict)
@@ -178,7 +179,7 @@ def _sensor_grid(clock: Clock, t0_ref: float, t1_ref: float, rate_hz: float, pha
     return stamps, clock.to_ref(stamps)
 
 
-def simulate_events(rng: np.random.Generator, scene: Scene, traj: Trajectory, cam: CameraModel,
+def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: CameraModel,
                     t_rig_cam: np.ndarray, clock: Clock, t0: float, t1: float, spec: dict,
                     light: dict, name: str, people: tuple[Person, ...] = (),
                     lights: Lights | None = None) -> EventStream:
@@ -266,11 +267,15 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
         pert_rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
     poses, pert = true_extrinsics(pert_rng, rig, spec["perturbation"])
     cams = scaled_cameras(rig, spec["scale"])
-    traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
-                           spec["trajectory"])
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),
                        float(spec["events"]["texture_contrast"]))
     where = f"synthetic recording {spec['id']!r}"
+    if spec["trajectory"]["mode"] == "teleop":
+        traj: Motion = make_teleop(rngs[2], scene, start_xz(spec["environment"]),
+                                   float(spec["duration_s"]), spec["trajectory"], where)
+    else:
+        traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
+                               spec["trajectory"])
     check_path(traj, scene, float(spec["duration_s"]), where)
     n_static = scene.n_surfaces
     people: tuple[Person, ...] = ()
@@ -358,7 +363,7 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     return rec
 
 
-def _draw_people(rng: np.random.Generator, spec: dict, scene: Scene, traj: Trajectory,
+def _draw_people(rng: np.random.Generator, spec: dict, scene: Scene, traj: Motion,
                  color: CameraModel, where: str) -> tuple[Person, ...]:
     """The row's people, on paths clear of the room, its furniture and the robot's walk."""
 

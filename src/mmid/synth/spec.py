@@ -16,6 +16,9 @@ LIGHTINGS = ("bright", "dim")
 # people walking through the room (``people.count`` of them, mmid.synth.people).
 ACTIVITIES = ("static", "people")
 BAG_FORMATS = ("ros1", "mcap", "db3")
+# walk: straight down the room with head turns (its length bounded by the room);
+# teleop: joystick drives, stops and turns in place, any duration (mmid.synth.teleop)
+TRAJECTORY_MODES = ("walk", "teleop")
 EVK4_DRIVERS = ("auto", "prophesee", "metavision_evt3")
 
 # Demo scales: D435i RGB 480x270, depth 320x180, DAVIS 346x260 (full), EVK4 320x180.
@@ -26,7 +29,8 @@ DEFAULTS: dict = {
     "scale": {"d435i_color": 0.25, "d435i_depth": 0.25, "davis": 1.0, "evk4": 0.25},
     "rates": {"d435i_frames_hz": 30.0, "d435i_imu_hz": 200.0, "davis_frames_hz": 20.0,
               "davis_imu_hz": 1000.0},
-    "trajectory": {"speed_mps": 0.4, "yaw_rate_peak": 1.5, "pitch_rate_peak": 0.6},
+    "trajectory": {"mode": "walk", "speed_mps": 0.4, "yaw_rate_peak": 1.5,
+                   "pitch_rate_peak": 0.6},
     "events": {"contrast_threshold": 0.3, "threshold_sigma": 0.03, "refractory_us": 100,
                "texture_contrast": 0.7,
                # a camera's own mean threshold (its bias setting), else contrast_threshold
@@ -219,6 +223,9 @@ def resolve_spec(spec: dict) -> dict:
             abs(out["clocks"][f"{c}_offset_us"] or 0) >= out["t0_us"] for c in ("davis", "evk4")):
         raise ConfigError(f"synth spec {out['id']!r}: t0_us must exceed every clock offset, "
                           "or sensor stamps would be negative")
+    if out["trajectory"]["mode"] not in TRAJECTORY_MODES:
+        raise ConfigError(f"synth spec {out['id']!r}: trajectory.mode "
+                          f"{out['trajectory']['mode']!r} not in {list(TRAJECTORY_MODES)}")
     lt = out["lights"]
     if (not 0 <= float(lt["flicker"]) <= 1 or not float(lt["mains_hz"]) > 0
             or not 0 <= float(lt["off_level"]) < 1 or not float(lt["ramp_ms"]) > 0

@@ -62,12 +62,15 @@ class Angle:
     def rate(self, tau: np.ndarray) -> np.ndarray:
         tau = np.asarray(tau, dtype=np.float64)[..., None]
         waves = self.amp * 2 * np.pi * self.freq * np.cos(2 * np.pi * self.freq * tau + self.phase)
-        turns = self.turn_amp / self.turn_width / np.cosh((tau - self.turn_centre) / self.turn_width) ** 2
+        # far from a pulse cosh overflows to inf, and its term is then the 0 it tends to
+        with np.errstate(over="ignore"):
+            turns = (self.turn_amp / self.turn_width
+                     / np.cosh((tau - self.turn_centre) / self.turn_width) ** 2)
         return waves.sum(-1) + turns.sum(-1)
 
 
 def _draw_angle(rng: np.random.Generator, duration: float, peak_rate: float, n_turns: int,
-                max_angle: float) -> Angle:
+                max_angle: float, samples: int = 2001) -> Angle:
     freq = rng.uniform(0.15, 0.9, size=3) * np.array([1.0, 1.618, 2.414]) ** 0.5
     amp = rng.uniform(0.5, 1.0, size=3) / freq
     # Drive vibration and servo jitter: small, fast wobbles (4-20 Hz) that real heads have and
@@ -83,7 +86,7 @@ def _draw_angle(rng: np.random.Generator, duration: float, peak_rate: float, n_t
     a = Angle(amp, freq, phase, turn * width, centre, width)
     # Scale so the peak rate over the recording is the configured one, then keep the heading
     # within reach of the room's walls by capping the angle itself.
-    tau = np.linspace(0, duration, 2001)
+    tau = np.linspace(0, duration, samples)
     k = peak_rate / max(np.abs(a.rate(tau)).max(), 1e-9)
     span = np.abs(a(tau) * k).max()
     if span > max_angle:
@@ -91,31 +94,17 @@ def _draw_angle(rng: np.random.Generator, duration: float, peak_rate: float, n_t
     return Angle(amp * k, freq, phase, a.turn_amp * k, centre, width)
 
 
-@dataclass(frozen=True)
-class Trajectory:
-    """The rig's pose in the world as a function of ``tau`` (s since the start)."""
+class Motion:
+    """What every trajectory derives from its ``position`` and ``rotation`` (R_w_rig) at
+    ``tau`` (s since the start): poses, the body-frame angular velocity, accelerations."""
 
-    start: np.ndarray
-    speed: float
-    yaw: Angle
-    pitch: Angle
-    roll: Angle
-    sway_amp: float
-    sway_freq: float
-    bob_amp: float
-    bob_freq: float
+    speed: float  # the drive's speed (m/s), for messages
 
     def position(self, tau: np.ndarray) -> np.ndarray:
-        tau = np.asarray(tau, dtype=np.float64)
-        x = self.sway_amp * np.sin(2 * np.pi * self.sway_freq * tau)
-        y = self.bob_amp * np.sin(2 * np.pi * self.bob_freq * tau)
-        # Smooth start: speed ramps up over the first half second.
-        z = self.speed * (tau - 0.25 * (1 - np.exp(-tau / 0.25)))
-        return self.start + np.stack([x, y, z], axis=-1)
+        raise NotImplementedError
 
     def rotation(self, tau: np.ndarray) -> np.ndarray:
-        """R_w_rig, shape (..., 3, 3)."""
-        return _ry(self.yaw(tau)) @ _rx(self.pitch(tau)) @ _rz(self.roll(tau))
+        raise NotImplementedError
 
     def pose(self, tau: np.ndarray) -> np.ndarray:
         """T_w_rig, shape (..., 4, 4)."""
@@ -153,8 +142,41 @@ class Trajectory:
         return (p[0] - 2 * p[1] + p[2]) / (h * h)
 
 
+@dataclass(frozen=True)
+class Trajectory(Motion):
+    """A straight walk down the room with head turns (``trajectory.mode: walk``)."""
+
+    start: np.ndarray
+    speed: float
+    yaw: Angle
+    pitch: Angle
+    roll: Angle
+    sway_amp: float
+    sway_freq: float
+    bob_amp: float
+    bob_freq: float
+
+    def position(self, tau: np.ndarray) -> np.ndarray:
+        tau = np.asarray(tau, dtype=np.float64)
+        x = self.sway_amp * np.sin(2 * np.pi * self.sway_freq * tau)
+        y = self.bob_amp * np.sin(2 * np.pi * self.bob_freq * tau)
+        # Smooth start: speed ramps up over the first half second.
+        z = self.speed * (tau - 0.25 * (1 - np.exp(-tau / 0.25)))
+        return self.start + np.stack([x, y, z], axis=-1)
+
+    def rotation(self, tau: np.ndarray) -> np.ndarray:
+        """R_w_rig, shape (..., 3, 3)."""
+        return _ry(self.yaw(tau)) @ _rx(self.pitch(tau)) @ _rz(self.roll(tau))
+
+
 # Where the robot starts and which way it drives, per environment (room layout in scene.py).
 _START = {"corridor": (0.0, 0.0, 0.5), "classroom": (0.4, 0.0, 0.8), "office": (-0.2, 0.0, 0.5)}
+
+
+def start_xz(environment: str) -> tuple[float, float]:
+    """Where the robot starts in ``environment``'s room, on the floor (x, z)."""
+    x, _, z = _START[environment]
+    return float(x), float(z)
 
 
 def make_trajectory(rng: np.random.Generator, environment: str, duration_s: float,

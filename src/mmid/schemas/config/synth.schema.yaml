@@ -58,6 +58,7 @@ properties:
     additionalProperties: false
     description: The robot's drive and head turns (smooth, non-periodic, drawn from the seed).
     properties:
+      mode: {enum: [walk, teleop], default: walk, description: "walk: straight down the room with head turns (as long as the room allows); teleop: a joystick-driven humanoid that drives, stops, turns in place and pans its head, any duration in every room (mmid.synth.teleop)."}
       speed_mps: {type: number, minimum: 0, default: 0.4, description: "Mean forward speed (m/s), +/-20 % per seed."}
       yaw_rate_peak: {type: number, minimum: 0, default: 1.5, description: "Peak yaw rate of the head turns (rad/s)."}
       pitch_rate_peak: {type: number, minimum: 0, default: 0.6, description: "Peak pitch rate (rad/s); roll peaks at 15 % of it."}
