@@ -15,6 +15,16 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
         handlers.append(logging.FileHandler(log_file, mode="w"))
     logging.basicConfig(level=level, handlers=handlers, force=True,
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
+    # A stage that fails says why in its own log too, not only on the terminal that ran it.
+    sys.excepthook = _log_uncaught
+
+
+def _log_uncaught(kind: type[BaseException], value: BaseException, tb: object) -> None:
+    if issubclass(kind, KeyboardInterrupt):
+        sys.__excepthook__(kind, value, tb)
+        return
+    logging.getLogger("mmid").critical("failed: %s: %s", kind.__name__, value,
+                                       exc_info=(kind, value, tb))
 
 
 def limit_threads(n: int) -> None:
