@@ -155,3 +155,20 @@ def test_a_room_without_a_path_refuses_the_row():
     with pytest.raises(SynthUnsupported, match="row_tiny"):
         draw_people(np.random.default_rng(0), 1, tiny, np.zeros((0, 6)), rig_at, forward,
                     0.7, 3.0, "row_tiny")
+
+
+def test_a_room_too_tight_to_walk_has_someone_standing_turning_and_waving():
+    snug = np.array([-0.7, 0.7, -1.5, FLOOR_Y, -0.7, 0.7])  # no 1 m walk fits inside
+
+    def rig_back(tau):
+        return np.tile([[0.0, -3.0]], (np.size(tau), 1))
+
+    def forward(tau):
+        return np.tile([[0.0, 1.0]], (np.size(tau), 1))
+
+    (person,) = draw_people(np.random.default_rng(0), 1, snug, np.zeros((0, 6)), rig_back,
+                            forward, 0.7, 6.0, "row_snug")
+    assert not any(leg.walk for leg in person.legs)
+    spots = {leg.a for leg in person.legs}
+    headings = [person.state(t)[2] for t in np.linspace(0, 6, 61)]
+    assert len(spots) == 1 and np.ptp(headings) > 0.1

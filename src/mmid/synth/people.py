@@ -3,7 +3,8 @@
 A person is ten oriented boxes (torso, head, upper arms, forearms, thighs, shins) hung on a
 skeleton that walks a path of waypoints at its own pace: it speeds up and slows down along each
 leg of the path, stops at each waypoint, turns in place to the next heading, waits (raising an
-arm to wave now and then) and walks on; at the path's end it walks it back. The gait swings the
+arm to wave now and then) and walks on; at the path's end it walks it back. Where a room
+leaves no walk (a small office with the robot in it), the person stands, turns and waves. The gait swings the
 legs and arms with the distance walked and the pelvis rides on the stance leg, so the figure
 bobs as people do. Everything is a function of ``tau`` (seconds since the recording's start in
 the reference clock): every sensor sees the same person at its own times.
@@ -225,6 +226,22 @@ def schedule(rng: np.random.Generator, waypoints: np.ndarray, speed: float, dura
     return tuple(legs)
 
 
+def standing(rng: np.random.Generator, spot: tuple[float, float], duration: float
+             ) -> tuple[Leg, ...]:
+    """Someone standing at ``spot``: turning now and then to face another way, waving."""
+    legs: list[Leg] = []
+    t = -rng.uniform(0.0, 2.0)
+    heading = float(rng.uniform(-np.pi, np.pi))
+    while t < duration:
+        h = heading + float(rng.uniform(-1.5, 1.5))
+        stay = float(rng.uniform(1.5, 4.0))
+        legs.append(Leg(t, t + stay, spot, spot, heading, h, False, bool(rng.random() < 0.5),
+                        0.0))
+        t += stay
+        heading = h
+    return tuple(legs)
+
+
 def _clear_of_boxes(x: np.ndarray, z: np.ndarray, boxes: np.ndarray, r: float) -> bool:
     for bx0, bx1, _, by1, bz0, bz1 in boxes[:, :6]:
         if by1 < FLOOR_Y - 1.9:  # hangs above anyone's head
@@ -254,14 +271,17 @@ def draw_people(rng: np.random.Generator, count: int, room: np.ndarray, boxes: n
     people: list[Person] = []
     tracks: list[np.ndarray] = []
     for n in range(count):
-        for _ in range(_TRIES):
-            k = int(rng.integers(2, 4))
+        for attempt in range(_TRIES):
+            # A walk if one fits; where the room is too tight for one (a small office with
+            # the robot in it), someone standing, turning and waving where they are.
+            walking = attempt < _TRIES // 2
+            k = int(rng.integers(2, 4)) if walking else 1
             pts = np.stack([rng.uniform(x0, x1, k), rng.uniform(z0, z1, k)], axis=1)
             seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
-            if seg.min() < 1.0:
+            if walking and seg.min() < 1.0:
                 continue
-            dense = np.concatenate([np.linspace(pts[j], pts[j + 1], int(seg[j] / 0.05) + 2)
-                                    for j in range(k - 1)])
+            dense = (np.concatenate([np.linspace(pts[j], pts[j + 1], int(seg[j] / 0.05) + 2)
+                                     for j in range(k - 1)]) if walking else pts)
             if not _clear_of_boxes(dense[:, 0], dense[:, 1], boxes, PERSON_RADIUS_M):
                 continue
             speed = float(rng.uniform(0.8, 1.3))
@@ -269,7 +289,8 @@ def draw_people(rng: np.random.Generator, count: int, room: np.ndarray, boxes: n
             tints = np.stack([rng.uniform(0.15, 0.95, 3),
                               np.array([0.95, 0.75, 0.62]) * rng.uniform(0.45, 1.0),
                               rng.uniform(0.1, 0.6, 3)])
-            legs = schedule(rng, pts, speed, duration)
+            legs = (schedule(rng, pts, speed, duration) if walking
+                    else standing(rng, tuple(map(float, pts[0])), duration))
             person = Person(height, speed, 1.45 * height / REF_HEIGHT_M, tints, legs)
             xz = np.array([person.state(float(t))[:2] for t in tau])
             rel = xz - rig
@@ -288,8 +309,8 @@ def draw_people(rng: np.random.Generator, count: int, room: np.ndarray, boxes: n
         else:
             raise SynthUnsupported(
                 f"{where}: no path for person {n + 1} of {count} in this room: none of "
-                f"{_TRIES} drawn paths stays {WALL_CLEARANCE_M} m from the walls, clear of the "
-                f"furniture, {ROBOT_CLEARANCE_M} m from the robot and in its view for "
+                f"{_TRIES} drawn paths or places stays {WALL_CLEARANCE_M} m from the walls, clear "
+                f"of the furniture, {ROBOT_CLEARANCE_M} m from the robot and in its view for "
                 f"{VISIBLE_FRACTION:.0%} of the {duration:g} s; lower synth.people.count")
     return tuple(people)
 
