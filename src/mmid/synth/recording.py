@@ -255,9 +255,9 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     with the same ``rig_session`` share the true extrinsics (drawn from the session name).
     """
     spec = resolve_spec(spec)
-    # Children are drawn by position, so adding one (people the 13th, lights the 14th)
-    # leaves the others as they were.
-    seeds = np.random.SeedSequence(spec["seed"]).spawn(14)
+    # Children are drawn by position, so adding one leaves the others as they were. The 13th
+    # is the bag writer's (record-time jitter); people take the 14th, the lights the 15th.
+    seeds = np.random.SeedSequence(spec["seed"]).spawn(15)
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
     clocks = draw_clocks(rngs[0], spec["clocks"])
@@ -280,9 +280,9 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     n_static = scene.n_surfaces
     people: tuple[Person, ...] = ()
     if spec["activity"] == "people":
-        people = _draw_people(rngs[12], spec, scene, traj, cams["d435i_color"], where)
-        scene = dress(rngs[12], scene, people)
-    lights = make_lights(rngs[13], spec["lights"])
+        people = _draw_people(rngs[13], spec, scene, traj, cams["d435i_color"], where)
+        scene = dress(rngs[13], scene, people)
+    lights = make_lights(rngs[14], spec["lights"])
     rec = SynthRecording(spec, clocks, cams, poses, pert, traj, scene, people=people,
                          lights=lights)
     exposure_s = float(light["exposure_ms"]) * 1e-3

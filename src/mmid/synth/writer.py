@@ -169,7 +169,7 @@ def build_messages(rec: SynthRecording) -> tuple[Iterator[tuple[int, str, bytes]
     """All messages of the bag in record order (lazily serialized), and per-stream counts."""
     spec = rec.spec
     ros2 = spec["bag_format"] != "ros1"
-    # The 13th child of the seed: make_arrays uses the first twelve.
+    # The 13th child of the seed, which make_arrays leaves to the writer.
     rng = np.random.default_rng(np.random.SeedSequence(spec["seed"]).spawn(13)[12])
     host = int(spec["clocks"]["host_offset_us"])
     lat = spec["latency_us"]
