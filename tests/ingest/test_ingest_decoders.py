@@ -113,6 +113,19 @@ def test_evt3_kernel_matches_reference_across_message_boundaries():
     assert d.counters[dec.C_UNKNOWN] == int(((words >> 12) == 0xB).sum())
 
 
+def test_evt3_decoder_tells_where_each_messages_events_end():
+    rng = np.random.default_rng(4)
+    words = _random_evt3_words(rng, 20_000)
+    cuts = np.sort(rng.choice(np.arange(1, len(words)), 60, replace=False))
+    parts = [p.tobytes() for p in np.split(words, cuts)] + [b""]  # an empty one too
+    whole = dec.Evt3Decoder()
+    cd, _ = whole.decode(parts)
+    one = dec.Evt3Decoder()
+    counts = [one.decode([p])[0]["t"].size for p in parts]  # message by message
+    assert whole.packet_events.tolist() == np.cumsum(counts).tolist()
+    assert whole.packet_events[-1] == cd["t"].size > 1000
+
+
 def test_evt3_unwraps_the_counter_and_counts_wraps():
     # a sensor sends TIME_HIGH every 4096 µs, so no wrap goes unseen
     t = np.array([(1 << 24) - 5, (1 << 24) - 1, (1 << 24) + 3, (1 << 24) + (1 << 23),

@@ -2,10 +2,18 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 
-from mmid.sync import Imu
+from mmid.config import load_config
+from mmid.ingest import run_ingest
+from mmid.sync import Imu, run_sync
 from mmid.sync.record_times import envelope_line, record_time_drift
+from mmid.synth import run_synth
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _records(rng: np.random.Generator, t_host: np.ndarray, latency_us: float) -> np.ndarray:
@@ -57,3 +65,33 @@ def test_a_stepped_host_clock_says_how_little_it_knows() -> None:
     got, stderr, _ = record_time_drift(*_imus(np.random.default_rng(6), 5000.0))
     assert stderr > 50e-6
     assert abs(got + 70e-6) < 2.0 * stderr
+
+
+def _evk4_drift_error(tmp: Path, driver: str, seed: int) -> tuple[float, dict]:
+    """An EVK4 clock from a synthetic bag through ingest and sync: its drift's error (ppm)
+    against the truth, and the record-time route's evidence."""
+    cfg = load_config({})
+    spec = {**cfg["synth"], "id": f"rt_{driver}", "seed": seed, "environment": "office",
+            "lighting": "bright", "bag_format": "mcap", "evk4_driver": driver,
+            "duration_s": 5.0, "render_rate_hz": 250.0,
+            "scale": {"d435i_color": 0.1, "d435i_depth": 0.1, "davis": 0.6, "evk4": 0.2}}
+    run_synth(spec, ROOT / "calibration" / "rig.yaml", tmp / "bag", tmp / "truth.npz",
+              tmp / "truth.json")
+    run_ingest(tmp / "bag", tmp / "ingest", dict(cfg["ingest"]))
+    doc = run_sync(tmp / "ingest", tmp / "sync.json", tmp / "sync.png", cfg["sync"],
+                   {"davis": None, "evk4": None})
+    truth = json.loads((tmp / "truth.json").read_text())["clocks"]["evk4"]
+    est = doc["clocks"]["evk4"]
+    return (est["drift"] - truth["drift"]) * 1e6, est["evidence"]["record_time_route"]
+
+
+def test_the_evk4s_messages_record_times_pin_its_drift(tmp_path: Path) -> None:
+    # metavision's 1-ms evt3 packets reach the latency floor: the route holds the drift to
+    # a few ppm (the windows alone: 28 ppm off on this recording)
+    err, route = _evk4_drift_error(tmp_path / "evt3", "metavision_evt3", 12)
+    assert route["used_for_drift"] and not route["envelope_scattered"]
+    assert abs(err) < 8.0
+    # prophesee's 100-us packets queue behind each other: the envelope scatters, and the
+    # route is shown but not used
+    _, route = _evk4_drift_error(tmp_path / "prophesee", "prophesee", 12)
+    assert route["envelope_scattered"] and not route["used_for_drift"]

@@ -4,7 +4,10 @@ One place for its file names, so writer and readers cannot drift apart:
 
 - ``events/{cam}.parquet``: events, columns ``t`` (int64 µs, the camera's own clock), ``x``,
   ``y``, ``p``; ``events/{cam}_trigger.parquet`` the camera's trigger pulses;
-  ``events/{cam}.json`` the stream's metadata and ``events/{cam}.index.npy`` its time index.
+  ``events/{cam}.json`` the stream's metadata and ``events/{cam}.index.npy`` its time index;
+  ``events/{cam}.packets.parquet``, one row per message that carried events: ``t_last`` (its
+  last event, µs in the camera's clock) and ``t_record`` (its record time, µs, host clock),
+  where the decoder tells a message's events apart (not for libcaer_cmp).
 - ``imu/{device}_imu.parquet``: IMU samples (``t`` in the device's clock, ``t_record``).
 - ``frames/{stream}.npy``: the stack of frames ``(N, ...)``; ``frames/{stream}.parquet`` their
   ``index``, ``t`` (sensor clock) and ``t_record``.
@@ -48,6 +51,10 @@ class IngestLayout:
 
     def event_index(self, cam: str) -> Path:
         return self.root / EVENTS / f"{cam}.index.npy"
+
+    def event_packets(self, cam: str) -> Path:
+        """Per message with events: its last event's time and its record time."""
+        return self.root / EVENTS / f"{cam}.packets.parquet"
 
     @property
     def imu_dir(self) -> Path:

@@ -414,9 +414,15 @@ _WRAP_MIN_DROP = 1 << 11
 
 
 @numba.njit(cache=True, nogil=True)
-def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid):  # pragma: no cover
+def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid, ends, k0, n0,
+                 pkt_n):  # pragma: no cover
+    # ends: the word index where each payload ends; pkt_n[k] gets the CD events decoded up to
+    # the end of payload k (n0 + this call's n), from payload k0 on. Returns (i, n, nt, k).
     n = 0
     nt = 0
+    k = k0
+    nk = ends.shape[0]
+    next_end = ends[k] if k < nk else words.shape[0] + 1
     cap = t.shape[0]
     tcap = tt.shape[0]
     high = state[_S_HIGH]
@@ -433,6 +439,10 @@ def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid):  # pra
     while i < nw:
         if n + 12 > cap or nt + 1 > tcap:
             break
+        while i >= next_end:
+            pkt_n[k] = n0 + n
+            k += 1
+            next_end = ends[k] if k < nk else nw + 1
         w = np.int64(words[i])
         code = w >> 12
         if code == 0x0:  # ADDR_Y
@@ -495,6 +505,10 @@ def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid):  # pra
         else:
             counters[1] += 1
         i += 1
+    if i >= nw:
+        while k < nk:
+            pkt_n[k] = n0 + n
+            k += 1
     state[_S_HIGH] = high
     state[_S_LOW] = low
     state[_S_Y] = ey
@@ -504,7 +518,7 @@ def _evt3_kernel(words, start, state, counters, t, x, y, p, tt, tp, tid):  # pra
     state[_S_HAS_TIME] = has_time
     state[_S_HAS_Y] = has_y
     state[_S_HAS_BASE] = has_base
-    return i, n, nt
+    return i, n, nt, k
 
 
 class Evt3Decoder:
@@ -522,9 +536,11 @@ class Evt3Decoder:
         self.counters = np.zeros(len(EVT3_COUNTERS), dtype=np.int64)
         self.anchor_us: int | None = None
         self.trailing_bytes = 0
+        self.packet_events = np.zeros(0, dtype=np.int64)
 
     def decode(self, payloads: list) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
-        """Decode payloads (in message order) -> (CD columns, trigger columns), counter time."""
+        """Decode payloads (in message order) -> (CD columns, trigger columns), counter time.
+        ``packet_events`` then holds, per payload, the CD events decoded up to its end."""
         parts = []
         for b in payloads:
             if len(b) % 2:
@@ -533,6 +549,10 @@ class Evt3Decoder:
             else:
                 parts.append(b)
         words = np.frombuffer(b"".join(parts), dtype="<u2")
+        ends = np.cumsum([len(b) // 2 for b in parts], dtype=np.int64)
+        self.packet_events = np.zeros(len(parts), dtype=np.int64)
+        k = 0
+        total = 0
         cds, trigs = [], []
         start = 0
         cap = max(1024, 2 * len(words))
@@ -545,8 +565,10 @@ class Evt3Decoder:
             tt = np.empty(tcap, np.int64)
             tp = np.empty(tcap, np.uint8)
             tid = np.empty(tcap, np.uint8)
-            start, n, nt = _evt3_kernel(words, start, self.state, self.counters,
-                                        t, x, y, p, tt, tp, tid)
+            start, n, nt, k = _evt3_kernel(words, start, self.state, self.counters,
+                                           t, x, y, p, tt, tp, tid, ends, k, total,
+                                           self.packet_events)
+            total += n
             cds.append({"t": t[:n], "x": x[:n], "y": y[:n], "p": p[:n]})
             trigs.append({"t": tt[:nt], "p": tp[:nt], "id": tid[:nt]})
             if start >= len(words):

@@ -13,8 +13,10 @@ import concurrent.futures as cf
 from pathlib import Path
 
 import numpy as np
+import pyarrow.parquet as pq
 
 from mmid.errors import BagCorrupt, BagIncomplete, BagUnsupported
+from mmid.formats import arrow
 from mmid.formats.files import write_json
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES
@@ -22,7 +24,14 @@ from mmid.ingest import decoders as dec
 from mmid.ingest.bagio import Bag, MessageRun
 from mmid.ingest.faults import apply_policies, stamp_faults
 from mmid.ingest.report import Repairs, rate_hz
-from mmid.ingest.store import EVENT_SCHEMA, TRIGGER_SCHEMA, SortedWriter, save_npy
+from mmid.ingest.store import (
+    EVENT_SCHEMA,
+    PACKET_SCHEMA,
+    TRIGGER_SCHEMA,
+    SortedWriter,
+    parquet_options,
+    save_npy,
+)
 
 
 class EventHandler:
@@ -64,6 +73,11 @@ class EventHandler:
         # header stamps, record times (µs) and indices of the messages, for the fault checks
         self.stamp_parts: list[np.ndarray] = []
         self.packet_stamps: list[tuple[int, int, int]] = []
+        # per message with events: its last event's time (camera clock) and its record time,
+        # both µs (sync's record-time route: mmid.sync.record_times)
+        self.pkt_last: list[np.ndarray] = []
+        self.pkt_record: list[np.ndarray] = []
+        self.pkt_known = True
         self._kept: np.ndarray | None = None
         self.evt3: dec.Evt3Decoder | None = None
         self.caer: dec.CaerCmpDecoder | None = None
@@ -164,6 +178,7 @@ class EventHandler:
         self.stamp_parts.append(np.stack([head[:, 0], self.batch_trec // 1000, self.batch_idx]))
         counts = head[:, 3]
         self.batch_counts = counts
+        self._packets_of(cols["t"], counts, self.batch_trec)
         self.empty_messages += int((counts == 0).sum())
         if not self.size_fixed:
             h, w = head[:, 1], head[:, 2]
@@ -250,8 +265,11 @@ class EventHandler:
             cols = self._decode_arrays()
         elif self.encoding == "mono":
             cols = dec.decode_mono_batch(self.batch, self.batch_bases)
+            self._packets_of(cols["t"], np.array([len(b) // 8 for b in self.batch]),
+                             self._batch_records())
         elif self.encoding == "libcaer_cmp":
             cols = self.caer.decode(self.batch, self.batch_bases)
+            self.pkt_known = False  # its decoder does not tell where a packet's events end
         else:
             before = self.evt3.counters.copy()
             cols, trig = self.evt3.decode(self.batch)
@@ -264,6 +282,8 @@ class EventHandler:
                     anchor = 0
                 cols["t"] += anchor
                 trig["t"] += anchor
+            self._packets_of(cols["t"], np.diff(self.evt3.packet_events, prepend=0),
+                             self._batch_records())
         self._kept = None
         cols = self._inside_sensor(cols)
         self.writer.add(cols, self._row_where)
@@ -276,6 +296,27 @@ class EventHandler:
         self.batch, self.batch_bases, self.batch_msgs, self.batch_events = [], [], [], 0
         self.spans, self.idx_parts, self.trec_parts, self.batch_bytes = [], [], [], 0
         self.batch_hi = None
+
+    def _batch_records(self) -> np.ndarray:
+        return np.array([m[1] for m in self.batch_msgs], dtype=np.int64)
+
+    def _packets_of(self, t: np.ndarray, counts: np.ndarray, record_ns: np.ndarray) -> None:
+        """Each message's last event (``counts`` events a message, in ``t``'s order)."""
+        counts = np.asarray(counts, dtype=np.int64)
+        has = counts > 0
+        if not has.any():
+            return
+        last = np.cumsum(counts)[has] - 1
+        self.pkt_last.append(np.asarray(t)[last].astype(np.int64))
+        self.pkt_record.append(np.asarray(record_ns, dtype=np.int64)[has] // 1000)
+
+    def _write_packets(self) -> None:
+        if not (self.pkt_known and self.pkt_last):
+            return
+        table = arrow.table({"t_last": np.concatenate(self.pkt_last),
+                             "t_record": np.concatenate(self.pkt_record)}, PACKET_SCHEMA)
+        pq.write_table(table, IngestLayout(self.out).event_packets(self.name),
+                       **parquet_options(PACKET_SCHEMA, self.opts["zstd_level"]))
 
     def _evt3_checks(self, before: np.ndarray) -> None:
         delta = self.evt3.counters - before
@@ -327,6 +368,7 @@ class EventHandler:
                 "msgtype": self.msgtype, "encoding": self.encoding or "event_array"}
         write_json(IngestLayout(self.out).event_meta(self.name), meta)
         save_npy(IngestLayout(self.out).event_index(self.name), w.index())
+        self._write_packets()
         info = {"kind": "events", "topic": self.topic, "msgtype": self.msgtype,
                 "encoding": meta["encoding"], "messages": self.messages,
                 "empty_messages": self.empty_messages, "width": self.width,

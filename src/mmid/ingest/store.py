@@ -42,6 +42,7 @@ TRIGGER_SCHEMA = pa.schema([pa.field(k, ty, nullable=False) for k, ty in
 IMU_SCHEMA = pa.schema([("t", pa.int64()), ("t_record", pa.int64())]
                        + [(c, pa.float64()) for c in ("gx", "gy", "gz", "ax", "ay", "az")])
 FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64()), ("t_record", pa.int64())])
+PACKET_SCHEMA = pa.schema([("t_last", pa.int64()), ("t_record", pa.int64())])
 
 
 def parquet_options(schema: pa.Schema, zstd_level: int = 1) -> dict:
@@ -50,7 +51,8 @@ def parquet_options(schema: pa.Schema, zstd_level: int = 1) -> dict:
     # (pyarrow's settings: IMU tables, and the empty file of a stream without rows; event
     # tables are encoded by pqint) byte-stream-split small integer columns: faster to write
     # and smaller than plain
-    enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record") else "BYTE_STREAM_SPLIT"
+    enc = {f.name: "DELTA_BINARY_PACKED" if f.name in ("t", "t_record", "t_last")
+           else "BYTE_STREAM_SPLIT"
            for f in schema if pa.types.is_integer(f.type)}
     # 64k-row write batches: the writer's per-batch overhead is ~10% at the default 1024
     return {"compression": "zstd", "compression_level": zstd_level, "use_dictionary": False,

@@ -49,7 +49,7 @@ from mmid.sync.correlation import Peak, Windows, find_peak, ncc_lags, window_off
 from mmid.sync.drift import LineFit, apply_drift_prior, drift_from, huber_line, join_drift
 from mmid.sync.gate import GateFailure
 from mmid.sync.inputs import EventStream, Imu
-from mmid.sync.record_times import record_time_drift
+from mmid.sync.record_times import record_time_drift, stamps_drift
 from mmid.sync.signals import (
     Series,
     event_counts,
@@ -255,6 +255,40 @@ LIGHT_CHANGE_RATIO = 4.0
 LIGHT_CHANGE_PAD_MS = 100.0
 
 
+def _join_evk4_drift(fit: LineFit, davis_stderr: float, gyro: tuple[float, float] | None,
+                     by_records: tuple[float, float, dict] | None) -> tuple[LineFit, dict]:
+    """The EVK4 windows' drift (against the DAVIS events) joined with the gyro windows' and
+    the record times' (``mmid.sync.record_times``: the lower envelope of the messages' record
+    time minus their last event), the last left out where it disagrees with the windows by
+    more than MAX_RECORD_ROUTE_SIGMA, as for the DAVIS."""
+    if by_records is None:
+        return join_drift(fit, davis_stderr, gyro)
+    drift, stderr, ev = by_records
+    own = float(np.hypot(fit.slope_stderr, davis_stderr))
+    z = abs(fit.slope - drift) / float(np.hypot(own, stderr)) if np.isfinite(own) else 0.0
+    scattered = ev["envelope_residual_us"][0] > MAX_EVENT_ENVELOPE_RESIDUAL_US
+    used = bool(z <= MAX_RECORD_ROUTE_SIGMA and not scattered)
+    other = gyro
+    if used:
+        # the two independent measurements as one (inverse-variance)
+        parts = [(drift, stderr)] + ([gyro] if gyro is not None else [])
+        w = np.array([1.0 / max(se, 1e-15) ** 2 for _, se in parts])
+        other = (float(sum(wi * d for wi, (d, _) in zip(w, parts, strict=True)) / w.sum()),
+                 float(1.0 / np.sqrt(w.sum())))
+    line, extra = join_drift(fit, davis_stderr, other)
+    extra["record_time_route"] = {**ev, "sigma_from_windows": round(z, 3),
+                                  "envelope_scattered": bool(scattered), "used_for_drift": used}
+    return line, extra
+
+
+# A topic is a FIFO: where messages come much faster than the transport's jitter (the
+# prophesee driver's 100-us packets against ~1 ms of jitter), each waits behind the ones
+# before it, few ever reach the latency floor, and the blocks' minima trace the queue, not a
+# line: scattered by ~100 us on the synthetic rows and off by several times their stated
+# error. 1-ms packets (metavision's evt3) scatter by 6-9 us and land within a few ppm.
+MAX_EVENT_ENVELOPE_RESIDUAL_US = 30.0
+
+
 def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
                   davis_clock: ClockMap, opts: dict, davis_drift_stderr: float = 0.0
                   ) -> tuple[Estimate, Estimate, Estimate | None, float | None]:
@@ -317,8 +351,12 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
                                                             for a, b in flashes]
         if usable:
             other = (route_g.fit.slope, route_g.fit.slope_stderr)
-        route_a = estimate_clock(a_events, b, name_a, 0.0, opts, min_peak, min_win,
-                                 combine=lambda fit: join_drift(fit, davis_drift_stderr, other))
+        by_records = None
+        if opts["record_time_drift"] and evk4_events.packets is not None:
+            by_records = stamps_drift(ref, *evk4_events.packets)
+        route_a = estimate_clock(
+            a_events, b, name_a, 0.0, opts, min_peak, min_win,
+            combine=lambda fit: _join_evk4_drift(fit, davis_drift_stderr, other, by_records))
     loop = None
     if route_a.clock is not None and route_b.clock is not None:
         # Route b's offset holds for the middle of the recording (no drift of its own).

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Callable, Iterable, Iterator
 from dataclasses import dataclass
@@ -32,6 +33,21 @@ class EventStream:
     chunks: Callable[[], Iterable[np.ndarray]]
     span: tuple[float, float]  # first and last event, the camera's clock
     count: int
+    # per message: its last event (camera clock) and its record time (host), µs; or None
+    packets: tuple[np.ndarray, np.ndarray] | None = None
+
+    def with_packets(self, path: Path) -> EventStream:
+        """This stream with the messages of ``path`` (ingest's ``events/{cam}.packets.parquet``)
+        when it exists."""
+        if not path.exists():
+            return self
+        try:
+            table = pq.read_table(path, columns=["t_last", "t_record"])
+        except (OSError, ValueError, KeyError) as exc:
+            raise SyncInputError(f"{path}: cannot read the event messages: {exc}") from exc
+        t = arrow.to_numpy(table.column("t_last")).astype(np.float64)
+        rec = arrow.to_numpy(table.column("t_record")).astype(np.float64)
+        return dataclasses.replace(self, packets=(t, rec))
 
     @classmethod
     def from_array(cls, t: np.ndarray, chunk: int = 1 << 20) -> EventStream:

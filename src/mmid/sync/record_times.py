@@ -65,7 +65,17 @@ def record_time_drift(ref: Imu, sensor: Imu) -> tuple[float, float, dict] | None
     blocks."""
     if ref.t_record is None or sensor.t_record is None:
         return None
-    line_s = envelope_line(sensor.t, sensor.t_record)
+    return stamps_drift(ref, sensor.t, sensor.t_record)
+
+
+def stamps_drift(ref: Imu, t: np.ndarray, t_record: np.ndarray
+                 ) -> tuple[float, float, dict] | None:
+    """:func:`record_time_drift` for any sensor's messages: their stamps ``t`` (its clock)
+    and record times (µs). An event camera's message is sent after its last event, so its
+    last event's time stands for the stamp (``events/{cam}.packets.parquet``)."""
+    if ref.t_record is None or len(t) == 0:
+        return None
+    line_s = envelope_line(t, t_record)
     line_r = envelope_line(ref.t, ref.t_record)
     if line_s is None or line_r is None:
         return None

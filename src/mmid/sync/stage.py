@@ -42,10 +42,11 @@ def run_sync(ingest_dir: Path, out_json: Path, figure: Path, options: dict,
     davis = read_imu(davis_path) if davis_path.exists() else None
     dav_ev = layout.events("davis")
     evk_ev = layout.events("evk4")
+    evk4 = (EventStream.from_parquet(evk_ev).with_packets(layout.event_packets("evk4"))
+            if evk_ev.exists() else None)
     result = synchronize(ref, davis,
                          EventStream.from_parquet(dav_ev) if dav_ev.exists() else None,
-                         EventStream.from_parquet(evk_ev) if evk_ev.exists() else None,
-                         options, manual)
+                         evk4, options, manual)
     failed = _failed_figure(figure)
     if result.failures:
         plot_sync(result.estimates, failed, f"{ingest_dir}: clock synchronization FAILED")
