@@ -14,6 +14,11 @@ def _cli(args: argparse.Namespace) -> int:
                  "lighting": args.lighting, "bag_format": args.format})
     if args.duration is not None:
         spec["duration_s"] = args.duration
+    for key in ("activity", "lights", "recorder"):
+        if getattr(args, key):
+            spec[key] = getattr(args, key)  # the sheet's cell, as a row gives it
+    if args.trajectory:
+        spec["trajectory"] = {**spec.get("trajectory", {}), "mode": args.trajectory}
     out = Path(args.out_dir)
     run_synth(spec, Path(args.rig), out / "bag", out / "truth.npz", out / "truth.json")
     return 0
@@ -31,5 +36,9 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--config", type=Path, help="config.yaml whose 'synth' section to use")
     p.add_argument("--rig", default="calibration/rig.yaml", help="rig description")
     p.add_argument("--duration", type=float, help="override duration_s")
+    p.add_argument("--activity", help="static or people (the sheet's activity column)")
+    p.add_argument("--lights", help="the sheet's lights cell, e.g. 'flicker=0.15;switch_s=2,3.2'")
+    p.add_argument("--recorder", help="the sheet's recorder cell, e.g. 'color=jpeg;depth=png'")
+    p.add_argument("--trajectory", choices=["walk", "teleop"], help="override trajectory.mode")
     p.add_argument("out_dir", help="writes OUT_DIR/bag/, OUT_DIR/truth.npz, OUT_DIR/truth.json")
     p.set_defaults(func=_cli)
