@@ -258,6 +258,16 @@ def _bump(x: float) -> float:
     return 16.0 * g * g
 
 
+@numba.njit(cache=True, inline="always")
+def _face_uv(axis: int, x: float, y: float, z: float) -> tuple[float, float]:
+    """Texture coordinates on a face whose normal is along ``axis``."""
+    if axis == 0:
+        return z, y
+    if axis == 1:
+        return x, z
+    return x, y
+
+
 @numba.njit(cache=True, error_model="numpy", fastmath=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
           surf_albedo, textures, level_offset, illumination, shade, part_rot, part_centre,
@@ -361,20 +371,10 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
             l0_ = rel_part[hit_part, 0] + best * q0
             l1_ = rel_part[hit_part, 1] + best * q1
             l2_ = rel_part[hit_part, 2] + best * q2
-            if axis == 0:
-                u, v = l2_, l1_
-            elif axis == 1:
-                u, v = l0_, l2_
-            else:
-                u, v = l0_, l1_
+            u, v = _face_uv(axis, l0_, l1_, l2_)
             cosi = abs(qd[axis]) / dn
         else:
-            if axis == 0:
-                u, v = pz, py
-            elif axis == 1:
-                u, v = px, pz
-            else:
-                u, v = px, py
+            u, v = _face_uv(axis, px, py, pz)
             cosi = abs(d[axis]) / dn
         texel = surf_texel[sid]
         u = (u + surf_offset[sid, 0]) / texel
