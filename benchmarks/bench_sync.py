@@ -11,7 +11,8 @@ whole ``make_arrays`` recordings of S seconds (rendered events; at tiny scales a
 CPU second per recorded second), both ways, one row per environment, seed 1..N and way.
 
 With ``--demo ROOT``: the synthetic rows of ROOT/sequences.tsv as a build under ROOT left
-them (their ingest directories, from real bags with record times), against truth.json.
+them (their ingest directories, from real bags with record times, and the EVK4's messages'
+``events/evk4.packets.parquet``), against truth.json.
 
 Prints markdown tables: the error against the truth at the recording's start, middle and end,
 anywhere in it, and of the drift.
@@ -155,8 +156,9 @@ def demo_rows(root: Path, recs: list[str]) -> None:
         ref, dav = read_imu(lay.imu("d435i_imu")), read_imu(lay.imu("davis_imu"))
         span = (float(ref.t[0]), float(ref.t[-1]))
         for records in (False, True):
-            res = synchronize(ref, dav, EventStream.from_parquet(lay.events("davis")),
-                              EventStream.from_parquet(lay.events("evk4")),
+            evk4 = EventStream.from_parquet(lay.events("evk4")).with_packets(
+                lay.event_packets("evk4"))
+            res = synchronize(ref, dav, EventStream.from_parquet(lay.events("davis")), evk4,
                               {**opts, "record_time_drift": records})
             d, k = (errors_us(res.doc["clocks"][c], true[c], span) for c in ("davis", "evk4"))
             print(f"| {rec}{' (refused)' if res.failures else ''} "
