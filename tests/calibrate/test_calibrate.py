@@ -228,3 +228,28 @@ def test_a_long_flag_wraps_onto_more_rows():
     # every row carries text: none is blank
     assert all((rows[k:k + 20] < 255).any() for k in range(0, rows.shape[0], 20))
     assert text_bar(300, long).shape == (22, 300, 3)
+
+
+def test_a_pair_whose_homography_has_no_rotation_is_set_aside_not_fatal(monkeypatch):
+    # SIFT matches on a person walking through can give a homography of rank < 3: that pair
+    # says nothing about the extrinsic, and the calibration goes on with the others
+    import cv2
+
+    from mmid.calibrate import coarse
+    from mmid.calibrate.pairs import Prepared
+
+    rng = np.random.default_rng(0)
+    img = (rng.random((120, 160)) * 255).astype(np.uint8)
+    img = cv2.GaussianBlur(img, (0, 0), 1.5)
+    ones = np.ones(img.shape, dtype=bool)
+    p = Prepared(depth=np.ones(img.shape, np.float32), pred=img.astype(np.float32),
+                 pred_valid=ones, pred_grey=img, obs=img.astype(np.float32), obs_valid=ones,
+                 obs_grey=img, kind="grey", where="rec r, pair 0", motion=np.eye(3),
+                 omega_cam=None, dt_s=0.0, fine_pred=img.astype(np.float32),
+                 fine_obs=img.astype(np.float32))
+    k = np.array([[100.0, 0, 80], [0, 100.0, 60], [0, 0, 1]])
+    flat = np.array([[1.0, 0, 0], [0, 1.0, 0], [0, 0, 0.0]])  # maps every pixel to infinity
+    monkeypatch.setattr(cv2, "findHomography",
+                        lambda a, b, *args, **kw: (flat, np.ones((len(a), 1), np.uint8)))
+    r, why = coarse._rotation_from_features(p, k)
+    assert r is None and "degenerate homography" in why

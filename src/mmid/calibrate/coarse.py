@@ -9,6 +9,7 @@ import numpy as np
 from mmid.calibrate.geometry import homography_to_rotation, rotation_from_warp
 from mmid.calibrate.images import masked_blur
 from mmid.calibrate.pairs import Prepared
+from mmid.errors import CalibrationInputError
 
 
 def coarse_rotation(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | None, str]:
@@ -37,7 +38,13 @@ def _rotation_from_features(p: Prepared, k: np.ndarray) -> tuple[np.ndarray | No
     h, inl = cv2.findHomography(a, b, cv2.USAC_MAGSAC, 2.0, maxIters=5000, confidence=0.999)
     if h is None or int(inl.sum()) < 10:
         return None, "no homography (USAC_MAGSAC)"
-    return p.motion.T @ homography_to_rotation(h, k, k), f"{int(inl.sum())}/{len(good)} inliers"
+    try:
+        r = homography_to_rotation(h, k, k)
+    except CalibrationInputError as exc:
+        # matches on something that moved (a person walking through) or on one line can
+        # give a homography with no rotation in it: this pair says nothing, the others may
+        return None, str(exc)
+    return p.motion.T @ r, f"{int(inl.sum())}/{len(good)} inliers"
 
 
 # The ECC's finest level is at most this wide: it only starts the fine stage, whose widest
