@@ -133,3 +133,29 @@ def test_qa_flags_perturbed_extrinsics_and_clocks_only(tmp_path: Path) -> None:
              "alignment_unmeasured": {**good["alignment_unmeasured"], "davis": ["x", "y"]}}
     assert "davis n/a (the scene pins neither axis)" in qa_markdown({"blind": blind}, BOUNDS,
                                                                     "9.9.9", [])
+
+
+def test_a_minimum_on_the_searchs_edge_is_a_shift_only_where_it_is_deep():
+    from mmid.release.alignment import SEARCH_PX, best_shift
+
+    n = 2 * SEARCH_PX + 1
+    yy, xx = np.mgrid[0:n, 0:n] - SEARCH_PX
+    # a slow trend of the scene: 0.2 px lower at the corner than unshifted
+    trend = 3.0 + 0.0125 * (xx + yy)
+    assert best_shift(trend) == (None, None)
+    # a gross misalignment: the edges come 2 px closer at the edge of the search
+    gross = 3.0 + 0.125 * (xx + yy)
+    assert best_shift(gross) == (-SEARCH_PX, -SEARCH_PX)
+    # an interior minimum is located as before
+    bowl = 3.0 + 0.05 * ((xx - 2) ** 2 + (yy + 1) ** 2)
+    assert best_shift(bowl) == (2.0, -1.0)
+
+
+def test_sync_confidence_is_the_mappings_own_route():
+    from mmid.release.qa import _sync_confidence
+
+    clock = {"evidence": {"peak": 0.87, "gyro_route": {"peak": 0.62},
+                          "gyro_drift_route": {"peak": 0.47}}}
+    assert _sync_confidence(clock) == 0.87
+    # without a peak of its own, the weakest route stands for it
+    assert _sync_confidence({"evidence": {"a": {"peak": 0.6}, "b": {"peak": 0.4}}}) == 0.4

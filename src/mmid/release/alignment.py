@@ -51,6 +51,11 @@ MAX_SAMPLES = 40
 MIN_EDGE_PIXELS = 500
 MIN_RISE_PX = 0.05
 RISE_PX = 2
+# A minimum on the search's edge stands for a shift of at least SEARCH_PX only where it lies
+# this far (px) below the unshifted distance: a gross misalignment brings the edges that much
+# closer; a scene whose sparse edges drift slowly one way does not (a 10.7-s teleoperated
+# corridor row: 0.21 px lower at the corner, its true edge error 0.7 px).
+MIN_EDGE_DROP_PX = 0.5
 # The part of the window whose events mark where the edges are at its end: the last fifth
 # (about 7 ms of a 30 Hz sample's window, a few contrast-threshold lags).
 RECENT = 0.8
@@ -110,7 +115,9 @@ def best_shift(mean: np.ndarray, min_rise: float = MIN_RISE_PX
                ) -> tuple[float | None, float | None]:
     """The minimum of a mean-distance grid, refined by a parabola along each axis: (dx, dy),
     each None where the distance through the minimum along that axis rises by less than
-    ``min_rise`` (px) ``RISE_PX`` either side of it: a flat or doubled minimum."""
+    ``min_rise`` (px) ``RISE_PX`` either side of it (a flat or doubled minimum), or where the
+    minimum is on the search's edge along it but less than MIN_EDGE_DROP_PX below the
+    unshifted distance (a slow trend of the scene, not a shift)."""
     search = mean.shape[0] // 2
     i, j = np.unravel_index(int(np.argmin(mean)), mean.shape)
     dy = dx = 0.0
@@ -120,6 +127,11 @@ def best_shift(mean: np.ndarray, min_rise: float = MIN_RISE_PX
         dx = _vertex(mean[i, j - 1], mean[i, j], mean[i, j + 1])
     x = float(j - search + dx) if _rise(mean[i, :], j) >= min_rise else None
     y = float(i - search + dy) if _rise(mean[:, j], i) >= min_rise else None
+    if mean[search, search] - mean[i, j] < MIN_EDGE_DROP_PX:
+        if j in (0, mean.shape[1] - 1):
+            x = None
+        if i in (0, mean.shape[0] - 1):
+            y = None
     return x, y
 
 

@@ -47,15 +47,21 @@ def _numbers(d: object, prefix: str = "") -> dict[str, float]:
 
 
 def _sync_confidence(clock: dict) -> float | None:
-    """The evidence's ``confidence``, else its normalised correlation peak height(s).
+    """The evidence's ``confidence``, else the normalised correlation peak height of the route
+    the mapping comes from (``peak``); without one, the weakest route's (``*.peak``).
 
-    mmid.sync records ``peak`` (and, per route, ``*.peak``); the weakest route counts.
+    The EVK4's other routes are a check of the offset (gated by the loop closure) and a drift
+    measurement weighed by its own error: sync judges them. Their peaks drop where the robot
+    stands still much of the time (a teleoperated row: 0.47 with the clock 0.4 ms off, well
+    within the bound), so the weakest of them says nothing of the mapping.
     """
     ev = clock.get(EVIDENCE) or {}
     if "confidence" in ev:
         return float(ev["confidence"])
-    peaks = [v for k, v in _numbers(ev).items()
-             if k == EVIDENCE_PEAK or k.endswith(f".{EVIDENCE_PEAK}")]
+    numbers = _numbers(ev)
+    if EVIDENCE_PEAK in numbers:
+        return numbers[EVIDENCE_PEAK]
+    peaks = [v for k, v in numbers.items() if k.endswith(f".{EVIDENCE_PEAK}")]
     return min(peaks) if peaks else None
 
 
