@@ -91,7 +91,29 @@ def test_the_evk4s_messages_record_times_pin_its_drift(tmp_path: Path) -> None:
     err, route = _evk4_drift_error(tmp_path / "evt3", "metavision_evt3", 12)
     assert route["used_for_drift"] and not route["envelope_scattered"]
     assert abs(err) < 8.0
-    # prophesee's 100-us packets queue behind each other: the envelope scatters, and the
-    # route is shown but not used
-    _, route = _evk4_drift_error(tmp_path / "prophesee", "prophesee", 12)
-    assert route["envelope_scattered"] and not route["used_for_drift"]
+
+
+def test_fast_packets_queued_behind_the_jitter_are_left_out() -> None:
+    # prophesee's 100-us packets wait behind each other in the topic's FIFO: few ever reach
+    # the latency floor, the envelope scatters, and the route is shown but not used
+    from mmid.sync.drift import LineFit
+    from mmid.sync.estimators import MAX_EVENT_ENVELOPE_RESIDUAL_US, _join_evk4_drift
+    from mmid.sync.record_times import stamps_drift
+
+    rng = np.random.default_rng(5)
+    t_imu = np.arange(0.0, 5e6, 5000.0)
+    ref = Imu(t_imu, np.zeros((t_imu.size, 3)), _records(rng, t_imu, 1500.0))
+    fits = {}
+    for step_us in (100.0, 1000.0):
+        t = np.arange(0.0, 5e6, step_us)
+        drift, stderr, ev = stamps_drift(ref, t, _records(rng, t * (1 + 40e-6), 1500.0))
+        windows = LineFit(t_mid=2.5e6, c0=0.0, slope=40e-6, slope_stderr=20e-6, residual_us=1.0,
+                          inliers=np.arange(9))
+        _, extra = _join_evk4_drift(windows, 0.0, None, (drift, stderr, ev))
+        fits[step_us] = (drift, ev["envelope_residual_us"][0], extra["record_time_route"])
+    drift, resid, route = fits[100.0]
+    assert resid > MAX_EVENT_ENVELOPE_RESIDUAL_US and route["envelope_scattered"]
+    assert not route["used_for_drift"]
+    drift, resid, route = fits[1000.0]
+    assert resid < MAX_EVENT_ENVELOPE_RESIDUAL_US and route["used_for_drift"]
+    assert abs(drift - 40e-6) < 5e-6
