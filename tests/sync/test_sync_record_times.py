@@ -97,7 +97,7 @@ def test_fast_packets_queued_behind_the_jitter_are_left_out() -> None:
     # prophesee's 100-us packets wait behind each other in the topic's FIFO: few ever reach
     # the latency floor, the envelope scatters, and the route is shown but not used
     from mmid.sync.drift import LineFit
-    from mmid.sync.estimators import MAX_EVENT_ENVELOPE_RESIDUAL_US, _join_evk4_drift
+    from mmid.sync.estimators import MAX_EVENT_ENVELOPE_RESIDUAL_US, _join_record_drift
     from mmid.sync.record_times import stamps_drift
 
     rng = np.random.default_rng(5)
@@ -109,7 +109,8 @@ def test_fast_packets_queued_behind_the_jitter_are_left_out() -> None:
         drift, stderr, ev = stamps_drift(ref, t, _records(rng, t * (1 + 40e-6), 1500.0))
         windows = LineFit(t_mid=2.5e6, c0=0.0, slope=40e-6, slope_stderr=20e-6, residual_us=1.0,
                           inliers=np.arange(9))
-        _, extra = _join_evk4_drift(windows, 0.0, None, (drift, stderr, ev))
+        _, extra = _join_record_drift(windows, (drift, stderr, ev), 0.0, None,
+                                      MAX_EVENT_ENVELOPE_RESIDUAL_US)
         fits[step_us] = (drift, ev["envelope_residual_us"][0], extra["record_time_route"])
     drift, resid, route = fits[100.0]
     assert resid > MAX_EVENT_ENVELOPE_RESIDUAL_US and route["envelope_scattered"]

@@ -195,18 +195,34 @@ def _lag_centre(ref: Imu, sen: Imu, opts: dict) -> float:
 MAX_RECORD_ROUTE_SIGMA = 5.0
 
 
-def _join_record_drift(fit: LineFit, by_records: tuple[float, float, dict] | None
-                       ) -> tuple[LineFit, dict]:
-    """The DAVIS windows' drift joined with the record times' (``mmid.sync.record_times``)."""
+def _join_record_drift(fit: LineFit, by_records: tuple[float, float, dict] | None,
+                       base_stderr: float = 0.0, other: tuple[float, float] | None = None,
+                       max_residual_us: float | None = None) -> tuple[LineFit, dict]:
+    """The windows' drift joined with the record times' (``mmid.sync.record_times``) and with
+    ``other``, a further independent measurement of it (``join_drift``; ``base_stderr`` what
+    the windows inherit). The record times are left out where they disagree with the windows by
+    more than MAX_RECORD_ROUTE_SIGMA, and, given ``max_residual_us``, where their envelope
+    scatters by more than that."""
     if by_records is None:
-        return join_drift(fit, 0.0, None)
+        return join_drift(fit, base_stderr, other)
     drift, stderr, ev = by_records
-    z = abs(fit.slope - drift) / float(np.hypot(fit.slope_stderr, stderr)) \
-        if np.isfinite(fit.slope_stderr) else 0.0
+    own = float(np.hypot(fit.slope_stderr, base_stderr))
+    z = abs(fit.slope - drift) / float(np.hypot(own, stderr)) if np.isfinite(own) else 0.0
     used = bool(z <= MAX_RECORD_ROUTE_SIGMA)
-    line, extra = join_drift(fit, 0.0, (drift, stderr) if used else None)
-    extra["record_time_route"] = {**ev, "sigma_from_windows": round(z, 3),
-                                  "used_for_drift": used}
+    route = {**ev, "sigma_from_windows": round(z, 3)}
+    if max_residual_us is not None:
+        scattered = bool(ev["envelope_residual_us"][0] > max_residual_us)
+        used = used and not scattered
+        route["envelope_scattered"] = scattered
+    if used:
+        # the independent measurements as one (inverse-variance)
+        parts = [(drift, stderr)] + ([other] if other is not None else [])
+        w = np.array([1.0 / max(se, 1e-15) ** 2 for _, se in parts])
+        other = parts[0] if len(parts) == 1 else (
+            float(sum(wi * d for wi, (d, _) in zip(w, parts, strict=True)) / w.sum()),
+            float(1.0 / np.sqrt(w.sum())))
+    line, extra = join_drift(fit, base_stderr, other)
+    extra["record_time_route"] = {**route, "used_for_drift": used}
     return line, extra
 
 
@@ -255,32 +271,6 @@ LIGHT_CHANGE_RATIO = 4.0
 LIGHT_CHANGE_PAD_MS = 100.0
 
 
-def _join_evk4_drift(fit: LineFit, davis_stderr: float, gyro: tuple[float, float] | None,
-                     by_records: tuple[float, float, dict] | None) -> tuple[LineFit, dict]:
-    """The EVK4 windows' drift (against the DAVIS events) joined with the gyro windows' and
-    the record times' (``mmid.sync.record_times``: the lower envelope of the messages' record
-    time minus their last event), the last left out where it disagrees with the windows by
-    more than MAX_RECORD_ROUTE_SIGMA, as for the DAVIS."""
-    if by_records is None:
-        return join_drift(fit, davis_stderr, gyro)
-    drift, stderr, ev = by_records
-    own = float(np.hypot(fit.slope_stderr, davis_stderr))
-    z = abs(fit.slope - drift) / float(np.hypot(own, stderr)) if np.isfinite(own) else 0.0
-    scattered = ev["envelope_residual_us"][0] > MAX_EVENT_ENVELOPE_RESIDUAL_US
-    used = bool(z <= MAX_RECORD_ROUTE_SIGMA and not scattered)
-    other = gyro
-    if used:
-        # the two independent measurements as one (inverse-variance)
-        parts = [(drift, stderr)] + ([gyro] if gyro is not None else [])
-        w = np.array([1.0 / max(se, 1e-15) ** 2 for _, se in parts])
-        other = (float(sum(wi * d for wi, (d, _) in zip(w, parts, strict=True)) / w.sum()),
-                 float(1.0 / np.sqrt(w.sum())))
-    line, extra = join_drift(fit, davis_stderr, other)
-    extra["record_time_route"] = {**ev, "sigma_from_windows": round(z, 3),
-                                  "envelope_scattered": bool(scattered), "used_for_drift": used}
-    return line, extra
-
-
 # A topic is a FIFO: where messages come much faster than the transport's jitter (the
 # prophesee driver's 100-us packets against ~1 ms of jitter), each waits behind the ones
 # before it, few ever reach the latency floor, and the blocks' minima trace the queue, not a
@@ -322,12 +312,13 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
     gsig = float(opts["gyro_smooth_ms"]) * 1000.0
     flashes = light_changes(counts, LIGHT_CHANGE_SHORT_MS * 1000.0, LIGHT_CHANGE_LONG_MS * 1000.0,
                             LIGHT_CHANGE_RATIO, LIGHT_CHANGE_PAD_MS * 1000.0)
+    left_out = {"light_changes_left_out_us": [[round(a), round(b)] for a, b in flashes]}
     a_gyro = gyro_series(ref.t, ref.gyro, g0, step, n, gap, gsig, span)
     b_gyro = per_stretch_gain(without(smooth(counts, max(gsig, sig)), flashes), flashes)
     route_b = estimate_clock(a_gyro, b_gyro, "evk4: event rate vs gyro |omega|", 0.0, opts,
                              float(opts["min_gyro_event_peak"]), 0.0, windows=False)
     if flashes:
-        route_b.evidence["light_changes_left_out_us"] = [[round(a), round(b)] for a, b in flashes]
+        route_b.evidence.update(left_out)
     route_g = None
     other = None
     if route_a.peak is not None:
@@ -347,8 +338,7 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
             f.check in gate.OFFSET_ONLY for f in route_g.failures)
         route_g.evidence["used_for_drift"] = bool(usable)
         if flashes:
-            route_g.evidence["light_changes_left_out_us"] = [[round(a), round(b)]
-                                                            for a, b in flashes]
+            route_g.evidence.update(left_out)
         if usable:
             other = (route_g.fit.slope, route_g.fit.slope_stderr)
         by_records = None
@@ -356,7 +346,8 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
             by_records = stamps_drift(ref, *evk4_events.packets)
         route_a = estimate_clock(
             a_events, b, name_a, 0.0, opts, min_peak, min_win,
-            combine=lambda fit: _join_evk4_drift(fit, davis_drift_stderr, other, by_records))
+            combine=lambda fit: _join_record_drift(fit, by_records, davis_drift_stderr, other,
+                                                   MAX_EVENT_ENVELOPE_RESIDUAL_US))
     loop = None
     if route_a.clock is not None and route_b.clock is not None:
         # Route b's offset holds for the middle of the recording (no drift of its own).

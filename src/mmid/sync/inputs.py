@@ -42,7 +42,7 @@ class EventStream:
         if not path.exists():
             return self
         try:
-            table = pq.read_table(path, columns=["t_last", "t_record"])
+            table = arrow.read_parquet(path, columns=["t_last", "t_record"])
         except (OSError, ValueError, KeyError) as exc:
             raise SyncInputError(f"{path}: cannot read the event messages: {exc}") from exc
         t = arrow.to_numpy(table.column("t_last")).astype(np.float64)
