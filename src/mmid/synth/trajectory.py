@@ -10,6 +10,7 @@ gyroscopes carry a strong, non-periodic signal (what clock sync cross-correlates
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 
 import numpy as np
@@ -94,17 +95,19 @@ def _draw_angle(rng: np.random.Generator, duration: float, peak_rate: float, n_t
     return Angle(amp * k, freq, phase, a.turn_amp * k, centre, width)
 
 
-class Motion:
+class Motion(ABC):
     """What every trajectory derives from its ``position`` and ``rotation`` (R_w_rig) at
     ``tau`` (s since the start): poses, the body-frame angular velocity, accelerations."""
 
     speed: float  # the drive's speed (m/s), for messages
 
+    @abstractmethod
     def position(self, tau: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """The rig's position in the world, (..., 3)."""
 
+    @abstractmethod
     def rotation(self, tau: np.ndarray) -> np.ndarray:
-        raise NotImplementedError
+        """R_w_rig, (..., 3, 3)."""
 
     def pose(self, tau: np.ndarray) -> np.ndarray:
         """T_w_rig, shape (..., 4, 4)."""
