@@ -11,7 +11,7 @@ from mmid.config import load_config
 from mmid.ingest import run_ingest
 from mmid.sync import run_sync
 from mmid.sync.signals import Series, light_changes, without
-from mmid.synth import run_synth
+from mmid.synth import row_spec, run_synth
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -36,9 +36,9 @@ def test_light_changes_are_the_whole_scene_firing_at_once_not_motion():
 
 def test_a_flickering_room_with_a_lamp_switched_off_and_on_syncs(tmp_path: Path) -> None:
     cfg = load_config({})
-    spec = {**cfg["synth"], "id": "lamps", "seed": 7, "environment": "office",
-            "lighting": "bright", "bag_format": "ros1", "duration_s": 4.0,
-            "render_rate_hz": 250.0, "lights": "flicker=0.15;switch_s=1.6,2.4",
+    row = {"seed": 7, "environment": "office", "lighting": "bright", "source": "synth:ros1",
+           "lights": "flicker=0.15;switch_s=1.6,2.4"}
+    spec = {**row_spec(cfg["synth"], row, "lamps"), "duration_s": 4.0, "render_rate_hz": 250.0,
             "scale": {"d435i_color": 0.1, "d435i_depth": 0.1, "davis": 0.6, "evk4": 0.2}}
     bag_dir = tmp_path / "bag"
     run_synth(spec, ROOT / "calibration" / "rig.yaml", bag_dir, tmp_path / "truth.npz",

@@ -194,7 +194,7 @@ def test_cli_refuses_a_bad_config_key(tmp_path, capsys):
 def test_cli_takes_a_rows_activity_lights_and_trajectory(tmp_path):
     cfg = tmp_path / "config.yaml"
     cfg.write_text(yaml.safe_dump({"synth": {
-        "duration_s": 1.0, "render_rate_hz": 60,
+        "duration_s": 1.0, "render_rate_hz": 60, "lights": {"mains_hz": 60.0},
         "scale": {"d435i_color": 0.05, "d435i_depth": 0.05, "davis": 0.1, "evk4": 0.05}}}))
     rc = cli.main(["synth", "--id", "row_cli", "--seed", "3", "--environment", "office",
                    "--config", str(cfg), "--activity", "people", "--lights", "flicker=0.1",
@@ -203,6 +203,7 @@ def test_cli_takes_a_rows_activity_lights_and_trajectory(tmp_path):
     assert rc == 0
     truth = json.loads((tmp_path / "out" / "truth.json").read_text())
     assert len(truth["people"]) == 2 and truth["lights"]["amplitude"] == 0.1
+    assert truth["lights"]["flicker_hz"] == 120.0  # the cell over the config's lights
     assert truth["spec"]["trajectory"]["mode"] == "teleop"
     # a bad cell names the row and its key
     rc = cli.main(["synth", "--id", "row_cli", "--seed", "3", "--config", str(cfg),

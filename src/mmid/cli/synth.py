@@ -7,16 +7,16 @@ from pathlib import Path
 
 
 def _cli(args: argparse.Namespace) -> int:
-    from mmid.synth import config_section, run_synth
+    from mmid.synth import config_section, row_spec, run_synth
 
-    spec = dict(config_section(args.config))
-    spec.update({"id": args.id, "seed": args.seed, "environment": args.environment,
-                 "lighting": args.lighting, "bag_format": args.format})
+    # the options as a sequence-sheet row gives them, over the config's synth section
+    row = {"seed": args.seed, "environment": args.environment, "lighting": args.lighting,
+           "source": f"synth:{args.format}"}
+    row.update({k: getattr(args, k) for k in ("activity", "lights", "recorder")
+                if getattr(args, k)})
+    spec = row_spec(config_section(args.config), row, args.id)
     if args.duration is not None:
         spec["duration_s"] = args.duration
-    for key in ("activity", "lights", "recorder"):
-        if getattr(args, key):
-            spec[key] = getattr(args, key)  # the sheet's cell, as a row gives it
     if args.trajectory:
         spec["trajectory"] = {**spec.get("trajectory", {}), "mode": args.trajectory}
     out = Path(args.out_dir)

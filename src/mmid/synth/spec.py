@@ -189,9 +189,6 @@ def resolve_spec(spec: dict) -> dict:
     if spec.get("evk4_driver") in (None, ""):
         spec.pop("evk4_driver", None)
     recorder = spec.pop("recorder", None)
-    if isinstance(spec.get("lights"), str):
-        spec["lights"] = key_values(spec["lights"], DEFAULTS["lights"],
-                                    f"synth spec {row.get('id', 'synthetic')!r}", "lights")
     out = _merge(DEFAULTS, spec, "")
     out["id"] = str(row.get("id", "synthetic"))
     if recorder not in (None, "", {}):
