@@ -1,4 +1,5 @@
-"""A stage's process: a failure is written to the rule's own log, not only to the terminal."""
+"""A stage's process: a failure is written to the rule's own log, not only to the terminal;
+its threads are the rule's."""
 
 from __future__ import annotations
 
@@ -19,3 +20,15 @@ def test_an_uncaught_error_lands_in_the_log_with_its_traceback(tmp_path: Path):
     assert "ConfigError: sequences.tsv:3 (recording r): bad seed" in text
     assert "Traceback" in text
     assert r.stderr.count("Traceback") == 1  # once on the terminal, not twice
+
+
+def test_a_rules_threads_hold_opencv_the_blas_and_numba():
+    code = ("import os; os.environ['NUMBA_NUM_THREADS'] = '3'\n"
+            "from mmid.runtime import limit_threads\n"
+            "limit_threads(1)\n"
+            "import cv2, numba\n"
+            "from threadpoolctl import threadpool_info\n"
+            "blas = {p['num_threads'] for p in threadpool_info() if p['user_api'] == 'blas'}\n"
+            "print(cv2.getNumThreads(), numba.get_num_threads(), sorted(blas))\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert r.stdout.split() == ["1", "1", "[1]"]

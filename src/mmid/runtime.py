@@ -28,9 +28,10 @@ def _log_uncaught(kind: type[BaseException], value: BaseException, tb: object) -
 
 
 def limit_threads(n: int) -> None:
-    """Hold OpenCV and the BLAS under numpy to ``n`` threads: a rule's declared ``threads``.
+    """Hold OpenCV, the BLAS under numpy and numba's parallel loops to ``n`` threads: a rule's
+    declared ``threads``.
 
-    Both otherwise start a thread per core in every job, so two single-threaded jobs on a
+    All three otherwise start a thread per core in every job, so two single-threaded jobs on a
     two-core machine (or a one-core cluster slot) would each run several; OpenBLAS's idle
     threads also spin: calibration spent 10 of its 35 CPU-seconds that way.
     """
@@ -40,6 +41,10 @@ def limit_threads(n: int) -> None:
     n = max(1, int(n))
     cv2.setNumThreads(n)
     threadpool_limits(limits=n)
+    import_numba()
+    import numba
+
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
 
 
 def import_numba() -> None:

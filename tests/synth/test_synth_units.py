@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -179,6 +182,46 @@ def test_box_bounds_do_not_change_the_render():
                  True, *sc._NO_PARTS, np.zeros((0, 4)), d2, g2, s2)
         assert np.array_equal(d, d2) and np.array_equal(g, g2) and np.array_equal(s, s2)
         assert (d > 0).all() and (s >= 6).any()  # closed room, some furniture in view
+
+
+_THREADS_SCRIPT = """
+import hashlib, sys
+import numba, numpy as np
+from mmid.rig import load_rig
+from mmid.synth import events as ev
+from mmid.synth.scene import make_scene, render
+from mmid.synth.spec import DEFAULTS
+from mmid.synth.trajectory import make_trajectory
+cam = load_rig(sys.argv[1]).cameras["evk4"].scaled(161, 91)
+rays = np.ascontiguousarray(cam.rays().reshape(-1, 3))
+scene = make_scene(np.random.default_rng(2), "office", 1.0, 1.0)
+traj = make_trajectory(np.random.default_rng(2), "office", 3.0, DEFAULTS["trajectory"])
+rng = np.random.default_rng(5)
+l0, l1 = rng.normal(0, 0.5, (2, 3 * 4096 + 77))
+for n in range(1, numba.config.NUMBA_NUM_THREADS + 1):
+    numba.set_num_threads(n)
+    h = hashlib.sha256()
+    for tau in (0.0, 1.1, 2.7):
+        for a in render(scene, traj.pose(np.array(tau)), rays, cam.K[0, 0]):
+            h.update(a.tobytes())
+    state = ev.init_state(np.random.default_rng(6), l0, 0.3, 0.03)
+    for a in ev.step_events(l0, l1, state.ref, state.t_last, state.c_on, state.c_off, 0.0,
+                            2500.0, 100.0) + (state.ref, state.t_last):
+        h.update(a.tobytes())
+    print(n, h.hexdigest())
+"""
+
+
+def test_the_render_and_the_events_are_the_same_on_any_number_of_threads():
+    """The ray caster's and the event model's loops run on numba's threads: one to four give
+    the same bytes."""
+    r = subprocess.run([sys.executable, "-c", _THREADS_SCRIPT, str(ROOT / "calibration/rig.yaml")],
+                       capture_output=True, text=True, check=True,
+                       env={**os.environ, "NUMBA_NUM_THREADS": "4"})
+    lines = r.stdout.split("\n")
+    counts = [line.split()[0] for line in lines if line]
+    digests = {line.split()[1] for line in lines if line}
+    assert counts == ["1", "2", "3", "4"] and len(digests) == 1
 
 
 def test_cli_refuses_a_bad_config_key(tmp_path, capsys):

@@ -69,7 +69,12 @@ def _pixel(l0, l1, ref, t_last, c_on, c_off, t0, dt, refractory, emit, i, out_t,
     return k, ref, t_last
 
 
-@numba.njit(cache=True)
+# Pixels per block of the parallel loops: a block's events are counted, then written from the
+# block's offset, so the events come out in pixel order whatever the number of threads.
+_BLOCK = 4096
+
+
+@numba.njit(cache=True, parallel=True)
 def step_events(l0, l1, ref, t_last, c_on, c_off, t0, t1, refractory):
     """Events of all pixels between t0 and t1 (µs), sorted by time; updates the state in place.
 
@@ -77,22 +82,28 @@ def step_events(l0, l1, ref, t_last, c_on, c_off, t0, t1, refractory):
     """
     n = l0.shape[0]
     dt = t1 - t0
+    n_blocks = (n + _BLOCK - 1) // _BLOCK
     dummy_t = np.empty(0)
     dummy_i = np.empty(0, dtype=np.int64)
     dummy_p = np.empty(0, dtype=np.uint8)
-    count = 0
-    for i in range(n):
-        count, _, _ = _pixel(l0[i], l1[i], ref[i], t_last[i], c_on[i], c_off[i], t0, dt,
-                             refractory, False, i, dummy_t, dummy_i, dummy_p, count)
-    out_t = np.empty(count)
-    out_i = np.empty(count, dtype=np.int64)
-    out_p = np.empty(count, dtype=np.uint8)
-    k = 0
-    for i in range(n):
-        k, r, tl = _pixel(l0[i], l1[i], ref[i], t_last[i], c_on[i], c_off[i], t0, dt,
-                          refractory, True, i, out_t, out_i, out_p, k)
-        ref[i] = r
-        t_last[i] = tl
+    counts = np.zeros(n_blocks + 1, dtype=np.int64)
+    for b in numba.prange(n_blocks):
+        c = 0
+        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
+            c, _, _ = _pixel(l0[i], l1[i], ref[i], t_last[i], c_on[i], c_off[i], t0, dt,
+                             refractory, False, i, dummy_t, dummy_i, dummy_p, c)
+        counts[b + 1] = c
+    offsets = np.cumsum(counts)
+    out_t = np.empty(offsets[-1])
+    out_i = np.empty(offsets[-1], dtype=np.int64)
+    out_p = np.empty(offsets[-1], dtype=np.uint8)
+    for b in numba.prange(n_blocks):
+        k = offsets[b]
+        for i in range(b * _BLOCK, min(n, (b + 1) * _BLOCK)):
+            k, r, tl = _pixel(l0[i], l1[i], ref[i], t_last[i], c_on[i], c_off[i], t0, dt,
+                              refractory, True, i, out_t, out_i, out_p, k)
+            ref[i] = r
+            t_last[i] = tl
     order = np.argsort(out_t, kind="mergesort")
     return out_t[order], out_i[order], out_p[order]
 

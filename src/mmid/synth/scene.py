@@ -268,7 +268,10 @@ def _face_uv(axis: int, x: float, y: float, z: float) -> tuple[float, float]:
     return x, y
 
 
-@numba.njit(cache=True, error_model="numpy", fastmath=True)
+# Rays are independent: the loop over them runs on numba's threads (``numba.set_num_threads``;
+# a Snakemake job sets its own threads). Each ray's arithmetic is the same whatever the thread
+# count, so the bytes are too (tests/synth/test_synth_scene.py).
+@numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
           surf_albedo, textures, level_offset, illumination, shade, part_rot, part_centre,
           part_half, part_rects, depth_out, grey_out, sid_out):
@@ -288,7 +291,7 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
             rel_part[q, k] = (part_rot[q, 0, k] * (origin[0] - part_centre[q, 0])
                               + part_rot[q, 1, k] * (origin[1] - part_centre[q, 1])
                               + part_rot[q, 2, k] * (origin[2] - part_centre[q, 2]))
-    for i in range(n):
+    for i in numba.prange(n):
         rx, ry, rz = rays[i, 0], rays[i, 1], rays[i, 2]
         d0 = rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2] * rz
         d1 = rot[1, 0] * rx + rot[1, 1] * ry + rot[1, 2] * rz
@@ -381,19 +384,24 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
         v = (v + surf_offset[sid, 1]) / texel
         # Footprint of the pixel on the surface in texels picks the mip level (trilinear).
         foot = best * dn / focal / max(cosi, 0.15) / texel
-        lv = np.log2(max(foot, 1.0))
-        l0 = int(np.floor(lv))
-        if l0 >= n_levels - 1:
-            l0 = n_levels - 2
-            fl = 1.0
-        else:
-            fl = lv - l0
         tex = textures[surf_tex[sid]]
-        s0 = 512 >> l0
-        sc0 = 1.0 / (1 << l0)
-        g0 = _bilinear(tex, level_offset[l0], s0, u * sc0, v * sc0)
-        g1 = _bilinear(tex, level_offset[l0 + 1], s0 >> 1, u * sc0 * 0.5, v * sc0 * 0.5)
-        alb = surf_albedo[sid] + (g0 * (1 - fl) + g1 * fl)
+        if foot <= 1.0:
+            # A pixel no larger than a texel: the finest level alone (the next one's weight is
+            # 0), which spares its four reads and the log at the cameras' native resolutions.
+            alb = surf_albedo[sid] + _bilinear(tex, level_offset[0], 512, u, v)
+        else:
+            lv = np.log2(foot)
+            l0 = int(np.floor(lv))
+            if l0 >= n_levels - 1:
+                l0 = n_levels - 2
+                fl = 1.0
+            else:
+                fl = lv - l0
+            s0 = 512 >> l0
+            sc0 = 1.0 / (1 << l0)
+            g0 = _bilinear(tex, level_offset[l0], s0, u * sc0, v * sc0)
+            g1 = _bilinear(tex, level_offset[l0 + 1], s0 >> 1, u * sc0 * 0.5, v * sc0 * 0.5)
+            alb = surf_albedo[sid] + (g0 * (1 - fl) + g1 * fl)
         if alb < 0.02:
             alb = 0.02
         # Light from the ceiling: faces looking up are lit best; lamps every 3 m along z.
