@@ -27,12 +27,13 @@ release-slurm: $(VENV)/.installed
 data: $(VENV)/.installed
 	$(BIN)/snakemake --cores $(CORES) data
 
-## test: the test suite (ruff and snakemake --lint run inside it), the real cluster aside
+## test: the test suite (ruff and snakemake --lint run inside it; a short build through a
+## single-node SLURM cluster where root can start one), the cluster's fault test aside
 test: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -m "not cluster"
 
-## test-slurm: the reduced release-slurm (two short recordings, faults, a job killed for
-## memory) on a single-node SLURM cluster made here (root); 8 min at best, too long for CI
+## test-slurm: the reduced release-slurm with faults (two short recordings, a job cancelled,
+## the node set DOWN, a job killed for memory) on a single-node SLURM cluster made here (root)
 test-slurm: $(VENV)/.installed
 	$(BIN)/python -m pytest -q -m cluster tests/cluster
 

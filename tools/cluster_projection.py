@@ -20,7 +20,7 @@ import sys
 from pathlib import Path
 
 from mmid.cluster import accounting
-from mmid.cluster.projection import CHAIN, StageCost, costs_from, table
+from mmid.cluster.projection import BESIDE, CHAIN, GROUP, StageCost, costs_from, grouped_cost, table
 from mmid.cluster.resources import measure
 
 # BENCHMARKS.md, "Release build (issue 6)", command B at c2db3a6: CPU-min of each stage over
@@ -47,8 +47,10 @@ def main(argv: list[str] | None = None) -> int:
             j["start"] = j["submit"] + j["queued_s"]
     accounting.attach_stage_times(jobs, args.dir / "slurm" / "benchmarks" / "out")
     demo = costs_from(jobs, bench, recordings)
-    gaps = accounting.chain_gaps(jobs, CHAIN)
-    seen = accounting.chain_gaps(jobs, CHAIN, to="submit")
+    grouped = GROUP in demo
+    chain = (GROUP, *BESIDE) if grouped else CHAIN
+    gaps = accounting.chain_gaps(jobs, chain)
+    seen = accounting.chain_gaps(jobs, chain, to="submit")
     queued = [j["queued_s"] for j in jobs if j["queued_s"] is not None]
     idle = report.get("idle_submit_to_start_s") or []
     # on a cluster with CPUs to spare a dependency costs the executor's noticing the job done
@@ -67,15 +69,29 @@ def main(argv: list[str] | None = None) -> int:
     for rule in (*CHAIN, "qa_figures", "release_data", "baseline"):
         if rule in measured:
             m = measured[rule]
-            over = f"{demo[rule].overhead_s:.1f}" if rule in demo else "(not projected)"
+            over = "(in the group job)" if grouped and rule in CHAIN else (
+                f"{demo[rule].overhead_s:.1f}" if rule in demo else "(not projected)")
             print(f"| {rule} | {m['jobs']} | {m['sum_cpu_s'] / m['jobs']:.1f} | "
                   f"{m['max_rss_mb']:.0f} | {over} |")
+    if grouped:
+        print(f"| {GROUP} (group job) | {recordings} | {demo[GROUP].cpu_s:.1f} | - | "
+              f"{demo[GROUP].overhead_s:.1f} |")
     print("\nthe demo's recordings (5 s, reduced resolutions), the baseline left out:\n")
     print(table(demo, latency))
+    if not grouped:
+        # measured a job a stage: the profile's group projected with one job's overhead
+        one_job = statistics.median(demo[r].overhead_s for r in CHAIN)
+        demo = {**demo, GROUP: grouped_cost(demo, one_job)}
+        print(f"\nthe same, a recording's chain as the profile's group job (one job's "
+              f"overhead, {one_job:.1f} s, the median of the stages' measured here):\n")
+        print(table(demo, latency))
     paper = {r: c for r, c in demo.items() if r != "synth"}  # real recordings: no synth
     for rule, cpu_min in PAPER_CPU_MIN.items():
         paper[rule] = StageCost(cpu_s=cpu_min * 60 / PAPER_RECORDINGS,
                                 overhead_s=demo[rule].overhead_s)
+    if GROUP in paper:
+        paper[GROUP] = StageCost(cpu_s=sum(paper[r].cpu_s for r in CHAIN if r in paper),
+                                 overhead_s=paper[GROUP].overhead_s)
     frames = PAPER_DEPTH_FRAMES / PAPER_RECORDINGS / DEMO_DEPTH_FRAMES_PER_RECORDING
     paper["release_data"] = StageCost(cpu_s=demo["release_data"].cpu_s * frames,
                                       overhead_s=demo["release_data"].overhead_s)

@@ -23,6 +23,20 @@ printshellcmds: true
 slurm-status-command: squeue
 seconds-between-status-checks: 10
 slurm-init-seconds-before-status-checks: 10
+# A recording's chain of stages is one job (a Snakemake group job, one per recording): one
+# submission, one wait for the status checks and one pair of Snakemake starts instead of one a
+# stage, which bounded the chain's wall time (docs/cluster.md). The group asks for the largest
+# threads and mem_mb of its rules and the sum of their runtimes. qa_figures runs beside publish
+# and stays a job of its own, so the group needs one CPU. Locally, groups are ignored.
+groups:
+  - synth=recording
+  - ingest=recording
+  - sync=recording
+  - calibrate=recording
+  - reproject=recording
+  - render=recording
+  - export=recording
+  - publish=recording
 default-resources:
   slurm_partition: "cpu"
   slurm_account: "mmid"

@@ -2,10 +2,23 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
-from mmid.cluster.accounting import _cpu_s, _mb, chain_gaps, summary
-from mmid.cluster.projection import CHAIN, StageCost, project
+from mmid.cluster.accounting import _cpu_s, _mb, chain_gaps, job_rules, summary
+from mmid.cluster.profile import profile_groups
+from mmid.cluster.projection import (
+    CHAIN,
+    GROUP,
+    StageCost,
+    costs_from,
+    grouped_cost,
+    job_chain,
+    project,
+)
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 @pytest.mark.parametrize(("text", "mb"), [("2048K", 2.0), ("1.5G", 1536.0), ("100M", 100.0),
@@ -54,3 +67,38 @@ def test_many_cpus_are_bound_by_one_recordings_chain():
     assert p.release_wide_s == pytest.approx(0.5 * 50 + 2 + 5)
     assert p.bound == "one recording's chain of jobs"
     assert p.wall_s == pytest.approx(p.chain_s + p.release_wide_s)
+
+
+def test_the_profile_groups_a_recordings_chain_into_one_job():
+    groups = profile_groups(ROOT / "profiles" / "slurm")
+    assert groups == {GROUP: CHAIN}
+    assert job_chain(groups) == (GROUP, "qa_figures") and job_chain({}) == CHAIN
+
+
+def test_a_group_jobs_comment_names_its_group_and_its_overhead_comes_from_the_totals():
+    groups = {GROUP: CHAIN}
+    # the plugin's comment: the group and its first five rules sorted (no wildcards)
+    comment = "rule_recording_calibrate_export_ingest_publish_render_..."
+    assert job_rules(comment, groups) == (GROUP, CHAIN)
+    assert job_rules("rule_qa_figures_wildcards_t_a", groups) == ("qa_figures", ("qa_figures",))
+    jobs = [{**rec_job(GROUP, "", 0, 50), "comment": comment, "rules": list(CHAIN),
+             "cpu_s": cpu} for cpu in (90.0, 94.0)]
+    jobs.append({**rec_job("", "", 60, 61), "comment": ""})  # the latency probe's empty job
+    bench = {r: {"jobs": 2, "cpu_s": 2 * 10.0} for r in CHAIN}
+    costs = costs_from(jobs, bench, recordings=2)
+    assert costs[GROUP].cpu_s == pytest.approx(80.0)
+    assert costs[GROUP].overhead_s == pytest.approx(12.0)
+    assert summary(jobs)["rules"] == sorted(CHAIN)
+    # qa_figures follows the group job that ended last before it was submitted
+    qa = [rec_job("qa_figures", "t_a", 55, 60), rec_job("qa_figures", "t_b", 70, 75)]
+    jobs[1]["end"] = 66.0
+    assert chain_gaps(jobs + qa, job_chain(groups)) == [5.0, 4.0]
+
+
+def test_a_grouped_chain_pays_one_overhead_and_one_latency():
+    costs = {**COSTS, "qa_figures": StageCost(cpu_s=1.0, overhead_s=2.0)}
+    costs[GROUP] = grouped_cost(costs, overhead_s=3.0)
+    p = project(costs, recordings=50, nodes=64, cores=32, latency_s=5)
+    assert p.chain_s == pytest.approx((7 * 10 + 100 + 3 + 5) + (1 + 2 + 5))
+    ungrouped = project(COSTS, recordings=50, nodes=64, cores=32, latency_s=5)
+    assert p.chain_s < ungrouped.chain_s

@@ -5,8 +5,9 @@ through `snakemake --profile profiles/slurm` on a cluster started from Debian's 
 the faults the scheduler brings: a job cancelled with scancel, the node set DOWN under a running
 job and resumed, then the same command again; and one rule given too little memory, killed by
 SLURM and retried once with more. Runs where the cluster can (root; the packages are installed
-when missing), skipped elsewhere. It takes 8 min on an idle 2-core machine (chain latency: about
-ten dependent jobs, each waiting on status checks), so `make test` leaves it to `make test-slurm`.
+when missing), skipped elsewhere. It builds through the cluster twice (under the faults, then the
+rerun), so `make test` leaves it to `make test-slurm` and runs the short form without faults
+(tests/cluster/test_cluster_short.py).
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from helpers.tiny_release import tiny_config, tiny_sheet
 
 from mmid.cluster import testbed, twobuilds
 
@@ -23,30 +25,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.cluster,
               pytest.mark.skipif(testbed.unavailable() is not None,
                                  reason=f"no test cluster here: {testbed.unavailable()}")]
 
-TINY_CONFIG = """
-version: "0.0.1-tiny"
-sequences: sequences.tsv
-calibration: calibration/rig.yaml
-cameras: [davis, evk4]
-synth:
-  duration_s: 3.0
-  render_rate_hz: 300
-  scale: {d435i_color: 0.1, d435i_depth: 0.125, davis: 0.5, evk4: 0.125}
-baseline:
-  epochs: 1
-  batch_size: 2
-  ngf: 4
-  ndf: 4
-  n_blocks: 1
-  width: 32
-  height: 24
-"""
-
-TINY_SHEET = (
-    "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\n"
-    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\n"
-    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\n"
-)
+TINY_CONFIG = tiny_config()
+TINY_SHEET = tiny_sheet(rows=2)
 
 # qa_figures' first attempt gets less memory than its job's two Snakemake processes hold: SLURM
 # kills it (OUT_OF_MEMORY) and the retry asks for more (the workflow's own rule: mem_mb()).
@@ -70,7 +50,7 @@ def test_the_slurm_build_is_byte_identical_to_the_local_build(builds):
 
 def test_every_rule_ran_as_a_slurm_job(builds):
     report, _, base = builds
-    rules = set(report["scheduler"]["by_rule"])
+    rules = set(report["scheduler"]["rules"])
     assert {"synth", "ingest", "sync", "calibrate", "reproject", "render", "export",
             "publish", "qa_figures", "release_data", "baseline"} <= rules
     assert all(j["state"] for j in report["jobs"])

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers.tiny_release import tiny_config, tiny_sheet
 
 from mmid.release import verify_release
 
@@ -22,31 +23,8 @@ BIN = Path(sys.executable).parent
 
 pytestmark = pytest.mark.slow
 
-TINY_CONFIG = f"""
-version: "0.0.1-tiny"
-sequences: sequences.tsv
-calibration: {ROOT}/calibration/rig.yaml
-cameras: [davis, evk4]
-synth:
-  duration_s: 3.0
-  render_rate_hz: 300
-  scale: {{d435i_color: 0.1, d435i_depth: 0.125, davis: 0.5, evk4: 0.125}}
-baseline:
-  epochs: 1
-  batch_size: 2
-  ngf: 4
-  ndf: 4
-  n_blocks: 1
-  width: 32
-  height: 24
-"""
-
-TINY_SHEET = (
-    "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\n"
-    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\n"
-    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\n"
-    "t_classroom\tsynth:db3\tclassroom\tdim\t14\tval\tmetavision_evt3\n"
-)
+TINY_CONFIG = tiny_config(f"{ROOT}/calibration/rig.yaml")
+TINY_SHEET = tiny_sheet()
 
 
 def snakemake(workdir: Path, *args: str, check: bool = True) -> subprocess.CompletedProcess:

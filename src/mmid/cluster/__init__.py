@@ -9,7 +9,9 @@
 - ``testbed``: a single-node cluster from Debian's packages, all its state under one directory
   (``start``, ``stop``; root only), and what its accounting recorded of each job (``accounting``).
 - ``twobuilds``: the release built locally and through the cluster, compared byte for byte
-  (``make release-slurm``, and its reduced form in tests/cluster).
+  (``make release-slurm``, and its short and fault forms in tests/cluster).
+- ``profile``: the SLURM profile's job groups (a recording's chain of stages is one job);
+  ``projection``: a release's wall time on more nodes, from measured jobs.
 
 Only ``resources`` and ``check`` are imported by the workflow; the rest runs on demand.
 """

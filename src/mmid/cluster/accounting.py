@@ -1,7 +1,8 @@
 """What the test cluster's accounting (sacct) recorded of each job: rule, state, times, memory.
 
 ``job_records(cluster)`` reads every job and folds its steps in (the batch step and the srun
-step run at once, so their peaks add up); ``summary`` gives per rule the largest elapsed time,
+step run at once, so their peaks add up); a group job (the profile's ``groups``) is named for
+its group and lists its rules. ``summary`` gives per rule (or group) the largest elapsed time,
 CPU time and memory against the memory asked, and the time from submission to start.
 """
 
@@ -45,8 +46,22 @@ def _cpu_s(text: str) -> float:
     return int(days) * 86400 + parts[0] * 3600 + parts[1] * 60 + parts[2]
 
 
-def job_records(cluster: Cluster) -> list[dict]:
-    """Every job the cluster ran: its rule, state, times and memory (steps folded in)."""
+def job_rules(comment: str, groups: dict[str, tuple[str, ...]]) -> tuple[str, tuple[str, ...]]:
+    """The rule (or group) a job's comment names and the rules the job ran.
+
+    The executor plugin writes ``rule_R_wildcards_W``; for a group job R is the group's name
+    and its first five rules (``G_r1_r2_..._r5_...``), so the rules come from the profile.
+    """
+    name = comment.removeprefix("rule_").partition("_wildcards_")[0]
+    for group, rules in groups.items():
+        if name.startswith(f"{group}_"):
+            return group, rules
+    return name, (name,)
+
+
+def job_records(cluster: Cluster, groups: dict[str, tuple[str, ...]]) -> list[dict]:
+    """Every job the cluster ran: its rule (a group job: the group, and its ``rules``), state,
+    times and memory (steps folded in). ``groups``: the profile's (``profile_groups``)."""
     out = cluster.run("sacct", "-a", "-P", "-n", "--starttime", "2000-01-01",
                       "--format=" + ",".join(SACCT_FIELDS))
     jobs: dict[str, dict] = {}
@@ -55,9 +70,10 @@ def job_records(cluster: Cluster) -> list[dict]:
         jid, _, step = row["JobIDRaw"].partition(".")
         if not step:
             submit, start, end = _ts(row["Submit"]), _ts(row["Start"]), _ts(row["End"])
-            rule = row["Comment"].removeprefix("rule_").split("_wildcards_")[0]
+            rule, rules = job_rules(row["Comment"], groups)
             jobs[jid] = {
-                "id": int(jid), "rule": rule, "comment": row["Comment"], "state": row["State"],
+                "id": int(jid), "rule": rule, "rules": list(rules), "comment": row["Comment"],
+                "state": row["State"],
                 "queued_s": (start - submit) if submit and start else None,
                 "elapsed_s": int(row["ElapsedRaw"] or 0), "cpu_s": _cpu_s(row["TotalCPU"]),
                 "req_mem_mb": _mb(row["ReqMem"]), "max_rss_mb": 0.0, "steps": {},
@@ -84,6 +100,8 @@ def summary(jobs: list[dict]) -> dict:
         r["req_mem_mb"] = max(r["req_mem_mb"], j["req_mem_mb"])
     return {
         "jobs": len(jobs),
+        # the rules the build's jobs ran (the latency probe's empty jobs have none)
+        "rules": sorted({r for j in jobs for r in j.get("rules") or [j["rule"]] if r}),
         "states": {s: sum(j["state"] == s for j in jobs) for s in {j["state"] for j in jobs}},
         "queued_s_median": statistics.median(queued) if queued else None,
         "queued_s_max": max(queued) if queued else None,
@@ -114,7 +132,8 @@ def attach_stage_times(jobs: list[dict], bench_dir: Path) -> None:
 
     A job's comment (``rule_R_wildcards_W``, the executor plugin's) names its file,
     ``<bench_dir>/<R>/**/<W>.tsv``; a rule without wildcards has one file. The job's own
-    overhead is then its elapsed time (CPU time) less the stage's.
+    overhead is then its elapsed time (CPU time) less the stage's. A group job's comment names
+    no wildcards (the plugin's), so its recording, and its stages' times, are not known here.
     """
     for j in jobs:
         if j["state"] != "COMPLETED":
@@ -134,17 +153,25 @@ def chain_gaps(jobs: list[dict], chain: tuple[str, ...], to: str = "start") -> l
 
     What a dependency costs on the cluster: the executor seeing the job done (its status
     checks), submitting the next, and SLURM starting it (which, on a cluster short of CPUs,
-    includes waiting for one).
+    includes waiting for one). A group job names no recording: the job after it follows the
+    last group job that ended before its submission.
     """
     done: dict[tuple[str, str], dict] = {}
+    unnamed: dict[str, list[dict]] = {}
     for j in jobs:
         if j["state"] == "COMPLETED":
-            rule, _, wildcards = j["comment"].removeprefix("rule_").partition("_wildcards_")
-            done[(rule, wildcards)] = j
+            wildcards = j["comment"].partition("_wildcards_")[2]
+            done[(j["rule"], wildcards)] = j
+            if not wildcards and j["end"]:
+                unnamed.setdefault(j["rule"], []).append(j)
     gaps = []
     for (rule, rec), j in done.items():
-        if rule in chain and chain.index(rule) > 0:
-            prev = done.get((chain[chain.index(rule) - 1], rec))
+        if rule in chain and chain.index(rule) > 0 and rec:
+            before = chain[chain.index(rule) - 1]
+            prev = done.get((before, rec))
+            if prev is None and j["submit"]:
+                ended = [p for p in unnamed.get(before, []) if p["end"] <= j["submit"]]
+                prev = max(ended, key=lambda p: p["end"]) if ended else None
             if prev is not None and prev["end"] and j[to]:
                 gaps.append(j[to] - prev["end"])
     return gaps

@@ -8,6 +8,10 @@ plus the job's own overhead (the two Snakemake starts inside it: SLURM's CPU tim
 less the stage's), and waits, before it starts, the latency between dependent jobs (the executor's
 status checks seeing the job before it done, the submission, SLURM starting it).
 
+With the profile's job group (``GROUP``: the chain's rules in one job a recording, one
+overhead and one latency for all of them), ``costs`` holds the group as a rule of its own, and a
+recording's chain is the group job, then ``qa_figures``.
+
 On ``nodes`` x ``cores`` CPUs the recordings' jobs take the longer of two bounds: every job's
 CPU-seconds over the CPUs, or one recording's chain, latencies included. The release-wide jobs
 follow. Memory does not bind (no job asks for more than a node's memory per core). Left out:
@@ -22,6 +26,16 @@ from dataclasses import dataclass
 CHAIN = ("synth", "ingest", "sync", "calibrate", "reproject", "render", "export", "publish")
 BESIDE = ("qa_figures",)
 RELEASE_WIDE = ("release_data", "baseline")
+# the profile's group of a recording's chain (profiles/slurm/config.yaml, mmid.cluster.profile)
+GROUP = "recording"
+
+
+def job_chain(groups: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
+    """A recording's dependent jobs under the profile's ``groups``: a job a stage, or the
+    group's one job and then qa_figures (which runs after export, so after the group)."""
+    if set(groups.get(GROUP, ())) == set(CHAIN):
+        return (GROUP, *BESIDE)
+    return CHAIN
 
 
 @dataclass(frozen=True)
@@ -50,13 +64,15 @@ class Projection:
 
 def project(costs: dict[str, StageCost], recordings: int, nodes: int, cores: int,
             latency_s: float) -> Projection:
-    """The wall time of ``recordings`` on ``nodes`` x ``cores`` CPUs."""
-    per_rec = [r for r in (*CHAIN, *BESIDE) if r in costs]
+    """The wall time of ``recordings`` on ``nodes`` x ``cores`` CPUs (grouped where ``costs``
+    has the ``GROUP``)."""
+    chain = (GROUP, *BESIDE) if GROUP in costs else CHAIN
+    per_rec = [r for r in (*chain, *BESIDE) if r in costs]
     cpu_seconds = {r: recordings * (costs[r].cpu_s + costs[r].overhead_s) * costs[r].cpus
-                   for r in per_rec}
+                   for r in dict.fromkeys(per_rec)}
     work_s = sum(cpu_seconds.values()) / (nodes * cores)
     chain_s = sum(costs[r].cpu_s + costs[r].overhead_s + latency_s
-                  for r in CHAIN if r in costs)
+                  for r in chain if r in costs)
     release_wide_s = sum(costs[r].cpu_s * recordings + costs[r].overhead_s + latency_s
                          for r in RELEASE_WIDE if r in costs)
     if work_s >= chain_s:
@@ -103,4 +119,15 @@ def costs_from(jobs: list[dict], bench: dict[str, dict[str, float]],
         overhead = sum(j["cpu_s"] - j["stage_cpu_s"] for j in done) / len(done) if done else 0.0
         per = recordings if rule in RELEASE_WIDE else b["jobs"]
         out[rule] = StageCost(cpu_s=b["cpu_s"] / per, overhead_s=max(0.0, overhead))
+    # A group job's comment names no recording, so its overhead is the mean over the group
+    # jobs: their CPU time less a recording's stages as the local build measured them.
+    groups = [j for j in jobs if j["rule"] == GROUP and j["state"] == "COMPLETED"]
+    if groups and all(r in out for r in CHAIN):
+        stages = sum(out[r].cpu_s for r in CHAIN)
+        out[GROUP] = grouped_cost(out, sum(j["cpu_s"] for j in groups) / len(groups) - stages)
     return out
+
+
+def grouped_cost(costs: dict[str, StageCost], overhead_s: float) -> StageCost:
+    """The group job of a recording's chain: its stages' CPU time and one job's overhead."""
+    return StageCost(cpu_s=sum(costs[r].cpu_s for r in CHAIN), overhead_s=max(0.0, overhead_s))

@@ -1,6 +1,6 @@
 """The release built twice, locally and by a real SLURM cluster, and the two compared byte for byte.
 
-``run(base, root)`` (``make release-slurm``; the reduced form in tests/cluster):
+``run(base, root)`` (``make release-slurm``; its short and fault forms in tests/cluster):
 
 1. ``snakemake --cores 2 release`` in BASE/local (the README's local build),
 2. a single-node cluster started in BASE/cluster (``mmid.cluster.testbed``),
@@ -31,7 +31,8 @@ from pathlib import Path
 
 from mmid.cluster import accounting, testbed
 from mmid.cluster.check import lock_pins, require_executor_plugin
-from mmid.cluster.projection import CHAIN
+from mmid.cluster.profile import profile_groups
+from mmid.cluster.projection import job_chain
 
 SNAKEMAKE = str(Path(sys.executable).parent / "snakemake")
 # The test cluster has no GPU: the baseline goes to the CPU partition (this replaces the
@@ -211,6 +212,7 @@ def run(base: Path, root: Path, config: str | None = None, sheet: str | None = N
     base.mkdir(parents=True)
     local, slurm, log = base / "local", base / "slurm", base / "build.log"
     digest = tree_digest(root)
+    groups = profile_groups(root / "profiles" / "slurm")
     report: dict = {"commit": _describe(root), "faults": faults}
     prepare(local, root, config, sheet)
     prepare(slurm, root, config, sheet)
@@ -245,12 +247,12 @@ def run(base: Path, root: Path, config: str | None = None, sheet: str | None = N
                                          "wall_s": round(time.monotonic() - t1, 1)})
         report["slurm_wall_s"] = round(time.monotonic() - t0, 1)
         report["idle_submit_to_start_s"] = accounting.probe_latency(cluster)
-        jobs = accounting.job_records(cluster)
+        jobs = accounting.job_records(cluster, groups)
     finally:
         cluster.stop()
     accounting.attach_stage_times(jobs, slurm / "benchmarks" / "out")
     report["scheduler"] = accounting.summary(jobs)
-    report["chain_gaps_s"] = accounting.chain_gaps(jobs, CHAIN)
+    report["chain_gaps_s"] = accounting.chain_gaps(jobs, job_chain(groups))
     report["jobs"] = jobs
     if r.returncode != 0:
         failures.append(f"the SLURM build failed (exit {r.returncode}); see {log}")

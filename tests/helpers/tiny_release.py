@@ -1,0 +1,40 @@
+"""The tiny release the end-to-end tests build: three short recordings, one a container, at
+small scales, and a one-epoch baseline (tests/workflow builds it locally; tests/cluster builds
+two of its rows locally and through SLURM)."""
+
+from __future__ import annotations
+
+
+def tiny_config(calibration: str = "calibration/rig.yaml") -> str:
+    """config.yaml of the tiny release; ``calibration``: the rig file as the build sees it."""
+    return f"""
+version: "0.0.1-tiny"
+sequences: sequences.tsv
+calibration: {calibration}
+cameras: [davis, evk4]
+synth:
+  duration_s: 3.0
+  render_rate_hz: 300
+  scale: {{d435i_color: 0.1, d435i_depth: 0.125, davis: 0.5, evk4: 0.125}}
+baseline:
+  epochs: 1
+  batch_size: 2
+  ngf: 4
+  ndf: 4
+  n_blocks: 1
+  width: 32
+  height: 24
+"""
+
+
+HEADER = "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\n"
+ROWS = (
+    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\n",
+    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\n",
+    "t_classroom\tsynth:db3\tclassroom\tdim\t14\tval\tmetavision_evt3\n",
+)
+
+
+def tiny_sheet(rows: int = len(ROWS)) -> str:
+    """sequences.tsv of the tiny release: its first ``rows`` recordings."""
+    return HEADER + "".join(ROWS[:rows])
