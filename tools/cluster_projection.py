@@ -1,6 +1,7 @@
 """A release's wall time on 1, 4, 16 and 64 nodes of 32 cores, from one measured SLURM build.
 
-    python tools/cluster_projection.py DIR    (DIR: what `make release-slurm` left)
+    python tools/cluster_projection.py DIR [--group-overhead CPU_S]
+        (DIR: what `make release-slurm` left)
 
 Measured here: per rule the local build's CPU seconds and max RSS a job
 (DIR/local/benchmarks/out), and from sacct (DIR/report.json) each SLURM job's overhead (its
@@ -35,6 +36,10 @@ DEMO_DEPTH_FRAMES_PER_RECORDING = 150  # 5 s at 30 Hz
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("dir", type=Path)
+    ap.add_argument("--group-overhead", type=float, default=None, metavar="CPU_S",
+                    help="a group job's CPU-s beyond its stages, measured on a grouped build "
+                         "(tests/cluster/test_cluster_short.py's report), to project a build "
+                         "made a job a stage as grouped too")
     args = ap.parse_args(argv)
     report = json.loads((args.dir / "report.json").read_text())
     measured = measure(args.dir / "local" / "benchmarks" / "out")
@@ -76,15 +81,26 @@ def main(argv: list[str] | None = None) -> int:
     if grouped:
         print(f"| {GROUP} (group job) | {recordings} | {demo[GROUP].cpu_s:.1f} | - | "
               f"{demo[GROUP].overhead_s:.1f} |")
-    print("\nthe demo's recordings (5 s, reduced resolutions), the baseline left out:\n")
-    print(table(demo, latency))
-    if not grouped:
-        # measured a job a stage: the profile's group projected with one job's overhead
-        one_job = statistics.median(demo[r].overhead_s for r in CHAIN)
-        demo = {**demo, GROUP: grouped_cost(demo, one_job)}
-        print(f"\nthe same, a recording's chain as the profile's group job (one job's "
-              f"overhead, {one_job:.1f} s, the median of the stages' measured here):\n")
-        print(table(demo, latency))
+    variants = [("", demo)]
+    if not grouped and args.group_overhead is not None:
+        # measured a job a stage: the same figures with a recording's chain as the profile's
+        # group job, whose overhead a grouped build measured
+        variants.append((f", a recording's chain as one group job ({args.group_overhead:.1f} "
+                         "CPU-s of overhead)", {**demo, GROUP: grouped_cost(
+                             demo, args.group_overhead)}))
+    for label, costs in variants:
+        print(f"\nthe demo's recordings (5 s, reduced resolutions){label}, the baseline left "
+              "out:\n")
+        print(table(costs, latency))
+    for label, costs in variants:
+        print(f"\nthe paper's recordings (stage CPU from BENCHMARKS.md){label}, the baseline "
+              "left out:\n")
+        print(table(paper_costs(costs), latency))
+    return 0
+
+
+def paper_costs(demo: dict[str, StageCost]) -> dict[str, StageCost]:
+    """The paper's recordings: BENCHMARKS.md's stage CPU times, the demo's per-job overheads."""
     paper = {r: c for r, c in demo.items() if r != "synth"}  # real recordings: no synth
     for rule, cpu_min in PAPER_CPU_MIN.items():
         paper[rule] = StageCost(cpu_s=cpu_min * 60 / PAPER_RECORDINGS,
@@ -95,9 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     frames = PAPER_DEPTH_FRAMES / PAPER_RECORDINGS / DEMO_DEPTH_FRAMES_PER_RECORDING
     paper["release_data"] = StageCost(cpu_s=demo["release_data"].cpu_s * frames,
                                       overhead_s=demo["release_data"].overhead_s)
-    print("\nthe paper's recordings (stage CPU from BENCHMARKS.md), the baseline left out:\n")
-    print(table(paper, latency))
-    return 0
+    return paper
 
 
 if __name__ == "__main__":
