@@ -121,6 +121,15 @@ def unavailable() -> str | None:
         return "not root (slurmd starts every job as its user)"
     if any(shutil.which(p) is None for p in PROGRAMS) and shutil.which("apt-get") is None:
         return f"no {' '.join(PACKAGES)} installed and no apt-get to install them"
+    # slurmd runs in a mount namespace of its own; a container without the right to make one
+    # (no CAP_SYS_ADMIN) cannot host the node
+    try:
+        r = subprocess.run(["unshare", "--mount", "--propagation", "private", "true"],
+                           capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        return f"cannot run unshare for slurmd's mount namespace ({exc})"
+    if r.returncode != 0:
+        return f"no mount namespace for slurmd here (unshare: {r.stderr.strip()})"
     return None
 
 
