@@ -7,6 +7,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 
 def test_an_uncaught_error_lands_in_the_log_with_its_traceback(tmp_path: Path):
     log = tmp_path / "logs" / "stage.log"
@@ -22,13 +24,17 @@ def test_an_uncaught_error_lands_in_the_log_with_its_traceback(tmp_path: Path):
     assert r.stderr.count("Traceback") == 1  # once on the terminal, not twice
 
 
-def test_a_rules_threads_hold_opencv_the_blas_and_numba():
-    code = ("import os; os.environ['NUMBA_NUM_THREADS'] = '3'\n"
-            "from mmid.runtime import limit_threads\n"
+@pytest.mark.parametrize("numba_first", [False, True])
+def test_a_rules_threads_hold_opencv_the_blas_and_numba(numba_first: bool):
+    code = ("import os, sys; os.environ['NUMBA_NUM_THREADS'] = '3'\n"
+            + ("import numba\n" if numba_first else "")
+            + "from mmid.runtime import limit_threads\n"
             "limit_threads(1)\n"
+            "print('numba' in sys.modules)\n"
             "import cv2, numba\n"
             "from threadpoolctl import threadpool_info\n"
             "blas = {p['num_threads'] for p in threadpool_info() if p['user_api'] == 'blas'}\n"
             "print(cv2.getNumThreads(), numba.get_num_threads(), sorted(blas))\n")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert r.stdout.split() == ["1", "1", "[1]"]
+    # a process that had not imported numba still has not: its threads wait for its import
+    assert r.stdout.split() == [str(numba_first), "1", "1", "[1]"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 import sys
 from pathlib import Path
 
@@ -41,10 +42,14 @@ def limit_threads(n: int) -> None:
     n = max(1, int(n))
     cv2.setNumThreads(n)
     threadpool_limits(limits=n)
-    import_numba()
-    import numba
+    if "numba" in sys.modules:
+        import numba
 
-    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+        numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+    else:
+        # numba reads it when it is imported; a stage that never imports numba (sync, export,
+        # the baseline) does not pay its import here
+        os.environ["NUMBA_NUM_THREADS"] = str(n)
 
 
 def import_numba() -> None:
