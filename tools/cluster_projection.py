@@ -21,7 +21,15 @@ import sys
 from pathlib import Path
 
 from mmid.cluster import accounting
-from mmid.cluster.projection import BESIDE, CHAIN, GROUP, StageCost, costs_from, grouped_cost, table
+from mmid.cluster.projection import (
+    CHAIN,
+    GROUP,
+    StageCost,
+    costs_from,
+    grouped_cost,
+    recording_jobs,
+    table,
+)
 from mmid.cluster.resources import measure
 
 # BENCHMARKS.md, "Release build (issue 6)", command B at c2db3a6: CPU-min of each stage over
@@ -53,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     accounting.attach_stage_times(jobs, args.dir / "slurm" / "benchmarks" / "out")
     demo = costs_from(jobs, bench, recordings)
     grouped = GROUP in demo
-    chain = (GROUP, *BESIDE) if grouped else CHAIN
+    chain = recording_jobs(grouped)
     gaps = accounting.chain_gaps(jobs, chain)
     seen = accounting.chain_gaps(jobs, chain, to="submit")
     queued = [j["queued_s"] for j in jobs if j["queued_s"] is not None]
@@ -106,8 +114,7 @@ def paper_costs(demo: dict[str, StageCost]) -> dict[str, StageCost]:
         paper[rule] = StageCost(cpu_s=cpu_min * 60 / PAPER_RECORDINGS,
                                 overhead_s=demo[rule].overhead_s)
     if GROUP in paper:
-        paper[GROUP] = StageCost(cpu_s=sum(paper[r].cpu_s for r in CHAIN if r in paper),
-                                 overhead_s=paper[GROUP].overhead_s)
+        paper[GROUP] = grouped_cost(paper, paper[GROUP].overhead_s)
     frames = PAPER_DEPTH_FRAMES / PAPER_RECORDINGS / DEMO_DEPTH_FRAMES_PER_RECORDING
     paper["release_data"] = StageCost(cpu_s=demo["release_data"].cpu_s * frames,
                                       overhead_s=demo["release_data"].overhead_s)

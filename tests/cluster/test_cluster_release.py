@@ -20,10 +20,11 @@ from helpers.tiny_release import tiny_config, tiny_sheet
 from mmid.cluster import testbed, twobuilds
 
 ROOT = Path(__file__).resolve().parents[2]
+UNAVAILABLE = testbed.unavailable()  # why the cluster cannot run here (None: it can)
 
 pytestmark = [pytest.mark.slow, pytest.mark.cluster,
-              pytest.mark.skipif(testbed.unavailable() is not None,
-                                 reason=f"no test cluster here: {testbed.unavailable()}")]
+              pytest.mark.skipif(UNAVAILABLE is not None,
+                                 reason=f"no test cluster here: {UNAVAILABLE}")]
 
 TINY_CONFIG = tiny_config()
 TINY_SHEET = tiny_sheet(rows=2)

@@ -19,10 +19,11 @@ from mmid.cluster import testbed, twobuilds
 from mmid.cluster.projection import CHAIN, GROUP, RELEASE_WIDE
 
 ROOT = Path(__file__).resolve().parents[2]
+UNAVAILABLE = testbed.unavailable()  # why the cluster cannot run here (None: it can)
 
 pytestmark = [pytest.mark.slow,
-              pytest.mark.skipif(testbed.unavailable() is not None,
-                                 reason=f"no test cluster here: {testbed.unavailable()}")]
+              pytest.mark.skipif(UNAVAILABLE is not None,
+                                 reason=f"no test cluster here: {UNAVAILABLE}")]
 
 
 @pytest.fixture(scope="module")

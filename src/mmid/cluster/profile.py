@@ -16,7 +16,7 @@ def profile_groups(profile: Path) -> dict[str, tuple[str, ...]]:
     (``RULE=GROUP`` entries)."""
     path = Path(profile) / "config.yaml"
     try:
-        doc = yaml.safe_load(Path(path).read_text()) or {}
+        doc = yaml.safe_load(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise ConfigError(f"{path}: cannot read the SLURM profile: {exc}") from exc
     groups: dict[str, list[str]] = {}

@@ -30,12 +30,15 @@ RELEASE_WIDE = ("release_data", "baseline")
 GROUP = "recording"
 
 
+def recording_jobs(grouped: bool) -> tuple[str, ...]:
+    """A recording's dependent jobs: a job a stage, or, grouped, the group's one job and then
+    qa_figures (which runs after export, so after the group)."""
+    return (GROUP, *BESIDE) if grouped else CHAIN
+
+
 def job_chain(groups: dict[str, tuple[str, ...]]) -> tuple[str, ...]:
-    """A recording's dependent jobs under the profile's ``groups``: a job a stage, or the
-    group's one job and then qa_figures (which runs after export, so after the group)."""
-    if set(groups.get(GROUP, ())) == set(CHAIN):
-        return (GROUP, *BESIDE)
-    return CHAIN
+    """A recording's dependent jobs under the profile's ``groups``."""
+    return recording_jobs(set(groups.get(GROUP, ())) == set(CHAIN))
 
 
 @dataclass(frozen=True)
@@ -66,10 +69,10 @@ def project(costs: dict[str, StageCost], recordings: int, nodes: int, cores: int
             latency_s: float) -> Projection:
     """The wall time of ``recordings`` on ``nodes`` x ``cores`` CPUs (grouped where ``costs``
     has the ``GROUP``)."""
-    chain = (GROUP, *BESIDE) if GROUP in costs else CHAIN
-    per_rec = [r for r in (*chain, *BESIDE) if r in costs]
+    chain = recording_jobs(GROUP in costs)
+    per_rec = dict.fromkeys(r for r in (*chain, *BESIDE) if r in costs)
     cpu_seconds = {r: recordings * (costs[r].cpu_s + costs[r].overhead_s) * costs[r].cpus
-                   for r in dict.fromkeys(per_rec)}
+                   for r in per_rec}
     work_s = sum(cpu_seconds.values()) / (nodes * cores)
     chain_s = sum(costs[r].cpu_s + costs[r].overhead_s + latency_s
                   for r in chain if r in costs)
@@ -129,5 +132,7 @@ def costs_from(jobs: list[dict], bench: dict[str, dict[str, float]],
 
 
 def grouped_cost(costs: dict[str, StageCost], overhead_s: float) -> StageCost:
-    """The group job of a recording's chain: its stages' CPU time and one job's overhead."""
-    return StageCost(cpu_s=sum(costs[r].cpu_s for r in CHAIN), overhead_s=max(0.0, overhead_s))
+    """The group job of a recording's chain: its stages' CPU time (those in ``costs``: a real
+    recording has no synth) and one job's overhead."""
+    return StageCost(cpu_s=sum(costs[r].cpu_s for r in CHAIN if r in costs),
+                     overhead_s=max(0.0, overhead_s))

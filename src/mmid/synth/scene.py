@@ -270,7 +270,7 @@ def _face_uv(axis: int, x: float, y: float, z: float) -> tuple[float, float]:
 
 # Rays are independent: the loop over them runs on numba's threads (``numba.set_num_threads``;
 # a Snakemake job sets its own threads). Each ray's arithmetic is the same whatever the thread
-# count, so the bytes are too (tests/synth/test_synth_scene.py).
+# count, so the bytes are too (tests/synth/test_synth_units.py).
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
           surf_albedo, textures, level_offset, illumination, shade, part_rot, part_centre,
