@@ -46,7 +46,7 @@ def bench_recording(duration: float, fmt: str) -> dict:
     def timed_events(*a, **k):  # noqa: ANN002, ANN003, ANN202
         t = cpu()
         out = orig(*a, **k)
-        parts[f"events {a[-1]}"] = cpu() - t
+        parts[f"events {a[10]}"] = cpu() - t
         return out
 
     recmod.simulate_events = timed_events

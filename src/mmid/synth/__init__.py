@@ -2,7 +2,9 @@
 
 ``make_arrays(spec, rig)`` synthesises a recording in memory (every stream plus its truth);
 ``run_synth(spec, rig_path, bag_dir, truth_npz, truth_json)`` writes it as a bag recorded by
-the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside it. The pieces
+the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside it, its long
+arrays spilled to a scratch directory beside the bag meanwhile (``mmid.synth.spill``), so its
+memory does not grow with the duration. The pieces
 are pure and usable alone: ``trajectory.make_trajectory`` (pose, angular velocity and
 acceleration as functions of time), ``imu.simulate_imu``, ``clocks.Clock``/``draw_clocks``,
 ``events.step_events`` (the contrast-threshold model), ``scene.render`` (ray casting),
@@ -21,6 +23,8 @@ A tiny recording for a test takes a second or two::
 from __future__ import annotations
 
 import logging
+import shutil
+import tempfile
 from pathlib import Path
 
 import yaml
@@ -45,9 +49,17 @@ def run_synth(spec: dict, rig_path: Path, bag_dir: Path, truth_npz: Path, truth_
     directory. Each output is written aside and moved into place.
     """
     rig = load_rig(rig_path)
-    rec = make_arrays(spec, rig)
-    path, counts = write_bag(rec, Path(bag_dir))
-    write_truth(rec, rig, topics_for(rec.spec), counts, Path(truth_npz), Path(truth_json))
+    spec = resolve_spec(spec)  # a bad spec is refused before anything is made
+    bag_dir = Path(bag_dir)
+    bag_dir.parent.mkdir(parents=True, exist_ok=True)
+    # The long arrays wait on disk beside the bag, not in memory; a killed run's are stale.
+    for stale in bag_dir.parent.glob(f".{bag_dir.name}.spill-*"):
+        shutil.rmtree(stale, ignore_errors=True)
+    with tempfile.TemporaryDirectory(prefix=f".{bag_dir.name}.spill-",
+                                     dir=bag_dir.parent) as spill:
+        rec = make_arrays(spec, rig, spill=Path(spill))
+        path, counts = write_bag(rec, bag_dir)
+        write_truth(rec, rig, topics_for(rec.spec), counts, Path(truth_npz), Path(truth_json))
     log.info("synth %s: wrote %s (%s) with %s", rec.spec["id"], path, rec.spec["bag_format"],
              {c: int(e.t.size) for c, e in rec.events.items()})
 

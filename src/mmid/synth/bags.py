@@ -17,10 +17,11 @@ The default container writes exactly what rosbags' writers write (the demo rows'
 
 from __future__ import annotations
 
+import itertools
 import os
 import shutil
 import struct
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -86,7 +87,6 @@ def write_container(path: Path, items: Iterable[tuple[int, str, bytes]],
     type); ``serialization`` key -> a serialization other than CDR, ``definitions`` key ->
     (format, text) a definition to record instead of the type's own. Returns the files."""
     container.check(str(path))
-    items = list(items) if container.split_ns else items
     if container.format == "ros1":
         return _write_ros1(path, items, connections, container, name)
     return _write_rosbag2(Path(path), items, connections, container, serialization or {},
@@ -112,15 +112,19 @@ class _Counted:
             yield it
 
 
-def _parts(items: list, split_ns: int) -> list[list]:
-    """Split record-time-ordered items into files of ``split_ns`` each (by the first's time)."""
-    if not items:
-        return [[]]
-    t0 = items[0][0]
-    parts: dict[int, list] = {}
-    for it in items:
-        parts.setdefault((it[0] - t0) // split_ns, []).append(it)
-    return [parts[k] for k in sorted(parts)]
+def _parts(items: Iterable, split_ns: int) -> Iterator[Iterable]:
+    """Split record-time-ordered items into files of ``split_ns`` each (by the first's time).
+
+    Lazily: a file's items are consumed before the next file's begin, as a recorder writes."""
+    stream = iter(items)
+    first = next(stream, None)
+    if first is None:
+        yield []
+        return
+    t0 = first[0]
+    for _, part in itertools.groupby(itertools.chain([first], stream),
+                                     key=lambda it: (it[0] - t0) // split_ns):
+        yield part
 
 
 def _write_ros1(path: Path, items: Iterable, connections: dict, container: Container,
@@ -129,7 +133,7 @@ def _write_ros1(path: Path, items: Iterable, connections: dict, container: Conta
         path = Path(path)
         path.mkdir(parents=True, exist_ok=True)
         out = []
-        for k, part in enumerate(_parts(list(items), container.split_ns)):
+        for k, part in enumerate(_parts(items, container.split_ns)):
             f = path / f"{name}_{k}.bag"
             _write_ros1_file(f, part, connections, container, lazy=True)
             out.append(f)
@@ -201,7 +205,7 @@ def _write_rosbag2(path: Path, items: Iterable, connections: dict, container: Co
             _write_metadata(path, files, [counted], keys, connections, container,
                             serialization)
         return files
-    parts = _parts(list(items), container.split_ns) if container.split_ns else [items]
+    parts = _parts(items, container.split_ns) if container.split_ns else [items]
     path.mkdir(parents=True)
     stages = path.parent / f".{path.name}.parts"
     files, counted_parts = [], []

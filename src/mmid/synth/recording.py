@@ -1,10 +1,17 @@
-"""A whole synthetic recording of the rig in memory: every stream plus its ground truth."""
+"""A whole synthetic recording of the rig: every stream plus its ground truth.
+
+The arrays that grow with the duration (frames, events, truth depth and masks) are made one
+frame or one render step at a time and appended to :mod:`mmid.synth.spill` columns: in memory
+for a test's small recording, in files of a scratch directory for ``run_synth``, so memory stays
+flat however long the recording is.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import logging
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 from scipy import ndimage
@@ -18,6 +25,7 @@ from mmid.synth.lights import Lights, make_lights
 from mmid.synth.people import Person, draw_people, dress, parts_at
 from mmid.synth.scene import Scene, make_scene, render, shade_rgb
 from mmid.synth.spec import resolve_spec
+from mmid.synth.spill import SpilledArray, column
 from mmid.synth.teleop import make_teleop
 from mmid.synth.trajectory import Motion, check_path, make_trajectory, start_xz
 
@@ -32,10 +40,10 @@ PERTURBED = ("davis", "evk4")
 class EventStream:
     """Events as the sensor stamps them: ``t`` int64 µs in the camera's own clock."""
 
-    t: np.ndarray
-    x: np.ndarray
-    y: np.ndarray
-    p: np.ndarray
+    t: np.ndarray | SpilledArray
+    x: np.ndarray | SpilledArray
+    y: np.ndarray | SpilledArray
+    p: np.ndarray | SpilledArray
     width: int
     height: int
 
@@ -46,7 +54,7 @@ class FrameStream:
 
     t: np.ndarray  # int64 µs, sensor clock (= reference for the D435i)
     t_ref: np.ndarray  # float64 µs, reference clock
-    images: np.ndarray
+    images: np.ndarray | SpilledArray
 
 
 @dataclass
@@ -69,9 +77,10 @@ class SynthRecording:
     frames: dict[str, FrameStream] = field(default_factory=dict)
     imu: dict[str, ImuStream] = field(default_factory=dict)
     events: dict[str, EventStream] = field(default_factory=dict)
-    truth_depth: dict[str, np.ndarray] = field(default_factory=dict)  # (N, H, W) float32 m
+    # (N, H, W) float32 m
+    truth_depth: dict[str, np.ndarray | SpilledArray] = field(default_factory=dict)
     # Per camera, (N, H, W) bool at the depth frames' times: the pixel sees a moving person.
-    dynamic: dict[str, np.ndarray] = field(default_factory=dict)
+    dynamic: dict[str, np.ndarray | SpilledArray] = field(default_factory=dict)
     people: tuple[Person, ...] = ()
     lights: Lights | None = None
     depth_scale_m: float = 0.001  # metres per depth count (rig.yaml's d435i_depth)
@@ -179,14 +188,29 @@ def _sensor_grid(clock: Clock, t0_ref: float, t1_ref: float, rate_hz: float, pha
     return stamps, clock.to_ref(stamps)
 
 
+def _append_events(cols: dict, clock: Clock, width: int, ts: list, idx: list, pol: list
+                   ) -> None:
+    """One render step's events (each part time-sorted; all within the step) in time order."""
+    t_all = np.concatenate(ts)
+    order = np.argsort(t_all, kind="stable")
+    i_all = np.concatenate(idx)[order]
+    cols["t"].append(clock.to_sensor_us(t_all[order]))
+    cols["x"].append((i_all % width).astype(np.uint16))
+    cols["y"].append((i_all // width).astype(np.uint16))
+    cols["p"].append(np.concatenate(pol)[order].astype(np.uint8))
+
+
 def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: CameraModel,
                     t_rig_cam: np.ndarray, clock: Clock, t0: float, t1: float, spec: dict,
-                    light: dict, name: str, people: tuple[Person, ...] = (),
-                    lights: Lights | None = None) -> EventStream:
+                    light: dict, name: str, background_rng: np.random.Generator,
+                    people: tuple[Person, ...] = (), lights: Lights | None = None,
+                    spill: Path | None = None) -> EventStream:
     """Render the camera at the render rate and run the contrast-threshold model over it.
 
     Between two renders the scene's radiance is interpolated linearly; flickering or switched
-    lights (``lights``) are followed at their own, finer steps between the renders."""
+    lights (``lights``) are followed at their own, finer steps between the renders. Background
+    activity is drawn step by step from ``background_rng``, so each step's events are complete
+    when it ends and go out in time order (to ``spill``)."""
     rays = _rays(cam)
     focal = float(cam.K[0, 0])
     evs = spec["events"]
@@ -212,13 +236,16 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: C
     l_prev = log_i(g_prev, n_prev, times[0])
     threshold = evs["camera_thresholds"].get(name) or evs["contrast_threshold"]
     state = ev.init_state(rng, l_prev, float(threshold), float(evs["threshold_sigma"]))
-    ts, idx, pol = [], [], []
+    bg_rate = float(light["background_rate_hz"])
+    cols = {f: column(spill, f"events_{name}_{f}", (), dt) for f, dt in
+            (("t", np.int64), ("x", np.uint16), ("y", np.uint16), ("p", np.uint8))}
     prog = Progress(f"synth events {name}", total=n_steps, logger=log)
     for k in range(n_steps):
         g_next, n_next = view(times[k + 1])
         m = 1 if steady else lights.substeps(float(_tau(times[k], t0)),
                                              float(_tau(times[k + 1], t0)))
         t_a = times[k]
+        ts, idx, pol = [], [], []
         for j in range(1, m + 1):
             if j == m:
                 t_b, l_b = times[k + 1], log_i(g_next, n_next, times[k + 1])
@@ -232,32 +259,30 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: C
             idx.append(i)
             pol.append(p)
             l_prev, t_a = l_b, t_b
+        bt, bi, bp = ev.background_events(background_rng, rays.shape[0], bg_rate, times[k],
+                                          times[k + 1])
+        _append_events(cols, clock, cam.width, ts + [bt], idx + [bi], pol + [bp])
         g_prev, n_prev = g_next, n_next
         prog.update()
     prog.close()
-    bt, bi, bp = ev.background_events(rng, rays.shape[0], float(light["background_rate_hz"]), t0, t1)
-    t_all = np.concatenate(ts + [bt])
-    i_all = np.concatenate(idx + [bi])
-    p_all = np.concatenate(pol + [bp])
-    order = np.argsort(t_all, kind="stable")
-    stamps = clock.to_sensor_us(t_all[order])
-    i_all = i_all[order]
-    return EventStream(stamps, (i_all % cam.width).astype(np.uint16),
-                       (i_all // cam.width).astype(np.uint16), p_all[order].astype(np.uint8),
-                       cam.width, cam.height)
+    out = {f: c.finish() for f, c in cols.items()}
+    return EventStream(out["t"], out["x"], out["y"], out["p"], cam.width, cam.height)
 
 
-def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
-    """Synthesise a recording in memory from ``spec`` (config["synth"] + the row's fields).
+def make_arrays(spec: dict, rig: Rig, spill: Path | None = None) -> SynthRecording:
+    """Synthesise a recording from ``spec`` (config["synth"] + the row's fields).
 
     Deterministic from ``spec["seed"]``: each part draws from its own child generator, so
     changing, say, the render rate leaves the clocks and the extrinsics as they were. Rows
     with the same ``rig_session`` share the true extrinsics (drawn from the session name).
+    The long arrays are ndarrays, or with ``spill`` (a scratch directory that must outlive the
+    recording's use) :class:`~mmid.synth.spill.SpilledArray` files there; the same bytes.
     """
     spec = resolve_spec(spec)
     # Children are drawn by position, so adding one leaves the others as they were. The 13th
-    # is the bag writer's (record-time jitter); people take the 14th, the lights the 15th.
-    seeds = np.random.SeedSequence(spec["seed"]).spawn(15)
+    # is the bag writer's (record-time jitter); people take the 14th, the lights the 15th,
+    # the DAVIS's and the EVK4's background activity the 16th and 17th.
+    seeds = np.random.SeedSequence(spec["seed"]).spawn(17)
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
     clocks = draw_clocks(rngs[0], spec["clocks"])
@@ -298,56 +323,57 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
     color, depth = cams["d435i_color"], cams["d435i_depth"]
     rays_c, rays_d = _rays(color), _rays(depth)
     ev_rays = {c: _rays(cams[c]) for c in EVENT_CAMERAS}
-    rgb = np.empty((len(stamps), color.height, color.width, 3), dtype=np.uint8)
-    dmm = np.empty((len(stamps), depth.height, depth.width), dtype=np.uint16)
-    truth = {c: np.empty((len(stamps), cams[c].height, cams[c].width), dtype=np.float32)
+    rgb = column(spill, "d435i_color", (color.height, color.width, 3), np.uint8)
+    dmm = column(spill, "d435i_depth", (depth.height, depth.width), np.uint16)
+    truth = {c: column(spill, f"truth_depth_{c}", (cams[c].height, cams[c].width), np.float32)
              for c in EVENT_CAMERAS}
-    dynamic = {c: np.zeros((len(stamps), cams[c].height, cams[c].width), dtype=bool)
+    dynamic = {c: column(spill, f"dynamic_{c}", (cams[c].height, cams[c].width), bool)
                for c in ("d435i_color", "d435i_depth", *EVENT_CAMERAS)}
     dx = rig.extras.get("d435i_depth", {})
     rec.depth_scale_m = float(dx.get("depth_scale_m", 0.001))
     prog = Progress("synth d435i frames", total=len(stamps), logger=log)
-    for k, tr in enumerate(t_ref):
+    for tr in t_ref:
         tau = _tau(tr, t0)
         parts = parts_at(people, float(tau))
         _, g, sid = render(scene, traj.sensor_pose(tau, poses["d435i_color"]), rays_c,
                            color.K[0, 0], parts=parts)
         if not lights.steady:
             g = g * lights.exposure_mean(float(tau), exposure_s)
-        rgb[k] = _to_uint8(gain * shade_rgb(scene, g, sid), rngs[5], noise * 0.5).reshape(
-            color.height, color.width, 3)
-        dynamic["d435i_color"][k] = (sid >= n_static).reshape(color.height, color.width)
+        rgb.append(_to_uint8(gain * shade_rgb(scene, g, sid), rngs[5], noise * 0.5).reshape(
+            color.height, color.width, 3))
+        dynamic["d435i_color"].append((sid >= n_static).reshape(color.height, color.width))
         z, _, sid = render(scene, traj.sensor_pose(tau, poses["d435i_depth"]), rays_d,
                            depth.K[0, 0], shade=False, parts=parts)
-        dynamic["d435i_depth"][k] = (sid >= n_static).reshape(depth.height, depth.width)
-        dmm[k] = _depth_mm(rngs[6], z.reshape(depth.height, depth.width), spec["depth"],
-                           float(dx.get("min_range_m", 0.2)), float(dx.get("max_range_m", 8.0)),
-                           float(dx.get("depth_scale_m", 0.001)))
+        dynamic["d435i_depth"].append((sid >= n_static).reshape(depth.height, depth.width))
+        dmm.append(_depth_mm(rngs[6], z.reshape(depth.height, depth.width), spec["depth"],
+                             float(dx.get("min_range_m", 0.2)),
+                             float(dx.get("max_range_m", 8.0)),
+                             float(dx.get("depth_scale_m", 0.001))))
         for c in EVENT_CAMERAS:
             zc, _, sid = render(scene, traj.sensor_pose(tau, poses[c]), ev_rays[c],
                                 cams[c].K[0, 0], shade=False, parts=parts)
-            truth[c][k] = zc.reshape(cams[c].height, cams[c].width)
-            dynamic[c][k] = (sid >= n_static).reshape(cams[c].height, cams[c].width)
+            truth[c].append(zc.reshape(cams[c].height, cams[c].width))
+            dynamic[c].append((sid >= n_static).reshape(cams[c].height, cams[c].width))
         prog.update()
     prog.close()
-    rec.frames["d435i_color"] = FrameStream(stamps, t_ref, rgb)
-    rec.frames["d435i_depth"] = FrameStream(stamps.copy(), t_ref.copy(), dmm)
-    rec.truth_depth = truth
-    rec.dynamic = dynamic
+    rec.frames["d435i_color"] = FrameStream(stamps, t_ref, rgb.finish())
+    rec.frames["d435i_depth"] = FrameStream(stamps.copy(), t_ref.copy(), dmm.finish())
+    rec.truth_depth = {c: col.finish() for c, col in truth.items()}
+    rec.dynamic = {c: col.finish() for c, col in dynamic.items()}
 
     # DAVIS APS frames, regular in the DAVIS clock.
     davis = cams["davis"]
     stamps, t_ref = _sensor_grid(clocks["davis"], t0, t1, float(rates["davis_frames_hz"]),
                                  rngs[4].uniform(0, 1e6 / float(rates["davis_frames_hz"])))
-    aps = np.empty((len(stamps), davis.height, davis.width), dtype=np.uint8)
-    for k, tr in enumerate(t_ref):
+    aps = column(spill, "davis", (davis.height, davis.width), np.uint8)
+    for tr in t_ref:
         tau = float(_tau(tr, t0))
         _, g, _ = render(scene, traj.sensor_pose(tau, poses["davis"]), ev_rays["davis"],
                          davis.K[0, 0], parts=parts_at(people, tau))
         if not lights.steady:
             g = g * lights.exposure_mean(tau, exposure_s)
-        aps[k] = _to_uint8(gain * g, rngs[7], noise).reshape(davis.height, davis.width)
-    rec.frames["davis"] = FrameStream(stamps, t_ref, aps)
+        aps.append(_to_uint8(gain * g, rngs[7], noise).reshape(davis.height, davis.width))
+    rec.frames["davis"] = FrameStream(stamps, t_ref, aps.finish())
 
     # IMUs: the D435i's in the reference clock, the DAVIS's regular in its own clock.
     stamps, t_ref = _sensor_grid(ref, t0, t1, float(rates["d435i_imu_hz"]), 0.0)
@@ -359,7 +385,8 @@ def make_arrays(spec: dict, rig: Rig) -> SynthRecording:
 
     for k, c in enumerate(EVENT_CAMERAS):
         rec.events[c] = simulate_events(rngs[10 + k], scene, traj, cams[c], poses[c], clocks[c],
-                                        t0, t1, spec, light, c, people, lights)
+                                        t0, t1, spec, light, c, rngs[15 + k], people,
+                                        lights, spill=spill)
     return rec
 
 

@@ -35,17 +35,19 @@ import numpy as np
 from mmid.formats.files import atomic_path, dumps_json
 from mmid.rig import Rig
 from mmid.synth.recording import CAMERAS, SynthRecording
+from mmid.synth.spill import SpilledArray, blocks
 
 TRAJ_RATE_HZ = 200.0
 
 
-def truth_arrays(rec: SynthRecording) -> dict[str, np.ndarray]:
-    out: dict[str, np.ndarray] = {}
+def truth_arrays(rec: SynthRecording) -> dict[str, np.ndarray | SpilledArray]:
+    out: dict[str, np.ndarray | SpilledArray] = {}
     out["depth_t_ref"] = rec.frames["d435i_depth"].t.astype(np.int64)
+    # make_arrays makes these float32 and bool already, spilled or not: passed on as they are.
     for cam, depth in rec.truth_depth.items():
-        out[f"depth_{cam}"] = depth.astype(np.float32)
+        out[f"depth_{cam}"] = depth
     for cam, mask in rec.dynamic.items():
-        out[f"dynamic_{cam}"] = mask.astype(bool)
+        out[f"dynamic_{cam}"] = mask
     n = int(np.floor((rec.t1_us - rec.t0_us) * 1e-6 * TRAJ_RATE_HZ)) + 1
     t = rec.t0_us + np.arange(n) * (1e6 / TRAJ_RATE_HZ)
     tau = (t - rec.t0_us) * 1e-6
@@ -100,15 +102,29 @@ def truth_document(rec: SynthRecording, rig: Rig, topics: dict, counts: dict) ->
     }
 
 
-def write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> None:
-    """A compressed .npz with fixed zip timestamps, so the same arrays give the same bytes."""
+def write_npz(path: str | Path, arrays: dict[str, np.ndarray | SpilledArray]) -> None:
+    """A compressed .npz with fixed zip timestamps, so the same arrays give the same bytes.
+
+    Each member is streamed block by block (a spilled array never comes into memory whole):
+    the .npy header numpy writes, then the array's C-order bytes, deflated at level 6."""
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(arrays):
-            buf = io.BytesIO()
-            np.lib.format.write_array(buf, np.ascontiguousarray(arrays[name]), allow_pickle=False)
+            a = arrays[name]
+            if not isinstance(a, SpilledArray):
+                a = np.ascontiguousarray(a)
+            head = io.BytesIO()
+            np.lib.format.write_array_header_1_0(head, {
+                "descr": np.lib.format.dtype_to_descr(a.dtype), "fortran_order": False,
+                "shape": tuple(a.shape)})
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
-            zf.writestr(info, buf.getvalue(), compresslevel=6)
+            # The size known up front, as ZipFile.writestr sets it: the same zip64 choice and
+            # so the same header bytes.
+            info.file_size = len(head.getvalue()) + a.nbytes
+            with zf.open(info, "w") as member:
+                member.write(head.getvalue())
+                for _, block in blocks(a):
+                    member.write(block.tobytes())
 
 
 def write_truth(rec: SynthRecording, rig: Rig, topics: dict, counts: dict, truth_npz: Path,

@@ -51,6 +51,7 @@ from mmid.synth import messages as msgs
 from mmid.synth.bags import Container, write_container
 from mmid.synth.clocks import record_times_ns
 from mmid.synth.recording import EventStream, FrameStream, ImuStream, SynthRecording
+from mmid.synth.spill import SpilledArray, blocks
 
 log = logging.getLogger(__name__)
 
@@ -127,16 +128,27 @@ def container_for(spec: dict) -> Container:
     return c
 
 
-def _packets(t: np.ndarray, slice_us: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Split time-sorted stamps into slices of ``slice_us``: (starts, ends, slice end time)."""
-    if t.size == 0:
+def _packets(t: np.ndarray | SpilledArray, slice_us: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Split time-sorted stamps into slices of ``slice_us``: (starts, ends, slice end time).
+
+    Read block by block, so only the packet table (one row a packet) is held."""
+    starts, first_k = [], []
+    last = None
+    for a, block in blocks(t):
+        k = block // slice_us
+        new = np.flatnonzero(np.diff(k)) + 1
+        if last is None or k[0] != last:
+            new = np.concatenate([[0], new])
+        starts.append(a + new)
+        first_k.append(k[new])
+        last = k[-1]
+    if not starts:
         z = np.zeros(0, dtype=np.int64)
         return z, z, z
-    k = t // slice_us
-    cut = np.flatnonzero(np.diff(k)) + 1
-    starts = np.concatenate([[0], cut])
-    ends = np.concatenate([cut, [t.size]])
-    return starts, ends, (k[starts] + 1) * slice_us
+    st = np.concatenate(starts).astype(np.int64)
+    ends = np.concatenate([st[1:], [len(t)]]).astype(np.int64)
+    return st, ends, (np.concatenate(first_k).astype(np.int64) + 1) * slice_us
 
 
 class _Messages:
