@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -161,15 +162,42 @@ def test_gyro_matches_the_trajectory_rotation():
     assert 1.0 < peak < 2.0 and np.abs(gyro).max() > 0.5
 
 
+def _parts_ahead(pose: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """n oriented boxes 1.5-3 m ahead of ``pose``, turned at random (stand-ins for people)."""
+    rng = np.random.default_rng(7)
+    rot = np.empty((n, 3, 3))
+    for k in range(n):
+        q, _ = np.linalg.qr(rng.normal(size=(3, 3)))
+        rot[k] = q * np.sign(np.linalg.det(q))
+    ahead = rng.uniform([-0.6, -0.4, 1.5], [0.6, 0.4, 3.0], (n, 3))
+    centre = ahead @ pose[:3, :3].T + pose[:3, 3]
+    return rot, centre, rng.uniform(0.05, 0.25, (n, 3))
+
+
+def _with_part_surfaces(scene: sc.Scene, n: int) -> sc.Scene:
+    """``scene`` with surfaces for ``n`` parts (as ``people.dress`` adds them): the last box's."""
+    def more(a: np.ndarray) -> np.ndarray:
+        return np.concatenate([a, np.repeat(a[-1:], n, axis=0)])
+
+    return dataclasses.replace(scene, surf_tex=more(scene.surf_tex),
+                               surf_texel=more(scene.surf_texel),
+                               surf_offset=more(scene.surf_offset),
+                               surf_tint=more(scene.surf_tint),
+                               surf_albedo=more(scene.surf_albedo))
+
+
 def test_box_bounds_do_not_change_the_render():
+    """Rays skip the boxes (and people's parts) whose image rectangle misses them, one by one
+    and a chunk of neighbouring rays at once: the same depth, shade and ids as testing all."""
     rig = load_rig(ROOT / "calibration/rig.yaml")
     cam = rig.cameras["davis"].scaled(87, 65)
     rays = np.ascontiguousarray(cam.rays().reshape(-1, 3))
-    scene = make_scene(np.random.default_rng(1), "classroom", 1.0, 1.0)
+    scene = _with_part_surfaces(make_scene(np.random.default_rng(1), "classroom", 1.0, 1.0), 12)
     traj = make_trajectory(np.random.default_rng(1), "classroom", 3.0, DEFAULTS["trajectory"])
     for tau in (0.0, 1.3, 2.9):
         pose = traj.pose(np.array(tau))
-        d, g, s = render(scene, pose, rays, cam.K[0, 0])
+        parts = _parts_ahead(pose, 12)
+        d, g, s = render(scene, pose, rays, cam.K[0, 0], parts=parts)
         unbounded = np.tile([-np.inf, np.inf, -np.inf, np.inf], (len(scene.boxes), 1))
         rects = box_rects(scene, pose)
         assert rects.shape == unbounded.shape
@@ -179,9 +207,10 @@ def test_box_bounds_do_not_change_the_render():
         sc._cast(pose[:3, 3].copy(), pose[:3, :3].copy(), rays, float(cam.K[0, 0]), scene.room,
                  scene.boxes, unbounded, scene.surf_tex, scene.surf_texel, scene.surf_offset,
                  scene.surf_albedo, scene.textures, scene.level_offset, scene.illumination,
-                 True, *sc._NO_PARTS, np.zeros((0, 4)), d2, g2, s2)
+                 True, *parts, np.tile([-np.inf, np.inf, -np.inf, np.inf], (12, 1)), d2, g2, s2)
         assert np.array_equal(d, d2) and np.array_equal(g, g2) and np.array_equal(s, s2)
         assert (d > 0).all() and (s >= 6).any()  # closed room, some furniture in view
+        assert (s >= scene.n_surfaces).any()  # and some parts
 
 
 _THREADS_SCRIPT = """

@@ -268,14 +268,20 @@ def _face_uv(axis: int, x: float, y: float, z: float) -> tuple[float, float]:
     return x, y
 
 
-# Rays are independent: the loop over them runs on numba's threads (``numba.set_num_threads``;
-# a Snakemake job sets its own threads). Each ray's arithmetic is the same whatever the thread
-# count, so the bytes are too (tests/synth/test_synth_units.py).
+# Rays per chunk of the ray loop: a chunk's rays are neighbours in an image row, so most boxes'
+# rectangles miss the whole chunk and are left out of its rays' loops at once.
+_CHUNK = 64
+
+
+# Rays are independent: the loop over chunks of them runs on numba's threads
+# (``numba.set_num_threads``; a Snakemake job sets its own threads). Each ray's arithmetic is
+# the same whatever the thread count, so the bytes are too (tests/synth/test_synth_units.py).
 @numba.njit(cache=True, error_model="numpy", fastmath=True, parallel=True)
 def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, surf_offset,
           surf_albedo, textures, level_offset, illumination, shade, part_rot, part_centre,
           part_half, part_rects, depth_out, grey_out, sid_out):
     n = rays.shape[0]
+    n_chunks = (n + _CHUNK - 1) // _CHUNK
     nb = boxes.shape[0]
     n_parts = part_rot.shape[0]
     n_levels = level_offset.shape[0]
@@ -291,136 +297,177 @@ def _cast(origin, rot, rays, focal, room, boxes, rects, surf_tex, surf_texel, su
             rel_part[q, k] = (part_rot[q, 0, k] * (origin[0] - part_centre[q, 0])
                               + part_rot[q, 1, k] * (origin[1] - part_centre[q, 1])
                               + part_rot[q, 2, k] * (origin[2] - part_centre[q, 2]))
-    for i in numba.prange(n):
-        rx, ry, rz = rays[i, 0], rays[i, 1], rays[i, 2]
-        d0 = rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2] * rz
-        d1 = rot[1, 0] * rx + rot[1, 1] * ry + rot[1, 2] * rz
-        d2 = rot[2, 0] * rx + rot[2, 1] * ry + rot[2, 2] * rz
-        i0, i1, i2 = 1.0 / d0, 1.0 / d1, 1.0 / d2
-        # Leaving the room: the nearest wall in the ray's direction along each axis.
-        tx = ((room[1] if d0 > 0 else room[0]) - origin[0]) * i0
-        ty = ((room[3] if d1 > 0 else room[2]) - origin[1]) * i1
-        tz = ((room[5] if d2 > 0 else room[4]) - origin[2]) * i2
-        if tx <= ty and tx <= tz:
-            best, axis, sid = tx, 0, 1 if d0 > 0 else 0
-        elif ty <= tz:
-            best, axis, sid = ty, 1, 3 if d1 > 0 else 2
-        else:
-            best, axis, sid = tz, 2, 5 if d2 > 0 else 4
+    for c in numba.prange(n_chunks):
+        i_lo = c * _CHUNK
+        i_hi = min(n, i_lo + _CHUNK)
+        # (from the first ray, not infinities: fastmath may assume there are none)
+        x_lo = x_hi = rays[i_lo, 0]
+        y_lo = y_hi = rays[i_lo, 1]
+        for i in range(i_lo + 1, i_hi):
+            x_lo = min(x_lo, rays[i, 0])
+            x_hi = max(x_hi, rays[i, 0])
+            y_lo = min(y_lo, rays[i, 1])
+            y_hi = max(y_hi, rays[i, 1])
+        # The boxes and parts whose rectangle can hold one of the chunk's rays, in their order;
+        # each ray still tests its own (the same test, so the same hits as without chunks).
+        cand = np.empty(nb, dtype=np.int64)
+        n_cand = 0
         for b in range(nb):
-            if rx < rects[b, 0] or rx > rects[b, 1] or ry < rects[b, 2] or ry > rects[b, 3]:
-                continue
-            a0 = rel[b, 0] * i0
-            b0 = rel[b, 1] * i0
-            a1 = rel[b, 2] * i1
-            b1 = rel[b, 3] * i1
-            a2 = rel[b, 4] * i2
-            b2 = rel[b, 5] * i2
-            lo0, hi0 = (a0, b0) if a0 < b0 else (b0, a0)
-            lo1, hi1 = (a1, b1) if a1 < b1 else (b1, a1)
-            lo2, hi2 = (a2, b2) if a2 < b2 else (b2, a2)
-            tmax = min(hi0, min(hi1, hi2))
-            if lo0 >= lo1 and lo0 >= lo2:
-                tmin, amin = lo0, 0
-            elif lo1 >= lo2:
-                tmin, amin = lo1, 1
-            else:
-                tmin, amin = lo2, 2
-            if tmin <= tmax and tmin > 1e-6 and tmin < best:
-                best, axis, sid = tmin, amin, 6 + b
-        hit_part = -1
-        q0 = q1 = q2 = 0.0  # the ray in the hit part's frame
+            if not (x_hi < rects[b, 0] or x_lo > rects[b, 1] or y_hi < rects[b, 2]
+                    or y_lo > rects[b, 3]):
+                cand[n_cand] = b
+                n_cand += 1
+        cand_q = np.empty(n_parts, dtype=np.int64)
+        n_cand_q = 0
         for q in range(n_parts):
-            if (rx < part_rects[q, 0] or rx > part_rects[q, 1] or ry < part_rects[q, 2]
-                    or ry > part_rects[q, 3]):
-                continue
-            e0 = part_rot[q, 0, 0] * d0 + part_rot[q, 1, 0] * d1 + part_rot[q, 2, 0] * d2
-            e1 = part_rot[q, 0, 1] * d0 + part_rot[q, 1, 1] * d1 + part_rot[q, 2, 1] * d2
-            e2 = part_rot[q, 0, 2] * d0 + part_rot[q, 1, 2] * d1 + part_rot[q, 2, 2] * d2
-            tlo, thi, alo = -1e30, 1e30, 0
-            for k in range(3):
-                e = e0 if k == 0 else (e1 if k == 1 else e2)
-                if abs(e) < 1e-12:
-                    e = 1e-12
-                ta = (-part_half[q, k] - rel_part[q, k]) / e
-                tb = (part_half[q, k] - rel_part[q, k]) / e
-                if ta > tb:
-                    ta, tb = tb, ta
-                if ta > tlo:
-                    tlo, alo = ta, k
-                if tb < thi:
-                    thi = tb
-            if tlo <= thi and tlo > 1e-6 and tlo < best:
-                best, axis, sid, hit_part = tlo, alo, 6 + nb + q, q
-                q0, q1, q2 = e0, e1, e2
-        d = (d0, d1, d2)
-        qd = (q0, q1, q2)
-        if sid < 0:
-            depth_out[i] = 0.0
-            grey_out[i] = 0.0
-            sid_out[i] = -1
+            if not (x_hi < part_rects[q, 0] or x_lo > part_rects[q, 1]
+                    or y_hi < part_rects[q, 2] or y_lo > part_rects[q, 3]):
+                cand_q[n_cand_q] = q
+                n_cand_q += 1
+        for i in range(i_lo, i_hi):
+            _cast_ray(i, origin, rot, rays, focal, room, rel, rects, cand, n_cand, surf_tex,
+                      surf_texel, surf_offset, surf_albedo, textures, level_offset,
+                      illumination, shade, part_rot, rel_part, part_half, part_rects, cand_q,
+                      n_cand_q, nb, n_levels, depth_out, grey_out, sid_out)
+
+
+@numba.njit(cache=True, error_model="numpy", fastmath=True, inline="always")
+def _cast_ray(i, origin, rot, rays, focal, room, rel, rects, cand, n_cand, surf_tex, surf_texel,
+              surf_offset, surf_albedo, textures, level_offset, illumination, shade, part_rot,
+              rel_part, part_half, part_rects, cand_q, n_cand_q, nb, n_levels, depth_out,
+              grey_out, sid_out):
+    """One ray: the nearest hit among the room, the candidate boxes and parts, and its shade."""
+    rx, ry, rz = rays[i, 0], rays[i, 1], rays[i, 2]
+    d0 = rot[0, 0] * rx + rot[0, 1] * ry + rot[0, 2] * rz
+    d1 = rot[1, 0] * rx + rot[1, 1] * ry + rot[1, 2] * rz
+    d2 = rot[2, 0] * rx + rot[2, 1] * ry + rot[2, 2] * rz
+    i0, i1, i2 = 1.0 / d0, 1.0 / d1, 1.0 / d2
+    # Leaving the room: the nearest wall in the ray's direction along each axis.
+    tx = ((room[1] if d0 > 0 else room[0]) - origin[0]) * i0
+    ty = ((room[3] if d1 > 0 else room[2]) - origin[1]) * i1
+    tz = ((room[5] if d2 > 0 else room[4]) - origin[2]) * i2
+    if tx <= ty and tx <= tz:
+        best, axis, sid = tx, 0, 1 if d0 > 0 else 0
+    elif ty <= tz:
+        best, axis, sid = ty, 1, 3 if d1 > 0 else 2
+    else:
+        best, axis, sid = tz, 2, 5 if d2 > 0 else 4
+    for jb in range(n_cand):
+        b = cand[jb]
+        if rx < rects[b, 0] or rx > rects[b, 1] or ry < rects[b, 2] or ry > rects[b, 3]:
             continue
-        depth_out[i] = best
-        sid_out[i] = sid
-        if not shade:
-            grey_out[i] = 0.0
+        a0 = rel[b, 0] * i0
+        b0 = rel[b, 1] * i0
+        a1 = rel[b, 2] * i1
+        b1 = rel[b, 3] * i1
+        a2 = rel[b, 4] * i2
+        b2 = rel[b, 5] * i2
+        lo0, hi0 = (a0, b0) if a0 < b0 else (b0, a0)
+        lo1, hi1 = (a1, b1) if a1 < b1 else (b1, a1)
+        lo2, hi2 = (a2, b2) if a2 < b2 else (b2, a2)
+        tmax = min(hi0, min(hi1, hi2))
+        if lo0 >= lo1 and lo0 >= lo2:
+            tmin, amin = lo0, 0
+        elif lo1 >= lo2:
+            tmin, amin = lo1, 1
+        else:
+            tmin, amin = lo2, 2
+        if tmin <= tmax and tmin > 1e-6 and tmin < best:
+            best, axis, sid = tmin, amin, 6 + b
+    hit_part = -1
+    q0 = q1 = q2 = 0.0  # the ray in the hit part's frame
+    for jq in range(n_cand_q):
+        q = cand_q[jq]
+        if (rx < part_rects[q, 0] or rx > part_rects[q, 1] or ry < part_rects[q, 2]
+                or ry > part_rects[q, 3]):
             continue
-        px = origin[0] + best * d0
-        py = origin[1] + best * d1
-        pz = origin[2] + best * d2
-        dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-        if hit_part >= 0:
-            # Texture in the part's own frame, so the cloth moves with the limb.
-            l0_ = rel_part[hit_part, 0] + best * q0
-            l1_ = rel_part[hit_part, 1] + best * q1
-            l2_ = rel_part[hit_part, 2] + best * q2
-            u, v = _face_uv(axis, l0_, l1_, l2_)
-            cosi = abs(qd[axis]) / dn
+        e0 = part_rot[q, 0, 0] * d0 + part_rot[q, 1, 0] * d1 + part_rot[q, 2, 0] * d2
+        e1 = part_rot[q, 0, 1] * d0 + part_rot[q, 1, 1] * d1 + part_rot[q, 2, 1] * d2
+        e2 = part_rot[q, 0, 2] * d0 + part_rot[q, 1, 2] * d1 + part_rot[q, 2, 2] * d2
+        tlo, thi, alo = -1e30, 1e30, 0
+        for k in range(3):
+            e = e0 if k == 0 else (e1 if k == 1 else e2)
+            if abs(e) < 1e-12:
+                e = 1e-12
+            ta = (-part_half[q, k] - rel_part[q, k]) / e
+            tb = (part_half[q, k] - rel_part[q, k]) / e
+            if ta > tb:
+                ta, tb = tb, ta
+            if ta > tlo:
+                tlo, alo = ta, k
+            if tb < thi:
+                thi = tb
+        if tlo <= thi and tlo > 1e-6 and tlo < best:
+            best, axis, sid, hit_part = tlo, alo, 6 + nb + q, q
+            q0, q1, q2 = e0, e1, e2
+    d = (d0, d1, d2)
+    qd = (q0, q1, q2)
+    if sid < 0:
+        depth_out[i] = 0.0
+        grey_out[i] = 0.0
+        sid_out[i] = -1
+        return
+    depth_out[i] = best
+    sid_out[i] = sid
+    if not shade:
+        grey_out[i] = 0.0
+        return
+    px = origin[0] + best * d0
+    py = origin[1] + best * d1
+    pz = origin[2] + best * d2
+    dn = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+    if hit_part >= 0:
+        # Texture in the part's own frame, so the cloth moves with the limb.
+        l0_ = rel_part[hit_part, 0] + best * q0
+        l1_ = rel_part[hit_part, 1] + best * q1
+        l2_ = rel_part[hit_part, 2] + best * q2
+        u, v = _face_uv(axis, l0_, l1_, l2_)
+        cosi = abs(qd[axis]) / dn
+    else:
+        u, v = _face_uv(axis, px, py, pz)
+        cosi = abs(d[axis]) / dn
+    texel = surf_texel[sid]
+    u = (u + surf_offset[sid, 0]) / texel
+    v = (v + surf_offset[sid, 1]) / texel
+    # Footprint of the pixel on the surface in texels picks the mip level (trilinear).
+    foot = best * dn / focal / max(cosi, 0.15) / texel
+    tex = textures[surf_tex[sid]]
+    if foot <= 1.0:
+        # A pixel no larger than a texel: the finest level alone (the next one's weight is
+        # 0), which spares its four reads and the log at the cameras' native resolutions.
+        alb = surf_albedo[sid] + _bilinear(tex, level_offset[0], 512, u, v)
+    else:
+        lv = np.log2(foot)
+        l0 = int(np.floor(lv))
+        if l0 >= n_levels - 1:
+            l0 = n_levels - 2
+            fl = 1.0
         else:
-            u, v = _face_uv(axis, px, py, pz)
-            cosi = abs(d[axis]) / dn
-        texel = surf_texel[sid]
-        u = (u + surf_offset[sid, 0]) / texel
-        v = (v + surf_offset[sid, 1]) / texel
-        # Footprint of the pixel on the surface in texels picks the mip level (trilinear).
-        foot = best * dn / focal / max(cosi, 0.15) / texel
-        tex = textures[surf_tex[sid]]
-        if foot <= 1.0:
-            # A pixel no larger than a texel: the finest level alone (the next one's weight is
-            # 0), which spares its four reads and the log at the cameras' native resolutions.
-            alb = surf_albedo[sid] + _bilinear(tex, level_offset[0], 512, u, v)
-        else:
-            lv = np.log2(foot)
-            l0 = int(np.floor(lv))
-            if l0 >= n_levels - 1:
-                l0 = n_levels - 2
-                fl = 1.0
-            else:
-                fl = lv - l0
-            s0 = 512 >> l0
-            sc0 = 1.0 / (1 << l0)
-            g0 = _bilinear(tex, level_offset[l0], s0, u * sc0, v * sc0)
-            g1 = _bilinear(tex, level_offset[l0 + 1], s0 >> 1, u * sc0 * 0.5, v * sc0 * 0.5)
-            alb = surf_albedo[sid] + (g0 * (1 - fl) + g1 * fl)
-        if alb < 0.02:
-            alb = 0.02
-        # Light from the ceiling: faces looking up are lit best; lamps every 3 m along z.
-        ny = 0.0
-        if hit_part >= 0:
-            # The face's outward normal in the world; ny, nx as for the room's faces.
-            sgn = -1.0 if qd[axis] > 0 else 1.0
-            ny = -sgn * part_rot[hit_part, 1, axis]
-            nx = -sgn * part_rot[hit_part, 0, axis]
-            face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
-            face += 0.08 * nx if nx > 0 else 0.04 * nx
-        else:
-            if axis == 1:
-                ny = 1.0 if d1 > 0 else -1.0
-            face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
-            if axis == 0:
-                face += 0.08 if d0 > 0 else -0.04
-        lamp = 0.6 + 0.4 * _bump(pz / 3.0) * _bump(px / 4.0)
-        grey_out[i] = illumination * alb * face * lamp
+            fl = lv - l0
+        s0 = 512 >> l0
+        sc0 = 1.0 / (1 << l0)
+        g0 = _bilinear(tex, level_offset[l0], s0, u * sc0, v * sc0)
+        g1 = _bilinear(tex, level_offset[l0 + 1], s0 >> 1, u * sc0 * 0.5, v * sc0 * 0.5)
+        alb = surf_albedo[sid] + (g0 * (1 - fl) + g1 * fl)
+    if alb < 0.02:
+        alb = 0.02
+    # Light from the ceiling: faces looking up are lit best; lamps every 3 m along z.
+    ny = 0.0
+    if hit_part >= 0:
+        # The face's outward normal in the world; ny, nx as for the room's faces.
+        sgn = -1.0 if qd[axis] > 0 else 1.0
+        ny = -sgn * part_rot[hit_part, 1, axis]
+        nx = -sgn * part_rot[hit_part, 0, axis]
+        face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
+        face += 0.08 * nx if nx > 0 else 0.04 * nx
+    else:
+        if axis == 1:
+            ny = 1.0 if d1 > 0 else -1.0
+        face = 0.62 + 0.38 * ny if ny > 0 else 0.62 + 0.1 * ny
+        if axis == 0:
+            face += 0.08 if d0 > 0 else -0.04
+    lamp = 0.6 + 0.4 * _bump(pz / 3.0) * _bump(px / 4.0)
+    grey_out[i] = illumination * alb * face * lamp
 
 
 def box_rects(scene: Scene, t_w_cam: np.ndarray) -> np.ndarray:
