@@ -20,7 +20,7 @@ import numpy as np
 from mmid.formats.files import raise_if_disk_full
 
 # Bytes one read brings in: the window a sequential reader walks through.
-WINDOW_BYTES = 32 << 20
+WINDOW_BYTES = 8 << 20
 
 
 class SpilledArray:
