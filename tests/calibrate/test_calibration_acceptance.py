@@ -10,6 +10,7 @@ import pytest
 
 from mmid.calibrate import DEFAULTS, Refusal
 from mmid.calibrate.acceptance import ACCEPTED, judge_refinement, no_pairs, too_few_pairs
+from mmid.calibrate.scores import measured
 from mmid.errors import ConfigError
 from mmid.formats import calibration_result as cr
 from mmid.rig import CameraModel
@@ -78,6 +79,25 @@ def test_calibration_result_round_trip(tmp_path):
     assert got[cr.DEPTH].depth_scale_m == 0.001 and got["davis"].depth_scale_m is None
     assert got["davis"].refined and got["davis"].estimate == "pose"
     assert got["davis"].model.width == 64 and got["davis"].entry["flag"] is None
+
+
+def test_a_score_that_could_not_be_measured_is_stored_as_null(tmp_path):
+    """edge_distance_px is NaN where no reprojected depth edge meets an observed one (an
+    EVK4 at its prior in a 10.7-s office recording): stored as null, so the document writes
+    (JSON has no NaN) and QA reads no number from it."""
+    scores = measured({"edge_alignment": 0.4355, "edge_distance_px": math.nan})
+    assert scores == {"edge_alignment": 0.4355, "edge_distance_px": None}
+    t = np.eye(4)
+    cams = {cr.REFERENCE: cr.reference_entry(_model(), "rig"),
+            "evk4": cr.camera_entry(_model(), {"T_cam_ref_prior": t.tolist(), "refined": True,
+                                               "flag": None, "estimate": "rotation",
+                                               "T_cam_ref": t.tolist(), "before": scores,
+                                               "after": measured({"edge_alignment": 0.72,
+                                                                  "edge_distance_px": 1.0})})}
+    path = tmp_path / "calibration.json"
+    cr.write_calibration(path, cr.calibration_document("rig", ["r1"], {}, cams))
+    got = cr.read_calibration(path)
+    assert got["evk4"].entry["before"]["edge_distance_px"] is None
 
 
 def test_reading_a_broken_calibration_names_file_and_camera(tmp_path):

@@ -42,6 +42,11 @@ def overlay_panel(obs_grey: np.ndarray, edges: np.ndarray, width: int) -> np.nda
     return rgb
 
 
+def _score(value: float | None, spec: str) -> str:
+    """A stored score for the figure: "n/a" where nothing could be measured (None)."""
+    return "n/a" if value is None else format(value, spec)
+
+
 def overlay_figure(path: Path, cam: str, entry: dict, verdict: Verdict, geo: Geometry,
                    pairs: list[Pair], prepared: list[Prepared]) -> None:
     """Depth edges at the prior and at the result over the first pair's observation, a PNG
@@ -67,8 +72,8 @@ def overlay_figure(path: Path, cam: str, entry: dict, verdict: Verdict, geo: Geo
         panels.append(np.vstack([
             drawing.text_bar(_OVERLAY_WIDTH, f"{cam} {title}"),
             drawing.text_bar(_OVERLAY_WIDTH, "edge alignment "
-                             f"{vals.get('edge_alignment', float('nan')):.3f}, edge distance "
-                             f"{vals.get('edge_distance_px', float('nan')):.2f} px", 20, 0.4),
+                             f"{_score(vals.get('edge_alignment'), '.3f')}, edge distance "
+                             f"{_score(vals.get('edge_distance_px'), '.2f')} px", 20, 0.4),
             img]))
     body = drawing.side_by_side(panels)
     head = drawing.text_lines(body.shape[1], verdict.flag or "red: depth edges (D435i depth "

@@ -15,7 +15,7 @@ from mmid.calibrate.geometry import pinhole, robust_rotation_mean
 from mmid.calibrate.options import DEFAULTS
 from mmid.calibrate.pairs import Geometry, Pair, Prepared, prepare_pair
 from mmid.calibrate.samples import LevelSamples, level_blur_px
-from mmid.calibrate.scores import alignment_score, edge_distance_px
+from mmid.calibrate.scores import alignment_score, edge_distance_px, measured
 from mmid.rig import make_transform, rotation_angle_deg
 
 log = logging.getLogger(__name__)
@@ -82,7 +82,8 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     result_T = T_prior  # noqa: N806
     verdict = too_few_pairs(len(pairs), opts)
     if verdict is not None:
-        before = entry["before"] = prior_scores()
+        before = prior_scores()
+        entry["before"] = measured(before)
     else:
         if coarse:
             rot0, keep = robust_rotation_mean(coarse)
@@ -92,7 +93,8 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
             entry["coarse_pairs_agreeing"] = 0
         entry["coarse_rotation_deg"] = rotation_angle_deg(rot0)
         rot, trans, lag, levels = refine_fine(prepared, pin, rot0, opts, level_samples)
-        before = entry["before"] = prior_scores()
+        before = prior_scores()
+        entry["before"] = measured(before)
         entry["levels"] = levels
         entry["event_lag_px"] = lag * pin.K[0, 0]
         # the same lag as a time at the event pairs' median rate (0 without event pairs)
@@ -104,7 +106,7 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         after = {"edge_alignment": alignment_score(level_samples(sigma_fine), pin, rot, trans,
                                                    lag_rad=lag),
                  "edge_distance_px": edge_distance_px(prepared, geo, pairs, cand)}
-        entry["candidate"] = after
+        entry["candidate"] = measured(after)
         entry["correction_rotation_deg"] = rotation_angle_deg(rot)
         entry["correction_translation_m"] = float(np.linalg.norm(trans))
         verdict = judge_refinement(rotation_angle_deg(rot), float(np.linalg.norm(trans)),
@@ -115,13 +117,12 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     entry["flag"] = verdict.flag
     if not verdict.refined:
         log.warning("%s: %s", name, verdict.flag)
-        entry["after"] = before
+        entry["after"] = entry["before"]
     else:
         entry["after"] = entry["candidate"]
         log.info("%s: refined by %.3f deg, %.1f mm; edge alignment %.4f -> %.4f, edge distance "
                  "%.2f -> %.2f px", name, entry["correction_rotation_deg"],
                  1000 * entry["correction_translation_m"], before["edge_alignment"],
-                 entry["after"]["edge_alignment"], before["edge_distance_px"],
-                 entry["after"]["edge_distance_px"])
+                 after["edge_alignment"], before["edge_distance_px"], after["edge_distance_px"])
     entry["T_cam_ref"] = np.asarray(result_T).tolist()
     return CameraFit(entry, verdict, prepared)

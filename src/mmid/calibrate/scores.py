@@ -34,6 +34,13 @@ def alignment_score(samples: list[PairSamples], pin: CameraModel, rot: np.ndarra
     return float(np.mean(scores)) if scores else float("nan")
 
 
+def measured(scores: dict[str, float]) -> dict[str, float | None]:
+    """Scores as the calibration document stores them: None where nothing could be measured
+    (NaN: no pair had enough samples inside, or no depth edge met an observed one), since JSON
+    has no NaN and a reader must not take it for a number."""
+    return {k: (float(v) if np.isfinite(v) else None) for k, v in scores.items()}
+
+
 def edge_distance_px(prepared: list[Prepared], geo: Geometry, pairs: list[Pair],
                      T_cam_ref: np.ndarray, cap_px: float = 5.0) -> float:  # noqa: N803
     """Mean distance (px, each capped at ``cap_px``) from reprojected depth edges to the

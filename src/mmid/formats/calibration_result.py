@@ -12,7 +12,8 @@ distortion_model) followed by
 - ``flag``: null, or why the prior was kept (or that the camera is the reference / factory
   calibrated), for a person to read: code decides on ``refined``, never on this text;
 - ``intrinsics_source``, ``before`` and ``after`` (the error figures at the prior and at the
-  result, null for the D435i); the D435i depth has ``depth_scale_m``;
+  result, null for the D435i; a figure nothing could measure is null); the D435i depth has
+  ``depth_scale_m``;
 - for the event cameras also ``estimate`` (pose or rotation), ``pairs``, ``method``, the fit's
   levels and coarse figures, ``candidate``, the correction, ``figure`` (the overlay's name).
 """
