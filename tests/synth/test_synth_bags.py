@@ -252,3 +252,31 @@ def test_same_seed_same_bytes(recordings, tmp_path):
         again = tmp_path / name
         run_synth(spec, RIG, again / "bag", again / "truth.npz", again / "truth.json")
         assert _digest(again) == {k: v for k, v in _digest(out).items()}, name
+
+
+def test_the_ros1_writer_forgets_the_index_of_written_chunks(tmp_path):
+    """Ros1Writer writes rosbags' bytes but keeps only each written chunk's counts, so its
+    memory does not grow with the messages of a long recording."""
+    from rosbags.rosbag1 import Writer
+
+    from mmid.synth.bags import Ros1Writer
+
+    store = typestore(False)
+    raw = [msgs.imu(False, 1000 * k, "imu", k, np.full(3, 0.1 * k), np.ones(3))
+           for k in range(3000)]
+    written = []
+    for cls, name in ((Writer, "rosbags.bag"), (Ros1Writer, "ours.bag")):
+        writer = cls(tmp_path / name)
+        writer.chunk_threshold = 16 * 1024  # many chunks
+        with writer:
+            imu = writer.add_connection("/imu", "sensor_msgs/msg/Imu", typestore=store)
+            info = writer.add_connection("/info", "std_msgs/msg/String", typestore=store)
+            for k, r in enumerate(raw):
+                writer.write(imu, 1_000_000 + k * 5_000_000, r)
+                if k % 100 == 0:
+                    writer.write(info, 1_000_000 + k * 5_000_000, b"\x02\0\0\0a\0")
+            done = [c for c in writer.chunks if c.pos != -1]
+            written.append(all(isinstance(v, range) for c in done for v in c.connections.values()))
+        assert len(done) > 10
+    assert written == [False, True]
+    assert (tmp_path / "rosbags.bag").read_bytes() == (tmp_path / "ours.bag").read_bytes()

@@ -127,6 +127,18 @@ def _parts(items: Iterable, split_ns: int) -> Iterator[Iterable]:
         yield part
 
 
+class Ros1Writer(Writer1):
+    """rosbags' ROS 1 writer without the index of the chunks it has written: it keeps every
+    message's (time, offset) to the end, though closing needs only their count per
+    connection, so its memory grew with the recording. The same bytes."""
+
+    def write_chunk(self, chunk: object) -> None:
+        super().write_chunk(chunk)
+        if chunk.pos != -1:  # written: close() reads len() of each list alone
+            chunk.connections = {cid: range(len(items))
+                                 for cid, items in chunk.connections.items()}
+
+
 def _write_ros1(path: Path, items: Iterable, connections: dict, container: Container,
                 name: str) -> list[Path]:
     if container.split_ns:
@@ -145,7 +157,7 @@ def _write_ros1(path: Path, items: Iterable, connections: dict, container: Conta
 def _write_ros1_file(path: Path, items: Iterable, connections: dict, container: Container,
                      lazy: bool) -> None:
     store = typestore(False)
-    writer = Writer1(path)
+    writer = Ros1Writer(path)
     if container.chunks not in ("default", "none"):
         writer.set_compression(Writer1.CompressionFormat[container.chunks.upper()])
     with writer:

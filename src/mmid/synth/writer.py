@@ -38,7 +38,6 @@ from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
-from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Writer2
 
@@ -48,7 +47,7 @@ from mmid.formats.rosmsgs import typestore
 from mmid.progress import Progress
 from mmid.rig import CameraModel, invert_transform
 from mmid.synth import messages as msgs
-from mmid.synth.bags import Container, write_container
+from mmid.synth.bags import Container, Ros1Writer, write_container
 from mmid.synth.clocks import record_times_ns
 from mmid.synth.recording import EventStream, FrameStream, ImuStream, SynthRecording
 from mmid.synth.spill import SpilledArray, blocks
@@ -380,7 +379,7 @@ def _event_packets(ros2: bool, e: EventStream, kind: str, frame_id: str, starts:
 
 def _write_ros1(path: Path, items: Iterable, topics: dict) -> None:
     store = typestore(False)
-    with Writer1(path) as writer:
+    with Ros1Writer(path) as writer:
         conns = {}
         for stream, (topic, msgtype, _) in topics.items():
             conns[stream] = writer.add_connection(topic, msgtype, typestore=store)
