@@ -50,16 +50,14 @@ def true_displacement(files: list[Path], calib: dict, truth: dict, cam: str
 
 def residual(files: list[Path], shift: tuple[int, int]) -> float | None:
     """``measure_alignment``'s residual with every sample's depth moved by ``shift`` px."""
-    total = np.zeros((2 * al.SEARCH_PX + 1, 2 * al.SEARCH_PX + 1))
-    count = 0
+    grids, counts = [], []
     for f in _picked(files):
         with np.load(f) as z:
             depth = np.roll(z["depth"], shift=(shift[1], shift[0]), axis=(0, 1))
             grid, n = al.distance_grid(depth, z["sae"] >= al.RECENT)
-        total += grid
-        count += n
-    x, y = al.best_shift(total / count)
-    return None if x is None and y is None else float(np.hypot(x or 0.0, y or 0.0))
+        grids.append(grid)
+        counts.append(n)
+    return al.pooled_alignment(np.array(grids), np.array(counts)).residual_px
 
 
 def main() -> None:

@@ -159,3 +159,27 @@ def test_sync_confidence_is_the_mappings_own_route():
     assert _sync_confidence(clock) == 0.87
     # without a peak of its own, the weakest route stands for it
     assert _sync_confidence({"evidence": {"a": {"peak": 0.6}, "b": {"peak": 0.4}}}) == 0.4
+
+
+def test_a_minimum_that_only_some_samples_make_is_not_measured():
+    """Ten samples of forty pull the pooled minimum to +4 px, just past the rise it must
+    show; drawn again from the samples, about half the draws have too few of them to locate
+    it (the demo's split office: seven samples of a quick pan, 4.2 px off a true 0.2 px). The
+    same pull spread over every sample is located in every draw."""
+    from mmid.release import alignment as al
+    s = al.SEARCH_PX
+    yy, xx = np.mgrid[-s:s + 1, -s:s + 1]
+
+    def grid(x0: float, n: int, depth: float) -> np.ndarray:
+        return n * (al.CAP_PX - depth * np.exp(-(np.hypot(xx - x0, yy) / 1.5) ** 2))
+
+    rise = al._rise(grid(4, 1, 1.0)[s, :], s + 4)
+    pull = 1.02 * al.MIN_RISE_PX * 40 / (10 * rise)
+    counts = np.full(40, 200)
+    few = np.array([grid(4, 200, pull)] * 10 + [grid(0, 200, 0.0)] * 30)
+    assert al.best_shift(few.sum(axis=0) / counts.sum())[0] == 4.0
+    assert al.located_share(few, counts)[0] < al.MIN_LOCATED
+    assert al.pooled_alignment(few, counts).shift is None
+    every = np.array([grid(4, 200, pull / 4)] * 40)
+    assert al.located_share(every, counts) == (1.0, 1.0)
+    assert al.pooled_alignment(every, counts).shift == (4.0, 0.0)

@@ -16,10 +16,17 @@ smears along the motion, and the minimum with it.
 Along an axis where the distance barely changes with the shift (a corridor's silhouettes are
 mostly vertical, so they say little about a vertical shift; events of noise only say nothing)
 there is no minimum to locate: that axis is not measured, and with neither axis the residual
-is None, which the QA page shows instead of a guess. What remains is the events' own lag (the
+is None, which the QA page shows instead of a guess. Nor is an axis whose minimum a few samples
+make: drawn again from the samples (with replacement, ``RESAMPLES`` times, a fixed seed), its
+minimum must be located in a share ``MIN_LOCATED`` of the draws. The demo's dim split office is the
+case: its DAVIS edges are all in seven samples of a quick pan, where the events trail the
+silhouettes; pooled they put the minimum 4.2 px off in x (its truth: 0.2 px), redrawn they
+locate it in half the draws. What remains is the events' own lag (the
 contrast threshold makes events trail a moving edge by a few ms; samples moving left and
 right are about 2 px apart in the corridor) and a scene's bias: on the demo rows the minimum
-lies up to 2.3 px (DAVIS, office) / 1.3 px (EVK4) off the true depth-edge displacement, while
+lies up to 2.3 px (DAVIS, office) / 1.3 px (EVK4) off the true depth-edge displacement (about
+1 px of it the D435i's edge dropouts, which erode a foreground on the side where the event
+camera sees its silhouette against the background; the other side is holes), while
 it follows an added misalignment one for one (benchmarks/history/release_qa.md). The QA
 bounds allow for that, so this catches gross misalignments, not the truth's 0.1 deg. The
 samples are read as released (``mmid.formats.release_layout``); nothing is written.
@@ -59,6 +66,12 @@ MIN_EDGE_DROP_PX = 0.5
 # The part of the window whose events mark where the edges are at its end: the last fifth
 # (about 7 ms of a 30 Hz sample's window, a few contrast-threshold lags).
 RECENT = 0.8
+# An axis is measured only where the samples redrawn with replacement locate its minimum in
+# this share of RESAMPLES draws. On the demo rows, with the depth as released and moved 4 px
+# each way, the axes located pooled are located in 0.71-1.0 of the draws, except the split
+# office's (0.17-0.51; its DAVIS x 4.2 px off a true 0.2 px); mostly 1.0 or 0.0 elsewhere.
+RESAMPLES = 200
+MIN_LOCATED = 0.6
 
 
 @dataclass(frozen=True)
@@ -135,6 +148,24 @@ def best_shift(mean: np.ndarray, min_rise: float = MIN_RISE_PX
     return x, y
 
 
+def located_share(grids: np.ndarray, counts: np.ndarray, resamples: int = RESAMPLES
+                  ) -> tuple[float, float]:
+    """How often (x, y) the pooled minimum is located when the samples' summed-distance grids
+    (``grids``, one per sample, with their edge-pixel ``counts``) are drawn again with
+    replacement; a draw with too few edge pixels locates neither axis. Seeded: the same grids
+    give the same shares."""
+    rng = np.random.default_rng(0)
+    located = np.zeros(2)
+    for _ in range(resamples):
+        pick = rng.integers(0, len(grids), len(grids))
+        count = counts[pick].sum()
+        if count < MIN_EDGE_PIXELS:
+            continue
+        x, y = best_shift(grids[pick].sum(axis=0) / count)
+        located += (x is not None, y is not None)
+    return float(located[0] / resamples), float(located[1] / resamples)
+
+
 def measure_alignment(rec_dir: Path, cam: str) -> Alignment | None:
     """The residual misalignment of ``cam`` in a released recording's samples; None where the
     recording has no samples with both ``depth`` and ``sae``."""
@@ -143,22 +174,31 @@ def measure_alignment(rec_dir: Path, cam: str) -> Alignment | None:
         return None
     pick = np.unique(np.linspace(0, len(files) - 1, min(MAX_SAMPLES, len(files))).round()
                      .astype(int))
-    total = np.zeros((2 * SEARCH_PX + 1, 2 * SEARCH_PX + 1))
-    count = used = 0
+    grids, counts = [], []
     for k in pick:
         with np.load(files[k]) as z:
             if "depth" not in z.files or "sae" not in z.files:
                 continue
             grid, n = distance_grid(z["depth"], z["sae"] >= RECENT)
-        total += grid
-        count += n
-        used += 1
-    if not used:
+        grids.append(grid)
+        counts.append(n)
+    if not grids:
         return None
+    return pooled_alignment(np.array(grids), np.array(counts))
+
+
+def pooled_alignment(grids: np.ndarray, counts: np.ndarray) -> Alignment:
+    """The residual from the samples' summed-distance grids (``distance_grid``, one per
+    sample) and their edge-pixel counts: the pooled minimum, on the axes it locates and the
+    redrawn samples do too."""
+    count, used = int(counts.sum()), len(grids)
     if count < MIN_EDGE_PIXELS:
         return Alignment(None, None, ("x", "y"), float("nan"), float("nan"), count, used)
-    mean = total / count
+    mean = grids.sum(axis=0) / count
     x, y = best_shift(mean)
+    share_x, share_y = located_share(grids, counts)
+    x = x if share_x >= MIN_LOCATED else None
+    y = y if share_y >= MIN_LOCATED else None
     unmeasured = tuple(a for a, v in (("x", x), ("y", y)) if v is None)
     shift = None if x is None and y is None else (x or 0.0, y or 0.0)
     return Alignment(shift, None if shift is None else float(np.hypot(*shift)), unmeasured,
