@@ -3,6 +3,7 @@ PYTHON ?= python3.11
 VENV   ?= .venv
 BIN    := $(VENV)/bin
 CORES  ?= 2
+TEST_WORKERS ?= 2
 
 .PHONY: release release-slurm data test test-slurm lint bench report clean
 
@@ -28,9 +29,10 @@ data: $(VENV)/.installed
 	$(BIN)/snakemake --cores $(CORES) data
 
 ## test: the test suite (ruff and snakemake --lint run inside it; a short build through a
-## single-node SLURM cluster where root can start one), the cluster's fault test aside
+## single-node SLURM cluster where root can start one), the cluster's fault test aside; in
+## TEST_WORKERS processes, a test file to one process (its module fixtures are built once)
 test: $(VENV)/.installed
-	$(BIN)/python -m pytest -q -m "not cluster"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not cluster"
 
 ## test-slurm: the reduced release-slurm with faults (two short recordings, a job cancelled,
 ## the node set DOWN, a job killed for memory) on a single-node SLURM cluster made here (root)
