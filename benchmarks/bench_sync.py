@@ -1,7 +1,8 @@
 """Clock-sync accuracy over seeds on the generator of tests/sync/test_sync_accuracy.py, and runtime.
 
     .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S
-        [--environments corridor,classroom,office] [--scale tiny|demo]] [--demo ROOT]
+        [--environments corridor,classroom,office] [--scale tiny|demo]]
+        [--demo ROOT [--views] [--sheet SHEET]]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
 own trajectory, IMU model and clock draws, and record times drawn by its writer's model;
@@ -12,7 +13,10 @@ CPU second per recorded second), both ways, one row per environment, seed 1..N a
 
 With ``--demo ROOT``: the synthetic rows of ROOT/sequences.tsv as a build under ROOT left
 them (their ingest directories, from real bags with record times, and the EVK4's messages'
-``events/evk4.packets.parquet``), against truth.json.
+``events/evk4.packets.parquet``), against truth.json. With ``--views`` as well: the EVK4 by
+``run_sync`` (the rig's rig.yaml given) with every event and with the view both cameras share
+(``sync.event_rate_view``), its error and its windows' spread side by side. ``--sheet`` names
+a sheet other than ROOT/sequences.tsv.
 
 Prints markdown tables: the error against the truth at the recording's start, middle and end,
 anywhere in it, and of the drift.
@@ -167,6 +171,48 @@ def demo_rows(root: Path, recs: list[str]) -> None:
                   f"| {k['anywhere']:.0f} | {k['drift_ppm']:+.1f} |", flush=True)
 
 
+def views_rows(root: Path, recs: list[str]) -> None:
+    """The EVK4 by ``run_sync`` on ``root``'s built rows, every event against the shared
+    view, against truth: error anywhere, at the start and end, and the windows' spread."""
+    import json
+    import tempfile
+
+    from mmid.config import load_config
+    from mmid.sync import run_sync
+
+    opts = load_config({})["sync"]
+    print("| row | EVK4 anywhere (start / end), every event (us) | the same, shared view (us) "
+          "| windows' spread, every event / shared (us) | share of DAVIS pixels |")
+    print("|---|---|---|---|---|")
+    tally = {"whole": [], "shared": [], "spread": []}
+    for rec in recs:
+        truth = json.loads((root / "data" / "synthetic" / rec / "truth.json").read_text())
+        true = ClockMap(truth["clocks"]["evk4"]["offset_us"], truth["clocks"]["evk4"]["drift"])
+        cells, spread, share = {}, {}, "-"
+        for view in ("whole", "shared"):
+            with tempfile.TemporaryDirectory() as tmp:
+                doc = run_sync(root / "work" / rec / "ingest", Path(tmp) / "sync.json",
+                               Path(tmp) / "sync.png", {**opts, "event_rate_view": view}, {},
+                               root / "calibration" / "rig.yaml")
+            c = doc["clocks"]["evk4"]
+            t = np.linspace(truth["t0_us"], truth["t1_us"], 201)
+            err = np.abs(c["offset_us"] + (1 + c["drift"]) * true.to_sensor(t) - t)
+            tally[view].append(float(err.max()))
+            cells[view] = f"{err.max():.0f} ({err[0]:.0f} / {err[-1]:.0f})"
+            spread[view] = float(c["evidence"].get("window_spread_us", float("nan")))
+            v = c["evidence"].get("event_rate_view", {})
+            share = v.get("pixels_shared", {}).get("davis", share)
+        tally["spread"].append(spread["shared"] / spread["whole"])
+        print(f"| {rec} | {cells['whole']} | {cells['shared']} | {spread['whole']:.0f} / "
+              f"{spread['shared']:.0f} | {share} |", flush=True)
+    w, sh = np.array(tally["whole"]), np.array(tally["shared"])
+    print(f"\nRows: {w.size}; shared view smaller error on {int((sh < w).sum())}; error median "
+          f"{np.median(w):.0f} -> {np.median(sh):.0f} us, mean {w.mean():.0f} -> {sh.mean():.0f}, "
+          f"worst {w.max():.0f} -> {sh.max():.0f}; windows' spread smaller on "
+          f"{int((np.array(tally['spread']) < 1).sum())}, median ratio "
+          f"{np.median(tally['spread']):.2f}")
+
+
 CASES = [
     # name, duration (s), gyro noise density (rad/s/sqrt(Hz)), DAVIS events per rad, events?
     ("40 s, gyro 3e-4 (datasheet-like), IMU only", 40.0, 3e-4, 0.0, False),
@@ -194,14 +240,18 @@ def main() -> None:
     ap.add_argument("--demo", type=Path, metavar="ROOT",
                     help="the demo rows of ROOT/sequences.tsv as built under ROOT (work/ and "
                     "data/synthetic/), against their truth")
+    ap.add_argument("--views", action="store_true",
+                    help="with --demo: the EVK4 with every event and with the shared view")
+    ap.add_argument("--sheet", type=Path, help="with --demo: the sheet (default "
+                    "ROOT/sequences.tsv)")
     args = ap.parse_args()
     if args.demo:
         import csv
 
-        with open(args.demo / "sequences.tsv", newline="") as f:
+        with open(args.sheet or args.demo / "sequences.tsv", newline="") as f:
             rows = [r["id"] for r in csv.DictReader(f, delimiter="\t")
                     if r["source"].startswith("synth:")]
-        demo_rows(args.demo, rows)
+        (views_rows if args.views else demo_rows)(args.demo, rows)
         return
     if args.synth_evk4:
         synth_evk4_rows(args.seeds, args.synth_evk4, args.speed_mps,

@@ -6,6 +6,8 @@ rule sync:
     """work/{rec}/sync.json: DAVIS by gyro-norm correlation, EVK4 by event-rate correlation."""
     input:
         ingest=W.ingest("{rec}"),
+        # the mounting: the EVK4's event-rate route takes the view both cameras share
+        rig=RIG,
     output:
         sync=W.sync("{rec}"),
         # gathered into snakemake --report by the release rules

@@ -10,4 +10,4 @@ from mmid.sync import run_sync  # noqa: E402
 
 sm = snakemake  # noqa: F821
 run_sync(Path(sm.input.ingest), Path(sm.output.sync), Path(sm.output.qa),
-         dict(sm.params.options), dict(sm.params.manual))
+         dict(sm.params.options), dict(sm.params.manual), Path(sm.input.rig))

@@ -3,14 +3,16 @@
 A mapping is ``t_ref = offset_us + (1 + drift) * t_sensor`` (``mmid.formats.clock_mapping``,
 docs/ARCHITECTURE.md). The DAVIS clock is found by cross-correlating the gyro rate norms of
 the two IMUs (the norm does not depend on the unknown rotation between them), the EVK4 clock
-(no IMU) by correlating its event rate with the DAVIS event rate, checked against a second
-route through the gyro norm.
+(no IMU) by correlating its event rate with the DAVIS event rate over the view both cameras
+share, checked against a second route through the gyro norm.
 
-``run_sync(ingest_dir, out_json, figure, options, manual)`` writes ``work/{rec}/sync.json``
-and its QA figure; weak evidence without a manual offset raises ``SyncEvidenceWeak``.
+``run_sync(ingest_dir, out_json, figure, options, manual, rig)`` writes
+``work/{rec}/sync.json`` and its QA figure; weak evidence without a manual offset raises
+``SyncEvidenceWeak``.
 ``synchronize(...)`` is the same on streams in memory. Modules:
 
 - ``inputs``: IMU tables and event streams of the ingest directory (``Imu``, ``EventStream``);
+- ``views``: the pixels of each event camera whose ray the other sees too (the rig's mounting);
 - ``signals``: signals on uniform grids (resampled gyro norms, binned events, filters);
 - ``correlation``: the offset search (normalized cross-correlation, peaks, windows);
 - ``drift``: the robust line through the windows, joined drifts, the prior;
@@ -21,7 +23,7 @@ and its QA figure; weak evidence without a manual offset raises ``SyncEvidenceWe
 - ``mappings``: all mappings of a recording, manual offsets (``synchronize``);
 - ``figure``: the QA figure; ``stage``: ``run_sync``; ``options``: the config section.
 
-CLI: ``mmid sync INGEST_DIR OUT_JSON [--figure PNG] [--config config.yaml]``. The clock
+CLI: ``mmid sync INGEST_DIR OUT_JSON [--figure PNG] [--config config.yaml] [--rig rig.yaml]``. The clock
 mapping (``ClockMap``, ``load_sync``) and the sample definition (``sample_times``) are
 re-exported from ``mmid.formats`` for the stages that read them.
 """

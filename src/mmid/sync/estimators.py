@@ -280,12 +280,15 @@ MAX_EVENT_ENVELOPE_RESIDUAL_US = 30.0
 
 
 def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
-                  davis_clock: ClockMap, opts: dict, davis_drift_stderr: float = 0.0
+                  davis_clock: ClockMap, opts: dict, davis_drift_stderr: float = 0.0,
+                  evk4_view_events: EventStream | None = None
                   ) -> tuple[Estimate, Estimate, Estimate | None, float | None]:
     """EVK4 clock by two routes: its event rate against the DAVIS event rate (mapped to the
     reference by the DAVIS clock, whose drift is known to ``davis_drift_stderr``), and
     against the reference gyro norm. The offset is the first route's (both cameras share the
-    contrast-threshold lag); the drift joins both routes' windows (``join_drift``).
+    contrast-threshold lag); the drift joins both routes' windows (``join_drift``). The first
+    route compares ``davis_events`` with ``evk4_view_events`` where given (the events of the
+    view both cameras share, ``mmid.sync.views``); the gyro routes take every EVK4 event.
 
     Returns the event-rate route (the mapping), the gyro route's offset check, the gyro
     route's windows (None without a first offset) and the two routes' offset disagreement
@@ -295,7 +298,8 @@ def estimate_evk4(ref: Imu, davis_events: EventStream, evk4_events: EventStream,
     counts = event_counts(evk4_events, step)
     hp = float(opts["event_highpass_ms"]) * 1000.0
     tf = str(opts["event_transform"])
-    b = highpass(smooth(counts, sig), hp, tf)
+    shared = counts if evk4_view_events is None else event_counts(evk4_view_events, step)
+    b = highpass(smooth(shared, sig), hp, tf)
     a_events = highpass(smooth(event_counts(davis_events, step, davis_clock), sig), hp, tf)
     name_a = "evk4: event rate vs DAVIS event rate"
     min_peak, min_win = float(opts["min_event_peak"]), float(opts["min_event_window_peak"])

@@ -56,8 +56,10 @@ class EventStream:
         return cls(lambda: (t[i:i + chunk] for i in range(0, t.size, chunk)), span, int(t.size))
 
     @classmethod
-    def from_parquet(cls, path: Path) -> EventStream:
-        """Column ``t`` of an events parquet, row group by row group."""
+    def from_parquet(cls, path: Path, view: np.ndarray | None = None) -> EventStream:
+        """Column ``t`` of an events parquet, row group by row group; with ``view`` (a bool
+        image of the camera's recorded size), only the events of the pixels it marks (``span``
+        and ``count`` stay the file's: the camera recorded over all of it)."""
         try:
             pf = pq.ParquetFile(path)
         except (OSError, ValueError) as exc:
@@ -75,16 +77,29 @@ class EventStream:
             prog = Progress(f"sync: reading {path.name}", total=count, logger=log)
             prev = None
             for g in range(f.metadata.num_row_groups):
-                t = arrow.to_numpy(f.read_row_group(g, columns=["t"]).column("t"))
+                group = f.read_row_group(g, columns=["t"] if view is None else ["t", "x", "y"])
+                t = arrow.to_numpy(group.column("t"))
                 if t.size and ((prev is not None and t[0] < prev) or np.any(np.diff(t) < 0)):
                     raise SyncInputError(f"{path}: row group {g}: timestamps are not sorted")
                 if t.size:
                     prev = t[-1]
                 prog.update(t.size)
+                if view is not None:
+                    t = t[_in_view(view, arrow.to_numpy(group.column("x")),
+                                   arrow.to_numpy(group.column("y")), f"{path}: row group {g}")]
                 yield t
             prog.close()
 
         return cls(chunks, span, int(count))
+
+
+def _in_view(view: np.ndarray, x: np.ndarray, y: np.ndarray, where: str) -> np.ndarray:
+    """Which events at pixels (x, y) fall on the pixels ``view`` marks."""
+    h, w = view.shape
+    if x.size and (int(x.max()) >= w or int(y.max()) >= h):
+        raise SyncInputError(f"{where}: an event at x {int(x.max())} or y {int(y.max())} "
+                             f"lies outside the {w}x{h} sensor")
+    return view[y.astype(np.intp), x.astype(np.intp)]
 
 
 def read_imu(path: Path) -> Imu:

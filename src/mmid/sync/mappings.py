@@ -66,9 +66,14 @@ class SyncResult:
 
 def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
                 evk4_events: EventStream | None, options: dict,
-                manual: dict | None = None) -> SyncResult:
+                manual: dict | None = None, evk4_view_events: EventStream | None = None,
+                view: dict | None = None) -> SyncResult:
     """All clock mappings of a recording: the sync.json document, the estimates behind it and
-    the failures that no manual offset covers (empty: the document is good)."""
+    the failures that no manual offset covers (empty: the document is good).
+
+    With ``evk4_view_events`` the EVK4's event-rate route compares ``davis_events`` with it:
+    both then the events of the view the two cameras share (``mmid.sync.views``), which
+    ``view`` describes in the EVK4's evidence."""
     opts = {**DEFAULT_OPTIONS, **(options or {})}
     manual = {name: _manual_value(name, (manual or {}).get(name)) for name in MANUAL_COLUMNS}
     clocks: dict = {REFERENCE: reference_entry()}
@@ -112,7 +117,7 @@ def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
             if est_d is not None and clock_d is not None and clock_d.drift != 0.0:
                 dav_se = float(est_d.evidence.get("drift_stderr_ppm", dav_se * 1e6)) * 1e-6
             est_a, est_b, est_g, loop = estimate_evk4(ref, davis_events, evk4_events, dav,
-                                                      opts, dav_se)
+                                                      opts, dav_se, evk4_view_events)
             estimates += [est_a, est_b] + ([est_g] if est_g is not None else [])
         ev: dict = {} if est_a is None else dict(est_a.evidence)
         if est_g is not None:
@@ -126,6 +131,8 @@ def synchronize(ref: Imu, davis: Imu | None, davis_events: EventStream | None,
                 ev["gyro_route"].update(offset_us=round(est_b.clock.offset_us, 3),
                                         drift=round(est_b.clock.drift, 12))
         ev["loop_closure_us"] = None if loop is None else round(loop, 1)
+        if view is not None:
+            ev["event_rate_view"] = view
         own = [] if est_a is None else [f.of("evk4", est_a.name) for f in est_a.failures]
         if est_b is not None:
             own += [f.of("evk4", est_b.name) for f in est_b.failures]

@@ -138,6 +138,13 @@ properties:
     minimum: 0
     default: 5.0
     description: Sigma (ms) of the zero-phase Gaussian smoothing of the event rates.
+  event_rate_view:
+    enum: [shared, whole]
+    default: shared
+    description: >
+      Which events the EVK4's event-rate route correlates: shared = each camera's events at
+      the pixels whose ray the other camera sees too (the rig's mounting in rig.yaml; the
+      DAVIS sees 14 deg more floor and ceiling), whole = every event.
   event_transform:
     enum: [none, sqrt, log]
     default: log
