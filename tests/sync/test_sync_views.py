@@ -128,3 +128,18 @@ def test_run_sync_takes_the_shared_view_and_every_event_where_the_view_fails(tmp
                     {"event_rate_view": "whole"}, {}, rig)["clocks"] == doc["clocks"] | {
         "evk4": {**doc["clocks"]["evk4"], "evidence": {
             **doc["clocks"]["evk4"]["evidence"], "event_rate_view": {"mode": "whole"}}}}
+
+
+def test_mmid_sync_takes_the_configs_rig(tmp_path: Path):
+    from mmid.cli import main as cli_main
+
+    ingest = _ingest(tmp_path, {"davis": (173, 130), "evk4": (160, 90)})
+    cfg = tmp_path / "config.yaml"
+    cfg.write_text(f"calibration: {ROOT / 'calibration' / 'rig.yaml'}\n")
+    out = tmp_path / "sync.json"
+    assert cli_main(["sync", str(ingest), str(out), "--config", str(cfg)]) == 0
+    ev = json.loads(out.read_text())["clocks"]["evk4"]["evidence"]
+    assert ev["event_rate_view"]["mode"] == "shared"
+    assert cli_main(["sync", str(ingest), str(out)]) == 0
+    ev = json.loads(out.read_text())["clocks"]["evk4"]["evidence"]
+    assert ev["event_rate_view"] == {"mode": "whole", "why": "no rig given"}

@@ -11,8 +11,15 @@ def _run(args: argparse.Namespace) -> int:
 
     figure = Path(args.figure) if args.figure else Path(args.out_json).with_suffix(".png")
     manual = {"davis": args.davis_offset_us, "evk4": args.evk4_offset_us}
+    rig = args.rig
+    if rig is None and args.config:
+        # As the workflow's sync: the config's rig, relative to the config's folder (the
+        # workflow's working directory).
+        from mmid.config import load_config
+
+        rig = Path(args.config).parent / load_config(args.config)["calibration"]
     run_sync(Path(args.ingest_dir), Path(args.out_json), figure, load_options(args.config),
-             manual, Path(args.rig) if args.rig else None)
+             manual, Path(rig) if rig else None)
     return 0
 
 
@@ -27,7 +34,8 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--figure", help="quality figure (default: OUT_JSON with .png)")
     p.add_argument("--config", help="config.yaml (its sync section; default: all defaults)")
     p.add_argument("--rig", help="rig.yaml: the EVK4's event-rate route then takes the view "
-                                 "both event cameras share (default: every event)")
+                                 "both event cameras share (default: the config's "
+                                 "calibration; without --config, every event)")
     p.add_argument("--davis-offset-us", type=float, default=None,
                    help="manual DAVIS offset (µs), replaces the estimate")
     p.add_argument("--evk4-offset-us", type=float, default=None,
