@@ -140,6 +140,25 @@ class CameraModel:
             object.__setattr__(self, key, make())
         return self.__dict__[key]
 
+    def border_radius2(self) -> float:
+        """The largest squared normalized radius (undistorted) of a ray through the image
+        border, taken one pixel outside it; inf without distortion. Beyond it a polynomial
+        distortion model no longer holds and can fold rays far outside the field of view back
+        into the image. Computed once per camera object."""
+        return self.cached("_border_radius2", self._make_border_radius2)
+
+    def _make_border_radius2(self) -> float:
+        if not self.has_distortion:
+            return float("inf")
+        w, h = self.width, self.height
+        xs = np.arange(-1.0, w + 1.0)
+        ys = np.arange(-1.0, h + 1.0)
+        border = np.concatenate([
+            np.stack([xs, np.full_like(xs, -1.0)], 1), np.stack([xs, np.full_like(xs, h)], 1),
+            np.stack([np.full_like(ys, -1.0), ys], 1), np.stack([np.full_like(ys, w), ys], 1)])
+        n = self.undistort_points(border)
+        return float(np.max(np.sum(n * n, axis=1)))
+
     def rays(self) -> np.ndarray:
         """(H, W, 3) unit-z rays (x, y, 1) through every pixel centre, distortion removed.
 

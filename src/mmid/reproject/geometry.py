@@ -12,23 +12,11 @@ def max_radius2(cam: CameraModel, margin: float = 1.1) -> float:
     """Largest squared normalized radius (undistorted) that lands inside ``cam``, times margin².
 
     Points outside it are dropped before distortion: a polynomial distortion model is only
-    valid inside the field of view and can fold points far outside back into the image.
-    Computed once per camera object: calibration sets up a reprojection per trial pose.
+    valid inside the field of view and can fold points far outside back into the image
+    (``CameraModel.border_radius2``, computed once per camera object: calibration sets up a
+    reprojection per trial pose).
     """
-    return cam.cached("_max_radius2", lambda: _border_radius2(cam)) * margin * margin
-
-
-def _border_radius2(cam: CameraModel) -> float:
-    if not cam.has_distortion:
-        return float("inf")
-    w, h = cam.width, cam.height
-    xs = np.arange(-1.0, w + 1.0)
-    ys = np.arange(-1.0, h + 1.0)
-    border = np.concatenate([
-        np.stack([xs, np.full_like(xs, -1.0)], 1), np.stack([xs, np.full_like(xs, h)], 1),
-        np.stack([np.full_like(ys, -1.0), ys], 1), np.stack([np.full_like(ys, w), ys], 1)])
-    n = cam.undistort_points(border)
-    return float(np.max(np.sum(n * n, axis=1)))
+    return cam.border_radius2() * margin * margin
 
 
 def camera_rays(cam: CameraModel) -> np.ndarray:

@@ -22,14 +22,6 @@ from mmid.rig import CameraModel, Rig
 EVENT_CAMERAS = ("davis", "evk4")
 
 
-def _border_radius2(cam: CameraModel) -> float:
-    """The largest squared radius of ``cam``'s undistorted rays on its image border: beyond
-    it the distortion polynomial may fold a ray back into the image."""
-    rays = cam.rays()
-    border = np.concatenate([rays[0], rays[-1], rays[:, 0], rays[:, -1]])
-    return float((border[:, 0] ** 2 + border[:, 1] ** 2).max())
-
-
 def seen_by(a: CameraModel, b: CameraModel, rot_b_a: np.ndarray) -> np.ndarray:
     """(a.height, a.width) bool: the pixels of ``a`` whose ray, turned into ``b``'s frame by
     ``rot_b_a``, lands inside ``b``'s image."""
@@ -37,7 +29,7 @@ def seen_by(a: CameraModel, b: CameraModel, rot_b_a: np.ndarray) -> np.ndarray:
     ahead = rays[:, 2] > 1e-6
     with np.errstate(divide="ignore", invalid="ignore"):
         xn, yn = rays[:, 0] / rays[:, 2], rays[:, 1] / rays[:, 2]
-    inside_lens = ahead & (xn * xn + yn * yn <= _border_radius2(b))
+    inside_lens = ahead & (xn * xn + yn * yn <= b.border_radius2())
     uv, _ = b.project(np.where(inside_lens[:, None], rays, np.array([0.0, 0.0, 1.0])))
     u, v = uv[:, 0], uv[:, 1]
     inside = inside_lens & (u >= -0.5) & (u < b.width - 0.5) & (v >= -0.5) & (v < b.height - 0.5)
