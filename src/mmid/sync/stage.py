@@ -74,10 +74,13 @@ def run_sync(ingest_dir: Path, out_json: Path, figure: Path, options: dict,
             if evk_ev.exists() else None)
 
     def run(views: dict | None, view_doc: dict) -> SyncResult:
-        evk4_view = (EventStream.from_parquet(evk_ev, views["evk4"])
-                     if evk_ev.exists() and views is not None else None)
-        davis_events = (EventStream.from_parquet(dav_ev, None if views is None
-                                                 else views["davis"])
+        # A view of the whole sensor (the EVK4 inside the DAVIS's) is no filter: its events
+        # are read once, as they are.
+        keep = {cam: None if views is None or views[cam].all() else views[cam]
+                for cam in EVENT_CAMERAS}
+        evk4_view = (EventStream.from_parquet(evk_ev, keep["evk4"])
+                     if evk_ev.exists() and keep["evk4"] is not None else None)
+        davis_events = (EventStream.from_parquet(dav_ev, keep["davis"])
                         if dav_ev.exists() else None)
         return synchronize(ref, davis, davis_events, evk4, options, manual, evk4_view,
                            view_doc)
