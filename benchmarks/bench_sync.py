@@ -195,10 +195,9 @@ def views_rows(root: Path, recs: list[str]) -> None:
                                Path(tmp) / "sync.png", {**opts, "event_rate_view": view}, {},
                                root / "calibration" / "rig.yaml")
             c = doc["clocks"]["evk4"]
-            t = np.linspace(truth["t0_us"], truth["t1_us"], 201)
-            err = np.abs(c["offset_us"] + (1 + c["drift"]) * true.to_sensor(t) - t)
-            tally[view].append(float(err.max()))
-            cells[view] = f"{err.max():.0f} ({err[0]:.0f} / {err[-1]:.0f})"
+            e = errors_us(c, true, (truth["t0_us"], truth["t1_us"]))
+            tally[view].append(e["anywhere"])
+            cells[view] = f"{e['anywhere']:.0f} ({abs(e['start']):.0f} / {abs(e['end']):.0f})"
             spread[view] = float(c["evidence"].get("window_spread_us", float("nan")))
             v = c["evidence"].get("event_rate_view", {})
             share = v.get("pixels_shared", {}).get("davis", share)
