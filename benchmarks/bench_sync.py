@@ -3,6 +3,7 @@
     .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S
         [--environments corridor,classroom,office] [--scale tiny|demo]]
         [--demo ROOT [--views] [--sheet SHEET]]
+        [--session N [--members 5] [--seconds 10.7] [--session-events]]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
 own trajectory, IMU model and clock draws, and record times drawn by its writer's model;
@@ -17,6 +18,10 @@ them (their ingest directories, from real bags with record times, and the EVK4's
 ``run_sync`` (the rig's rig.yaml given) with every event and with the view both cameras share
 (``sync.event_rate_view``), its error and its windows' spread side by side. ``--sheet`` names
 a sheet other than ROOT/sequences.tsv.
+
+With ``--session N``: N rig sessions of ``--members`` recordings each (one ``rig_session``, so
+the synth's shared crystals), every recording's own mapping against its session's
+(``mmid.sync.pool_session``), both against truth.
 
 Prints markdown tables: the error against the truth at the recording's start, middle and end,
 anywhere in it, and of the drift.
@@ -212,6 +217,77 @@ def views_rows(root: Path, recs: list[str]) -> None:
           f"{np.median(tally['spread']):.2f}")
 
 
+def session_rows(sessions: int, members: int, duration_s: float, events: bool) -> None:
+    """Rig sessions of ``members`` recordings (one ``rig_session`` each, so shared crystals;
+    the synth's drift wander between recordings), each recording's own mapping against the
+    session's (``mmid.sync.pool_session``), against truth. Without ``events``, the DAVIS on
+    the synth's IMU streams, the windows alone and with the record times; with them, both
+    clocks on ``make_arrays`` recordings at tiny scales (the EVK4 without its messages' record
+    times, so its drift from the windows and the gyro route)."""
+    from test_sync_synth_accuracy import TINY
+
+    from mmid.config import load_config
+    from mmid.sync import EventStream, pool_session
+    from mmid.synth import make_arrays
+
+    rig = load_rig(ROOT / "calibration" / "rig.yaml")
+    opts = load_config({})["sync"]
+    ways = (True,) if events else (False, True)
+    clocks = ("davis", "evk4") if events else ("davis",)
+    print("| drift from | clock | recordings | refused | drift err rms, own -> session (ppm) "
+          "| drift err max, own -> session (ppm) | err anywhere max, own -> session (us) "
+          "| err anywhere rms, own -> session (us) | session err / its stated, max |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for records in ways:
+        tally = {c: {"own": [], "pooled": [], "own_any": [], "pooled_any": [], "z": []}
+                 for c in clocks}
+        refused = 0
+        for s in range(sessions):
+            docs, truth = {}, {}
+            for k in range(members):
+                rec = f"s{s}_{k}"
+                spec = {"id": rec, "seed": 500 + 10 * s + k, "duration_s": duration_s,
+                        "rig_session": f"bench_session_{s}"}
+                if events:
+                    spec.update(scale=TINY, render_rate_hz=200.0, trajectory={"mode": "teleop"},
+                                environment=("corridor", "office", "classroom")[k % 3])
+                    r = make_arrays(spec, rig)
+                    ref, dav = _with_records(r, spec)
+                    res = synchronize(ref, dav, EventStream.from_array(r.events["davis"].t),
+                                      EventStream.from_array(r.events["evk4"].t), opts)
+                    true, span = r.clocks, (float(r.t0_us), float(r.t1_us))
+                else:
+                    imus, true, span = synth_imus(spec, rig)
+                    res = synchronize(*synth_imu_pair(imus, records), None, None,
+                                      {**opts, "record_time_drift": records})
+                if res.failures:
+                    refused += 1
+                    continue
+                docs[rec], truth[rec] = res.doc, (true, span)
+            pooled = pool_session(docs, opts)
+            for rec, (true, span) in truth.items():
+                for c in clocks:
+                    a = errors_us(docs[rec]["clocks"][c], true[c], span)
+                    b = errors_us(pooled[rec]["clocks"][c], true[c], span)
+                    t = tally[c]
+                    t["own"].append(a["drift_ppm"])
+                    t["pooled"].append(b["drift_ppm"])
+                    t["own_any"].append(a["anywhere"])
+                    t["pooled_any"].append(b["anywhere"])
+                    t["z"].append(abs(b["drift_ppm"]) / pooled[rec]["clocks"][c]["evidence"][
+                        "drift_stderr_ppm"])
+        for c in clocks:
+            t = {k: np.abs(np.array(v)) for k, v in tally[c].items()}
+            rms = {k: float(np.sqrt(np.mean(v ** 2))) for k, v in t.items()}
+            print(f"| {'windows + record times' if records else 'windows'} | {c} "
+                  f"| {t['own'].size} in {sessions} sessions | {refused} "
+                  f"| {rms['own']:.2f} -> {rms['pooled']:.2f} "
+                  f"| {t['own'].max():.2f} -> {t['pooled'].max():.2f} "
+                  f"| {t['own_any'].max():.0f} -> {t['pooled_any'].max():.0f} "
+                  f"| {rms['own_any']:.0f} -> {rms['pooled_any']:.0f} | {t['z'].max():.1f} |",
+                  flush=True)
+
+
 CASES = [
     # name, duration (s), gyro noise density (rad/s/sqrt(Hz)), DAVIS events per rad, events?
     ("40 s, gyro 3e-4 (datasheet-like), IMU only", 40.0, 3e-4, 0.0, False),
@@ -243,7 +319,17 @@ def main() -> None:
                     help="with --demo: the EVK4 with every event and with the shared view")
     ap.add_argument("--sheet", type=Path, help="with --demo: the sheet (default "
                     "ROOT/sequences.tsv)")
+    ap.add_argument("--session", type=int, metavar="N",
+                    help="N rig sessions of --members recordings of --seconds each: each "
+                    "recording's own drift against the session's, against truth")
+    ap.add_argument("--members", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=10.7)
+    ap.add_argument("--session-events", action="store_true",
+                    help="with --session: whole recordings at tiny scales, both clocks")
     args = ap.parse_args()
+    if args.session:
+        session_rows(args.session, args.members, args.seconds, args.session_events)
+        return
     if args.demo:
         import csv
 

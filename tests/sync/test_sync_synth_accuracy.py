@@ -25,7 +25,7 @@ import pytest
 from mmid.rig import load_rig
 from mmid.sync import Check, ClockMap, EventStream, Imu, synchronize
 from mmid.synth import make_arrays, resolve_spec
-from mmid.synth.clocks import draw_clocks, record_times_ns
+from mmid.synth.clocks import record_times_ns, recording_clocks, session_generator
 from mmid.synth.imu import simulate_imu
 from mmid.synth.recording import _sensor_grid, true_extrinsics
 from mmid.synth.trajectory import make_trajectory
@@ -48,8 +48,10 @@ def synth_imus(spec: dict, rig) -> tuple[dict, dict, tuple[float, float]]:
     so they are distributed as a bag's, not equal to them."""
     spec = resolve_spec(spec)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(spec["seed"]).spawn(12)]
-    clocks = draw_clocks(rngs[0], spec["clocks"])
-    poses, _ = true_extrinsics(rngs[1], rig, spec["perturbation"])
+    clocks = recording_clocks(rngs[0], spec)
+    pert = session_generator(spec["rig_session"], "rig_session") if spec["rig_session"] \
+        else rngs[1]
+    poses, _ = true_extrinsics(pert, rig, spec["perturbation"])
     traj = make_trajectory(rngs[2], spec["environment"], float(spec["duration_s"]),
                            spec["trajectory"])
     t0 = float(spec["t0_us"])

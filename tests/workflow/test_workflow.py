@@ -72,6 +72,23 @@ def test_sync_matches_the_truth(built: Path):
             assert np.abs(err).max() <= bound_us, (rec, cam, err)
 
 
+def test_a_rig_sessions_recordings_share_one_drift_and_one_calibration(built: Path):
+    sync = {rec: json.loads((built / "work" / rec / "sync.json").read_text())["clocks"]
+            for rec in ("t_corridor", "t_office", "t_classroom")}
+    for cam in ("davis", "evk4"):
+        office, classroom = sync["t_office"][cam], sync["t_classroom"][cam]
+        assert office["drift"] == classroom["drift"]
+        assert office["offset_us"] != classroom["offset_us"]
+        session = office["evidence"]["session_drift"]
+        assert session["used"] and session["pooled"] == ["t_classroom", "t_office"]
+        assert "session_drift" not in sync["t_corridor"][cam]["evidence"]
+    # a session of one: sync.json is the measurement as it was
+    assert (built / "work/t_corridor/sync.json").read_bytes() == \
+        (built / "work/t_corridor/sync_measured.json").read_bytes()
+    assert (built / "work/calib/tiny_rig/calibration.json").exists()
+    assert not (built / "work/calib/t_office").exists()
+
+
 def test_release_verifies(built: Path):
     release = built / "release/0.0.1-tiny"
     assert verify_release(release) == []

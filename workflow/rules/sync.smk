@@ -3,13 +3,14 @@ from mmid.sync import manual_offsets
 
 
 rule sync:
-    """work/{rec}/sync.json: DAVIS by gyro-norm correlation, EVK4 by event-rate correlation."""
+    """work/{rec}/sync_measured.json: DAVIS by gyro-norm correlation, EVK4 by event-rate
+    correlation, each recording alone."""
     input:
         ingest=W.ingest("{rec}"),
         # the mounting: the EVK4's event-rate route takes the view both cameras share
         rig=RIG,
     output:
-        sync=W.sync("{rec}"),
+        sync=W.sync_measured("{rec}"),
         # gathered into snakemake --report by the release rules
         qa=W.qa("{rec}", "sync"),
     params:
@@ -28,3 +29,22 @@ rule sync:
         "../envs/mmid.yaml"
     script:
         "../scripts/sync.py"
+
+
+rule sync_session:
+    """work/{rec}/sync.json: the recording's clocks with the drift of its rig session (every
+    recording sharing its rig_session; alone, as measured)."""
+    input:
+        measured=lambda w: [W.sync_measured(r) for r in recs_of_session(session_of(w.rec))],
+    output:
+        sync=W.sync("{rec}"),
+    params:
+        options=CONFIG["sync"],
+        # the recordings of input.measured, in its order
+        recs=lambda w: recs_of_session(session_of(w.rec)),
+    log:
+        "logs/sync_session/{rec}.log",
+    conda:
+        "../envs/mmid.yaml"
+    script:
+        "../scripts/sync_session.py"

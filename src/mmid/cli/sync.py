@@ -23,6 +23,21 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _member(text: str) -> tuple[str, Path]:
+    rec, sep, path = text.partition("=")
+    if not sep or not rec or not path:
+        raise argparse.ArgumentTypeError(f"{text!r}: give REC=SYNC_MEASURED_JSON")
+    return rec, Path(path)
+
+
+def _run_session(args: argparse.Namespace) -> int:
+    from mmid.sync import load_options, run_session_sync
+
+    run_session_sync(args.rec, dict(args.measured), Path(args.out_json),
+                     load_options(args.config))
+    return 0
+
+
 def add_cli(subparsers: argparse._SubParsersAction) -> None:
     # The description is the first line of mmid.sync.run_sync's docstring, which this
     # module does not import (mmid --help stays light).
@@ -41,3 +56,15 @@ def add_cli(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--evk4-offset-us", type=float, default=None,
                    help="manual EVK4 offset (µs), replaces the estimate")
     p.set_defaults(func=_run)
+
+    p = subparsers.add_parser(
+        "sync-session", help="a recording's clocks with its rig session's drift",
+        description="Write REC's sync.json with the DAVIS and EVK4 drift pooled over its rig "
+                    "session: every recording of the session as REC=SYNC_MEASURED_JSON (what "
+                    "`mmid sync` wrote for each). A session of one recording is left as "
+                    "measured.")
+    p.add_argument("rec", metavar="REC")
+    p.add_argument("out_json", metavar="OUT_JSON")
+    p.add_argument("measured", metavar="REC=SYNC_MEASURED_JSON", nargs="+", type=_member)
+    p.add_argument("--config", help="config.yaml (its sync section; default: all defaults)")
+    p.set_defaults(func=_run_session)

@@ -54,6 +54,17 @@ EVIDENCE_DRIFT_PPM = "drift_ppm"
 EVIDENCE_WINDOW_US = "window_us"
 EVIDENCE_WINDOWS = "windows_total"
 EVIDENCE_ERROR_ENDS = "error_anywhere_stderr_us"
+# What the rig session's drift (``mmid.sync.session``) is pooled from and what it rewrites: the
+# drift measured before the prior and its error (ppm), the drift used and its error after the
+# prior, what pinned it, the offset's error at the middle (µs) and half the windows' span
+# (sensor µs, the reach of the drift's error); ``session_drift`` holds the pool's evidence.
+EVIDENCE_DRIFT_FIT = "drift_fit_ppm"
+EVIDENCE_DRIFT_FIT_STDERR = "drift_fit_stderr_ppm"
+EVIDENCE_DRIFT_STDERR = "drift_stderr_ppm"
+EVIDENCE_DRIFT_FROM = "drift_from"
+EVIDENCE_OFFSET_STDERR = "offset_stderr_us"
+EVIDENCE_HALF_SPAN = "half_span_us"
+EVIDENCE_SESSION = "session_drift"
 
 # How each clock was mapped.
 METHOD_REFERENCE = "reference"

@@ -4,8 +4,9 @@ The workflow's rules name their inputs and outputs through these (with ``"{rec}"
 wildcards for arguments), and so do the commands that run a stage by hand, so no path of an
 intermediate is spelled twice:
 
-- ``work/{rec}/ingest/`` (``mmid.formats.ingest_layout``), ``sync.json``
-  (``mmid.formats.clock_mapping``), ``aligned/`` (``mmid.formats.aligned_layout``),
+- ``work/{rec}/ingest/`` (``mmid.formats.ingest_layout``), ``sync_measured.json`` (the
+  recording's clocks measured alone) and ``sync.json`` (with its rig session's drift; both
+  ``mmid.formats.clock_mapping``), ``aligned/`` (``mmid.formats.aligned_layout``),
   ``render/`` (``mmid.formats.sample_layout.RenderLayout``), ``export/`` (a recording's
   release folder, ``mmid.formats.release_layout``), ``qa/{figure}.png``;
 - ``work/calib/{session}/calibration.json`` (``mmid.formats.calibration_result``) and its
@@ -38,6 +39,10 @@ class WorkLayout:
 
     def sync(self, rec: str) -> Path:
         return self.root / rec / "sync.json"
+
+    def sync_measured(self, rec: str) -> Path:
+        """The recording's clocks as measured alone, before the rig session's drift."""
+        return self.root / rec / "sync_measured.json"
 
     def aligned(self, rec: str) -> Path:
         return self.root / rec / "aligned"

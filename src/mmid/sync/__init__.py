@@ -6,9 +6,12 @@ the two IMUs (the norm does not depend on the unknown rotation between them), th
 (no IMU) by correlating its event rate with the DAVIS event rate over the view both cameras
 share, checked against a second route through the gyro norm.
 
-``run_sync(ingest_dir, out_json, figure, options, manual, rig)`` writes
-``work/{rec}/sync.json`` and its QA figure; weak evidence without a manual offset raises
-``SyncEvidenceWeak``.
+``run_sync(ingest_dir, out_json, figure, options, manual, rig)`` writes a recording's clocks
+measured alone (``work/{rec}/sync_measured.json``) and its QA figure; weak evidence without a
+manual offset raises ``SyncEvidenceWeak``. ``run_session_sync(rec, measured, out_json,
+options)`` then writes ``work/{rec}/sync.json``, every later stage's clocks: the DAVIS and EVK4
+drift fitted across the recording's rig session (``session``; a session of one recording is
+left as measured).
 ``synchronize(...)`` is the same on streams in memory. Modules:
 
 - ``inputs``: IMU tables and event streams of the ingest directory (``Imu``, ``EventStream``);
@@ -21,6 +24,7 @@ share, checked against a second route through the gyro norm.
 - ``estimators``: the DAVIS and EVK4 mappings (the method, in its docstring);
 - ``gate``: the quality gate, its checks as values (``Check``, ``GateFailure``);
 - ``mappings``: all mappings of a recording, manual offsets (``synchronize``);
+- ``session``: the rig session's drift, pooled over its recordings (``pool_session``);
 - ``figure``: the QA figure; ``stage``: ``run_sync``; ``options``: the config section.
 
 CLI: ``mmid sync INGEST_DIR OUT_JSON [--figure PNG] [--config config.yaml] [--rig rig.yaml]``. The clock
@@ -37,11 +41,12 @@ from mmid.sync.gate import Check, GateFailure
 from mmid.sync.inputs import EventStream, Imu, read_imu
 from mmid.sync.mappings import SyncResult, synchronize
 from mmid.sync.options import DEFAULT_OPTIONS, MANUAL_COLUMNS, load_options, manual_offsets
+from mmid.sync.session import pool_session, run_session_sync
 from mmid.sync.stage import run_sync
 
 __all__ = [
     "CLOCKS", "DEFAULT_OPTIONS", "MANUAL_COLUMNS", "REFERENCE", "Check", "ClockMap",
     "EventStream", "GateFailure", "Imu", "SyncResult", "load_options", "load_sync",
-    "manual_offsets", "nearest_frames", "plot_sync", "read_imu", "run_sync", "sample_times",
-    "synchronize",
+    "manual_offsets", "nearest_frames", "plot_sync", "pool_session", "read_imu",
+    "run_session_sync", "run_sync", "sample_times", "synchronize",
 ]

@@ -1,6 +1,6 @@
 """The drift: a robust line through the windows' local offsets (``huber_line``), an
 independent measurement of the same drift joined to it (``join_drift``), and the Gaussian
-prior that shrinks a poorly pinned drift towards 0 (``apply_drift_prior``)."""
+prior that shrinks a poorly pinned drift towards 0 (``shrink_drift``, ``apply_drift_prior``)."""
 
 from __future__ import annotations
 
@@ -94,6 +94,17 @@ def join_drift(fit: LineFit, base_stderr: float,
     return dataclasses.replace(fit, slope=float(slope), slope_stderr=float(se)), ev
 
 
+def shrink_drift(slope: float, stderr: float, prior: float) -> tuple[float, float]:
+    """A drift measured as ``slope`` +/- ``stderr`` weighed against a Gaussian prior of
+    standard deviation ``prior`` (no prior: 0): the posterior drift and its standard error."""
+    if prior > 0 and np.isfinite(stderr):
+        k = prior ** 2 / (prior ** 2 + stderr ** 2)
+        return slope * k, float(np.sqrt(k) * stderr)
+    if prior > 0:
+        return 0.0, prior
+    return slope, stderr
+
+
 def apply_drift_prior(raw: LineFit, prior: float) -> tuple[LineFit, float]:
     """The line with its drift weighed against a Gaussian prior of standard deviation
     ``prior`` (no prior: 0), and the drift's posterior standard error.
@@ -102,15 +113,8 @@ def apply_drift_prior(raw: LineFit, prior: float) -> tuple[LineFit, float]:
     of drift_prior_ppm), the drift shrinks towards 0 by how little the windows say, and its
     stated uncertainty is the posterior's. A long recording is left as measured.
     """
-    fit = raw
-    post_se = raw.slope_stderr
-    if prior > 0 and np.isfinite(raw.slope_stderr):
-        k = prior ** 2 / (prior ** 2 + raw.slope_stderr ** 2)
-        fit = dataclasses.replace(raw, slope=raw.slope * k)
-        post_se = float(np.sqrt(k) * raw.slope_stderr)
-    elif prior > 0:
-        fit = dataclasses.replace(raw, slope=0.0)
-        post_se = prior
+    slope, post_se = shrink_drift(raw.slope, raw.slope_stderr, prior)
+    fit = raw if prior <= 0 else dataclasses.replace(raw, slope=slope)
     return fit, post_se
 
 

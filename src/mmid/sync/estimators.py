@@ -36,9 +36,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmid.formats.clock_mapping import (
+    EVIDENCE_DRIFT_FIT,
+    EVIDENCE_DRIFT_FIT_STDERR,
+    EVIDENCE_DRIFT_FROM,
     EVIDENCE_DRIFT_PPM,
+    EVIDENCE_DRIFT_STDERR,
     EVIDENCE_ERROR_ENDS,
+    EVIDENCE_HALF_SPAN,
     EVIDENCE_OFFSET_MID,
+    EVIDENCE_OFFSET_STDERR,
     EVIDENCE_T_MID,
     EVIDENCE_WINDOW_US,
     EVIDENCE_WINDOWS,
@@ -144,13 +150,14 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
                                          2),
                "residual_us": round(fit.residual_us, 2),
                EVIDENCE_DRIFT_PPM: round(fit.slope * 1e6, 4),
-               "drift_fit_ppm": round(raw.slope * 1e6, 4),
-               "drift_fit_stderr_ppm": round(min(raw.slope_stderr * 1e6, 1e9), 4),
-               "drift_stderr_ppm": round(min(post_se * 1e6, 1e9), 4),
-               "drift_from": drift_from(post_se, prior),
+               EVIDENCE_DRIFT_FIT: round(raw.slope * 1e6, 4),
+               EVIDENCE_DRIFT_FIT_STDERR: round(min(raw.slope_stderr * 1e6, 1e9), 4),
+               EVIDENCE_DRIFT_STDERR: round(min(post_se * 1e6, 1e9), 4),
+               EVIDENCE_DRIFT_FROM: drift_from(post_se, prior),
                EVIDENCE_T_MID: round(fit.t_mid, 1), EVIDENCE_OFFSET_MID: round(fit.c0, 2),
                "windows_inliers": int(fit.inliers.sum()),
-               "offset_stderr_us": round(float(stderr), 2),
+               EVIDENCE_OFFSET_STDERR: round(float(stderr), 2),
+               EVIDENCE_HALF_SPAN: round(half, 1),
                EVIDENCE_ERROR_ENDS: round(err_any, 2)})
     failures += gate.judge_line(fit, raw, own, win.ok.size, stderr, err_any, opts)
     return Estimate(name, offs, r, peak, win, fit, clock, ev, failures)

@@ -33,6 +33,7 @@ DEFAULT_OPTIONS: dict = {
     "event_smooth_ms": 5.0,
     "event_highpass_ms": 100.0,
     "event_rate_view": "shared",
+    "session_drift": "pooled",
     "event_transform": "log",
     "min_event_peak": 0.5,
     "min_event_window_peak": 0.3,

@@ -7,6 +7,7 @@ large epoch-like offset; each message arrives at the host after a latency plus j
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,23 +34,53 @@ class Clock:
 REFERENCE = Clock(0.0, 0.0)
 
 
-def draw_clocks(rng: np.random.Generator, clocks_spec: dict) -> dict[str, Clock]:
+def draw_clocks(rng: np.random.Generator, clocks_spec: dict,
+                session_rng: np.random.Generator | None = None) -> dict[str, Clock]:
     """The d435i (identity), davis and evk4 clocks; values given in the spec win over draws.
 
-    DAVIS and EVK4 are drawn independently, so nothing ties one to the other.
+    DAVIS and EVK4 are drawn independently, so nothing ties one to the other. With
+    ``session_rng`` (the rig session's generator, the same for every recording of the
+    session) each drift is the session's, plus a wander of ``session_drift_wander_ppm``
+    (Gaussian, from ``rng``) for the crystal's temperature between recordings: one set of
+    crystals drifts alike all session, while the offsets stay the recording's own (the
+    drivers restart between bags).
     """
     out = {"d435i": REFERENCE}
     max_off = float(clocks_spec["max_offset_us"])
     max_drift = float(clocks_spec["max_drift_ppm"])
+    wander = float(clocks_spec.get("session_drift_wander_ppm", 0.0))
     for name in ("davis", "evk4"):
         off = rng.uniform(-max_off, max_off)
         drift_ppm = rng.uniform(-max_drift, max_drift)
+        if session_rng is not None:
+            # drawn from rng after the recording's own draws, so those stay as they were
+            drift_ppm = session_rng.uniform(-max_drift, max_drift)
         if clocks_spec.get(f"{name}_offset_us") is not None:
             off = float(clocks_spec[f"{name}_offset_us"])
         if clocks_spec.get(f"{name}_drift_ppm") is not None:
             drift_ppm = float(clocks_spec[f"{name}_drift_ppm"])
         out[name] = Clock(float(np.round(off, 3)), float(drift_ppm) * 1e-6)
+    if session_rng is not None and wander > 0:
+        for name in ("davis", "evk4"):
+            if clocks_spec.get(f"{name}_drift_ppm") is None:
+                c = out[name]
+                out[name] = Clock(c.offset_us, c.drift + float(rng.normal(0.0, wander)) * 1e-6)
     return out
+
+
+def session_generator(session: str, what: str) -> np.random.Generator:
+    """The generator a rig session's recordings share for ``what`` (``rig_session`` for the
+    extrinsics, ``rig_session_clocks`` for the drifts): seeded from the session's name."""
+    digest = hashlib.sha256(f"{what}:{session}".encode()).digest()
+    return np.random.default_rng(int.from_bytes(digest[:8], "little"))
+
+
+def recording_clocks(rng: np.random.Generator, spec: dict) -> dict[str, Clock]:
+    """A resolved spec's true clocks (``rng``: the recording's clock generator): its own,
+    their drift its rig session's where the spec names one."""
+    session = spec.get("rig_session")
+    return draw_clocks(rng, spec["clocks"],
+                       session_generator(session, "rig_session_clocks") if session else None)
 
 
 def record_times_ns(rng: np.random.Generator, t_ready_ref_us: np.ndarray, host_offset_us: int,

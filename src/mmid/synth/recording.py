@@ -8,7 +8,6 @@ flat however long the recording is.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,7 +18,7 @@ from scipy import ndimage
 from mmid.progress import Progress
 from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
-from mmid.synth.clocks import Clock, draw_clocks
+from mmid.synth.clocks import Clock, recording_clocks, session_generator
 from mmid.synth.imu import ImuSamples, simulate_imu
 from mmid.synth.lights import Lights, make_lights
 from mmid.synth.people import Person, draw_people, dress, parts_at
@@ -274,7 +273,8 @@ def make_arrays(spec: dict, rig: Rig, spill: Path | None = None) -> SynthRecordi
 
     Deterministic from ``spec["seed"]``: each part draws from its own child generator, so
     changing, say, the render rate leaves the clocks and the extrinsics as they were. Rows
-    with the same ``rig_session`` share the true extrinsics (drawn from the session name).
+    with the same ``rig_session`` share the true extrinsics and their clocks' drift (both drawn
+    from the session name; ``recording_clocks``).
     The long arrays are ndarrays, or with ``spill`` (a scratch directory that must outlive the
     recording's use) :class:`~mmid.synth.spill.SpilledArray` files there; the same bytes.
     """
@@ -285,11 +285,10 @@ def make_arrays(spec: dict, rig: Rig, spill: Path | None = None) -> SynthRecordi
     seeds = np.random.SeedSequence(spec["seed"]).spawn(17)
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
-    clocks = draw_clocks(rngs[0], spec["clocks"])
+    clocks = recording_clocks(rngs[0], spec)
     pert_rng = rngs[1]
     if spec["rig_session"]:
-        digest = hashlib.sha256(f"rig_session:{spec['rig_session']}".encode()).digest()
-        pert_rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+        pert_rng = session_generator(spec["rig_session"], "rig_session")
     poses, pert = true_extrinsics(pert_rng, rig, spec["perturbation"])
     cams = scaled_cameras(rig, spec["scale"])
     scene = make_scene(rngs[3], spec["environment"], float(light["illumination"]),

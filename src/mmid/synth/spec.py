@@ -48,6 +48,7 @@ DEFAULTS: dict = {
     "clocks": {"davis_offset_us": None, "davis_drift_ppm": None,
                "evk4_offset_us": None, "evk4_drift_ppm": None,
                "max_offset_us": 500_000, "max_drift_ppm": 100.0,
+               "session_drift_wander_ppm": 0.2,
                "host_offset_us": 1_700_000_000_000_000},
     "latency_us": {"d435i_image": 12_000, "d435i_imu": 1_500, "davis": 2_500, "evk4": 1_500,
                    "jitter": 800},

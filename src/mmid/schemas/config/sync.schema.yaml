@@ -145,6 +145,14 @@ properties:
       Which events the EVK4's event-rate route correlates: shared = each camera's events at
       the pixels whose ray the other camera sees too (the rig's mounting in rig.yaml; the
       DAVIS sees 14 deg more floor and ceiling), whole = every event.
+  session_drift:
+    enum: [pooled, own]
+    default: pooled
+    description: >
+      The DAVIS and EVK4 drift of a rig session's recordings (rows sharing rig_session):
+      pooled = the members' measured drifts pooled by inverse variance, a member far from the
+      rest left out (mmid.sync.session), each member's own offset kept; own = every recording
+      its own drift.
   event_transform:
     enum: [none, sqrt, log]
     default: log

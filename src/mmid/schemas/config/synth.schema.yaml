@@ -126,7 +126,8 @@ properties:
     additionalProperties: false
     description: >
       Sensor clocks, t_ref = offset_us + (1 + drift) * t_sensor. Offsets and drifts left null
-      are drawn from the seed, DAVIS and EVK4 independently.
+      are drawn from the seed, DAVIS and EVK4 independently; the drifts of a rig_session's
+      recordings from the session name (plus a small wander).
     properties:
       davis_offset_us: {type: [number, "null"], default: null, description: "DAVIS clock offset (µs); null = drawn."}
       davis_drift_ppm: {type: [number, "null"], default: null, description: "DAVIS clock drift (ppm); null = drawn."}
@@ -134,6 +135,7 @@ properties:
       evk4_drift_ppm: {type: [number, "null"], default: null, description: "EVK4 clock drift (ppm); null = drawn."}
       max_offset_us: {type: number, minimum: 0, default: 500000, description: "Drawn offsets lie within +/- this (µs)."}
       max_drift_ppm: {type: number, minimum: 0, default: 100.0, description: "Drawn drifts lie within +/- this (ppm)."}
+      session_drift_wander_ppm: {type: number, minimum: 0, default: 0.2, description: "Recordings of one rig_session share their clocks' drawn drift; each recording's differs from it by a Gaussian wander of this std (ppm), the crystal's temperature between bags."}
       host_offset_us: {type: integer, minimum: 0, default: 1700000000000000, description: "Host (bag record time) clock minus the reference clock (µs)."}
   latency_us:
     type: object

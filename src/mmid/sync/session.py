@@ -1,0 +1,274 @@
+"""The rig session's drift: one drift per sensor clock, fitted across every recording of a rig
+session, and each recording's mapping re-made with it.
+
+A recording pins its clocks' offsets in its middle well (the windows' mean) but their drift
+only over its own few seconds, and the drift's error grows towards the recording's ends. The
+recordings of one rig session are made with the same crystals in one sitting, so they share
+the drift to well within what one recording can measure (the crystal's temperature moves it
+by tenths of a ppm between bags), while their offsets are their own (a driver restarted
+between bags starts its clock anew). So the session's drift is the members' measured drifts
+(before the prior, each with its error) pooled by inverse variance; each member keeps the
+offset it measured in its middle and takes the pooled drift through it.
+
+Pooling trusts that the members agree: a member whose drift lies more than
+``MAX_SESSION_SIGMA`` of the errors from the rest's (a driver that ran another clock, a
+recording whose record times were disturbed) is left out of the pool and keeps its own
+mapping, and where the kept members scatter beyond their errors the pooled error grows by the
+Birge ratio, so the pool never states more than the members show. Manual overrides are left
+as they are and pool nothing.
+
+The EVK4's event-rate route compared its events with the DAVIS's mapped by the recording's
+own DAVIS mapping, so its offset moves with the DAVIS mapping's change at the EVK4's middle;
+that (first-order) correction is made. Its drift inherits the DAVIS drift's error through
+one of its routes only and is pooled as measured.
+
+``pool_session(docs, options)`` is the pure core (sync.json documents in and out);
+``run_session_sync(rec, measured, out_json, options)`` the stage run. A session of one
+recording is left exactly as measured (the same bytes).
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mmid.errors import SyncInputError
+from mmid.formats.clock_mapping import (
+    DOC_CLOCKS,
+    DRIFT,
+    EVIDENCE,
+    EVIDENCE_DRIFT_FIT,
+    EVIDENCE_DRIFT_FIT_STDERR,
+    EVIDENCE_DRIFT_FROM,
+    EVIDENCE_DRIFT_PPM,
+    EVIDENCE_DRIFT_STDERR,
+    EVIDENCE_ERROR_ENDS,
+    EVIDENCE_HALF_SPAN,
+    EVIDENCE_OFFSET_MID,
+    EVIDENCE_OFFSET_STDERR,
+    EVIDENCE_SESSION,
+    EVIDENCE_T_MID,
+    OFFSET_US,
+    OVERRIDE,
+    ClockMap,
+    read_sync_document,
+)
+from mmid.formats.files import atomic_path, dumps_json
+from mmid.sync.drift import shrink_drift
+
+log = logging.getLogger(__name__)
+
+# A member whose drift is further than this many standard errors (its own and the rest's
+# pooled, combined) from the rest's pooled drift is left out of the pool. The windows' stated
+# errors are optimistic by up to ~3x on the synthetic recordings (benchmarks/history/sync.md),
+# as for the record-time route (estimators.MAX_RECORD_ROUTE_SIGMA).
+MAX_SESSION_SIGMA = 5.0
+
+POOLED_CLOCKS = ("davis", "evk4")
+DRIFT_FROM_SESSION = "session"
+
+# The evidence a member's entry must carry to be pooled.
+_NEEDED = (EVIDENCE_DRIFT_FIT, EVIDENCE_DRIFT_FIT_STDERR, EVIDENCE_OFFSET_MID, EVIDENCE_T_MID,
+           EVIDENCE_OFFSET_STDERR, EVIDENCE_HALF_SPAN)
+
+
+@dataclass(frozen=True)
+class Member:
+    """One recording's measurement of a clock, as its sync.json states it (µs, 1 / µs)."""
+
+    rec: str
+    drift: float  # before the prior
+    stderr: float
+    offset_mid_us: float
+    t_mid_us: float  # sensor clock
+    offset_stderr_us: float
+    half_span_us: float
+
+
+@dataclass(frozen=True)
+class Pool:
+    """The session's drift of one clock: the members pooled and those left out (rec -> how
+    many sigma from the rest)."""
+
+    drift: float  # after the prior
+    stderr: float  # after the prior
+    measured: float  # before the prior
+    measured_stderr: float
+    birge_ratio: float
+    pooled: tuple[str, ...]
+    left_out: dict[str, float | None]
+
+
+def _weighted(members: list[Member]) -> tuple[float, float, float]:
+    """Inverse-variance mean, its error, and the Birge ratio of the members about it."""
+    d = np.array([m.drift for m in members])
+    w = 1.0 / np.array([m.stderr for m in members]) ** 2
+    mean = float(np.sum(w * d) / np.sum(w))
+    se = float(1.0 / np.sqrt(np.sum(w)))
+    birge = float(np.sqrt(np.sum(w * (d - mean) ** 2) / (len(d) - 1))) if len(d) > 1 else 1.0
+    return mean, se, birge
+
+
+def _sigma_from_rest(members: list[Member], i: int) -> float:
+    rest = members[:i] + members[i + 1:]
+    mean, se, _ = _weighted(rest)
+    return abs(members[i].drift - mean) / float(np.hypot(members[i].stderr, se))
+
+
+def pool_drift(members: list[Member], prior: float) -> Pool | None:
+    """The members' drifts pooled (``prior``: the drift prior's std, 1 / µs). Members are left
+    out one at a time, the furthest first, while one lies beyond MAX_SESSION_SIGMA of the rest
+    and three or more remain; two that disagree so are not pooled (None), nor is one."""
+    keep = [m for m in members if np.isfinite(m.stderr) and m.stderr > 0]
+    # None: a drift without a usable stated error, which cannot be weighed
+    left: dict[str, float | None] = {m.rec: None for m in members if m not in keep}
+    while len(keep) >= 3:
+        z = [_sigma_from_rest(keep, i) for i in range(len(keep))]
+        worst = int(np.argmax(z))
+        if z[worst] <= MAX_SESSION_SIGMA:
+            break
+        left[keep[worst].rec] = round(float(z[worst]), 3)
+        keep.pop(worst)
+    if len(keep) < 2 or (len(keep) == 2 and _sigma_from_rest(keep, 0) > MAX_SESSION_SIGMA):
+        return None
+    mean, se, birge = _weighted(keep)
+    se *= max(1.0, birge)
+    drift, post = shrink_drift(mean, se, prior)
+    return Pool(drift, post, mean, se, birge, tuple(m.rec for m in keep), left)
+
+
+def _member(rec: str, entry: dict, source: str) -> Member:
+    ev = entry.get(EVIDENCE) or {}
+    missing = [k for k in _NEEDED if not isinstance(ev.get(k), (int, float))]
+    if missing:
+        raise SyncInputError(f"{source}: evidence lacks {missing}, which the rig session's "
+                             "drift is pooled from (a sync.json from an older mmid: rerun "
+                             "the recording's sync)")
+    return Member(rec, float(ev[EVIDENCE_DRIFT_FIT]) * 1e-6,
+                  float(ev[EVIDENCE_DRIFT_FIT_STDERR]) * 1e-6, float(ev[EVIDENCE_OFFSET_MID]),
+                  float(ev[EVIDENCE_T_MID]), float(ev[EVIDENCE_OFFSET_STDERR]),
+                  float(ev[EVIDENCE_HALF_SPAN]))
+
+
+def _clock(entry: dict) -> ClockMap:
+    return ClockMap(float(entry[OFFSET_US]), float(entry[DRIFT]))
+
+
+def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float) -> dict:
+    """``entry`` with the pooled drift through its own middle offset (moved by ``shift_us``)."""
+    out = copy.deepcopy(entry)
+    ev = out[EVIDENCE]
+    own = {OFFSET_US: entry[OFFSET_US], EVIDENCE_DRIFT_PPM: ev.get(EVIDENCE_DRIFT_PPM),
+           EVIDENCE_DRIFT_STDERR: ev.get(EVIDENCE_DRIFT_STDERR),
+           EVIDENCE_ERROR_ENDS: ev.get(EVIDENCE_ERROR_ENDS)}
+    c0 = m.offset_mid_us + shift_us
+    out[OFFSET_US] = round(c0 - pool.drift * m.t_mid_us, 3)
+    out[DRIFT] = round(pool.drift, 12)
+    err = float(np.hypot(m.offset_stderr_us, min(pool.stderr, 1.0) * m.half_span_us))
+    ev.update({EVIDENCE_DRIFT_PPM: round(pool.drift * 1e6, 4),
+               EVIDENCE_DRIFT_STDERR: round(pool.stderr * 1e6, 4),
+               EVIDENCE_DRIFT_FROM: DRIFT_FROM_SESSION, EVIDENCE_OFFSET_MID: round(c0, 2),
+               EVIDENCE_ERROR_ENDS: round(err, 2)})
+    ev[EVIDENCE_SESSION] = {"used": True, **_pool_doc(pool), "own": own,
+                            "offset_shift_us": round(shift_us, 3)}
+    return out
+
+
+def _pool_doc(pool: Pool) -> dict:
+    return {"pooled": list(pool.pooled),
+            "drift_ppm": round(pool.drift * 1e6, 4),
+            "drift_stderr_ppm": round(pool.stderr * 1e6, 4),
+            "measured_ppm": round(pool.measured * 1e6, 4),
+            "measured_stderr_ppm": round(pool.measured_stderr * 1e6, 4),
+            "birge_ratio": round(pool.birge_ratio, 3),
+            "left_out_sigma": dict(sorted(pool.left_out.items()))}
+
+
+def _davis_shift(old: dict, new: dict, evk4: dict) -> float:
+    """How far the DAVIS mapping's change moves DAVIS events at the EVK4's middle (µs)."""
+    ev = evk4.get(EVIDENCE) or {}
+    if EVIDENCE_T_MID not in ev:
+        return 0.0
+    t_ref = float(ev[EVIDENCE_OFFSET_MID]) + float(ev[EVIDENCE_T_MID])
+    a, b = _clock(old), _clock(new)
+    t_davis = (t_ref - a.offset_us) / (1.0 + a.drift)
+    return (b.offset_us + (1.0 + b.drift) * t_davis) - t_ref
+
+
+def pool_session(docs: Mapping[str, dict], options: dict,
+                 sources: Mapping[str, str] | None = None) -> dict[str, dict]:
+    """Every member's sync.json document with its DAVIS and EVK4 drift the session's.
+
+    ``docs``: recording -> its own sync.json document (as ``mmid.sync.run_sync`` wrote it);
+    ``options``: the config section ``sync`` (``session_drift``: ``pooled`` or ``own``,
+    ``drift_prior_ppm``); ``sources`` names each document's file for errors. A session of one
+    recording, or ``session_drift: own``, returns the documents as they are.
+    """
+    out = {rec: copy.deepcopy(doc) for rec, doc in docs.items()}
+    if len(docs) < 2 or options.get("session_drift", "pooled") == "own":
+        return out
+    sources = sources or {rec: f"recording {rec!r}" for rec in docs}
+    prior = float(options["drift_prior_ppm"]) * 1e-6
+    for name in POOLED_CLOCKS:
+        members, entries = [], {}
+        for rec in sorted(docs):
+            entry = (docs[rec].get(DOC_CLOCKS) or {}).get(name)
+            if entry is None or entry.get(OVERRIDE) or EVIDENCE not in entry:
+                continue
+            entries[rec] = entry
+            members.append(_member(rec, entry, f"{sources[rec]}: clocks.{name}"))
+        pool = pool_drift(members, prior)
+        for m in members:
+            if pool is None or m.rec not in pool.pooled:
+                note: dict = {"used": False, "measured_by": [x.rec for x in members]}
+                if pool is None:
+                    note["why"] = ("fewer than two recordings measured it" if len(members) < 2
+                                   else "two recordings that disagree beyond "
+                                        f"{MAX_SESSION_SIGMA} sigma")
+                else:
+                    z = pool.left_out[m.rec]
+                    note.update({"why": "no stated error of its drift" if z is None
+                                 else f"{z} sigma from the others", **_pool_doc(pool)})
+                out[m.rec][DOC_CLOCKS][name][EVIDENCE][EVIDENCE_SESSION] = note
+                continue
+            shift = 0.0
+            if name == "evk4":
+                davis_old = (docs[m.rec][DOC_CLOCKS] or {}).get("davis")
+                davis_new = out[m.rec][DOC_CLOCKS].get("davis")
+                if davis_old is not None and davis_new is not None:
+                    shift = _davis_shift(davis_old, davis_new, entries[m.rec])
+            out[m.rec][DOC_CLOCKS][name] = _remapped(entries[m.rec], m, pool, shift)
+    return out
+
+
+def run_session_sync(rec: str, measured: Mapping[str, Path], out_json: Path,
+                     options: dict) -> dict:
+    """Write ``rec``'s sync.json (``out_json``) with its rig session's drift.
+
+    ``measured``: every recording of the session -> its own sync.json as the sync stage
+    measured it (``rec`` among them). Returns the document written.
+    """
+    if rec not in measured:
+        raise SyncInputError(f"recording {rec!r}: not among its rig session's recordings "
+                             f"{sorted(measured)}")
+    docs = {r: read_sync_document(p) for r, p in measured.items()}
+    doc = pool_session(docs, options, {r: str(p) for r, p in measured.items()})[rec]
+    with atomic_path(Path(out_json)) as tmp:
+        tmp.write_text(dumps_json(doc))
+    for name in POOLED_CLOCKS:
+        sess = ((doc.get(DOC_CLOCKS) or {}).get(name, {}).get(EVIDENCE) or {}).get(
+            EVIDENCE_SESSION)
+        if sess is None:
+            continue
+        if sess["used"]:
+            log.info("sync %s: %s: the rig session's drift %.4f ppm (+/- %.4f) of %d "
+                     "recordings", rec, name, sess["drift_ppm"], sess["drift_stderr_ppm"],
+                     len(sess["pooled"]))
+        else:
+            log.warning("sync %s: %s keeps its own drift: %s", rec, name, sess["why"])
+    return doc
