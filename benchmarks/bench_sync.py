@@ -3,7 +3,8 @@
     .venv/bin/python benchmarks/bench_sync.py [--seeds 10] [--synth] [--synth-evk4 S
         [--environments corridor,classroom,office] [--scale tiny|demo]]
         [--demo ROOT [--views] [--sheet SHEET]]
-        [--session N [--members 5] [--seconds 10.7] [--session-events]]
+        [--demo ROOT --built]
+        [--session N [--members 5] [--seconds 10.7] [--session-clock restart|continuous]]
 
 With ``--synth``: the DAVIS mapping on the IMU streams of mmid.synth recordings (the synth's
 own trajectory, IMU model and clock draws, and record times drawn by its writer's model;
@@ -20,8 +21,10 @@ them (their ingest directories, from real bags with record times, and the EVK4's
 a sheet other than ROOT/sequences.tsv.
 
 With ``--session N``: N rig sessions of ``--members`` recordings each (one ``rig_session``, so
-the synth's shared crystals), every recording's own mapping against its session's
-(``mmid.sync.pool_session``), both against truth.
+the synth's shared crystals), the DAVIS on their IMU streams, every recording's own mapping
+against its session's (``mmid.sync.pool_session``), both against truth. With ``--demo ROOT
+--built``: the rows as built, ``sync_measured.json`` (each alone) against ``sync.json`` (its
+session's).
 
 Prints markdown tables: the error against the truth at the recording's start, middle and end,
 anywhere in it, and of the drift.
@@ -217,75 +220,90 @@ def views_rows(root: Path, recs: list[str]) -> None:
           f"{np.median(tally['spread']):.2f}")
 
 
-def session_rows(sessions: int, members: int, duration_s: float, events: bool) -> None:
+def session_rows(sessions: int, members: int, duration_s: float, clock: str) -> None:
     """Rig sessions of ``members`` recordings (one ``rig_session`` each, so shared crystals;
-    the synth's drift wander between recordings), each recording's own mapping against the
-    session's (``mmid.sync.pool_session``), against truth. Without ``events``, the DAVIS on
-    the synth's IMU streams, the windows alone and with the record times; with them, both
-    clocks on ``make_arrays`` recordings at tiny scales (the EVK4 without its messages' record
-    times, so its drift from the windows and the gyro route)."""
-    from test_sync_synth_accuracy import TINY
-
+    the synth's drift wander between recordings): the DAVIS on the synth's IMU streams, each
+    recording's own mapping against the session's (``mmid.sync.pool_session``), the windows
+    alone and with the record times, against truth. ``clock``: the synth's ``session_clock``
+    (``restart``: offsets of their own; ``continuous``: one clock through the session)."""
     from mmid.config import load_config
-    from mmid.sync import EventStream, pool_session
-    from mmid.synth import make_arrays
+    from mmid.sync import pool_session
 
     rig = load_rig(ROOT / "calibration" / "rig.yaml")
     opts = load_config({})["sync"]
-    ways = (True,) if events else (False, True)
-    clocks = ("davis", "evk4") if events else ("davis",)
-    print("| drift from | clock | recordings | refused | drift err rms, own -> session (ppm) "
-          "| drift err max, own -> session (ppm) | err anywhere max, own -> session (us) "
-          "| err anywhere rms, own -> session (us) | session err / its stated, max |")
-    print("|---|---|---|---|---|---|---|---|---|")
-    for records in ways:
-        tally = {c: {"own": [], "pooled": [], "own_any": [], "pooled_any": [], "z": []}
-                 for c in clocks}
-        refused = 0
+    _session_header()
+    for records in (False, True):
+        tally = _tally(("davis",))
         for s in range(sessions):
             docs, truth = {}, {}
             for k in range(members):
                 rec = f"s{s}_{k}"
                 spec = {"id": rec, "seed": 500 + 10 * s + k, "duration_s": duration_s,
-                        "rig_session": f"bench_session_{s}"}
-                if events:
-                    spec.update(scale=TINY, render_rate_hz=200.0, trajectory={"mode": "teleop"},
-                                environment=("corridor", "office", "classroom")[k % 3])
-                    r = make_arrays(spec, rig)
-                    ref, dav = _with_records(r, spec)
-                    res = synchronize(ref, dav, EventStream.from_array(r.events["davis"].t),
-                                      EventStream.from_array(r.events["evk4"].t), opts)
-                    true, span = r.clocks, (float(r.t0_us), float(r.t1_us))
-                else:
-                    imus, true, span = synth_imus(spec, rig)
-                    res = synchronize(*synth_imu_pair(imus, records), None, None,
-                                      {**opts, "record_time_drift": records})
-                if res.failures:
-                    refused += 1
-                    continue
+                        "rig_session": f"bench_session_{s}",
+                        "clocks": {"session_clock": clock}}
+                imus, true, span = synth_imus(spec, rig)
+                res = synchronize(*synth_imu_pair(imus, records), None, None,
+                                  {**opts, "record_time_drift": records})
                 docs[rec], truth[rec] = res.doc, (true, span)
             pooled = pool_session(docs, opts)
             for rec, (true, span) in truth.items():
-                for c in clocks:
-                    a = errors_us(docs[rec]["clocks"][c], true[c], span)
-                    b = errors_us(pooled[rec]["clocks"][c], true[c], span)
-                    t = tally[c]
-                    t["own"].append(a["drift_ppm"])
-                    t["pooled"].append(b["drift_ppm"])
-                    t["own_any"].append(a["anywhere"])
-                    t["pooled_any"].append(b["anywhere"])
-                    t["z"].append(abs(b["drift_ppm"]) / pooled[rec]["clocks"][c]["evidence"][
-                        "drift_stderr_ppm"])
-        for c in clocks:
-            t = {k: np.abs(np.array(v)) for k, v in tally[c].items()}
-            rms = {k: float(np.sqrt(np.mean(v ** 2))) for k, v in t.items()}
-            print(f"| {'windows + record times' if records else 'windows'} | {c} "
-                  f"| {t['own'].size} in {sessions} sessions | {refused} "
-                  f"| {rms['own']:.2f} -> {rms['pooled']:.2f} "
-                  f"| {t['own'].max():.2f} -> {t['pooled'].max():.2f} "
-                  f"| {t['own_any'].max():.0f} -> {t['pooled_any'].max():.0f} "
-                  f"| {rms['own_any']:.0f} -> {rms['pooled_any']:.0f} | {t['z'].max():.1f} |",
-                  flush=True)
+                _count(tally, "davis", docs[rec], pooled[rec], true, span)
+        _session_table(tally, "windows + record times" if records else "windows",
+                       f"in {sessions} {clock} sessions")
+
+
+def built_session_rows(root: Path, recs: list[str]) -> None:
+    """``root``'s built rows: each recording's own mapping (work/{rec}/sync_measured.json)
+    against its session's (work/{rec}/sync.json), against data/synthetic/{rec}/truth.json."""
+    import json
+
+    _session_header()
+    tally = _tally(("davis", "evk4"))
+    for rec in recs:
+        truth = json.loads((root / "data" / "synthetic" / rec / "truth.json").read_text())
+        own = json.loads((root / "work" / rec / "sync_measured.json").read_text())
+        pooled = json.loads((root / "work" / rec / "sync.json").read_text())
+        span = (truth["t0_us"], truth["t1_us"])
+        for c in ("davis", "evk4"):
+            true = {c: ClockMap(truth["clocks"][c]["offset_us"], truth["clocks"][c]["drift"])}
+            _count(tally, c, own, pooled, true, span)
+    for c in ("davis", "evk4"):
+        _session_table({c: tally[c]}, "as built", f"of {root}")
+
+
+def _session_header() -> None:
+    print("| drift from | clock | recordings | drift err rms, own -> session (ppm) "
+          "| drift err max, own -> session (ppm) | err anywhere max, own -> session (us) "
+          "| err anywhere rms, own -> session (us) | session drift err / its stated, max |")
+    print("|---|---|---|---|---|---|---|---|")
+
+
+def _tally(clocks: tuple[str, ...]) -> dict:
+    return {c: {"own": [], "pooled": [], "own_any": [], "pooled_any": [], "z": []}
+            for c in clocks}
+
+
+def _count(tally: dict, c: str, own: dict, pooled: dict, true: dict, span) -> None:
+    a = errors_us(own["clocks"][c], true[c], span)
+    b = errors_us(pooled["clocks"][c], true[c], span)
+    t = tally[c]
+    t["own"].append(a["drift_ppm"])
+    t["pooled"].append(b["drift_ppm"])
+    t["own_any"].append(a["anywhere"])
+    t["pooled_any"].append(b["anywhere"])
+    t["z"].append(abs(b["drift_ppm"]) / pooled["clocks"][c]["evidence"]["drift_stderr_ppm"])
+
+
+def _session_table(tally: dict, way: str, where: str) -> None:
+    for c, v in tally.items():
+        t = {k: np.abs(np.array(x)) for k, x in v.items()}
+        rms = {k: float(np.sqrt(np.mean(x ** 2))) for k, x in t.items()}
+        print(f"| {way} | {c} | {t['own'].size} {where} "
+              f"| {rms['own']:.2f} -> {rms['pooled']:.2f} "
+              f"| {t['own'].max():.2f} -> {t['pooled'].max():.2f} "
+              f"| {t['own_any'].max():.0f} -> {t['pooled_any'].max():.0f} "
+              f"| {rms['own_any']:.0f} -> {rms['pooled_any']:.0f} | {t['z'].max():.1f} |",
+              flush=True)
 
 
 CASES = [
@@ -324,11 +342,14 @@ def main() -> None:
                     "recording's own drift against the session's, against truth")
     ap.add_argument("--members", type=int, default=5)
     ap.add_argument("--seconds", type=float, default=10.7)
-    ap.add_argument("--session-events", action="store_true",
-                    help="with --session: whole recordings at tiny scales, both clocks")
+    ap.add_argument("--session-clock", choices=("restart", "continuous"), default="restart",
+                    help="with --session: the synth's session_clock")
+    ap.add_argument("--built", action="store_true",
+                    help="with --demo: each row's own clocks (sync_measured.json) against "
+                    "its session's (sync.json), against truth")
     args = ap.parse_args()
     if args.session:
-        session_rows(args.session, args.members, args.seconds, args.session_events)
+        session_rows(args.session, args.members, args.seconds, args.session_clock)
         return
     if args.demo:
         import csv
@@ -336,7 +357,8 @@ def main() -> None:
         with open(args.sheet or args.demo / "sequences.tsv", newline="") as f:
             rows = [r["id"] for r in csv.DictReader(f, delimiter="\t")
                     if r["source"].startswith("synth:")]
-        (views_rows if args.views else demo_rows)(args.demo, rows)
+        (built_session_rows if args.built else views_rows if args.views else demo_rows)(
+            args.demo, rows)
         return
     if args.synth_evk4:
         synth_evk4_rows(args.seeds, args.synth_evk4, args.speed_mps,

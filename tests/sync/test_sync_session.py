@@ -118,18 +118,64 @@ def test_the_evk4_offset_follows_the_davis_mapping_it_was_measured_against() -> 
     # both members' EVK4 middles lie 3 s of reference time after their DAVIS middles, where
     # the DAVIS mapping's change of drift moves DAVIS events by 3e6 * change
     t_ev = 8e6
-    docs = {r: _doc(_entry(d, 5.0, 1000.0, 5e6), _entry(e, 1.0, 1000.0 + 4.0, t_ev))
-            for r, d, e in (("a", 10.0, 20.0), ("b", 20.0, 20.0))}
+    # offsets far apart: each driver restarted, so no continuous clock
+    docs = {r: _doc(_entry(d, 5.0, 1000.0 + o, 5e6), _entry(e, 1.0, 1004.0 + o, t_ev))
+            for r, d, e, o in (("a", 10.0, 20.0, 0.0), ("b", 20.0, 20.0, 5e4))}
     out = pool_session(docs, {**OPTS, "drift_prior_ppm": 0.0})
-    for rec, own in (("a", 10.0), ("b", 20.0)):
+    for rec, own, o in (("a", 10.0, 0.0), ("b", 20.0, 5e4)):
         old, new = docs[rec]["clocks"]["davis"], out[rec]["clocks"]["davis"]
-        t_ref = 1004.0 + t_ev
+        assert new["evidence"]["session_drift"]["continuous_clock"] == {"used": False}
+        t_ref = 1004.0 + o + t_ev
         t_d = (t_ref - old["offset_us"]) / (1 + old["drift"])
         shift = new["offset_us"] + (1 + new["drift"]) * t_d - t_ref
         assert shift == pytest.approx((15.0 - own) * 1e-6 * (t_d - 5e6), abs=1e-3)
         e = out[rec]["clocks"]["evk4"]
-        assert e["offset_us"] + e["drift"] * t_ev == pytest.approx(1004.0 + shift, abs=2e-3)
+        assert e["offset_us"] + e["drift"] * t_ev == pytest.approx(1004.0 + o + shift, abs=2e-3)
         assert e["evidence"]["session_drift"]["offset_shift_us"] == pytest.approx(shift, abs=1e-3)
+
+
+def _on_line(offsets: dict, drift_ppm: float = 20.0, se: float = 30.0) -> dict:
+    # middles minutes apart on one clock: offset(t) = 1000 + drift * t
+    return {r: _doc(_entry(drift_ppm + dd, 5.0, 1000.0 + drift_ppm * 1e-6 * t + jump, t, se))
+            for r, (t, dd, jump) in offsets.items()}
+
+
+def test_middles_on_one_line_take_their_offsets_and_drift_from_it() -> None:
+    docs = _on_line({"a": (1e8, 4.0, 25.0), "b": (3e8, -3.0, -20.0), "c": (5e8, 2.0, 10.0),
+                     "restarted": (4e8, 0.0, 2e5)})
+    out = pool_session(docs, OPTS)
+    for rec in ("a", "b", "c"):
+        e = out[rec]["clocks"]["davis"]
+        line = e["evidence"]["session_drift"]["continuous_clock"]
+        assert line["used"] and line["members"] == ["a", "b", "c"]
+        assert set(line["left_out_sigma"]) == {"restarted"}
+        assert e["evidence"]["drift_from"] == "session, continuous clock"
+        # the line pins the drift by the middles' spread in time: 4e8 us apart, 30-us offsets
+        assert e["drift"] * 1e6 == pytest.approx(20.0, abs=0.3)
+        assert e["evidence"]["drift_stderr_ppm"] < 0.5
+        t = e["evidence"]["t_mid_sensor_us"]
+        # the offsets move onto the line, to within the jitter put on them
+        assert abs(e["offset_us"] + e["drift"] * t - (1000.0 + 20e-6 * t)) < 25.0
+        assert e["evidence"]["offset_stderr_us"] < 30.0
+    # the restarted recording keeps its own offset, with the pooled drift
+    r = out["restarted"]["clocks"]["davis"]
+    assert r["evidence"]["drift_from"] == "session"
+    assert r["evidence"]["session_drift"]["continuous_clock"]["used"] is False
+    t = 4e8
+    assert r["offset_us"] + r["drift"] * t == pytest.approx(1000.0 + 20e-6 * t + 2e5, abs=1e-2)
+
+
+def test_restarted_drivers_and_session_clock_restart_keep_every_offset() -> None:
+    docs = _on_line({"a": (1e8, 0.0, 0.0), "b": (3e8, 0.0, 0.0), "c": (5e8, 0.0, 0.0)})
+    out = pool_session(docs, {**OPTS, "session_clock": "restart"})
+    for rec in docs:
+        e = out[rec]["clocks"]["davis"]
+        assert e["evidence"]["session_drift"]["continuous_clock"] == {"used": False}
+    jumps = _on_line({"a": (1e8, 0.0, 0.0), "b": (3e8, 0.0, 7e4), "c": (5e8, 0.0, -3e5)})
+    out = pool_session(jumps, OPTS)
+    for rec in jumps:
+        assert out[rec]["clocks"]["davis"]["evidence"]["session_drift"]["continuous_clock"][
+            "used"] is False
 
 
 def test_evidence_without_what_is_pooled_is_a_clear_error_naming_the_file(tmp_path) -> None:
@@ -169,8 +215,7 @@ def test_the_cli_writes_the_same_as_the_library(tmp_path) -> None:
 
 # --- against truth: synthetic sessions (IMU streams of mmid.synth, no rendering) ---------------
 
-@pytest.fixture(scope="module")
-def sessions() -> list[dict]:
+def _synth_sessions(clock: str) -> list[dict]:
     from mmid.rig import load_rig
 
     rig = load_rig(Path(__file__).resolve().parents[2] / "calibration" / "rig.yaml")
@@ -180,7 +225,8 @@ def sessions() -> list[dict]:
         for k in range(4):
             rec = f"s{s}_{k}"
             imus, clocks, span = synth_imus({"id": rec, "seed": 40 + 10 * s + k,
-                                             "duration_s": 5.0, "rig_session": f"S{s}"}, rig)
+                                             "duration_s": 5.0, "rig_session": f"S{s}",
+                                             "clocks": {"session_clock": clock}}, rig)
             # the windows alone, so the drift is what a recording pins poorly
             res = synchronize(*synth_imu_pair(imus, False), None, None,
                               {**OPTS, "record_time_drift": False})
@@ -188,6 +234,16 @@ def sessions() -> list[dict]:
             docs[rec], truth[rec] = res.doc, (clocks["davis"], span)
         out.append({"own": docs, "pooled": pool_session(docs, OPTS), "truth": truth})
     return out
+
+
+@pytest.fixture(scope="module")
+def sessions() -> list[dict]:
+    return _synth_sessions("restart")
+
+
+@pytest.fixture(scope="module")
+def continuous() -> list[dict]:
+    return _synth_sessions("continuous")
 
 
 def test_a_sessions_recordings_share_their_drift_not_their_offsets(sessions) -> None:
@@ -207,6 +263,8 @@ def test_the_pooled_drift_is_closer_to_truth_than_the_recordings_own(sessions) -
             own.append(errors_us(s["own"][rec]["clocks"]["davis"], clock, span)["drift_ppm"])
             e = s["pooled"][rec]["clocks"]["davis"]
             assert e["evidence"]["session_drift"]["used"]
+            # restarted drivers: offsets of their own, never one line
+            assert e["evidence"]["session_drift"]["continuous_clock"]["used"] is False
             pooled.append(errors_us(e, clock, span)["drift_ppm"])
             stated.append(e["evidence"]["drift_stderr_ppm"])
     own, pooled = np.array(own), np.array(pooled)
@@ -214,3 +272,20 @@ def test_the_pooled_drift_is_closer_to_truth_than_the_recordings_own(sessions) -
     # and the pooled error is within what it states (4 sigma, the windows' optimism)
     assert np.all(np.abs(pooled) < 4.0 * np.array(stated))
 
+
+
+def test_a_continuous_sessions_clock_is_closer_to_truth_everywhere(continuous) -> None:
+    own, pooled = [], []
+    for s in continuous:
+        starts = [span[0] for _, span in s["truth"].values()]
+        assert np.ptp(starts) > 60e6  # the recordings lie minutes apart in the session
+        assert len({(c.offset_us, c.drift) for c, _ in s["truth"].values()}) == 1
+        for rec, (clock, span) in s["truth"].items():
+            e = s["pooled"][rec]["clocks"]["davis"]
+            assert e["evidence"]["session_drift"]["continuous_clock"]["used"]
+            own.append(errors_us(s["own"][rec]["clocks"]["davis"], clock, span)["anywhere"])
+            b = errors_us(e, clock, span)
+            pooled.append(b["anywhere"])
+            assert abs(b["drift_ppm"]) < 1.0
+    own, pooled = np.array(own), np.array(pooled)
+    assert np.sqrt(np.mean(pooled ** 2)) < 0.6 * np.sqrt(np.mean(own ** 2))

@@ -25,7 +25,12 @@ import pytest
 from mmid.rig import load_rig
 from mmid.sync import Check, ClockMap, EventStream, Imu, synchronize
 from mmid.synth import make_arrays, resolve_spec
-from mmid.synth.clocks import record_times_ns, recording_clocks, session_generator
+from mmid.synth.clocks import (
+    record_times_ns,
+    recording_clocks,
+    recording_t0_us,
+    session_generator,
+)
 from mmid.synth.imu import simulate_imu
 from mmid.synth.recording import _sensor_grid, true_extrinsics
 from mmid.synth.trajectory import make_trajectory
@@ -49,6 +54,7 @@ def synth_imus(spec: dict, rig) -> tuple[dict, dict, tuple[float, float]]:
     spec = resolve_spec(spec)
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(spec["seed"]).spawn(12)]
     clocks = recording_clocks(rngs[0], spec)
+    spec = {**spec, "t0_us": recording_t0_us(rngs[0], spec)}
     pert = session_generator(spec["rig_session"], "rig_session") if spec["rig_session"] \
         else rngs[1]
     poses, _ = true_extrinsics(pert, rig, spec["perturbation"])

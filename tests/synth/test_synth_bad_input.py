@@ -32,7 +32,9 @@ def test_the_sheet_schema_allows_what_the_synth_knows():
 @pytest.mark.parametrize("bad, key", [({"environment": "garden"}, "environment"),
                                       ({"lighting": "dark"}, "lighting"),
                                       ({"activity": "dancing"}, "activity"),
-                                      ({"duration_s": -2.0}, "duration_s")])
+                                      ({"duration_s": -2.0}, "duration_s"),
+                                      ({"clocks": {"session_clock": "daily"}},
+                                       "session_clock")])
 def test_a_bad_row_value_names_the_row(bad, key):
     with pytest.raises(ConfigError, match=key) as err:
         resolve_spec({"id": "row_x", "seed": 1, **bad})

@@ -123,4 +123,21 @@ def test_a_rig_session_shares_its_true_extrinsics(rig):
     for cam in ("davis", "evk4", "davis_imu"):
         assert np.array_equal(a.T_rig_sensor[cam], b.T_rig_sensor[cam])
         assert not np.array_equal(b.T_rig_sensor[cam], c.T_rig_sensor[cam])
-    assert a.clocks["davis"] != b.clocks["davis"]  # clocks stay per recording
+    # the drivers restart between bags: offsets per recording, the drift the session's (within
+    # its wander), c's (no session) its own, and its offsets as they were without one
+    for cam in ("davis", "evk4"):
+        assert a.clocks[cam].offset_us != b.clocks[cam].offset_us
+        assert abs(a.clocks[cam].drift - b.clocks[cam].drift) < 2e-6
+        assert b.clocks[cam].offset_us == c.clocks[cam].offset_us
+        assert abs(b.clocks[cam].drift - c.clocks[cam].drift) > 2e-6
+    assert a.t0_us == b.t0_us == c.t0_us
+
+
+def test_a_continuous_rig_session_is_one_clock_and_places_its_recordings_in_time(rig):
+    quick = {"duration_s": 0.05, "scale": {**SCALE, "davis": 0.1},
+             "clocks": {"session_clock": "continuous"}}
+    a = make_arrays(_spec(seed=1, rig_session="mount1", **quick), rig)
+    b = make_arrays(_spec(seed=2, rig_session="mount1", **quick), rig)
+    assert a.clocks == b.clocks
+    assert a.t0_us != b.t0_us and max(a.t0_us, b.t0_us) < 14_000_000 + 600_000_000
+    assert b.events["davis"].t.min() > b.clocks["davis"].to_sensor(b.t0_us) - 1000

@@ -34,6 +34,7 @@ DEFAULT_OPTIONS: dict = {
     "event_highpass_ms": 100.0,
     "event_rate_view": "shared",
     "session_drift": "pooled",
+    "session_clock": "auto",
     "event_transform": "log",
     "min_event_peak": 0.5,
     "min_event_window_peak": 0.3,

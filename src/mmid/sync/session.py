@@ -30,6 +30,7 @@ recording is left exactly as measured (the same bytes).
 from __future__ import annotations
 
 import copy
+import dataclasses
 import logging
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -71,6 +72,7 @@ MAX_SESSION_SIGMA = 5.0
 
 POOLED_CLOCKS = ("davis", "evk4")
 DRIFT_FROM_SESSION = "session"
+DRIFT_FROM_LINE = "session, continuous clock"
 
 # The evidence a member's entry must carry to be pooled.
 _NEEDED = (EVIDENCE_DRIFT_FIT, EVIDENCE_DRIFT_FIT_STDERR, EVIDENCE_OFFSET_MID, EVIDENCE_T_MID,
@@ -142,6 +144,80 @@ def pool_drift(members: list[Member], prior: float) -> Pool | None:
     return Pool(drift, post, mean, se, birge, tuple(m.rec for m in keep), left)
 
 
+@dataclass(frozen=True)
+class Line:
+    """One clock through a session whose drivers ran throughout: ``offset(t) = c0 + drift *
+    (t - t0)`` (sensor µs), its covariance (of c0 and drift), the members on it and those
+    left out (rec -> sigma)."""
+
+    t0: float
+    c0: float
+    drift: float
+    cov: np.ndarray
+    birge_ratio: float
+    members: tuple[str, ...]
+    left_out: dict[str, float]
+
+    def offset_at(self, t: float) -> float:
+        return self.c0 + self.drift * (t - self.t0)
+
+    def stderr_at(self, t: float) -> float:
+        v = np.array([1.0, t - self.t0])
+        return float(np.sqrt(v @ self.cov @ v))
+
+
+def _line(members: list[Member], drift: float, drift_se: float, inflate: bool = True) -> Line:
+    """The weighted straight line through the members' middle offsets, with the pooled drift
+    as one more observation of its slope; with ``inflate``, its errors grown by the Birge
+    ratio (a test of a member against the rest must not: members that disagree among
+    themselves would widen the rest's line until anything fits it)."""
+    t = np.array([m.t_mid_us for m in members])
+    y = np.array([m.offset_mid_us for m in members])
+    se = np.array([m.offset_stderr_us for m in members])
+    w = 1.0 / se ** 2
+    t0 = float(np.sum(w * t) / np.sum(w))
+    a = np.vstack([np.stack([1.0 / se, (t - t0) / se], axis=1), [[0.0, 1.0 / drift_se]]])
+    b = np.concatenate([y / se, [drift / drift_se]])
+    coef, *_ = np.linalg.lstsq(a, b, rcond=None)
+    cov = np.linalg.inv(a.T @ a)
+    dof = a.shape[0] - 2
+    birge = float(np.sqrt(np.sum((a @ coef - b) ** 2) / dof)) if dof > 0 else 1.0
+    if inflate:
+        cov = cov * max(1.0, birge) ** 2
+    return Line(t0, float(coef[0]), float(coef[1]), cov, birge,
+                tuple(m.rec for m in members), {})
+
+
+def _sigma_from_line(members: list[Member], i: int, drift: float, drift_se: float) -> float:
+    rest = _line(members[:i] + members[i + 1:], drift, drift_se, inflate=False)
+    m = members[i]
+    return abs(m.offset_mid_us - rest.offset_at(m.t_mid_us)) / float(
+        np.hypot(m.offset_stderr_us, rest.stderr_at(m.t_mid_us)))
+
+
+def continuous_line(members: list[Member], pool: Pool) -> Line | None:
+    """The members' clock as one line through their middle offsets, where they lie on one:
+    the drivers ran through the session, so the offset at each member's middle is the
+    line's, pinned by all of them, and the drift by their spread in time. Members are left
+    out one at a time, the furthest first, while one lies beyond MAX_SESSION_SIGMA of the
+    line through the rest and three or more remain; fewer than two on a line: None (each
+    driver restarted: offsets of their own)."""
+    keep = [m for m in members if m.rec in pool.pooled and m.offset_stderr_us > 0]
+    left: dict[str, float] = {}
+    while len(keep) >= 3:
+        z = [_sigma_from_line(keep, i, pool.drift, pool.stderr) for i in range(len(keep))]
+        worst = int(np.argmax(z))
+        if z[worst] <= MAX_SESSION_SIGMA:
+            break
+        left[keep[worst].rec] = round(float(z[worst]), 3)
+        keep.pop(worst)
+    if len(keep) < 2 or (len(keep) == 2 and _sigma_from_line(keep, 0, pool.drift, pool.stderr)
+                         > MAX_SESSION_SIGMA):
+        return None
+    line = _line(keep, pool.drift, pool.stderr)
+    return Line(line.t0, line.c0, line.drift, line.cov, line.birge_ratio, line.members, left)
+
+
 def _member(rec: str, entry: dict, source: str) -> Member:
     ev = entry.get(EVIDENCE) or {}
     missing = [k for k in _NEEDED if not isinstance(ev.get(k), (int, float))]
@@ -159,24 +235,47 @@ def _clock(entry: dict) -> ClockMap:
     return ClockMap(float(entry[OFFSET_US]), float(entry[DRIFT]))
 
 
-def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float) -> dict:
-    """``entry`` with the pooled drift through its own middle offset (moved by ``shift_us``)."""
+def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float, line: Line | None) -> dict:
+    """``entry`` with the pooled drift through its own middle offset (``m``'s, already moved by
+    ``shift_us``), or on ``line`` where it lies on the session's continuous clock."""
     out = copy.deepcopy(entry)
     ev = out[EVIDENCE]
     own = {OFFSET_US: entry[OFFSET_US], EVIDENCE_DRIFT_PPM: ev.get(EVIDENCE_DRIFT_PPM),
            EVIDENCE_DRIFT_STDERR: ev.get(EVIDENCE_DRIFT_STDERR),
+           EVIDENCE_OFFSET_MID: ev.get(EVIDENCE_OFFSET_MID),
            EVIDENCE_ERROR_ENDS: ev.get(EVIDENCE_ERROR_ENDS)}
-    c0 = m.offset_mid_us + shift_us
-    out[OFFSET_US] = round(c0 - pool.drift * m.t_mid_us, 3)
-    out[DRIFT] = round(pool.drift, 12)
-    err = float(np.hypot(m.offset_stderr_us, min(pool.stderr, 1.0) * m.half_span_us))
-    ev.update({EVIDENCE_DRIFT_PPM: round(pool.drift * 1e6, 4),
-               EVIDENCE_DRIFT_STDERR: round(pool.stderr * 1e6, 4),
-               EVIDENCE_DRIFT_FROM: DRIFT_FROM_SESSION, EVIDENCE_OFFSET_MID: round(c0, 2),
+    t = m.t_mid_us
+    if line is not None and m.rec in line.members:
+        drift, drift_se, c0 = line.drift, float(np.sqrt(line.cov[1, 1])), line.offset_at(t)
+        offset_se = line.stderr_at(t)
+        err = max(line.stderr_at(t - m.half_span_us), line.stderr_at(t + m.half_span_us))
+        how = DRIFT_FROM_LINE
+    else:
+        drift, drift_se, c0 = pool.drift, pool.stderr, m.offset_mid_us
+        offset_se = m.offset_stderr_us
+        err = float(np.hypot(offset_se, min(drift_se, 1.0) * m.half_span_us))
+        how = DRIFT_FROM_SESSION
+    out[OFFSET_US] = round(c0 - drift * t, 3)
+    out[DRIFT] = round(drift, 12)
+    ev.update({EVIDENCE_DRIFT_PPM: round(drift * 1e6, 4),
+               EVIDENCE_DRIFT_STDERR: round(drift_se * 1e6, 4),
+               EVIDENCE_DRIFT_FROM: how, EVIDENCE_OFFSET_MID: round(c0, 2),
+               EVIDENCE_OFFSET_STDERR: round(offset_se, 2),
                EVIDENCE_ERROR_ENDS: round(err, 2)})
     ev[EVIDENCE_SESSION] = {"used": True, **_pool_doc(pool), "own": own,
-                            "offset_shift_us": round(shift_us, 3)}
+                            "offset_shift_us": round(shift_us, 3),
+                            "continuous_clock": _line_doc(line, m.rec)}
     return out
+
+
+def _line_doc(line: Line | None, rec: str) -> dict:
+    if line is None:
+        return {"used": False}
+    return {"used": rec in line.members, "members": list(line.members),
+            "drift_ppm": round(line.drift * 1e6, 4),
+            "drift_stderr_ppm": round(float(np.sqrt(line.cov[1, 1])) * 1e6, 4),
+            "birge_ratio": round(line.birge_ratio, 3),
+            "left_out_sigma": dict(sorted(line.left_out.items()))}
 
 
 def _pool_doc(pool: Pool) -> dict:
@@ -189,10 +288,13 @@ def _pool_doc(pool: Pool) -> dict:
             "left_out_sigma": dict(sorted(pool.left_out.items()))}
 
 
-def _davis_shift(old: dict, new: dict, evk4: dict) -> float:
-    """How far the DAVIS mapping's change moves DAVIS events at the EVK4's middle (µs)."""
+def _evk4_shift(measured: dict, final: dict, evk4: dict) -> float:
+    """How far the DAVIS mapping's change (``measured`` to ``final``, two sync.json
+    documents) moves DAVIS events at the EVK4's middle (µs)."""
+    old = (measured.get(DOC_CLOCKS) or {}).get("davis")
+    new = (final.get(DOC_CLOCKS) or {}).get("davis")
     ev = evk4.get(EVIDENCE) or {}
-    if EVIDENCE_T_MID not in ev:
+    if old is None or new is None or EVIDENCE_T_MID not in ev:
         return 0.0
     t_ref = float(ev[EVIDENCE_OFFSET_MID]) + float(ev[EVIDENCE_T_MID])
     a, b = _clock(old), _clock(new)
@@ -222,7 +324,15 @@ def pool_session(docs: Mapping[str, dict], options: dict,
                 continue
             entries[rec] = entry
             members.append(_member(rec, entry, f"{sources[rec]}: clocks.{name}"))
+        # The EVK4's middles move with the DAVIS mapping its event-rate route compared with
+        # (the DAVIS's entries are final by now).
+        shifts = {m.rec: _evk4_shift(docs[m.rec], out[m.rec], entries[m.rec])
+                  if name == "evk4" else 0.0 for m in members}
+        members = [dataclasses.replace(m, offset_mid_us=m.offset_mid_us + shifts[m.rec])
+                   for m in members]
         pool = pool_drift(members, prior)
+        line = (continuous_line(members, pool) if pool is not None
+                and options.get("session_clock", "auto") == "auto" else None)
         for m in members:
             if pool is None or m.rec not in pool.pooled:
                 note: dict = {"used": False, "measured_by": [x.rec for x in members]}
@@ -236,13 +346,8 @@ def pool_session(docs: Mapping[str, dict], options: dict,
                                  else f"{z} sigma from the others", **_pool_doc(pool)})
                 out[m.rec][DOC_CLOCKS][name][EVIDENCE][EVIDENCE_SESSION] = note
                 continue
-            shift = 0.0
-            if name == "evk4":
-                davis_old = (docs[m.rec][DOC_CLOCKS] or {}).get("davis")
-                davis_new = out[m.rec][DOC_CLOCKS].get("davis")
-                if davis_old is not None and davis_new is not None:
-                    shift = _davis_shift(davis_old, davis_new, entries[m.rec])
-            out[m.rec][DOC_CLOCKS][name] = _remapped(entries[m.rec], m, pool, shift)
+            out[m.rec][DOC_CLOCKS][name] = _remapped(entries[m.rec], m, pool, shifts[m.rec],
+                                                     line)
     return out
 
 

@@ -77,10 +77,27 @@ def session_generator(session: str, what: str) -> np.random.Generator:
 
 def recording_clocks(rng: np.random.Generator, spec: dict) -> dict[str, Clock]:
     """A resolved spec's true clocks (``rng``: the recording's clock generator): its own,
-    their drift its rig session's where the spec names one."""
+    their drift its rig session's where the spec names one; with ``session_clock:
+    continuous`` the session's offsets too (the drivers ran through the session, so one clock
+    each, no wander)."""
     session = spec.get("rig_session")
-    return draw_clocks(rng, spec["clocks"],
-                       session_generator(session, "rig_session_clocks") if session else None)
+    if not session:
+        return draw_clocks(rng, spec["clocks"])
+    shared = session_generator(session, "rig_session_clocks")
+    if spec["clocks"]["session_clock"] == "continuous":
+        return draw_clocks(shared, spec["clocks"])
+    return draw_clocks(rng, spec["clocks"], shared)
+
+
+def recording_t0_us(rng: np.random.Generator, spec: dict) -> int:
+    """The reference time of a recording's start: the spec's ``t0_us``, or in a continuous
+    rig session (``session_clock: continuous``) that plus where the recording falls in the
+    session, drawn from ``rng`` (the clock generator, after ``recording_clocks``) over
+    ``session_span_s``."""
+    t0 = int(spec["t0_us"])
+    if spec.get("rig_session") and spec["clocks"]["session_clock"] == "continuous":
+        t0 += int(round(rng.uniform(0.0, float(spec["clocks"]["session_span_s"])) * 1e6))
+    return t0
 
 
 def record_times_ns(rng: np.random.Generator, t_ready_ref_us: np.ndarray, host_offset_us: int,

@@ -18,7 +18,7 @@ from scipy import ndimage
 from mmid.progress import Progress
 from mmid.rig import CameraModel, Rig, invert_transform, make_transform
 from mmid.synth import events as ev
-from mmid.synth.clocks import Clock, recording_clocks, session_generator
+from mmid.synth.clocks import Clock, recording_clocks, recording_t0_us, session_generator
 from mmid.synth.imu import ImuSamples, simulate_imu
 from mmid.synth.lights import Lights, make_lights
 from mmid.synth.people import Person, draw_people, dress, parts_at
@@ -286,6 +286,7 @@ def make_arrays(spec: dict, rig: Rig, spill: Path | None = None) -> SynthRecordi
     rngs = [np.random.default_rng(s) for s in seeds]
     light = spec["lighting_presets"][spec["lighting"]]
     clocks = recording_clocks(rngs[0], spec)
+    spec = {**spec, "t0_us": recording_t0_us(rngs[0], spec)}
     pert_rng = rngs[1]
     if spec["rig_session"]:
         pert_rng = session_generator(spec["rig_session"], "rig_session")

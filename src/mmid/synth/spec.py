@@ -48,7 +48,8 @@ DEFAULTS: dict = {
     "clocks": {"davis_offset_us": None, "davis_drift_ppm": None,
                "evk4_offset_us": None, "evk4_drift_ppm": None,
                "max_offset_us": 500_000, "max_drift_ppm": 100.0,
-               "session_drift_wander_ppm": 0.2,
+               "session_drift_wander_ppm": 0.2, "session_clock": "restart",
+               "session_span_s": 600.0,
                "host_offset_us": 1_700_000_000_000_000},
     "latency_us": {"d435i_image": 12_000, "d435i_imu": 1_500, "davis": 2_500, "evk4": 1_500,
                    "jitter": 800},
@@ -221,6 +222,9 @@ def resolve_spec(spec: dict) -> dict:
             abs(out["clocks"][f"{c}_offset_us"] or 0) >= out["t0_us"] for c in ("davis", "evk4")):
         raise ConfigError(f"synth spec {out['id']!r}: t0_us must exceed every clock offset, "
                           "or sensor stamps would be negative")
+    if out["clocks"]["session_clock"] not in ("restart", "continuous"):
+        raise ConfigError(f"synth spec {out['id']!r}: clocks.session_clock "
+                          f"{out['clocks']['session_clock']!r} not in ['restart', 'continuous']")
     if out["trajectory"]["mode"] not in TRAJECTORY_MODES:
         raise ConfigError(f"synth spec {out['id']!r}: trajectory.mode "
                           f"{out['trajectory']['mode']!r} not in {list(TRAJECTORY_MODES)}")

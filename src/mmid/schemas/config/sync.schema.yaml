@@ -153,6 +153,14 @@ properties:
       pooled = the members' measured drifts pooled by inverse variance, a member far from the
       rest left out (mmid.sync.session), each member's own offset kept; own = every recording
       its own drift.
+  session_clock:
+    enum: [auto, restart]
+    default: auto
+    description: >
+      With session_drift pooled: auto = where the members' middle offsets lie on one line
+      (the drivers ran through the session, one clock each), the offsets come from that line,
+      pinned by every member, and the drift from their spread in time (a member off the line
+      keeps its own offset); restart = every recording its own offset.
   event_transform:
     enum: [none, sqrt, log]
     default: log

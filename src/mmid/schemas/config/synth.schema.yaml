@@ -135,6 +135,8 @@ properties:
       evk4_drift_ppm: {type: [number, "null"], default: null, description: "EVK4 clock drift (ppm); null = drawn."}
       max_offset_us: {type: number, minimum: 0, default: 500000, description: "Drawn offsets lie within +/- this (µs)."}
       max_drift_ppm: {type: number, minimum: 0, default: 100.0, description: "Drawn drifts lie within +/- this (ppm)."}
+      session_clock: {enum: [restart, continuous], default: restart, description: "A rig_session's clocks: restart = the drivers restart between recordings (each recording its own offsets, the session's drift with its wander); continuous = they ran through the session (one offset and drift per clock, no wander; each recording starts at a time drawn within session_span_s)."}
+      session_span_s: {type: number, exclusiveMinimum: 0, default: 600.0, description: "With session_clock continuous: the recordings' starts lie within this span of the session (s)."}
       session_drift_wander_ppm: {type: number, minimum: 0, default: 0.2, description: "Recordings of one rig_session share their clocks' drawn drift; each recording's differs from it by a Gaussian wander of this std (ppm), the crystal's temperature between bags."}
       host_offset_us: {type: integer, minimum: 0, default: 1700000000000000, description: "Host (bag record time) clock minus the reference clock (µs)."}
   latency_us:
