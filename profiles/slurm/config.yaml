@@ -32,6 +32,7 @@ groups:
   - synth=recording
   - ingest=recording
   - sync=recording
+  - sync_session=recording
   - calibrate=recording
   - reproject=recording
   - render=recording

@@ -56,14 +56,14 @@ COSTS["release_data"] = StageCost(cpu_s=0.5, overhead_s=2.0)  # a recording's sh
 
 def test_few_cpus_are_bound_by_the_cpus_and_the_largest_stage():
     p = project(COSTS, recordings=500, nodes=1, cores=32, latency_s=5)
-    work = 500 * (7 * 12 + 102) / 32
+    work = 500 * ((len(CHAIN) - 1) * 12 + 102) / 32
     assert p.work_s == pytest.approx(work) and p.wall_s > work
     assert p.bound.startswith("CPUs (largest: render")
 
 
 def test_many_cpus_are_bound_by_one_recordings_chain():
     p = project(COSTS, recordings=50, nodes=64, cores=32, latency_s=5)
-    assert p.chain_s == pytest.approx(7 * 17 + 107)
+    assert p.chain_s == pytest.approx((len(CHAIN) - 1) * 17 + 107)
     assert p.release_wide_s == pytest.approx(0.5 * 50 + 2 + 5)
     assert p.bound == "one recording's chain of jobs"
     assert p.wall_s == pytest.approx(p.chain_s + p.release_wide_s)
@@ -82,12 +82,13 @@ def test_a_group_jobs_comment_names_its_group_and_its_overhead_comes_from_the_to
     assert job_rules(comment, groups) == (GROUP, CHAIN)
     assert job_rules("rule_qa_figures_wildcards_t_a", groups) == ("qa_figures", ("qa_figures",))
     jobs = [{**rec_job(GROUP, "", 0, 50), "comment": comment, "rules": list(CHAIN),
-             "cpu_s": cpu} for cpu in (90.0, 94.0)]
+             "cpu_s": cpu + 10.0 * len(CHAIN)} for cpu in (0.0, 4.0)]
     jobs.append({**rec_job("", "", 60, 61), "comment": ""})  # the latency probe's empty job
     bench = {r: {"jobs": 2, "cpu_s": 2 * 10.0} for r in CHAIN}
     costs = costs_from(jobs, bench, recordings=2)
-    assert costs[GROUP].cpu_s == pytest.approx(80.0)
-    assert costs[GROUP].overhead_s == pytest.approx(12.0)
+    stages = 10.0 * len(CHAIN)
+    assert costs[GROUP].cpu_s == pytest.approx(stages)
+    assert costs[GROUP].overhead_s == pytest.approx(2.0)  # the mean group job less its stages
     assert summary(jobs)["rules"] == sorted(CHAIN)
     # qa_figures follows the group job that ended last before it was submitted
     qa = [rec_job("qa_figures", "t_a", 55, 60), rec_job("qa_figures", "t_b", 70, 75)]
@@ -99,6 +100,6 @@ def test_a_grouped_chain_pays_one_overhead_and_one_latency():
     costs = {**COSTS, "qa_figures": StageCost(cpu_s=1.0, overhead_s=2.0)}
     costs[GROUP] = grouped_cost(costs, overhead_s=3.0)
     p = project(costs, recordings=50, nodes=64, cores=32, latency_s=5)
-    assert p.chain_s == pytest.approx((7 * 10 + 100 + 3 + 5) + (1 + 2 + 5))
+    assert p.chain_s == pytest.approx(((len(CHAIN) - 1) * 10 + 100 + 3 + 5) + (1 + 2 + 5))
     ungrouped = project(COSTS, recordings=50, nodes=64, cores=32, latency_s=5)
     assert p.chain_s < ungrouped.chain_s

@@ -44,6 +44,8 @@ rule sync_session:
         recs=lambda w: recs_of_session(session_of(w.rec)),
     log:
         "logs/sync_session/{rec}.log",
+    benchmark:
+        "benchmarks/out/sync_session/{rec}.tsv"
     conda:
         "../envs/mmid.yaml"
     script:

@@ -23,7 +23,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 # one recording's jobs, each after the one before; qa_figures runs beside publish
-CHAIN = ("synth", "ingest", "sync", "calibrate", "reproject", "render", "export", "publish")
+CHAIN = ("synth", "ingest", "sync", "sync_session", "calibrate", "reproject", "render", "export",
+         "publish")
 BESIDE = ("qa_figures",)
 RELEASE_WIDE = ("release_data", "baseline")
 # the profile's group of a recording's chain (profiles/slurm/config.yaml, mmid.cluster.profile)

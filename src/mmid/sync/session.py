@@ -17,10 +17,13 @@ mapping, and where the kept members scatter beyond their errors the pooled error
 Birge ratio, so the pool never states more than the members show. Manual overrides are left
 as they are and pool nothing.
 
-The EVK4's event-rate route compared its events with the DAVIS's mapped by the recording's
-own DAVIS mapping, so its offset moves with the DAVIS mapping's change at the EVK4's middle;
-that (first-order) correction is made. Its drift inherits the DAVIS drift's error through
-one of its routes only and is pooled as measured.
+Where the drivers ran through the session (no restart between bags), each sensor has one clock
+across it, and the members' middle offsets lie on one line whose slope is the drift
+(``continuous_line``, with ``session_clock: auto``): then each member's offset is the line's at
+its middle, pinned by every member, and the drift the line's, pinned by minutes between the
+members rather than a recording's seconds. Whether they do is tested, never assumed: a member
+more than MAX_SESSION_SIGMA from the line through the rest is left out (a driver restarted part
+way), and restarted drivers' offsets, hundreds of ms apart, make no line at all.
 
 ``pool_session(docs, options)`` is the pure core (sync.json documents in and out);
 ``run_session_sync(rec, measured, out_json, options)`` the stage run. A session of one
@@ -32,7 +35,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import logging
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -122,6 +125,25 @@ def _sigma_from_rest(members: list[Member], i: int) -> float:
     return abs(members[i].drift - mean) / float(np.hypot(members[i].stderr, se))
 
 
+def _leave_out(keep: list[Member], sigma: Callable[[list[Member], int], float]
+               ) -> tuple[list[Member] | None, dict[str, float]]:
+    """``keep`` less its members beyond MAX_SESSION_SIGMA of the rest (``sigma(members, i)``),
+    left out one at a time, the furthest first, while three or more remain; and those left
+    out (rec -> sigma). None instead of the members where fewer than two agree."""
+    keep = list(keep)
+    left: dict[str, float] = {}
+    while len(keep) >= 3:
+        z = [sigma(keep, i) for i in range(len(keep))]
+        worst = int(np.argmax(z))
+        if z[worst] <= MAX_SESSION_SIGMA:
+            break
+        left[keep[worst].rec] = round(float(z[worst]), 3)
+        keep.pop(worst)
+    if len(keep) < 2 or (len(keep) == 2 and sigma(keep, 0) > MAX_SESSION_SIGMA):
+        return None, left
+    return keep, left
+
+
 def pool_drift(members: list[Member], prior: float) -> Pool | None:
     """The members' drifts pooled (``prior``: the drift prior's std, 1 / µs). Members are left
     out one at a time, the furthest first, while one lies beyond MAX_SESSION_SIGMA of the rest
@@ -129,19 +151,14 @@ def pool_drift(members: list[Member], prior: float) -> Pool | None:
     keep = [m for m in members if np.isfinite(m.stderr) and m.stderr > 0]
     # None: a drift without a usable stated error, which cannot be weighed
     left: dict[str, float | None] = {m.rec: None for m in members if m not in keep}
-    while len(keep) >= 3:
-        z = [_sigma_from_rest(keep, i) for i in range(len(keep))]
-        worst = int(np.argmax(z))
-        if z[worst] <= MAX_SESSION_SIGMA:
-            break
-        left[keep[worst].rec] = round(float(z[worst]), 3)
-        keep.pop(worst)
-    if len(keep) < 2 or (len(keep) == 2 and _sigma_from_rest(keep, 0) > MAX_SESSION_SIGMA):
+    kept, far = _leave_out(keep, _sigma_from_rest)
+    left.update(far)
+    if kept is None:
         return None
-    mean, se, birge = _weighted(keep)
+    mean, se, birge = _weighted(kept)
     se *= max(1.0, birge)
     drift, post = shrink_drift(mean, se, prior)
-    return Pool(drift, post, mean, se, birge, tuple(m.rec for m in keep), left)
+    return Pool(drift, post, mean, se, birge, tuple(m.rec for m in kept), left)
 
 
 @dataclass(frozen=True)
@@ -203,18 +220,11 @@ def continuous_line(members: list[Member], pool: Pool) -> Line | None:
     line through the rest and three or more remain; fewer than two on a line: None (each
     driver restarted: offsets of their own)."""
     keep = [m for m in members if m.rec in pool.pooled and m.offset_stderr_us > 0]
-    left: dict[str, float] = {}
-    while len(keep) >= 3:
-        z = [_sigma_from_line(keep, i, pool.drift, pool.stderr) for i in range(len(keep))]
-        worst = int(np.argmax(z))
-        if z[worst] <= MAX_SESSION_SIGMA:
-            break
-        left[keep[worst].rec] = round(float(z[worst]), 3)
-        keep.pop(worst)
-    if len(keep) < 2 or (len(keep) == 2 and _sigma_from_line(keep, 0, pool.drift, pool.stderr)
-                         > MAX_SESSION_SIGMA):
+    kept, left = _leave_out(keep, lambda ms, i: _sigma_from_line(ms, i, pool.drift,
+                                                                 pool.stderr))
+    if kept is None:
         return None
-    line = _line(keep, pool.drift, pool.stderr)
+    line = _line(kept, pool.drift, pool.stderr)
     return Line(line.t0, line.c0, line.drift, line.cov, line.birge_ratio, line.members, left)
 
 
