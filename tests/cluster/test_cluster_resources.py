@@ -66,6 +66,32 @@ def test_margins_from_benchmark_files(tmp_path):
     assert load_resources(out)["render"].mem_mb == r["mem_mb"]
 
 
+def test_a_new_rule_is_measured_alone_and_the_others_keep_their_rows(tmp_path):
+    import subprocess
+    import sys
+
+    bench(tmp_path / "old" / "render" / "a.tsv", s=50.0, rss=400.0, cpu=45.0)
+    bench(tmp_path / "old" / "sync" / "a.tsv", s=20.0, rss=200.0, cpu=5.0)
+    table = tmp_path / "resources.yaml"
+    table.write_text(render_table(measure(tmp_path / "old"), "build A"))
+    bench(tmp_path / "new" / "render" / "a.tsv", s=5.0, rss=100.0, cpu=4.0)
+    bench(tmp_path / "new" / "sync_session" / "a.tsv", s=1.0, rss=90.0, cpu=0.5)
+    tool = [sys.executable, str(ROOT / "tools" / "resources_from_benchmarks.py"),
+            str(tmp_path / "new"), "--out", str(table), "--only", "sync_session"]
+    refused = subprocess.run(tool, capture_output=True, text=True)
+    assert refused.returncode != 0 and "--source" in refused.stderr
+    subprocess.run([*tool, "--source", "build A; sync_session from build B"], check=True,
+                   capture_output=True)
+    got = load_resources(table)
+    assert set(got) == {"render", "sync", "sync_session"}
+    assert got["render"].mem_mb == derive({"max_rss_mb": 400.0, "max_wall_s": 50.0,
+                                           "max_cpu_per_wall": 0.9}, "render")["mem_mb"]
+    assert "sync_session from build B" in table.read_text()
+    missing = subprocess.run([*tool[:-1], "export", "--source", "x"], capture_output=True,
+                             text=True)
+    assert missing.returncode != 0 and "no benchmarks of ['export']" in missing.stderr
+
+
 def test_a_retry_gets_twice_the_memory_once():
     assert [retry_mem_mb(900, a) for a in (1, 2)] == [900, 1800]
 

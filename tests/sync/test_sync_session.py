@@ -68,11 +68,11 @@ def test_the_pooled_drift_is_the_inverse_variance_mean_through_each_own_middle()
 
 def test_members_that_scatter_beyond_their_errors_widen_the_pooled_error() -> None:
     tight = {r: _doc(_entry(d, 1.0)) for r, d in (("a", 10.0), ("b", 10.5), ("c", 9.5))}
-    wide = {r: _doc(_entry(d, 1.0)) for r, d in (("a", 10.0), ("b", 14.0), ("c", 6.0))}
+    wide = {r: _doc(_entry(d, 1.0)) for r, d in (("a", 10.0), ("b", 13.0), ("c", 7.0))}
     se_t, se_w = (pool_session(d, OPTS)["a"]["clocks"]["davis"]["evidence"]["drift_stderr_ppm"]
                   for d in (tight, wide))
     assert se_t == pytest.approx(1 / np.sqrt(3), rel=1e-2)
-    assert se_w == pytest.approx(1 / np.sqrt(3) * 4.0, rel=1e-2)  # the Birge ratio, 4
+    assert se_w == pytest.approx(1 / np.sqrt(3) * 3.0, rel=1e-2)  # the Birge ratio, 3
 
 
 def test_a_member_far_from_the_rest_keeps_its_own_drift() -> None:
@@ -167,15 +167,77 @@ def test_middles_on_one_line_take_their_offsets_and_drift_from_it() -> None:
 
 def test_restarted_drivers_and_session_clock_restart_keep_every_offset() -> None:
     docs = _on_line({"a": (1e8, 0.0, 0.0), "b": (3e8, 0.0, 0.0), "c": (5e8, 0.0, 0.0)})
-    out = pool_session(docs, {**OPTS, "session_clock": "restart"})
-    for rec in docs:
-        e = out[rec]["clocks"]["davis"]
-        assert e["evidence"]["session_drift"]["continuous_clock"] == {"used": False}
     jumps = _on_line({"a": (1e8, 0.0, 0.0), "b": (3e8, 0.0, 7e4), "c": (5e8, 0.0, -3e5)})
-    out = pool_session(jumps, OPTS)
-    for rec in jumps:
-        assert out[rec]["clocks"]["davis"]["evidence"]["session_drift"]["continuous_clock"][
-            "used"] is False
+    for given, opts in ((docs, {**OPTS, "session_clock": "restart"}), (jumps, OPTS)):
+        out = pool_session(given, opts)
+        for rec in given:
+            e, own = out[rec]["clocks"]["davis"], given[rec]["clocks"]["davis"]
+            assert e["evidence"]["session_drift"]["continuous_clock"] == {"used": False}
+            t = own["evidence"]["t_mid_sensor_us"]
+            # the mapping passes through the recording's own middle offset
+            assert e["offset_us"] + e["drift"] * t == pytest.approx(
+                own["evidence"]["offset_mid_us"], abs=1e-3)
+            assert e["evidence"]["drift_from"] == "session"
+
+
+def test_an_evk4_left_unpooled_still_follows_its_davis() -> None:
+    # the DAVIS pools (10 and 20 ppm at 5 ppm each); the EVK4s disagree (20 and 60 at 1 ppm)
+    docs = {r: _doc(_entry(d, 5.0, 1000.0 + o, 5e6), _entry(e, 1.0, 1004.0 + o, 8e6))
+            for r, d, e, o in (("a", 10.0, 20.0, 0.0), ("b", 20.0, 60.0, 5e4))}
+    out = pool_session(docs, {**OPTS, "drift_prior_ppm": 0.0})
+    for rec, own in (("a", 10.0), ("b", 20.0)):
+        before, after = docs[rec]["clocks"]["evk4"], out[rec]["clocks"]["evk4"]
+        note = after["evidence"]["session_drift"]
+        assert note["used"] is False and "disagree" in note["why"]
+        assert after["drift"] == before["drift"]
+        # DAVIS events at the EVK4's middle (3 s of DAVIS time after the DAVIS's) moved by
+        # the DAVIS drift's change over those 3 s
+        shift = (15.0 - own) * 1e-6 * 3e6
+        assert after["offset_us"] - before["offset_us"] == pytest.approx(shift, abs=2e-3)
+        assert note["offset_shift_us"] == pytest.approx(shift, abs=2e-3)
+
+
+def test_what_was_not_pooled_says_why() -> None:
+    lone = _entry(10.0, 1.0)
+    manual = {**_entry(11.0, 1.0), "override": True}
+    out = pool_session({"a": _doc(lone), "m": _doc(manual)}, OPTS)
+    assert "fewer than two" in out["a"]["clocks"]["davis"]["evidence"]["session_drift"]["why"]
+    zero = {r: _doc(_entry(10.0, 0.0)) for r in ("b", "c")}
+    out = pool_session({"a": _doc(lone), **zero}, OPTS)
+    assert "fewer than two" in out["a"]["clocks"]["davis"]["evidence"]["session_drift"]["why"]
+
+
+@pytest.mark.parametrize("bad", [float("nan"), True, "12"])
+def test_evidence_that_is_not_a_finite_number_is_a_clear_error(bad) -> None:
+    broken = _entry(10.0, 1.0)
+    broken["evidence"]["offset_mid_us"] = bad
+    with pytest.raises(SyncInputError, match=r"recording 'b'.*offset_mid_us.*finite"):
+        pool_session({"a": _doc(_entry(10.0, 1.0)), "b": _doc(broken)}, OPTS)
+
+
+def test_an_evk4_on_one_clock_takes_the_line_and_its_error_at_the_ends() -> None:
+    docs = {r: _doc(_entry(d, 5.0, 1000.0 + 30e-6 * t, t), _entry(e, 5.0, 400.0 + 12e-6 * t,
+                                                                  t, 200.0))
+            for r, t, d, e in (("a", 1e8, 30.0, 12.0), ("b", 3e8, 30.0, 12.0),
+                               ("c", 5e8, 30.0, 12.0))}
+    out = pool_session(docs, OPTS)
+    for rec in docs:
+        e = out[rec]["clocks"]["evk4"]["evidence"]
+        assert e["drift_from"] == "session, continuous clock"
+        assert e["drift_ppm"] == pytest.approx(12.0, abs=0.01)
+        # the error at the ends: the line's at the middle widened by the drift's over half
+        # the span, and no larger than the recording's own
+        assert e["offset_stderr_us"] < e["error_anywhere_stderr_us"] < 200.0
+
+
+def test_the_cli_refuses_a_recording_given_twice(tmp_path) -> None:
+    p = tmp_path / "a.json"
+    p.write_text(dumps_json(_doc(_entry(10.0, 1.0))))
+    run = subprocess.run([sys.executable, "-m", "mmid.cli", "sync-session", "a",
+                          str(tmp_path / "out.json"), f"a={p}", f"a={p}"],
+                         capture_output=True, text=True)
+    assert run.returncode != 0 and "more than once" in run.stderr
+    assert not (tmp_path / "out.json").exists()
 
 
 def test_evidence_without_what_is_pooled_is_a_clear_error_naming_the_file(tmp_path) -> None:

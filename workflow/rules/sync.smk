@@ -46,6 +46,10 @@ rule sync_session:
         "logs/sync_session/{rec}.log",
     benchmark:
         "benchmarks/out/sync_session/{rec}.tsv"
+    threads: RESOURCES["sync_session"].threads
+    resources:
+        mem_mb=mem_mb("sync_session"),
+        runtime=RESOURCES["sync_session"].runtime,
     conda:
         "../envs/mmid.yaml"
     script:

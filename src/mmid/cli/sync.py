@@ -31,8 +31,13 @@ def _member(text: str) -> tuple[str, Path]:
 
 
 def _run_session(args: argparse.Namespace) -> int:
+    from mmid.errors import SyncInputError
     from mmid.sync import load_options, run_session_sync
 
+    recs = [rec for rec, _ in args.measured]
+    twice = sorted({r for r in recs if recs.count(r) > 1})
+    if twice:
+        raise SyncInputError(f"mmid sync-session: recordings {twice} given more than once")
     run_session_sync(args.rec, dict(args.measured), Path(args.out_json),
                      load_options(args.config))
     return 0

@@ -121,6 +121,21 @@ def measure(bench_dir: Path) -> dict[str, dict[str, float]]:
     return out
 
 
+def kept_measurements(path: str | Path) -> dict[str, dict[str, float]]:
+    """The ``measured`` figures of every rule of a resources table (what ``measure`` gave
+    when it was made), to keep them while other rules are measured anew."""
+    path = Path(path)
+    load_resources(path)  # the table is whole and sound
+    rules = yaml.safe_load(path.read_text())["rules"]
+    out = {}
+    for rule, entry in rules.items():
+        m = entry.get("measured")
+        if not isinstance(m, dict) or not {"jobs", "max_rss_mb", "max_wall_s"} <= set(m):
+            raise ClusterUnfit(f"{path}: rules.{rule} has no measured figures to keep")
+        out[rule] = {k: float(v) for k, v in m.items()}
+    return out
+
+
 def derive(m: dict[str, float], rule: str) -> dict[str, int]:
     """One rule's request from its measured figures, with the margins of this module."""
     mem = MEM_FACTOR * m["max_rss_mb"] + JOB_OVERHEAD_MB

@@ -98,7 +98,7 @@ class Member:
 @dataclass(frozen=True)
 class Pool:
     """The session's drift of one clock: the members pooled and those left out (rec -> how
-    many sigma from the rest)."""
+    many sigma from the rest, or None: no stated error to weigh it by)."""
 
     drift: float  # after the prior
     stderr: float  # after the prior
@@ -125,6 +125,10 @@ def _sigma_from_rest(members: list[Member], i: int) -> float:
     return abs(members[i].drift - mean) / float(np.hypot(members[i].stderr, se))
 
 
+def _weighable(m: Member) -> bool:
+    return bool(np.isfinite(m.stderr) and m.stderr > 0)
+
+
 def _leave_out(keep: list[Member], sigma: Callable[[list[Member], int], float]
                ) -> tuple[list[Member] | None, dict[str, float]]:
     """``keep`` less its members beyond MAX_SESSION_SIGMA of the rest (``sigma(members, i)``),
@@ -148,7 +152,7 @@ def pool_drift(members: list[Member], prior: float) -> Pool | None:
     """The members' drifts pooled (``prior``: the drift prior's std, 1 / µs). Members are left
     out one at a time, the furthest first, while one lies beyond MAX_SESSION_SIGMA of the rest
     and three or more remain; two that disagree so are not pooled (None), nor is one."""
-    keep = [m for m in members if np.isfinite(m.stderr) and m.stderr > 0]
+    keep = [m for m in members if _weighable(m)]
     # None: a drift without a usable stated error, which cannot be weighed
     left: dict[str, float | None] = {m.rec: None for m in members if m not in keep}
     kept, far = _leave_out(keep, _sigma_from_rest)
@@ -230,11 +234,16 @@ def continuous_line(members: list[Member], pool: Pool) -> Line | None:
 
 def _member(rec: str, entry: dict, source: str) -> Member:
     ev = entry.get(EVIDENCE) or {}
-    missing = [k for k in _NEEDED if not isinstance(ev.get(k), (int, float))]
+    missing = [k for k in _NEEDED if k not in ev]
     if missing:
         raise SyncInputError(f"{source}: evidence lacks {missing}, which the rig session's "
                              "drift is pooled from (a sync.json from an older mmid: rerun "
                              "the recording's sync)")
+    bad = [k for k in _NEEDED if isinstance(ev[k], bool) or not isinstance(ev[k], (int, float))
+           or not np.isfinite(ev[k])]
+    if bad:
+        raise SyncInputError(f"{source}: evidence {bad} must be finite numbers, not "
+                             f"{[ev[k] for k in bad]}")
     return Member(rec, float(ev[EVIDENCE_DRIFT_FIT]) * 1e-6,
                   float(ev[EVIDENCE_DRIFT_FIT_STDERR]) * 1e-6, float(ev[EVIDENCE_OFFSET_MID]),
                   float(ev[EVIDENCE_T_MID]), float(ev[EVIDENCE_OFFSET_STDERR]),
@@ -275,6 +284,19 @@ def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float, line: Line | 
     ev[EVIDENCE_SESSION] = {"used": True, **_pool_doc(pool), "own": own,
                             "offset_shift_us": round(shift_us, 3),
                             "continuous_clock": _line_doc(line, m.rec)}
+    return out
+
+
+def _kept(entry: dict, shift_us: float, note: dict) -> dict:
+    """``entry`` as measured, with the session's ``note`` and, where the DAVIS mapping it was
+    measured against moved by ``shift_us`` at its middle, its offset moved with it."""
+    out = copy.deepcopy(entry)
+    ev = out[EVIDENCE]
+    if shift_us != 0.0:
+        out[OFFSET_US] = round(float(entry[OFFSET_US]) + shift_us, 3)
+        ev[EVIDENCE_OFFSET_MID] = round(float(ev[EVIDENCE_OFFSET_MID]) + shift_us, 2)
+        note = {**note, "offset_shift_us": round(shift_us, 3)}
+    ev[EVIDENCE_SESSION] = note
     return out
 
 
@@ -346,15 +368,15 @@ def pool_session(docs: Mapping[str, dict], options: dict,
         for m in members:
             if pool is None or m.rec not in pool.pooled:
                 note: dict = {"used": False, "measured_by": [x.rec for x in members]}
-                if pool is None:
-                    note["why"] = ("fewer than two recordings measured it" if len(members) < 2
-                                   else "two recordings that disagree beyond "
-                                        f"{MAX_SESSION_SIGMA} sigma")
-                else:
+                if pool is not None:
                     z = pool.left_out[m.rec]
                     note.update({"why": "no stated error of its drift" if z is None
                                  else f"{z} sigma from the others", **_pool_doc(pool)})
-                out[m.rec][DOC_CLOCKS][name][EVIDENCE][EVIDENCE_SESSION] = note
+                elif sum(1 for x in members if _weighable(x)) < 2:
+                    note["why"] = "fewer than two recordings measured it with a stated error"
+                else:
+                    note["why"] = f"two recordings that disagree beyond {MAX_SESSION_SIGMA} sigma"
+                out[m.rec][DOC_CLOCKS][name] = _kept(entries[m.rec], shifts[m.rec], note)
                 continue
             out[m.rec][DOC_CLOCKS][name] = _remapped(entries[m.rec], m, pool, shifts[m.rec],
                                                      line)
@@ -381,9 +403,10 @@ def run_session_sync(rec: str, measured: Mapping[str, Path], out_json: Path,
         if sess is None:
             continue
         if sess["used"]:
-            log.info("sync %s: %s: the rig session's drift %.4f ppm (+/- %.4f) of %d "
-                     "recordings", rec, name, sess["drift_ppm"], sess["drift_stderr_ppm"],
-                     len(sess["pooled"]))
+            ev = doc[DOC_CLOCKS][name][EVIDENCE]
+            log.info("sync %s: %s: the rig session's drift %.4f ppm (+/- %.4f; %s) of %d "
+                     "recordings", rec, name, ev[EVIDENCE_DRIFT_PPM], ev[EVIDENCE_DRIFT_STDERR],
+                     ev[EVIDENCE_DRIFT_FROM], len(sess["pooled"]))
         else:
             log.warning("sync %s: %s keeps its own drift: %s", rec, name, sess["why"])
     return doc

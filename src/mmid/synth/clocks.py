@@ -53,7 +53,8 @@ def draw_clocks(rng: np.random.Generator, clocks_spec: dict,
         off = rng.uniform(-max_off, max_off)
         drift_ppm = rng.uniform(-max_drift, max_drift)
         if session_rng is not None:
-            # drawn from rng after the recording's own draws, so those stay as they were
+            # from session_rng, the recording's own draw from rng made all the same, so its
+            # offsets stay as they were without a session
             drift_ppm = session_rng.uniform(-max_drift, max_drift)
         if clocks_spec.get(f"{name}_offset_us") is not None:
             off = float(clocks_spec[f"{name}_offset_us"])
@@ -93,7 +94,8 @@ def recording_t0_us(rng: np.random.Generator, spec: dict) -> int:
     """The reference time of a recording's start: the spec's ``t0_us``, or in a continuous
     rig session (``session_clock: continuous``) that plus where the recording falls in the
     session, drawn from ``rng`` (the clock generator, after ``recording_clocks``) over
-    ``session_span_s``."""
+    ``session_span_s``. Each recording's start is drawn on its own, so two may overlap in time:
+    their scenes are independent, and it is the one clock they share that is tested."""
     t0 = int(spec["t0_us"])
     if spec.get("rig_session") and spec["clocks"]["session_clock"] == "continuous":
         t0 += int(round(rng.uniform(0.0, float(spec["clocks"]["session_span_s"])) * 1e6))

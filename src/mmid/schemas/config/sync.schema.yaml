@@ -151,8 +151,8 @@ properties:
     description: >
       The DAVIS and EVK4 drift of a rig session's recordings (rows sharing rig_session):
       pooled = the members' measured drifts pooled by inverse variance, a member far from the
-      rest left out (mmid.sync.session), each member's own offset kept; own = every recording
-      its own drift.
+      rest left out (mmid.sync.session), each member's own offset kept unless session_clock
+      finds one clock through the session; own = every recording its own drift and offset.
   session_clock:
     enum: [auto, restart]
     default: auto
