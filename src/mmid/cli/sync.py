@@ -44,11 +44,13 @@ def _run_session(args: argparse.Namespace) -> int:
 
 
 def add_cli(subparsers: argparse._SubParsersAction) -> None:
-    # The description is the first line of mmid.sync.run_sync's docstring, which this
-    # module does not import (mmid --help stays light).
+    # The description starts with the first line of mmid.sync.run_sync's docstring, which
+    # this module does not import (mmid --help stays light).
     p = subparsers.add_parser("sync", help="map the DAVIS and EVK4 clocks onto the D435i clock",
-                              description="Synchronize one recording's clocks: writes "
-                                          "``out_json`` (sync.json) and ``figure``.")
+                              description="Synchronize one recording's clocks, measured "
+                                          "alone: writes ``out_json`` and ``figure``. (The "
+                                          "workflow's sync_measured.json; for a recording in "
+                                          "no rig session, its sync.json as it is.)")
     p.add_argument("ingest_dir", metavar="INGEST_DIR")
     p.add_argument("out_json", metavar="OUT_JSON")
     p.add_argument("--figure", help="quality figure (default: OUT_JSON with .png)")

@@ -1,4 +1,5 @@
-"""The stage run: one recording's ingest directory to its sync.json and QA figure."""
+"""The stage run: one recording's ingest directory to its clocks measured alone
+(sync_measured.json) and its QA figure."""
 
 from __future__ import annotations
 
@@ -48,7 +49,10 @@ def _views(layout: IngestLayout, rig: Rig | Path | None, options: dict
 
 def run_sync(ingest_dir: Path, out_json: Path, figure: Path, options: dict,
              manual: dict, rig: Rig | Path | None = None) -> dict:
-    """Synchronize one recording's clocks: writes ``out_json`` (sync.json) and ``figure``.
+    """Synchronize one recording's clocks, measured alone: writes ``out_json`` and ``figure``.
+
+    The workflow's ``sync_measured.json``; ``mmid.sync.session`` makes the recording's
+    sync.json of it with its rig session's drift (a recording alone: the same bytes).
 
     ``options`` is the validated config section ``sync``; ``manual`` maps ``davis`` and
     ``evk4`` to a manual offset (µs) from the sequence sheet or None; ``rig`` (rig.yaml or
