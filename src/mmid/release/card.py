@@ -159,7 +159,10 @@ fractions; the sequence sheet's `split` column pins a recording):
 
 - **Time**: every timestamp is `int64` microseconds in the **reference clock** (the D435i's).
   Each recording's `meta.json` gives the mapping per sensor clock,
-  `t_ref = offset_us + (1 + drift) * t_sensor`, so raw sensor time is recoverable.
+  `t_ref = offset_us + (1 + drift) * t_sensor`, so raw sensor time is recoverable. The
+  recordings of one rig session share each sensor's drift, fitted across them (and, where
+  their drivers ran through the session, one clock line); `sync.json`'s `session_drift`
+  gives it beside the recording's own.
 - **Polarity**: `uint8`, `1` = ON (log-intensity increase), `0` = OFF.
 - **Pixels**: x right, y down, (0, 0) is the centre of the top-left pixel.
 - **Camera frames**: OpenCV optical (x right, y down, z forward); `T_a_b` maps points in frame
