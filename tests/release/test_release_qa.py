@@ -183,3 +183,30 @@ def test_a_minimum_that_only_some_samples_make_is_not_measured():
     every = np.array([grid(4, 200, pull / 4)] * 40)
     assert al.located_share(every, counts) == (1.0, 1.0)
     assert al.pooled_alignment(every, counts).shift == (4.0, 0.0)
+
+
+def _qa_row(session: str | None, drift: dict) -> dict:
+    return {"session": session, "session_drift": drift, "sync_confidence": {},
+            "calibration_error": {}, "alignment_px": {}, "alignment_unmeasured": {},
+            "valid_density": {}, "flags": []}
+
+
+def test_qa_lists_each_rig_session_of_several_recordings_with_its_drift() -> None:
+    pooled = {"used": True, "pooled": ["a", "b"], "drift_ppm": 12.5, "drift_stderr_ppm": 0.8,
+              "left_out_sigma": {}, "continuous_clock": {"used": False}}
+    line = {**pooled, "pooled": ["c", "d", "e"], "left_out_sigma": {"e": 7.2},
+            "continuous_clock": {"used": True, "members": ["c", "d"], "drift_ppm": -3.25,
+                                 "drift_stderr_ppm": 0.02, "left_out_sigma": {}}}
+    kept = {"used": False, "why": "7.2 sigma from the others"}
+    qa = {"a": _qa_row("s1", {"davis": pooled}), "b": _qa_row("s1", {"davis": pooled}),
+          "c": _qa_row("s2", {"evk4": line}), "d": _qa_row("s2", {"evk4": line}),
+          "e": _qa_row("s2", {"evk4": kept}), "alone": _qa_row("alone", {})}
+    text = qa_markdown(qa, BOUNDS, "0.0.1", [])
+    rows = [r for r in text.splitlines() if r.startswith("| s1 ") or r.startswith("| s2 ")]
+    assert rows[0] == ("| s1 | a, b | davis | +12.500 +/- 0.800 ppm of 2, offsets their own |")
+    assert rows[1].startswith("| s2 | c, d, e | evk4 | ")
+    assert "-3.250 +/- 0.020 ppm, one clock through 2 of them; left out: e" in rows[1]
+    assert "own drift (7.2 sigma from the others)" in rows[1]
+    assert "| alone |" not in text.split("Rig sessions")[1]
+    # a release without sessions of several recordings has no such section
+    assert "Rig sessions" not in qa_markdown({"alone": qa["alone"]}, BOUNDS, "0.0.1", [])

@@ -23,6 +23,7 @@ from mmid.formats.clock_mapping import (
     EVIDENCE_ERROR_ENDS,
     EVIDENCE_OFFSET_MID,
     EVIDENCE_PEAK,
+    EVIDENCE_SESSION,
     EVIDENCE_T_MID,
     EVIDENCE_WINDOW_US,
     EVIDENCE_WINDOWS,
@@ -142,7 +143,11 @@ def recording_qa(rec_dir: Path, meta: dict, bounds: dict) -> dict:
         if density[cam] < bounds["min_valid_density"]:
             flags.append(f"{cam}: valid-depth density {density[cam]:.3f} < "
                          f"{bounds['min_valid_density']}")
-    return {"sync_confidence": sync_conf, "calibration_error": calib_err,
+    session = {name: (c.get(EVIDENCE) or {})[EVIDENCE_SESSION]
+               for name, c in sorted((sync.get(DOC_CLOCKS) or {}).items())
+               if EVIDENCE_SESSION in (c.get(EVIDENCE) or {})}
+    return {"session": meta.get("session"), "session_drift": session,
+            "sync_confidence": sync_conf, "calibration_error": calib_err,
             "alignment_px": {cam: None if a is None else a.residual_px
                              for cam, a in residual.items()},
             "alignment_unmeasured": {cam: [] if a is None else list(a.unmeasured)
@@ -162,6 +167,43 @@ def _unmeasured(axes: list[str] | None) -> str:
 
 def _bounds_text(d: dict, unit: str) -> str:
     return ", ".join(f"{k} {v:g} {unit}" for k, v in sorted(d.items()))
+
+
+def _session_cell(d: dict) -> str:
+    """One clock of a rig session as its recordings' sync.json state it."""
+    if not d.get("used"):
+        return f"own drift ({d.get('why', 'not pooled')})"
+    line = d.get("continuous_clock") or {}
+    left = sorted({**(d.get("left_out_sigma") or {}), **(line.get("left_out_sigma") or {})})
+    if line.get("used"):
+        text = (f"{line['drift_ppm']:+.3f} +/- {line['drift_stderr_ppm']:.3f} ppm, one clock "
+                f"through {len(line['members'])} of them")
+    else:
+        text = (f"{d['drift_ppm']:+.3f} +/- {d['drift_stderr_ppm']:.3f} ppm of "
+                f"{len(d['pooled'])}, offsets their own")
+    return text + (f"; left out: {', '.join(left)}" if left else "")
+
+
+def _sessions_section(qa: dict[str, dict]) -> list[str]:
+    """The rig sessions of more than one recording: each clock's drift across the session,
+    whether their offsets lie on one clock, and who was left out, from the sync.json files."""
+    members: dict[str, list[str]] = {}
+    for rec in sorted(qa):
+        if qa[rec].get("session"):
+            members.setdefault(qa[rec]["session"], []).append(rec)
+    shared = {s: recs for s, recs in sorted(members.items()) if len(recs) > 1}
+    if not shared:
+        return []
+    lines = ["", "Rig sessions (one mounting, one drift per sensor clock; sync.json's "
+             "session_drift):", "", "| session | recordings | clock | session drift |",
+             "|---|---|---|---|"]
+    for session, recs in shared.items():
+        clocks = sorted({c for r in recs for c in qa[r].get("session_drift", {})})
+        for clock in clocks:
+            cells = sorted({_session_cell(qa[r]["session_drift"][clock]) for r in recs
+                            if clock in qa[r].get("session_drift", {})})
+            lines.append(f"| {session} | {', '.join(recs)} | {clock} | {'; '.join(cells)} |")
+    return lines
 
 
 def qa_markdown(qa: dict[str, dict], bounds: dict, version: str, excluded: list[str]) -> str:
@@ -190,6 +232,7 @@ def qa_markdown(qa: dict[str, dict], bounds: dict, version: str, excluded: list[
         lines.append(f"| {rec} | {sc} | {ce} | {al} | {vd} | {fl} |")
     n_flag = sum(1 for q in qa.values() if q["flags"])
     lines += ["", f"{n_flag} of {len(qa)} recordings flagged."]
+    lines += _sessions_section(qa)
     if excluded:
         lines += ["", "Excluded from this release by configuration: " + ", ".join(excluded)]
     return "\n".join(lines) + "\n"
