@@ -87,6 +87,9 @@ def test_a_rig_sessions_recordings_share_one_drift_and_one_calibration(built: Pa
         (built / "work/t_corridor/sync_measured.json").read_bytes()
     assert (built / "work/calib/tiny_rig/calibration.json").exists()
     assert not (built / "work/calib/t_office").exists()
+    qa = (built / "release/0.0.1-tiny/qa.md").read_text()
+    assert "| tiny_rig | t_classroom, t_office | davis | " in qa
+    assert "| t_corridor | t_corridor |" not in qa
 
 
 def test_release_verifies(built: Path):
