@@ -102,11 +102,19 @@ def truth_document(rec: SynthRecording, rig: Rig, topics: dict, counts: dict) ->
     }
 
 
+# The truth's depth and masks are most of a synthetic recording's output beside its bag; at
+# numpy's level (zlib's default, 6) deflating them was a tenth of native synthesis (1.6 of 15.5
+# CPU-s of a 0.3-s recording). Level 1 takes a fraction of that for a slightly larger file.
+TRUTH_DEFLATE_LEVEL = 1
+
+
 def write_npz(path: str | Path, arrays: dict[str, np.ndarray | SpilledArray]) -> None:
-    """A compressed .npz with fixed zip timestamps, so the same arrays give the same bytes.
+    """A compressed .npz with fixed zip timestamps, so the same arrays give the same bytes
+    (with one zlib; the system's, which the lock does not pin: truth.npz is not released).
 
     Each member is streamed block by block (a spilled array never comes into memory whole):
-    the .npy header numpy writes, then the array's C-order bytes, deflated at level 6."""
+    the .npy header numpy writes, then the array's C-order bytes, deflated at
+    TRUTH_DEFLATE_LEVEL. ``numpy.load`` reads it as any .npz."""
     with atomic_path(path) as tmp, zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
         for name in sorted(arrays):
             a = arrays[name]
@@ -118,6 +126,9 @@ def write_npz(path: str | Path, arrays: dict[str, np.ndarray | SpilledArray]) ->
                 "shape": tuple(a.shape)})
             info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
             info.compress_type = zipfile.ZIP_DEFLATED
+            # ZipFile.open takes a ZipInfo's own level (3.13 names it compress_level and keeps
+            # this name as its alias)
+            info._compresslevel = TRUTH_DEFLATE_LEVEL
             # The size known up front, as ZipFile.writestr sets it: the same zip64 choice and
             # so the same header bytes.
             info.file_size = len(head.getvalue()) + a.nbytes
