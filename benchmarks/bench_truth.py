@@ -6,7 +6,8 @@ ROOT is a project tree after ``snakemake data`` (its work/{rec}/export and
 data/synthetic/{rec}/truth.json/.npz). Per row and event camera, one table line:
 
 - clock: the sync mapping's error against the true clock, largest over the recording and at
-  its first and last microsecond (us);
+  its first and last microsecond (us); its drift's error (ppm) and what pinned the drift
+  (``drift_from``: windows, prior, session, session with one clock);
 - rotation: the angle between the calibrated and the true camera rotation (deg), and what it
   moves a pixel at the recording's resolution (px: the bound at a reduced resolution);
 - depth: the released samples' depth against the depth rendered in the camera at the same
@@ -79,6 +80,13 @@ def _mark(value: float | None, bound: float, fmt: str) -> str:
     return f"{value:{fmt}}{' FAIL' if value > bound else ''}"
 
 
+def drift_cell(sync: dict, truth: dict, cam: str) -> str:
+    """The mapping's drift error against the true drift (ppm) and what it came from."""
+    est, true = sync["clocks"][cam], truth["clocks"][cam]
+    how = (est.get("evidence") or {}).get("drift_from", "-")
+    return f"{(float(est['drift']) - float(true['drift'])) * 1e6:+.2f} ({how})"
+
+
 def report(root: Path) -> list[str]:
     lines = []
     for truth_json in sorted((root / "data" / "synthetic").glob("*/truth.json")):
@@ -91,6 +99,7 @@ def report(root: Path) -> list[str]:
         spec = truth["spec"]
         lights = truth.get("lights") or {}
         kind = ("people" if truth.get("people") else "static") + (
+            f", session {spec['rig_session']}" if spec.get("rig_session") else "") + (
             f", flicker {lights['amplitude']:g} at {lights['flicker_hz']:g} Hz"
             if lights.get("amplitude") else "") + (
             f", lights switched at {lights['switch_s']} s" if lights.get("switch_s") else "")
@@ -116,7 +125,7 @@ def report(root: Path) -> list[str]:
                 f"| {rec} | {spec['environment']}, {spec['lighting']}, {kind}, "
                 f"{spec['duration_s']:g} s, seed {spec['seed']} | {cam} "
                 f"| {_mark(worst, BOUNDS['clock_us'][cam], '.0f')} ({start:.0f} / {end:.0f}) "
-                f"| {rot_cell} "
+                f"| {drift_cell(sync, truth, cam)} | {rot_cell} "
                 f"| {_mark(None if static is None else 100 * static, 100 * BOUNDS['depth_rel'], '.2f')} "
                 f"| {_mark(None if dynamic is None else 100 * dynamic, 100 * BOUNDS['depth_rel'], '.2f')}"
                 f" ({n_dyn:,} px) | {_mark(edge, BOUNDS['edge_px'][cam], '.2f')} |")
@@ -127,9 +136,10 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("roots", type=Path, nargs="+")
     args = ap.parse_args()
-    print("| row | recording | camera | clock error, largest (start / end) us | rotation "
-          "error deg (px) | depth error, static pixels % | depth error, people's pixels % "
-          "| depth-edge error px |\n|---|---|---|---|---|---|---|---|")
+    print("| row | recording | camera | clock error, largest (start / end) us "
+          "| drift error ppm (from) | rotation error deg (px) | depth error, static pixels % "
+          "| depth error, people's pixels % | depth-edge error px |\n"
+          "|---|---|---|---|---|---|---|---|---|")
     for root in args.roots:
         for line in report(root):
             print(line, flush=True)
