@@ -146,6 +146,11 @@ def read_sync_document(path: str | Path) -> dict:
     return doc
 
 
+def entry_clock(entry: dict) -> ClockMap:
+    """One entry's mapping (KeyError, TypeError or ValueError where it has none)."""
+    return ClockMap(float(entry[OFFSET_US]), float(entry[DRIFT]))
+
+
 def load_sync(path: str | Path) -> dict[str, ClockMap]:
     """The clock mappings of a recording's ``sync.json``: clock name -> ClockMap."""
     path = Path(path)
@@ -153,7 +158,7 @@ def load_sync(path: str | Path) -> dict[str, ClockMap]:
     out: dict[str, ClockMap] = {}
     for name, entry in clocks.items():
         try:
-            out[name] = ClockMap(float(entry[OFFSET_US]), float(entry[DRIFT]))
+            out[name] = entry_clock(entry)
         except (KeyError, TypeError, ValueError) as exc:
             raise SyncInputError(f"{path}: clocks.{name}: needs numeric offset_us and drift "
                                  f"({exc!r})") from exc

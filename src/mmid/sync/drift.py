@@ -118,6 +118,13 @@ def apply_drift_prior(raw: LineFit, prior: float) -> tuple[LineFit, float]:
     return fit, post_se
 
 
+def error_anywhere(offset_stderr: float, drift_stderr: float, half_span: float) -> float:
+    """A mapping's 1-sigma uncertainty anywhere in the recording (µs): the offset's at the
+    windows' middle with the drift's over half their span (a drift error past 1, a drift the
+    windows do not pin, counted as 1)."""
+    return float(np.hypot(offset_stderr, min(drift_stderr, 1.0) * half_span))
+
+
 def drift_from(post_se: float, prior: float) -> str:
     """What pinned the drift: ``windows``, ``prior`` or ``windows and prior``."""
     return "windows" if post_se < 0.5 * prior or prior <= 0 else "prior" \

@@ -52,7 +52,14 @@ from mmid.formats.clock_mapping import (
 )
 from mmid.sync import gate
 from mmid.sync.correlation import Peak, Windows, find_peak, ncc_lags, window_offsets
-from mmid.sync.drift import LineFit, apply_drift_prior, drift_from, huber_line, join_drift
+from mmid.sync.drift import (
+    LineFit,
+    apply_drift_prior,
+    drift_from,
+    error_anywhere,
+    huber_line,
+    join_drift,
+)
 from mmid.sync.gate import GateFailure
 from mmid.sync.inputs import EventStream, Imu
 from mmid.sync.record_times import record_time_drift, stamps_drift
@@ -145,7 +152,7 @@ def estimate_clock(a: Series, b: Series, name: str, centre_us: float, opts: dict
     # The mapping's uncertainty anywhere in the recording: the offset's at the middle
     # plus the drift's over half the span (1 sigma).
     half = 0.5 * float(win.t_sensor.max() - win.t_sensor.min() + win.length_us)
-    err_any = float(np.hypot(stderr, min(post_se, 1.0) * half))
+    err_any = error_anywhere(float(stderr), post_se, half)
     ev.update({"window_spread_us": round(1.4826 * float(np.median(np.abs(good - np.median(good)))),
                                          2),
                "residual_us": round(fit.residual_us, 2),

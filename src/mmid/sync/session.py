@@ -59,11 +59,11 @@ from mmid.formats.clock_mapping import (
     EVIDENCE_T_MID,
     OFFSET_US,
     OVERRIDE,
-    ClockMap,
+    entry_clock,
     read_sync_document,
 )
 from mmid.formats.files import atomic_path, dumps_json
-from mmid.sync.drift import shrink_drift
+from mmid.sync.drift import error_anywhere, shrink_drift
 
 log = logging.getLogger(__name__)
 
@@ -182,6 +182,10 @@ class Line:
     def offset_at(self, t: float) -> float:
         return self.c0 + self.drift * (t - self.t0)
 
+    @property
+    def drift_stderr(self) -> float:
+        return float(np.sqrt(self.cov[1, 1]))
+
     def stderr_at(self, t: float) -> float:
         v = np.array([1.0, t - self.t0])
         return float(np.sqrt(v @ self.cov @ v))
@@ -228,8 +232,7 @@ def continuous_line(members: list[Member], pool: Pool) -> Line | None:
                                                                  pool.stderr))
     if kept is None:
         return None
-    line = _line(kept, pool.drift, pool.stderr)
-    return Line(line.t0, line.c0, line.drift, line.cov, line.birge_ratio, line.members, left)
+    return dataclasses.replace(_line(kept, pool.drift, pool.stderr), left_out=left)
 
 
 def _member(rec: str, entry: dict, source: str) -> Member:
@@ -250,10 +253,6 @@ def _member(rec: str, entry: dict, source: str) -> Member:
                   float(ev[EVIDENCE_HALF_SPAN]))
 
 
-def _clock(entry: dict) -> ClockMap:
-    return ClockMap(float(entry[OFFSET_US]), float(entry[DRIFT]))
-
-
 def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float, line: Line | None) -> dict:
     """``entry`` with the pooled drift through its own middle offset (``m``'s, already moved by
     ``shift_us``), or on ``line`` where it lies on the session's continuous clock."""
@@ -265,14 +264,14 @@ def _remapped(entry: dict, m: Member, pool: Pool, shift_us: float, line: Line | 
            EVIDENCE_ERROR_ENDS: ev.get(EVIDENCE_ERROR_ENDS)}
     t = m.t_mid_us
     if line is not None and m.rec in line.members:
-        drift, drift_se, c0 = line.drift, float(np.sqrt(line.cov[1, 1])), line.offset_at(t)
+        drift, drift_se, c0 = line.drift, line.drift_stderr, line.offset_at(t)
         offset_se = line.stderr_at(t)
         err = max(line.stderr_at(t - m.half_span_us), line.stderr_at(t + m.half_span_us))
         how = DRIFT_FROM_LINE
     else:
         drift, drift_se, c0 = pool.drift, pool.stderr, m.offset_mid_us
         offset_se = m.offset_stderr_us
-        err = float(np.hypot(offset_se, min(drift_se, 1.0) * m.half_span_us))
+        err = error_anywhere(offset_se, drift_se, m.half_span_us)
         how = DRIFT_FROM_SESSION
     out[OFFSET_US] = round(c0 - drift * t, 3)
     out[DRIFT] = round(drift, 12)
@@ -305,7 +304,7 @@ def _line_doc(line: Line | None, rec: str) -> dict:
         return {"used": False}
     return {"used": rec in line.members, "members": list(line.members),
             "drift_ppm": round(line.drift * 1e6, 4),
-            "drift_stderr_ppm": round(float(np.sqrt(line.cov[1, 1])) * 1e6, 4),
+            "drift_stderr_ppm": round(line.drift_stderr * 1e6, 4),
             "birge_ratio": round(line.birge_ratio, 3),
             "left_out_sigma": dict(sorted(line.left_out.items()))}
 
@@ -329,7 +328,7 @@ def _evk4_shift(measured: dict, final: dict, evk4: dict) -> float:
     if old is None or new is None or EVIDENCE_T_MID not in ev:
         return 0.0
     t_ref = float(ev[EVIDENCE_OFFSET_MID]) + float(ev[EVIDENCE_T_MID])
-    a, b = _clock(old), _clock(new)
+    a, b = entry_clock(old), entry_clock(new)
     t_davis = (t_ref - a.offset_us) / (1.0 + a.drift)
     return (b.offset_us + (1.0 + b.drift) * t_davis) - t_ref
 
