@@ -58,6 +58,11 @@ class RuleResources:
 def load_resources(path: str | Path) -> dict[str, RuleResources]:
     """The ``rules`` table of a resources file, every value a positive integer."""
     path = Path(path)
+    return _checked_table(path, _rules_of(path))
+
+
+def _rules_of(path: Path) -> dict:
+    """The ``rules`` mapping of a resources file, as written."""
     try:
         doc = yaml.safe_load(path.read_text())
     except (OSError, yaml.YAMLError) as e:
@@ -65,6 +70,10 @@ def load_resources(path: str | Path) -> dict[str, RuleResources]:
     rules = doc.get("rules") if isinstance(doc, dict) else None
     if not isinstance(rules, dict) or not rules:
         raise ClusterUnfit(f"{path}: no 'rules' table")
+    return rules
+
+
+def _checked_table(path: Path, rules: dict) -> dict[str, RuleResources]:
     table = {}
     for rule, entry in rules.items():
         if not isinstance(entry, dict):
@@ -125,8 +134,8 @@ def kept_measurements(path: str | Path) -> dict[str, dict[str, float]]:
     """The ``measured`` figures of every rule of a resources table (what ``measure`` gave
     when it was made), to keep them while other rules are measured anew."""
     path = Path(path)
-    load_resources(path)  # the table is whole and sound
-    rules = yaml.safe_load(path.read_text())["rules"]
+    rules = _rules_of(path)
+    _checked_table(path, rules)  # the table is whole and sound
     out = {}
     for rule, entry in rules.items():
         m = entry.get("measured")
