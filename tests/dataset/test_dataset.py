@@ -16,6 +16,7 @@ import pytest
 from mmid.dataset import open_release, read_npz
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseError, ReleaseIncomplete
 from mmid.formats.npz import npz_bytes
+from mmid.formats.sample_layout import depth_metres, depth_steps
 
 
 @pytest.fixture
@@ -29,7 +30,10 @@ def test_samples_of_a_split(release):
     items = list(rel.samples("train", "davis", modalities=["depth", "acc"]))
     assert [it["index"] for it in items] == [0, 1, 2]
     src = np.load(release / "work" / "ra" / "aligned" / "davis" / "depth.npy")
-    np.testing.assert_array_equal(items[1]["depth"], src[1])
+    # float32 metres, each within half a 0.1-mm step of reproject's
+    assert items[1]["depth"].dtype == np.float32
+    np.testing.assert_array_equal(items[1]["depth"], depth_metres(depth_steps(src[1])))
+    assert np.abs(items[1]["depth"] - src[1]).max() <= 0.5e-4 + 1e-6
     assert set(items[0]) == {"depth", "acc", "rec", "index", "t_ref"}
     full = rel.sample("rb", "evk4", 2)
     assert full["voxel"].shape == (5, 18, 24) and full["tencode"].shape == (18, 24, 3)

@@ -22,6 +22,7 @@ from mmid.export import (
 )
 from mmid.formats import release_layout as layout
 from mmid.formats.files import read_json
+from mmid.formats.sample_layout import depth_metres, depth_steps
 
 
 def _to_ref(t, clock):
@@ -79,7 +80,8 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
         np.testing.assert_array_equal(
             z["voxel"], np.load(kw["render_dir"].parent / "render_frames" / "evk4" / "voxel.npy")[2])
         np.testing.assert_array_equal(
-            z["depth"], np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])
+            depth_metres(z["depth"]),
+            depth_metres(depth_steps(np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])))
     # the render stage's files themselves: hard links, never a second copy
     rendered = kw["render_dir"] / "evk4" / "000002.npz"
     assert (out / "samples" / "evk4" / "000002.npz").stat().st_ino == rendered.stat().st_ino

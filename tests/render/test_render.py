@@ -184,6 +184,7 @@ def test_bad_options(tmp_path):
     for opts, samples, match in (
             ({"representations": ["acc"]}, {"representations": ["acc", "sae"]}, "not rendered"),
             ({}, {"dtypes": {"acc": "float16"}}, "only floating-point"),
+            ({}, {"dtypes": {"depth": "float16"}}, "only floating-point"),
             ({}, {"dtypes": {"nope": "float16"}}, "not a sample member")):
         with pytest.raises(ConfigError, match=match):
             run_render(ingest, sync, None, tmp_path / "render", tmp_path / "qa", opts, ["evk4"],
@@ -194,8 +195,10 @@ def test_bad_options(tmp_path):
 def test_sample_options_normalise_and_check():
     reprs = list(R.REPRESENTATIONS)
     base = sample_options({}, reprs)
-    assert base["deflate"] == ["acc", "sae", "behi", "tencode", "voxel"]  # in file order
-    assert sample_options({"deflate": ["voxel", "acc", "sae", "tencode", "behi"]}, reprs) == base
+    # every member deflated, in file order
+    assert base["deflate"] == ["depth", "rgb", "acc", "sae", "behi", "tencode", "eros", "voxel"]
+    assert sample_options({"deflate": ["voxel", "eros", "acc", "rgb", "sae", "tencode", "behi",
+                                       "depth"]}, reprs) == base
     stored = sample_options({"deflate": [], "deflate_level": 3}, reprs)
     assert stored["deflate"] == [] and stored["deflate_level"] is None  # the level changes nothing
     assert sample_options({"deflate": []}, reprs) == stored
@@ -223,19 +226,24 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
     np.save(aligned / "rgb.npy", rgb)
     out = tmp_path / "render"
     run_render(ingest, sync, tmp_path / "aligned", out, tmp_path / "qa", {}, ["evk4"],
-               {"dtypes": {"depth": "float16", "sae": "float16"}})
+               {"dtypes": {"sae": "float16"}, "deflate": ["rgb", "acc", "sae", "behi",
+                                                         "tencode", "voxel"]})
     for i in range(3):
         with zipfile.ZipFile(out / "evk4" / f"{i:06d}.npz") as zf:
             deflated = [i.filename for i in zf.infolist()
                         if i.compress_type == zipfile.ZIP_DEFLATED]
-        assert deflated == ["acc.npy", "sae.npy", "behi.npy", "tencode.npy", "voxel.npy"]
+        assert deflated == ["rgb.npy", "acc.npy", "sae.npy", "behi.npy", "tencode.npy",
+                            "voxel.npy"]
         with np.load(out / "evk4" / f"{i:06d}.npz") as z:
             assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
-            np.testing.assert_array_equal(z["depth"], depth[i].astype(np.float16))
+            # the depth in 0.1-mm steps: within half a step of reproject's float metres
+            assert z["depth"].dtype == np.uint32
+            np.testing.assert_array_equal(z["depth"], np.rint(depth[i].astype(np.float64) * 1e4))
             np.testing.assert_array_equal(z["rgb"], rgb[i])
     meta = json.loads((out / "evk4" / "meta.json").read_text())
-    assert meta["members"]["depth"] == {"dtype": "float16", "shape": [H, W]}
-    assert meta["sample_options"]["dtypes"] == {"depth": "float16", "sae": "float16"}
+    assert meta["members"]["depth"] == {"dtype": "uint32", "shape": [H, W]}
+    assert "0.1 mm" in meta["conventions"]["depth"]
+    assert meta["sample_options"]["dtypes"] == {"sae": "float16"}
     assert meta["representations"]["sae"]["dtype"] == "float16"
     assert "stored as float16" in meta["representations"]["sae"]["convention"]
     assert "stored as" not in meta["representations"]["voxel"]["convention"]

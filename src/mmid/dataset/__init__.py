@@ -6,8 +6,9 @@
 
 Every timestamp is int64 microseconds in the reference (D435i) clock. Modules:
 
-- ``reader``: ``open_release``, ``Release`` (splits, samples, events, metadata), ``read_npz``
-  (a sample file, CRC-32 checked), ``EventStore`` (one camera's events, kept open for many
+- ``reader``: ``open_release``, ``Release`` (splits, samples, events, metadata), ``read_sample``
+  (a sample file's members, CRC-32 checked, the depth in metres), ``read_npz`` (the members as
+  stored, as ``numpy.load`` gives them), ``EventStore`` (one camera's events, kept open for many
   windows);
 - ``verify``: ``verify_release`` / ``release_problems``, every checksum, listing, split and
   table schema of a release rechecked (``mmid verify``).
@@ -22,11 +23,12 @@ Nothing here needs more than the base install (numpy, pyarrow) but ``ReleaseData
 
 import importlib
 
-from mmid.dataset.reader import Release, open_release, read_npz
+from mmid.dataset.reader import Release, open_release, read_npz, read_sample
 from mmid.dataset.verify import release_problems, verify_release
 from mmid.errors import MissingDependency
 
-__all__ = ["Release", "open_release", "read_npz", "release_problems", "verify_release"]
+__all__ = ["Release", "open_release", "read_npz", "read_sample", "release_problems",
+           "verify_release"]
 
 _TORCH_NAMES = ("ReleaseDataset", "collate", "SampleKey", "MODALITIES")
 

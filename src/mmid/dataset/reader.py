@@ -29,6 +29,7 @@ import pyarrow.parquet as pq
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomplete
 from mmid.formats import release_layout as layout
 from mmid.formats.release_layout import EVENT_SCHEMA, SPLITS, ReleaseLayout
+from mmid.formats.sample_layout import loaded_members
 
 try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
     from isal import isal_zlib as _inflate
@@ -69,7 +70,7 @@ class Release:
         path = self.recording_dir(rec) / layout.sample_file(camera, i)
         if not path.exists():
             raise ReleaseIncomplete(f"{path}: no sample {i} for camera {camera!r} in {rec}")
-        return read_npz(path, modalities)
+        return read_sample(path, modalities)
 
     def samples(self, split: str, camera: str,
                 modalities: list[str] | None = None) -> Iterator[dict]:
@@ -148,6 +149,15 @@ class EventStore:
         # the table is sorted by t (mmid verify checks it): the window is one run of rows
         i0, i1 = np.searchsorted(cols["t"], [t0_us, t1_us], side="left")
         return {c: v[i0:i1] for c, v in cols.items()}
+
+
+def read_sample(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """Members of a sample file as the release means them: its ``depth`` in float32 metres
+    (stored as uint32 steps of 0.1 mm, ``sample_layout.depth_metres``), the others as stored."""
+    try:
+        return loaded_members(read_npz(path, names))
+    except ReleaseCorrupt as exc:
+        raise ReleaseCorrupt(f"{path}: {exc}") from None
 
 
 def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:

@@ -6,7 +6,8 @@
 Item ``i`` is one sample (one depth time) of the split, in recording, then sample order
 (``ds.keys[i]``): ``{"recording": str, "sample": int, "t_ref_us": int, camera: {modality:
 tensor}}`` for each camera asked for. The tensors are the released arrays as stored, without a
-copy (``samples/{cam}.json`` lists every member's dtype and shape; ``H, W`` is the camera's
+copy, but for the depth, stored as uint32 steps of 0.1 mm and handed out in float32 metres
+(``samples/{cam}.json`` lists every member's stored dtype and shape; ``H, W`` is the camera's
 resolution, ``B`` its voxel bins):
 
 ========  =========  ===========  ============================================================
@@ -55,7 +56,7 @@ import pyarrow.parquet as pq
 import torch
 from torch.utils.data import Dataset, default_collate
 
-from mmid.dataset.reader import EVENT_COLUMNS, EventStore, open_release, read_npz
+from mmid.dataset.reader import EVENT_COLUMNS, EventStore, open_release, read_sample
 from mmid.dataset.verify import check_listed
 from mmid.errors import ReleaseCorrupt, ReleaseIncomplete, ReleaseSelectionError
 from mmid.formats import release_layout as layout
@@ -192,7 +193,7 @@ class ReleaseDataset(Dataset):
                       "t_ref_us": key.t_ref_us}
         rec_dir = self._rec_dirs[key.recording]
         for cam in self.cameras:
-            arrays = (read_npz(rec_dir / layout.sample_file(cam, key.sample), self._members)
+            arrays = (read_sample(rec_dir / layout.sample_file(cam, key.sample), self._members)
                       if self._members else {})
             out: dict = {}
             for m in self.modalities:

@@ -3,16 +3,18 @@
 A sample is one depth time of one event camera. Its file ``{i:06d}.npz`` (:func:`sample_file_name`,
 written by ``mmid.formats.npz.write_sample``) holds, in this order:
 
-- the aligned members :data:`ALIGNED_DTYPES` the export options name (``aligned``): ``depth``
-  float32 ``(H, W)`` metres in the camera's frame, 0 = invalid; ``rgb`` uint8 ``(H, W, 3)``, 0
-  where no source pixel (reproject's rows, ``mmid.formats.aligned_layout``);
+- the aligned members the export options name (``aligned``), from reproject's rows
+  (``mmid.formats.aligned_layout``, :data:`ALIGNED_DTYPES`), in :data:`STORED_DTYPES`: ``depth``
+  uint32 ``(H, W)``, the depth in the camera's frame in steps of :data:`DEPTH_STEP_M` (0.1 mm;
+  0 = invalid), which :func:`depth_metres` turns into float32 metres; ``rgb`` uint8
+  ``(H, W, 3)``, 0 where no source pixel;
 - the representations :data:`REPRESENTATIONS` the export options name, in that order, each in
   :data:`DTYPES` and the shape :func:`frame_shape` gives: ``acc`` int8 {-1, 0, 1}, ``sae``
   float32, ``behi`` uint8, ``tencode`` uint8 ``(H, W, 3)`` RGB, ``eros`` uint8, ``voxel``
   float32 ``(B, H, W)``. :data:`CONVENTIONS` says exactly what each value means.
 
-A floating-point member may be stored in another float dtype (``dtypes``); members named in
-``deflate`` are deflated at ``deflate_level``, the others stored. :func:`sample_options`
+A floating-point representation may be stored in another float dtype (``dtypes``); members named
+in ``deflate`` are deflated at ``deflate_level``, the others stored. :func:`sample_options`
 normalises those export options (:data:`SAMPLE_DEFAULTS`' keys), so settings that change no
 byte never make the files differ.
 
@@ -41,11 +43,20 @@ from pathlib import Path
 
 import numpy as np
 
-from mmid.errors import ConfigError
+from mmid.errors import ConfigError, ReleaseCorrupt, RenderInputError
 
 REPRESENTATIONS = ("acc", "sae", "behi", "tencode", "eros", "voxel")
 
+# What reproject writes (work/{rec}/aligned/), and what a sample file stores of it.
 ALIGNED_DTYPES = {"depth": np.float32, "rgb": np.uint8}
+STORED_DTYPES = {"depth": np.uint32, "rgb": np.uint8}
+
+# The stored depth's step. The D435i measures in 1 mm steps (z16, depth scale 0.001), so 0.1 mm
+# keeps every reprojected value to within 0.05 mm; as integers, the depth deflates to about
+# a third of what float32 metres did (their mantissas are noise to deflate). uint32 because
+# uint16 would end at 6.5535 m, short of a corridor's far wall.
+DEPTH_STEP_M = 1e-4
+DEPTH_STEPS_PER_M = 10_000
 
 DTYPES = {"acc": np.int8, "sae": np.float32, "behi": np.uint8, "tencode": np.uint8,
           "eros": np.uint8, "voxel": np.float32}
@@ -55,13 +66,17 @@ SAMPLE_DEFAULTS: dict = {
     "aligned": ["depth", "rgb"],
     "representations": list(REPRESENTATIONS),
     "dtypes": {},
-    # Mostly empty in a window (events touch ~5-10% of the pixels): deflated, they cost less
-    # CPU than writing their zeros; depth, rgb and eros are dense and go stored.
-    "deflate": ["acc", "sae", "behi", "tencode", "voxel"],
+    # Every member deflated: the representations are mostly empty in a window (events touch
+    # ~5-10% of the pixels), and the dense depth (integer steps), rgb and eros deflate to
+    # 25-50%, which a seed-scale release needs to fit its disk (issue 21).
+    "deflate": ["depth", "rgb", "acc", "sae", "behi", "tencode", "eros", "voxel"],
     "deflate_level": 1,
 }
 
 CONVENTIONS = {
+    "depth": "uint32 (N,H,W): depth along the camera's optical axis in steps of 0.1 mm, "
+             "0 = invalid; metres = the float32 nearest to value / 10000 "
+             "(mmid.formats.sample_layout.depth_metres; mmid.dataset returns that)",
     "window": "half-open [t_end - window_us, t_end); t_end = the sample's depth time (t_ref) "
               "mapped into this camera's clock, microseconds",
     "polarity": "ON = 1 / +1 / True, OFF = 0 / -1 / False",
@@ -115,6 +130,49 @@ class RenderLayout:
         return self.root / cam / META_JSON
 
 
+def depth_steps(depth_m: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """Depth in metres (float, 0 = invalid) as the stored uint32 steps of 0.1 mm.
+
+    Rounded half to even in float64, so a value is within 0.05 mm of its step. A negative,
+    non-finite or too-large depth is refused: a sample holds what can be told apart from
+    "invalid" exactly.
+    """
+    d = np.asarray(depth_m, dtype=np.float64)
+    if not np.isfinite(d).all() or (d < 0).any() or (d >= 2**32 * DEPTH_STEP_M).any():
+        bad = d[~(np.isfinite(d) & (d >= 0) & (d < 2**32 * DEPTH_STEP_M))]
+        raise RenderInputError(f"depth holds {bad.size} values that are not metres >= 0 "
+                               f"(first {bad.flat[0]!r})")
+    steps = np.rint(d * DEPTH_STEPS_PER_M)
+    if out is None:
+        return steps.astype(np.uint32)
+    np.copyto(out, steps, casting="unsafe")
+    return out
+
+
+def depth_metres(stored: np.ndarray) -> np.ndarray:
+    """A sample's ``depth`` member as float32 metres (0 = invalid).
+
+    The stored uint32 steps become the float32 nearest to ``steps / 10000`` (one correctly
+    rounded float32 division: the same bits on every machine); a float member (releases made
+    before the depth was quantised) is returned as it is.
+    """
+    a = np.asarray(stored)
+    if a.dtype.kind == "f":
+        return a
+    if a.dtype != np.uint32:
+        raise ReleaseCorrupt(f"a sample's depth is uint32 steps of 0.1 mm or float metres, "
+                             f"not {a.dtype}")
+    return np.divide(a, np.float32(DEPTH_STEPS_PER_M), dtype=np.float32)
+
+
+def loaded_members(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """A sample file's members as a reader hands them out: the depth in float32 metres, the
+    others as stored."""
+    if "depth" in arrays:
+        arrays = {**arrays, "depth": depth_metres(arrays["depth"])}
+    return arrays
+
+
 def frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ...]:
     """The shape of one sample's representation ``name`` on a ``width x height`` sensor."""
     if name == "tencode":
@@ -143,10 +201,10 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     if missing:
         raise ConfigError(f"export.representations: {missing} are not rendered "
                           f"(render.representations: {rendered})")
-    bad = [a for a in opts["aligned"] if a not in ALIGNED_DTYPES]
+    bad = [a for a in opts["aligned"] if a not in STORED_DTYPES]
     if bad:
         raise ConfigError(f"export.aligned: unknown {bad} (choose from {list(ALIGNED_DTYPES)})")
-    have = {**ALIGNED_DTYPES, **DTYPES}
+    have = {**STORED_DTYPES, **DTYPES}
     unknown = [m for m in opts["deflate"] if m not in have]
     if unknown:
         raise ConfigError(f"export.deflate: {unknown} are not sample members "

@@ -94,7 +94,7 @@ def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
     for cam in cameras:
         dist.append({"@type": "cr:FileSet", "@id": f"sample_arrays_{cam}",
                      "name": f"sample_arrays_{cam}",
-                     "description": f"{cam}: one numpy .npz per sample (depth in metres, "
+                     "description": f"{cam}: one numpy .npz per sample (depth in 0.1 mm steps, "
                                     "reprojected RGB, event representations)",
                      "encodingFormat": "application/x-npz",
                      "includes": f"{RECORDINGS}/*/{sample_files_glob(cam)}"})
@@ -167,7 +167,9 @@ fractions; the sequence sheet's `split` column pins a recording):
 - **Pixels**: x right, y down, (0, 0) is the centre of the top-left pixel.
 - **Camera frames**: OpenCV optical (x right, y down, z forward); `T_a_b` maps points in frame
   `b` to frame `a`; the reference frame is the D435i colour camera `d435i_color`.
-- **Depth**: aligned samples hold `float32` metres, `0` = invalid. Native D435i depth frames
+- **Depth**: aligned samples store `uint32` steps of 0.1 mm, `0` = invalid (metres: the float32
+  nearest to `value / 10000`, which `mmid.dataset` hands out; the steps keep every reprojected
+  value to within 0.05 mm of the D435i's 1-mm depth). Native D435i depth frames
   (`frames/d435i_depth.npy`) are `uint16` millimetres as recorded, `0` = invalid.
 - **Images**: RGB `(H, W, 3)` uint8 in RGB order; grey `(H, W)` uint8.
 - **Sample windows**: half-open `[t_end - L, t_end)` ending at the depth frame's timestamp
@@ -189,7 +191,7 @@ fractions; the sequence sheet's `split` column pins a recording):
 | `frames/{{stream}}.parquet` | `index` int64 (row in the .npy), `t` int64 µs (header stamp, ref clock) |
 | `frames/{{stream}}.json` | the stream's intrinsics (`camera_info`: `width`, `height`, `K`, `D`, `distortion_model`, `frame_id`) |
 | `samples/{{cam}}.parquet` | `sample` int64, `t_ref` int64 µs (window end), `depth_frame`, `rgb_frame` int64 (rows of the native streams), `valid_fraction` float64, `file` (path of the .npz, relative to the recording) |
-| `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` float32 `(H, W)` metres (0 invalid), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; each a `.npy` zip member, stored or deflated (by default the mostly-empty representations `acc`, `sae`, `behi`, `tencode`, `voxel`), both read by `numpy.load`; member dtypes and shapes, and which are deflated (`deflated`), in `samples/{{cam}}.json` |
+| `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` uint32 `(H, W)` steps of 0.1 mm (0 invalid; metres = value / 10000), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; each a `.npy` zip member, deflated (by default every member) or stored, both read by `numpy.load`; member dtypes and shapes, and which are deflated (`deflated`), in `samples/{{cam}}.json` |
 | `samples/{{cam}}.json` | member dtypes/shapes, the camera model (`K`, `D`, size), `T_cam_ref`, render parameters |
 | `sync.json` | clock mappings with their evidence (method, correlation peak figures, residuals, override; `session_drift`: the drift pooled over the rig session, the recording's own beside it) |
 | `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, the fit used (`estimate`: pose or rotation), before/after error figures, flags |
@@ -210,7 +212,7 @@ sizes and hashes), `stats.md`/`stats.json`, `qa.md`, `croissant.json` (Croissant
 from mmid.dataset import open_release
 rel = open_release("path/to/release")
 for s in rel.samples("train", "davis", modalities=["depth", "acc"]):
-    s["depth"], s["acc"]          # numpy arrays
+    s["depth"], s["acc"]          # numpy arrays; depth in float32 metres
 ```
 In PyTorch (`pip install 'mmid[torch]'`), a split as a `Dataset` of tensors, batched with the
 events' varying lengths:
@@ -220,7 +222,7 @@ from mmid.dataset import ReleaseDataset, collate
 ds = ReleaseDataset("path/to/release", "train", ["davis"], ["depth", "voxel", "events"])
 batch = next(iter(DataLoader(ds, batch_size=8, num_workers=2, collate_fn=collate)))
 ```
-Without mmid: `numpy.load(".../samples/davis/000000.npz")["depth"]` and
+Without mmid: `numpy.load(".../samples/davis/000000.npz")["depth"] / 10000` (metres) and
 `pyarrow.parquet.read_table(".../events/davis.parquet")`.
 
 ## License

@@ -11,7 +11,13 @@ import numpy as np
 from mmid.errors import RenderInputError, RenderInputMissing
 from mmid.formats.npy import NpyRows
 from mmid.formats.npz import cast_member, write_sample
-from mmid.formats.sample_layout import DTYPES, frame_shape, sample_file_name
+from mmid.formats.sample_layout import (
+    DTYPES,
+    STORED_DTYPES,
+    depth_steps,
+    frame_shape,
+    sample_file_name,
+)
 
 
 class SampleWriter:
@@ -25,10 +31,18 @@ class SampleWriter:
         self.cam_dir, self.aligned, self.opts = cam_dir, aligned, opts
         self.buffers = {name: np.empty(rows.shape[1:], rows.dtype)
                         for name, rows in aligned.items()}
+        self.stored = {name: np.empty(rows.shape[1:], STORED_DTYPES[name])
+                       for name, rows in aligned.items() if name == "depth"}
         self.entries: dict[str, dict] = {}
 
     def __call__(self, i: int, frames: dict[str, np.ndarray]) -> None:
         members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
+        if "depth" in members:
+            try:
+                members["depth"] = depth_steps(members["depth"], out=self.stored["depth"])
+            except RenderInputError as exc:
+                raise RenderInputError(f"{self.aligned['depth'].path}: sample {i}: {exc}") \
+                    from None
         members.update((r, frames[r]) for r in self.opts["representations"])
         members = {name: cast_member(name, a, self.opts["dtypes"])
                    for name, a in members.items()}
@@ -40,7 +54,7 @@ class SampleWriter:
 def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: int,
                    opts: dict) -> dict[str, dict]:
     """The dtype and shape of every member of a camera's sample files, in file order."""
-    kinds = {a: (rows.dtype, rows.shape[1:]) for a, rows in aligned.items()}
+    kinds = {a: (STORED_DTYPES[a], rows.shape[1:]) for a, rows in aligned.items()}
     kinds.update((r, (DTYPES[r], frame_shape(r, width, height, bins)))
                  for r in opts["representations"])
     return {name: {"dtype": np.dtype(opts["dtypes"].get(name, dt)).name,

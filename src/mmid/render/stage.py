@@ -137,8 +137,9 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
                 "sample_options": sample_opts,
                 # which reprojection the files hold: export checks it against its own
                 "aligned_index_sha256": sha256_file(index) if index and index.exists() else None,
-                "conventions": {k: CONVENTIONS[k] for k in ("window", "polarity",
-                                                            "latest_event")},
+                "conventions": {k: CONVENTIONS[k] for k in (
+                    "window", "polarity", "latest_event",
+                    *(["depth"] if "depth" in sample_opts["aligned"] else []))},
                 "tencode_channels": "RGB",
                 "parameters": {
                     "voxel_bins": bins,

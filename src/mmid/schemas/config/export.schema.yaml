@@ -39,20 +39,21 @@ properties:
     additionalProperties: {enum: [float32, float16]}
     default: {}
     description: >
-      Per sample member (depth, sae, voxel, ...) a floating-point dtype to store it as, e.g.
-      {voxel: float16} to halve its size. Only floating-point members may change dtype.
+      Per sample member (sae, voxel) a floating-point dtype to store it as, e.g.
+      {voxel: float16} to halve its size. Only floating-point members may change dtype (the
+      depth is stored as uint32 steps of 0.1 mm, whatever this says).
   deflate:
     type: array
     items: {enum: [depth, rgb, acc, sae, behi, tencode, eros, voxel]}
     uniqueItems: true
-    default: [acc, sae, behi, tencode, voxel]
+    default: [depth, rgb, acc, sae, behi, tencode, eros, voxel]
     description: >
       Sample members stored deflated in the per-sample .npz (standard zip deflate, which
       numpy.load reads without any plugin); the others are stored raw, which loads fastest.
-      The default deflates the representations that are mostly empty in a window (events
-      touch a few percent of the pixels): that costs less CPU than writing their zeros and
-      makes a full-resolution EVK4 sample about 4x smaller (34 -> 9 MB); the dense depth, rgb and eros go
-      stored. [] stores every member raw. Names of members a file does not hold are ignored.
+      The default deflates every member: the representations are mostly empty in a window
+      (events touch a few percent of the pixels), the dense depth (integer 0.1-mm steps),
+      rgb and eros deflate to 25-50% (BENCHMARKS.md, "Render"). [] stores every member raw.
+      Names of members a file does not hold are ignored.
   deflate_level:
     type: integer
     minimum: 1
