@@ -53,7 +53,7 @@ def members(path: Path) -> list[bytes]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("release", type=Path)
+    ap.add_argument("release", type=Path, nargs="?", default=Path("release/0.1.0"))
     ap.add_argument("--level", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
