@@ -20,8 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from mmid.calibrate.images import depth_edges
+from mmid.dataset import read_sample
 from mmid.formats import release_layout as layout
-from mmid.formats.sample_layout import depth_metres
 from mmid.release import alignment as al
 from mmid.release.options import release_options
 
@@ -39,8 +39,7 @@ def true_displacement(files: list[Path], calib: dict, truth: dict, cam: str
     move = np.array(truth["T_cam_ref"][cam]) @ np.linalg.inv(np.array(calib[cam]["T_cam_ref"]))
     disp = []
     for f in _picked(files):
-        with np.load(f) as z:
-            d = depth_metres(z["depth"]).astype(np.float64)
+        d = read_sample(f, ["depth"])["depth"].astype(np.float64)
         v, u = np.nonzero(depth_edges(d))
         p = np.linalg.inv(k) @ np.stack([u, v, np.ones(u.size)]) * d[v, u]
         q = k @ (move[:3, :3] @ p + move[:3, 3:4])
@@ -53,9 +52,9 @@ def residual(files: list[Path], shift: tuple[int, int]) -> float | None:
     """``measure_alignment``'s residual with every sample's depth moved by ``shift`` px."""
     grids, counts = [], []
     for f in _picked(files):
-        with np.load(f) as z:
-            depth = np.roll(depth_metres(z["depth"]), shift=(shift[1], shift[0]), axis=(0, 1))
-            grid, n = al.distance_grid(depth, z["sae"] >= al.RECENT)
+        z = read_sample(f, ["depth", "sae"])
+        depth = np.roll(z["depth"], shift=(shift[1], shift[0]), axis=(0, 1))
+        grid, n = al.distance_grid(depth, z["sae"] >= al.RECENT)
         grids.append(grid)
         counts.append(n)
     return al.pooled_alignment(np.array(grids), np.array(counts)).residual_px

@@ -7,8 +7,8 @@ default is the demo's ``release/0.1.0``) or a folder of sample files (a release'
 ``recordings/{rec}/samples/{cam}/``, a render stage's ``work/{rec}/render/{cam}/``). Every
 ``--every``-th file's members are written again in two layouts, whichever the file holds: the
 one before 0.1-mm depth steps (depth float32 metres, depth / rgb / eros stored, the five sparse
-representations deflated at level 1) and today's defaults (the depth in uint32 steps,
-``SAMPLE_DEFAULTS``' members deflated at its level). Prints per member and per file the size of
+representations deflated at level 1) and today's defaults (the depth in uint32 steps, the
+sparse representations at their support, ``SAMPLE_DEFAULTS``' members deflated at its level). Prints per member and per file the size of
 each, their load times through ``mmid.dataset`` (``read_sample``: the depth in metres) and
 through ``numpy.load`` (every member), interleaved file by file, medians over the rounds, and
 the CPU time of writing each.
@@ -25,10 +25,16 @@ from pathlib import Path
 
 import numpy as np
 
-from mmid.dataset import read_npz, read_sample
+from mmid.dataset import read_sample
 from mmid.formats import release_layout as layout
 from mmid.formats.npz import write_sample
-from mmid.formats.sample_layout import SAMPLE_DEFAULTS, depth_metres, depth_steps
+from mmid.formats.sample_layout import (
+    SAMPLE_DEFAULTS,
+    compact_members,
+    deflated_members,
+    depth_metres,
+    depth_steps,
+)
 
 BEFORE_DEFLATED = ("acc", "sae", "behi", "tencode", "voxel")
 
@@ -46,10 +52,11 @@ def before_layout(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 
 
 def today_layout(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The members in today's default layout, from the dense arrays."""
     out = dict(arrays)
     if "depth" in out and out["depth"].dtype.kind == "f":
         out["depth"] = depth_steps(out["depth"])
-    return out
+    return compact_members(out, SAMPLE_DEFAULTS["sparse"])
 
 
 def _timed(fn, *args) -> float:
@@ -89,13 +96,14 @@ def main(argv: list[str] | None = None) -> int:
             pairs, cpu = [], {"before": 0.0, "now": 0.0}
             for k, f in enumerate(files):
                 old, now = Path(tmp) / f"before{k:06d}.npz", Path(tmp) / f"now{k:06d}.npz"
-                arrays = read_npz(f)
-                before, today = before_layout(arrays), today_layout(arrays)
+                arrays = {k: v for k, v in read_sample(f).items()}
+                before = before_layout(arrays)
                 t0 = time.process_time()
                 write_sample(old, before, [m for m in BEFORE_DEFLATED if m in arrays], 1)
                 t1 = time.process_time()
-                write_sample(now, today, [m for m in SAMPLE_DEFAULTS["deflate"] if m in arrays],
-                             SAMPLE_DEFAULTS["deflate_level"])
+                today = today_layout(arrays)  # the compaction is part of today's writing
+                write_sample(now, today, [m for m in deflated_members(SAMPLE_DEFAULTS)
+                                          if m in today], SAMPLE_DEFAULTS["deflate_level"])
                 cpu["before"] += t1 - t0
                 cpu["now"] += time.process_time() - t1
                 pairs.append((old, now))
@@ -115,8 +123,9 @@ def main(argv: list[str] | None = None) -> int:
             print("| member | before, kB a file | now, kB a file | now / before |")
             print("|---|---|---|---|")
             for m in sizes["now"]:
-                b, a = sizes["before"][m] / n / 1e3, sizes["now"][m] / n / 1e3
-                print(f"| {m} | {b:.1f} | {a:.1f} | {a / b:.2f} |")
+                b, a = sizes["before"].get(m, 0) / n / 1e3, sizes["now"][m] / n / 1e3
+                ratio = f"{a / b:.2f}" if b else "-"
+                print(f"| {m} | {b:.1f} | {a:.1f} | {ratio} |")
             tb = sum(sizes["before"].values()) / n / 1e6
             ta = sum(sizes["now"].values()) / n / 1e6
             print(f"| **file** | {tb:.3f} MB | {ta:.3f} MB | {ta / tb:.2f} |")

@@ -32,8 +32,8 @@ import numpy as np
 import pyarrow.parquet as pq
 from bench_release_qa import true_displacement
 
+from mmid.dataset import read_sample
 from mmid.formats import release_layout as layout
-from mmid.formats.sample_layout import depth_metres
 from mmid.rig import rotation_angle_deg
 
 BOUNDS = {"clock_us": {"davis": 200.0, "evk4": 1000.0}, "rotation_deg": 0.1,
@@ -62,8 +62,8 @@ def depth_errors(export: Path, truth_npz, cam: str) -> tuple[float | None, float
         k = int(np.searchsorted(t_truth, t))
         if k >= t_truth.size or t_truth[k] != t:
             continue
-        with np.load(export / "samples" / cam / Path(name).name) as z:
-            d = depth_metres(z["depth"]).astype(np.float64)
+        d = read_sample(export / "samples" / cam / Path(name).name, ["depth"])["depth"]
+        d = d.astype(np.float64)
         g = truth_d[k].astype(np.float64)
         ok = (d > 0) & (g > 0)
         rel = np.abs(d - g) / np.where(g > 0, g, 1.0)

@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 from helpers.export_intermediates import CLOCKS, make_intermediates
 
+from mmid.dataset import read_sample
 from mmid.errors import ExportInputError, ReleaseError, ReleaseIncomplete
 from mmid.export import (
     export_recording,
@@ -75,13 +76,15 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
     index = pq.read_table(out / "samples" / "evk4.parquet")
     assert index.column("file").to_pylist() == [f"samples/evk4/{i:06d}.npz" for i in range(3)]
     with np.load(out / "samples" / "evk4" / "000002.npz") as z:
-        assert sorted(z.files) == sorted(["depth", "rgb", "acc", "sae", "behi", "tencode",
-                                          "eros", "voxel"])
-        np.testing.assert_array_equal(
-            z["voxel"], np.load(kw["render_dir"].parent / "render_frames" / "evk4" / "voxel.npy")[2])
-        np.testing.assert_array_equal(
-            depth_metres(z["depth"]),
-            depth_metres(depth_steps(np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])))
+        assert sorted(z.files) == sorted(["depth", "rgb", "support", "frame_shape", "acc", "sae",
+                                          "behi", "tencode", "eros", "voxel"])
+    z = read_sample(out / "samples" / "evk4" / "000002.npz")
+    assert sorted(z) == sorted(["depth", "rgb", "acc", "sae", "behi", "tencode", "eros",
+                                "voxel"])
+    np.testing.assert_array_equal(
+        z["voxel"], np.load(kw["render_dir"].parent / "render_frames" / "evk4" / "voxel.npy")[2])
+    np.testing.assert_array_equal(
+        z["depth"], depth_metres(depth_steps(np.load(kw["aligned_dir"] / "evk4" / "depth.npy")[2])))
     # the render stage's files themselves: hard links, never a second copy
     rendered = kw["render_dir"] / "evk4" / "000002.npz"
     assert (out / "samples" / "evk4" / "000002.npz").stat().st_ino == rendered.stat().st_ino
@@ -96,7 +99,8 @@ def test_export_layout_clock_polarity_and_index(tmp_path):
     for rel, entry in files.items():
         assert entry["sha256"] == hashlib.sha256((out / rel).read_bytes()).hexdigest(), rel
     assert files["events/evk4.parquet"]["rows"] == 4000
-    assert files["samples/davis/000000.npz"]["members"]["voxel"] == "float32[5, 16, 20]"
+    # random frames: every pixel is in the support
+    assert files["samples/davis/000000.npz"]["members"]["voxel"] == "float32[5, 320]"
     # every file is where the release layout names it
     named = {layout.META, layout.SYNC, layout.CALIBRATION, layout.INGEST_REPORT}
     for cam in ("davis", "evk4"):
@@ -147,12 +151,13 @@ def test_export_options_select_and_cast(tmp_path):
     export_recording(**kw)
     out = kw["out_dir"]
     with np.load(out / "samples" / "davis" / "000001.npz") as z:
-        assert sorted(z.files) == ["acc", "depth", "sae"]
+        assert sorted(z.files) == ["acc", "depth", "frame_shape", "sae", "support"]
         assert z["sae"].dtype == np.float16
     with zipfile.ZipFile(out / "samples" / "davis" / "000001.npz") as zf:
         assert {i.filename: i.compress_type for i in zf.infolist()} == {
             "depth.npy": zipfile.ZIP_DEFLATED, "acc.npy": zipfile.ZIP_STORED,
-            "sae.npy": zipfile.ZIP_DEFLATED}
+            "sae.npy": zipfile.ZIP_DEFLATED, "support.npy": zipfile.ZIP_DEFLATED,
+            "frame_shape.npy": zipfile.ZIP_STORED}
     assert not (out / "frames").exists() or not any((out / "frames").iterdir())
     assert read_json(out / "samples" / "davis.json")["members"]["sae"]["dtype"] == "float16"
 

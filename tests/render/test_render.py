@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 
 from mmid import render as R
 from mmid.cli import main as cli_main
+from mmid.dataset import read_sample
 from mmid.errors import ConfigError, MmidError, RenderInputError
 from mmid.formats.file_entries import describe_file
 from mmid.render import run_render, sample_options
@@ -72,11 +73,7 @@ def write_ingest(root: Path, events: dict, depth_t: np.ndarray, row_group: int =
 
 def _stack(cam_dir, name, n):
     """Member ``name`` of a camera's sample files, stacked over the samples."""
-    frames = []
-    for i in range(n):
-        with np.load(cam_dir / f"{i:06d}.npz") as z:
-            frames.append(z[name])
-    return np.stack(frames)
+    return np.stack([read_sample(cam_dir / f"{i:06d}.npz", [name])[name] for i in range(n)])
 
 
 def expected(x, y, t, p, t_end, window_us, opts):
@@ -150,8 +147,11 @@ def test_outputs_are_deterministic_and_documented(tmp_path):
     meta = json.loads((tmp_path / "a" / "render" / "davis" / "meta.json").read_text())
     assert meta["window_us"] == 1000 and meta["tencode_channels"] == "RGB"
     assert meta["representations"]["voxel"]["shape"] == [5, 5, H, W]
-    # members in the configured order; files.json is what the files are
-    assert list(meta["members"]) == ["sae", "voxel"]
+    # every member (the JSON's keys sorted), the sparse ones' length null; files.json is what
+    # the files are
+    assert sorted(meta["members"]) == ["frame_shape", "sae", "support", "voxel"]
+    assert meta["members"]["voxel"] == {"dtype": "float32", "shape": [5, None]}
+    assert "support" in meta["conventions"]
     files = json.loads((tmp_path / "a" / "render" / "davis" / "files.json").read_text())
     for name, entry in files.items():
         assert entry == describe_file(tmp_path / "a" / "render" / "davis" / name, name)
@@ -232,10 +232,15 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
         with zipfile.ZipFile(out / "evk4" / f"{i:06d}.npz") as zf:
             deflated = [i.filename for i in zf.infolist()
                         if i.compress_type == zipfile.ZIP_DEFLATED]
-        assert deflated == ["rgb.npy", "acc.npy", "sae.npy", "behi.npy", "tencode.npy",
-                            "voxel.npy"]
+        assert deflated == ["rgb.npy", "support.npy", "acc.npy", "sae.npy", "behi.npy",
+                            "tencode.npy", "voxel.npy"]
         with np.load(out / "evk4" / f"{i:06d}.npz") as z:
-            assert z.files == ["depth", "rgb", *R.REPRESENTATIONS]
+            assert z.files == ["depth", "rgb", "support", "frame_shape", *R.REPRESENTATIONS]
+            # the sparse members at their support, eros dense
+            n = z["support"].size
+            assert z["frame_shape"].tolist() == [H, W] and 0 < n < H * W
+            assert z["acc"].shape == (n,) and z["tencode"].shape == (n, 3)
+            assert z["voxel"].shape == (5, n) and z["eros"].shape == (H, W)
             # the depth in 0.1-mm steps: within half a step of reproject's float metres
             assert z["depth"].dtype == np.uint32
             np.testing.assert_array_equal(z["depth"], np.rint(depth[i].astype(np.float64) * 1e4))

@@ -55,8 +55,8 @@ def test_every_stage_produced_its_outputs(built: Path):
             rendered = built / "work" / rec / "render" / cam
             assert (rendered / "files.json").exists()
             with np.load(rendered / "000000.npz") as z:
-                assert z.files == ["depth", "rgb", "acc", "sae", "behi", "tencode", "eros",
-                                   "voxel"]
+                assert z.files == ["depth", "rgb", "support", "frame_shape", "acc", "sae",
+                                   "behi", "tencode", "eros", "voxel"]
 
 
 def test_sync_matches_the_truth(built: Path):

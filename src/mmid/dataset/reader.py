@@ -29,7 +29,7 @@ import pyarrow.parquet as pq
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomplete
 from mmid.formats import release_layout as layout
 from mmid.formats.release_layout import EVENT_SCHEMA, SPLITS, ReleaseLayout
-from mmid.formats.sample_layout import loaded_members
+from mmid.formats.sample_layout import loaded_members, stored_members
 
 try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
     from isal import isal_zlib as _inflate
@@ -152,10 +152,17 @@ class EventStore:
 
 
 def read_sample(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
-    """Members of a sample file as the release means them: its ``depth`` in float32 metres
-    (stored as uint32 steps of 0.1 mm, ``sample_layout.depth_metres``), the others as stored."""
+    """Arrays of a sample file as the release means them (None: all of them): its ``depth`` in
+    float32 metres (stored as uint32 steps of 0.1 mm, ``sample_layout.depth_metres``), the
+    sparse representations dense again (stored at their ``support``), the others as stored."""
     try:
-        return loaded_members(read_npz(path, names))
+        with zipfile.ZipFile(path) as zf:
+            files = [n.removesuffix(".npy") for n in zf.namelist()]
+    except zipfile.BadZipFile as exc:
+        raise ReleaseCorrupt(f"{path}: not a readable sample file ({exc})") from exc
+    arrays = read_npz(path, stored_members(files, names))
+    try:
+        return loaded_members(arrays, names)
     except ReleaseCorrupt as exc:
         raise ReleaseCorrupt(f"{path}: {exc}") from None
 

@@ -8,6 +8,7 @@ unreadable, unlisted or inconsistent), collected rather than raised, so one pass
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -26,6 +27,7 @@ from mmid.formats.release_layout import (
     TABLE_SCHEMAS,
     ReleaseLayout,
 )
+from mmid.formats.sample_layout import SUPPORT
 
 if TYPE_CHECKING:  # a type only: `import mmid.dataset` loads what reading needs (a test lists it)
     from mmid.progress import Progress
@@ -82,7 +84,6 @@ def check_recording(rec_dir: Path, rel_base: str) -> list[ReleaseError]:
     for p in sorted(rec_dir.glob(layout.SAMPLE_META_GLOB)):
         cam = p.stem
         desc = read_json(p)
-        want = {k: f"{v['dtype']}{v['shape']}" for k, v in desc["members"].items()}
         for f in sorted(rec_dir.glob(layout.sample_files_glob(cam))):
             rel = f.relative_to(rec_dir).as_posix()
             try:
@@ -91,10 +92,21 @@ def check_recording(rec_dir: Path, rel_base: str) -> list[ReleaseError]:
                 problems.append(ReleaseCorrupt(f"{rel_base}/{rel}: not a readable .npz "
                                                f"({exc})"))
                 continue
+            want = expected_members(desc["members"], got)
             if got != want:
                 problems.append(ReleaseCorrupt(f"{rel_base}/{rel}: members {got} differ from "
                                                f"{want}"))
     return problems
+
+
+def expected_members(described: dict, got: dict[str, str]) -> dict[str, str]:
+    """The members ``samples/{cam}.json`` describes, as ``describe_file`` writes them, for a
+    file whose members are ``got``: a null length (the sparse members') is the file's support
+    length."""
+    m = re.fullmatch(r"\w+\[(\d+)\]", got.get(SUPPORT, ""))
+    n = int(m.group(1)) if m else None
+    return {k: f"{v['dtype']}{[n if d is None else d for d in v['shape']]}"
+            for k, v in described.items()}
 
 
 def check_sorted(pf: pq.ParquetFile, name: str) -> list[ReleaseError]:

@@ -15,6 +15,7 @@ from mmid.formats.release_layout import SAMPLE_SCHEMA
 from mmid.formats.sample_layout import (
     SAMPLE_DEFAULTS,
     RenderLayout,
+    deflated_members,
     sample_file_name,
     sample_options,
 )
@@ -72,7 +73,8 @@ def export_samples(cam: str, aligned_dir: Path, render_dir: Path, rec_dir: Path,
     }, SAMPLE_SCHEMA)
     write_table(rec_dir / layout.sample_table(cam), index, options)
     desc = {"camera": cam, "count": n, "members": meta["members"],
-            "deflated": meta["sample_options"]["deflate"],
+            "deflated": deflated_members(meta["sample_options"]),
+            "sparse": meta["sample_options"]["sparse"],
             "camera_model": {k: calib[k] for k in ("width", "height", "K", "D")
                              if k in calib},
             "T_cam_ref": calib.get(calibration_result.T_CAM_REF),

@@ -11,7 +11,13 @@ written by ``mmid.formats.npz.write_sample``) holds, in this order:
 - the representations :data:`REPRESENTATIONS` the export options name, in that order, each in
   :data:`DTYPES` and the shape :func:`frame_shape` gives: ``acc`` int8 {-1, 0, 1}, ``sae``
   float32, ``behi`` uint8, ``tencode`` uint8 ``(H, W, 3)`` RGB, ``eros`` uint8, ``voxel``
-  float32 ``(B, H, W)``. :data:`CONVENTIONS` says exactly what each value means.
+  float32 ``(B, H, W)``. :data:`CONVENTIONS` says exactly what each value means. The
+  :data:`SPARSE` ones the options name (``sparse``, by default all five) are stored at their
+  support: before the first representation, ``support`` uint32 ``(n,)`` lists the flat pixel
+  indices (``y * W + x``, ascending) where any of them holds a non-zero bit and ``frame_shape``
+  int64 ``[H, W]`` the frame; each such member then holds its values there, ``(n,)``
+  (``tencode`` ``(n, 3)``, ``voxel`` ``(B, n)``), and is zero everywhere else.
+  :func:`loaded_members` renders them dense again, bit for bit.
 
 A floating-point representation may be stored in another float dtype (``dtypes``); members named
 in ``deflate`` are deflated at ``deflate_level``, the others stored. :func:`sample_options`
@@ -23,13 +29,14 @@ The render directory (``work/{rec}/render/``, :class:`RenderLayout`) holds per c
 while writing) and ``{cam}/meta.json``: ``camera``, ``width``, ``height``, ``samples``,
 ``window_us``, ``window_us_configured``, ``representations`` (dtype, ``(N, ...)`` shape and
 convention of each, :func:`stored_convention`), ``members`` (dtype and shape of every member,
-in file order), ``sample_options``, ``aligned_index_sha256`` (the aligned ``samples.parquet``
-the files were made from), ``conventions``, ``tencode_channels``, ``parameters``,
+as stored: a sparse member's ``n`` is null), ``sample_options``, ``aligned_index_sha256``
+(the aligned ``samples.parquet`` the files were made from), ``conventions``, ``tencode_channels``, ``parameters``,
 ``t_end_us``, ``window_events``, ``events_read``.
 
 In a release the files are ``samples/{cam}/{i:06d}.npz``; ``samples/{cam}.json`` describes
 them with :data:`SAMPLE_META_FIELDS`: ``camera``, ``count``, ``members`` (render's),
-``deflated`` (the members deflated), ``camera_model`` (``width``, ``height``, ``K``, ``D``),
+``deflated`` (the members deflated), ``sparse`` (the members stored at their support),
+``camera_model`` (``width``, ``height``, ``K``, ``D``),
 ``T_cam_ref``, ``render`` (render's meta.json less its per-sample and work-only fields, with
 ``representation_conventions``) and ``time_base``.
 
@@ -58,6 +65,13 @@ STORED_DTYPES = {"depth": np.uint32, "rgb": np.uint8}
 DEPTH_STEP_M = 1e-4
 DEPTH_STEPS_PER_M = 10_000
 
+# The representations that are mostly empty in a window (events touch a few percent of the
+# pixels). A file stores them at their support, the pixels where any of them is not zero:
+# deflating their zeros was three quarters of the render stage at the EVK4's resolution.
+SPARSE = ("acc", "sae", "behi", "tencode", "voxel")
+SUPPORT, FRAME_SHAPE = "support", "frame_shape"
+STORAGE_MEMBERS = (SUPPORT, FRAME_SHAPE)
+
 DTYPES = {"acc": np.int8, "sae": np.float32, "behi": np.uint8, "tencode": np.uint8,
           "eros": np.uint8, "voxel": np.float32}
 
@@ -66,9 +80,10 @@ SAMPLE_DEFAULTS: dict = {
     "aligned": ["depth", "rgb"],
     "representations": list(REPRESENTATIONS),
     "dtypes": {},
-    # Every member deflated: the representations are mostly empty in a window (events touch
-    # ~5-10% of the pixels), and the dense depth (integer steps), rgb and eros deflate to
-    # 25-50%, which a seed-scale release needs to fit its disk (issue 21).
+    "sparse": list(SPARSE),
+    # Every member deflated: the dense depth (integer steps), rgb and eros deflate to 25-50%,
+    # which a seed-scale release needs to fit its disk (issue 21); the sparse ones' values
+    # and their support deflate to about half.
     "deflate": ["depth", "rgb", "acc", "sae", "behi", "tencode", "eros", "voxel"],
     "deflate_level": 1,
 }
@@ -92,10 +107,15 @@ CONVENTIONS = {
     "voxel": "float32 (N,B,H,W): E2VID events_to_voxel_grid of the window's events (t0, dT from "
              "its first and last event, polarity -1/+1), not normalized "
              "(mmid.render.normalize_voxel_grid does E2VID's normalization)",
+    "support": "uint32 (n,): flat pixel indices y * W + x, ascending, where any sparse member "
+               "holds a non-zero bit; each sparse member stores its values there ((n,), "
+               "tencode (n,3), voxel (B,n)) and is 0 elsewhere (frame_shape int64 [H, W]); "
+               "mmid.dataset gives them dense",
 }
 
 # The fields of a release's samples/{cam}.json, in the order export writes them.
-SAMPLE_META_FIELDS = ("camera", "count", "members", "deflated", "camera_model", "T_cam_ref",
+SAMPLE_META_FIELDS = ("camera", "count", "members", "deflated", "sparse", "camera_model",
+                      "T_cam_ref",
                       "render", "time_base")
 
 FILES_JSON, META_JSON = "files.json", "meta.json"
@@ -165,12 +185,112 @@ def depth_metres(stored: np.ndarray) -> np.ndarray:
     return np.divide(a, np.float32(DEPTH_STEPS_PER_M), dtype=np.float32)
 
 
-def loaded_members(arrays: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """A sample file's members as a reader hands them out: the depth in float32 metres, the
-    others as stored."""
-    if "depth" in arrays:
-        arrays = {**arrays, "depth": depth_metres(arrays["depth"])}
-    return arrays
+def support_of(frames: dict[str, np.ndarray], height: int, width: int) -> np.ndarray:
+    """The flat pixel indices (uint32, ascending) where any of ``frames`` (sparse members, dense
+    as rendered) holds a bit that is not zero: outside them every one of them is all zeros.
+
+    Bits, not values: a -0.0 is kept where it is, so the dense arrays come back bit for bit.
+    """
+    hit = np.zeros(height * width, bool)
+    for name, a in frames.items():
+        bits = np.ascontiguousarray(a).view(np.dtype(f"u{a.dtype.itemsize}"))
+        if name == "tencode":
+            hit |= bits.reshape(-1, 3).any(axis=1)
+        elif name == "voxel":
+            hit |= bits.reshape(bits.shape[0], -1).any(axis=0)
+        else:
+            hit |= bits.reshape(-1) != 0
+    return np.flatnonzero(hit).astype(np.uint32)
+
+
+def at_support(name: str, frame: np.ndarray, support: np.ndarray) -> np.ndarray:
+    """Sparse member ``name``'s values at ``support``: ``(n,)``, tencode ``(n, 3)``, voxel
+    ``(B, n)``."""
+    if name == "tencode":
+        return frame.reshape(-1, 3)[support]
+    if name == "voxel":
+        return frame.reshape(frame.shape[0], -1)[:, support]
+    return frame.reshape(-1)[support]
+
+
+def from_support(name: str, values: np.ndarray, support: np.ndarray,
+                 frame_shape: np.ndarray) -> np.ndarray:
+    """The dense frame of sparse member ``name``: ``values`` at ``support``, zeros elsewhere."""
+    h, w = (int(v) for v in frame_shape)
+    if support.size and int(support[-1]) >= h * w:
+        raise ReleaseCorrupt(f"member {name!r}: its support reaches pixel {int(support[-1])} "
+                             f"of a {w}x{h} frame")
+    lead = values.shape[:-1] if name != "tencode" else ()
+    tail = (3,) if name == "tencode" else ()
+    want = (*lead, support.size, *tail) if name == "voxel" else (support.size, *tail)
+    if values.shape != want:
+        raise ReleaseCorrupt(f"member {name!r}: {list(values.shape)} values for "
+                             f"{support.size} support pixels")
+    if name == "tencode":
+        out = np.zeros((h * w, 3), values.dtype)
+        out[support] = values
+        return out.reshape(h, w, 3)
+    if name == "voxel":
+        out = np.zeros((values.shape[0], h * w), values.dtype)
+        out[:, support] = values
+        return out.reshape(values.shape[0], h, w)
+    out = np.zeros(h * w, values.dtype)
+    out[support] = values
+    return out.reshape(h, w)
+
+
+def compact_members(members: dict[str, np.ndarray], sparse: list[str]) -> dict[str, np.ndarray]:
+    """A sample's members as its file stores them: the ``sparse`` ones at their common support
+    (:data:`SUPPORT` and :data:`FRAME_SHAPE` placed before the first representation)."""
+    sparse = [m for m in sparse if m in members]
+    if not sparse:
+        return members
+    first = members[sparse[0]]
+    height, width = first.shape[:2] if sparse[0] == "tencode" else first.shape[-2:]
+    support = support_of({m: members[m] for m in sparse}, height, width)
+    out: dict[str, np.ndarray] = {}
+    for name, a in members.items():
+        if name in REPRESENTATIONS and SUPPORT not in out:
+            out[SUPPORT] = support
+            out[FRAME_SHAPE] = np.array([height, width], np.int64)
+        out[name] = at_support(name, a, support) if name in sparse else a
+    return out
+
+
+def deflated_members(opts: dict) -> list[str]:
+    """The members a file of the (normalised) sample options ``opts`` deflates: those
+    ``deflate`` names, and the support with the sparse members' values where they are."""
+    sparse_deflated = set(opts["sparse"]) & set(opts["deflate"])
+    return [*opts["deflate"], *([SUPPORT] if sparse_deflated else [])]
+
+
+def stored_members(files: list[str], names: list[str] | None) -> list[str]:
+    """The members to read from a sample file holding ``files`` for the arrays ``names``
+    (None: every array): the sparse ones bring their support with them."""
+    want = [m for m in files if m not in STORAGE_MEMBERS] if names is None else list(names)
+    if SUPPORT in files and any(m in SPARSE for m in want):
+        want += [m for m in STORAGE_MEMBERS if m not in want]
+    return want
+
+
+def loaded_members(arrays: dict[str, np.ndarray],
+                   names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """A sample file's members (``stored_members``' choice) as a reader hands them out, the
+    arrays ``names`` (None: all but the support): the depth in float32 metres, the sparse
+    members dense again, the others as stored."""
+    out = dict(arrays)
+    if "depth" in out:
+        out["depth"] = depth_metres(out["depth"])
+    if SUPPORT in out:
+        support, shape = out[SUPPORT], out.get(FRAME_SHAPE)
+        if shape is None or shape.shape != (2,):
+            raise ReleaseCorrupt(f"a sample with a {SUPPORT!r} needs its {FRAME_SHAPE!r} "
+                                 "(height, width)")
+        for m in SPARSE:
+            if m in out:
+                out[m] = from_support(m, out[m], support, shape)
+    keep = [m for m in out if m not in STORAGE_MEMBERS] if names is None else names
+    return {m: out[m] for m in keep}
 
 
 def frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ...]:
@@ -214,6 +334,10 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
         level = SAMPLE_DEFAULTS["deflate_level"]
     if isinstance(level, bool) or not isinstance(level, int) or level not in DEFLATE_LEVELS:
         raise ConfigError(f"export.deflate_level: {level!r} is not one of libdeflate's levels 1-12")
+    not_sparse = [m for m in opts["sparse"] if m not in SPARSE]
+    if not_sparse:
+        raise ConfigError(f"export.sparse: {not_sparse} cannot be stored at their support "
+                          f"(choose from {list(SPARSE)})")
     for name, want in opts["dtypes"].items():
         if name not in have:
             raise ConfigError(f"export.dtypes: {name!r} is not a sample member")
@@ -224,4 +348,5 @@ def sample_options(export_options: dict | None, rendered: list[str]) -> dict:
     deflate = [m for m in stored if m in opts["deflate"]]
     return {**opts, "aligned": list(opts["aligned"]),
             "representations": list(opts["representations"]), "dtypes": dict(opts["dtypes"]),
+            "sparse": [m for m in opts["representations"] if m in opts["sparse"]],
             "deflate": deflate, "deflate_level": level if deflate else None}

@@ -7,7 +7,12 @@ from pathlib import Path
 import numpy as np
 
 from mmid import drawing
-from mmid.formats.sample_layout import REPRESENTATIONS, sample_file_name
+from mmid.formats.sample_layout import (
+    REPRESENTATIONS,
+    loaded_members,
+    sample_file_name,
+    stored_members,
+)
 
 _PREVIEW_WIDTH = 320  # pixels per panel
 _PREVIEW_LABELS = {"acc": "Acc. polarity", "sae": "SAE", "behi": "BEHI", "tencode": "Tencode",
@@ -60,4 +65,4 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
 def preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:
     """The representations ``reprs`` of sample ``i``, read back from its file."""
     with np.load(cam_dir / sample_file_name(i)) as z:
-        return {r: z[r] for r in reprs}
+        return loaded_members({m: z[m] for m in stored_members(z.files, reprs)}, reprs)

@@ -13,7 +13,11 @@ from mmid.formats.npy import NpyRows
 from mmid.formats.npz import cast_member, write_sample
 from mmid.formats.sample_layout import (
     DTYPES,
+    FRAME_SHAPE,
     STORED_DTYPES,
+    SUPPORT,
+    compact_members,
+    deflated_members,
     depth_steps,
     frame_shape,
     sample_file_name,
@@ -34,6 +38,7 @@ class SampleWriter:
         self.stored = {name: np.empty(rows.shape[1:], STORED_DTYPES[name])
                        for name, rows in aligned.items() if name == "depth"}
         self.entries: dict[str, dict] = {}
+        self.deflate = deflated_members(opts)
 
     def __call__(self, i: int, frames: dict[str, np.ndarray]) -> None:
         members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
@@ -46,8 +51,9 @@ class SampleWriter:
         members.update((r, frames[r]) for r in self.opts["representations"])
         members = {name: cast_member(name, a, self.opts["dtypes"])
                    for name, a in members.items()}
+        members = compact_members(members, self.opts["sparse"])
         name = sample_file_name(i)
-        self.entries[name] = write_sample(self.cam_dir / name, members, self.opts["deflate"],
+        self.entries[name] = write_sample(self.cam_dir / name, members, self.deflate,
                                           self.opts["deflate_level"] or 1)
 
 
@@ -55,10 +61,18 @@ def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: i
                    opts: dict) -> dict[str, dict]:
     """The dtype and shape of every member of a camera's sample files, in file order."""
     kinds = {a: (STORED_DTYPES[a], rows.shape[1:]) for a, rows in aligned.items()}
-    kinds.update((r, (DTYPES[r], frame_shape(r, width, height, bins)))
-                 for r in opts["representations"])
+    sparse = [r for r in opts["representations"] if r in opts["sparse"]]
+    if sparse:  # their length is the sample's support, null here
+        kinds[SUPPORT] = (np.uint32, [None])
+        kinds[FRAME_SHAPE] = (np.int64, [2])
+    for r in opts["representations"]:
+        shape = list(frame_shape(r, width, height, bins))
+        if r in sparse:
+            shape = {"tencode": [None, 3], "voxel": [bins, None]}.get(r, [None])
+        kinds[r] = (DTYPES[r], shape)
     return {name: {"dtype": np.dtype(opts["dtypes"].get(name, dt)).name,
-                   "shape": [int(v) for v in shape]} for name, (dt, shape) in kinds.items()}
+                   "shape": [None if v is None else int(v) for v in shape]}
+            for name, (dt, shape) in kinds.items()}
 
 
 def open_aligned(aligned_dir: Path | None, names: list[str], n: int) -> dict[str, NpyRows]:

@@ -26,8 +26,11 @@ from mmid.formats.clock_mapping import load_sync
 from mmid.formats.files import atomic_path, sha256_file, write_json
 from mmid.formats.sample_layout import (
     CONVENTIONS,
+    DTYPES,
     REPRESENTATIONS,
+    SUPPORT,
     RenderLayout,
+    frame_shape,
     sample_options,
     stored_convention,
 )
@@ -130,16 +133,19 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
                 "window_us": window_us,
                 "window_us_configured": opts["window_us"],
                 "representations": {
-                    r: {**members[r], "shape": [int(t_end.size), *members[r]["shape"]],
-                        "convention": stored_convention(r, members[r]["dtype"])}
-                    for r in opts["representations"]},
+                    r: {"dtype": dtype, "shape": [int(t_end.size), *frame_shape(
+                            r, store.width, store.height, bins)],
+                        "convention": stored_convention(r, dtype)}
+                    for r in opts["representations"]
+                    for dtype in [np.dtype(sample_opts["dtypes"].get(r, DTYPES[r])).name]},
                 "members": members,
                 "sample_options": sample_opts,
                 # which reprojection the files hold: export checks it against its own
                 "aligned_index_sha256": sha256_file(index) if index and index.exists() else None,
                 "conventions": {k: CONVENTIONS[k] for k in (
                     "window", "polarity", "latest_event",
-                    *(["depth"] if "depth" in sample_opts["aligned"] else []))},
+                    *(["depth"] if "depth" in sample_opts["aligned"] else []),
+                    *([SUPPORT] if SUPPORT in members else []))},
                 "tencode_channels": "RGB",
                 "parameters": {
                     "voxel_bins": bins,

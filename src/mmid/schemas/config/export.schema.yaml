@@ -42,6 +42,17 @@ properties:
       Per sample member (sae, voxel) a floating-point dtype to store it as, e.g.
       {voxel: float16} to halve its size. Only floating-point members may change dtype (the
       depth is stored as uint32 steps of 0.1 mm, whatever this says).
+  sparse:
+    type: array
+    items: {enum: [acc, sae, behi, tencode, voxel]}
+    uniqueItems: true
+    default: [acc, sae, behi, tencode, voxel]
+    description: >
+      Representations stored at their support: the sample file lists the pixels where any of
+      them is not zero (`support`, flat indices, and `frame_shape`) and holds each one's values
+      there; mmid.dataset gives them dense again, bit for bit. They are mostly empty in a
+      window, and writing (deflating) their zeros was three quarters of the render stage at
+      the EVK4's resolution. [] stores them dense, as numpy.load then reads them directly.
   deflate:
     type: array
     items: {enum: [depth, rgb, acc, sae, behi, tencode, eros, voxel]}
