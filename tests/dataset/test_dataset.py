@@ -13,10 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from mmid.dataset import open_release, read_npz
+from mmid.dataset import open_release, read_npz, read_sample
 from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseError, ReleaseIncomplete
 from mmid.formats.npz import npz_bytes
-from mmid.formats.sample_layout import depth_metres, depth_steps
+from mmid.formats.sample_layout import SPARSE, compact_members, depth_metres, depth_steps
 
 
 @pytest.fixture
@@ -45,6 +45,33 @@ def test_samples_of_a_split(release):
         rel.sample("rb", "evk4", 7)
     with pytest.raises(ReleaseIncomplete, match="no such recording"):
         rel.meta("rz")
+
+
+def test_the_cards_numpy_recipe_reads_what_mmid_dataset_reads(tmp_path):
+    """The dataset card's reading without mmid: numpy alone gives read_sample's arrays."""
+    rng = np.random.default_rng(8)
+    h, w = 9, 11
+    hit = rng.random((h, w)) < 0.15
+    frames = {"depth": depth_steps(rng.uniform(0.3, 9.0, (h, w)).astype(np.float32)),
+              "acc": np.where(hit, rng.integers(-1, 2, (h, w)), 0).astype(np.int8),
+              "sae": np.where(hit, rng.random((h, w)), 0).astype(np.float32),
+              "behi": hit.astype(np.uint8),
+              "voxel": np.where(hit, rng.normal(size=(5, h, w)), 0).astype(np.float32)}
+    path = tmp_path / "000000.npz"
+    path.write_bytes(npz_bytes(compact_members(frames, list(SPARSE)), ["depth", "voxel"]))
+    want = read_sample(path)
+    z = np.load(path)
+    np.testing.assert_allclose(z["depth"] / 10000, want["depth"], rtol=1e-7, atol=0)
+    h, w = z["frame_shape"]
+    voxel = np.zeros((z["voxel"].shape[0], h * w), z["voxel"].dtype)
+    voxel[:, z["support"]] = z["voxel"]
+    assert voxel.reshape(-1, h, w).tobytes() == want["voxel"].tobytes() \
+        == frames["voxel"].tobytes()
+    for name in ("acc", "sae", "behi"):
+        out = np.zeros(h * w, z[name].dtype)
+        out[z["support"]] = z[name]
+        assert out.reshape(h, w).tobytes() == want[name].tobytes() == frames[name].tobytes()
+    assert 0 < z["support"].size < h * w  # the recipe was needed: the file is sparse
 
 
 def test_events_window_matches_brute_force(release):

@@ -1,10 +1,21 @@
-"""The sample files' stored depth: 0.1-mm steps, and the metres a reader gets back."""
+"""The sample files' stored forms: the depth in 0.1-mm steps, the sparse representations at their
+support, and what a reader gets back."""
 
 import numpy as np
 import pytest
 
 from mmid.errors import ReleaseCorrupt, RenderInputError
-from mmid.formats.sample_layout import DEPTH_STEP_M, depth_metres, depth_steps, loaded_members
+from mmid.formats.sample_layout import (
+    DEPTH_STEP_M,
+    FRAME_SHAPE,
+    SPARSE,
+    SUPPORT,
+    compact_members,
+    depth_metres,
+    depth_steps,
+    loaded_members,
+    stored_members,
+)
 
 
 def test_depth_steps_keep_every_value_within_half_a_step():
@@ -53,3 +64,54 @@ def test_a_reader_gets_metres_and_older_float_releases_unchanged():
     assert got["depth"].dtype == np.float32 and got["depth"].tolist() == [[1.25, 0.0]]
     assert got["acc"].dtype == np.int8
     assert loaded_members({"acc": got["acc"]}) == {"acc": got["acc"]}
+
+
+def _frames(rng, h=6, w=7, bins=3):
+    """Sparse frames as render makes them: zero but at a few pixels, a -0.0 among them."""
+    hit = rng.random((h, w)) < 0.2
+    acc = np.where(hit, rng.integers(-1, 2, (h, w)), 0).astype(np.int8)
+    sae = np.where(hit, rng.random((h, w)), 0).astype(np.float32)
+    voxel = np.where(hit, rng.normal(size=(bins, h, w)), 0).astype(np.float32)
+    ys, xs = np.nonzero(~hit)
+    voxel[1, ys[0], xs[0]] = -0.0  # a pixel only a sign bit marks
+    tencode = np.where(hit[..., None], rng.integers(0, 256, (h, w, 3)), 0).astype(np.uint8)
+    return {"depth": np.ones((h, w), np.uint32), "acc": acc, "sae": sae,
+            "behi": hit.astype(np.uint8), "tencode": tencode, "eros": rng.integers(
+                0, 256, (h, w)).astype(np.uint8), "voxel": voxel}
+
+
+def test_sparse_members_come_back_bit_for_bit():
+    rng = np.random.default_rng(5)
+    frames = _frames(rng)
+    stored = compact_members(frames, list(SPARSE))
+    assert list(stored) == ["depth", SUPPORT, FRAME_SHAPE, "acc", "sae", "behi", "tencode",
+                            "eros", "voxel"]
+    n = stored[SUPPORT].size
+    assert stored[FRAME_SHAPE].tolist() == [6, 7] and 0 < n < 42
+    assert stored["voxel"].shape == (3, n) and stored["tencode"].shape == (n, 3)
+    assert stored["eros"].shape == (6, 7)  # not sparse: stored whole
+    back = loaded_members(stored)
+    assert list(back) == ["depth", "acc", "sae", "behi", "tencode", "eros", "voxel"]
+    for name in SPARSE:
+        assert back[name].dtype == frames[name].dtype
+        assert back[name].tobytes() == frames[name].tobytes(), name  # -0.0 included
+    # only what is asked for, with the support read alongside
+    files = list(stored)
+    assert stored_members(files, ["sae"]) == ["sae", SUPPORT, FRAME_SHAPE]
+    assert stored_members(files, ["eros"]) == ["eros"]
+    got = loaded_members({m: stored[m] for m in stored_members(files, ["sae"])}, ["sae"])
+    assert list(got) == ["sae"] and got["sae"].tobytes() == frames["sae"].tobytes()
+    # nothing sparse asked: the file as it is
+    assert compact_members(frames, []) is frames
+
+
+def test_a_damaged_support_is_named():
+    rng = np.random.default_rng(6)
+    stored = compact_members(_frames(rng), list(SPARSE))
+    bad = {**stored, SUPPORT: stored[SUPPORT] + 1000}
+    with pytest.raises(ReleaseCorrupt, match="support reaches pixel"):
+        loaded_members(bad)
+    with pytest.raises(ReleaseCorrupt, match="values for"):
+        loaded_members({**stored, "acc": stored["acc"][:-1]})
+    with pytest.raises(ReleaseCorrupt, match="frame_shape"):
+        loaded_members({k: v for k, v in stored.items() if k != FRAME_SHAPE})

@@ -5,10 +5,11 @@
 
 Item ``i`` is one sample (one depth time) of the split, in recording, then sample order
 (``ds.keys[i]``): ``{"recording": str, "sample": int, "t_ref_us": int, camera: {modality:
-tensor}}`` for each camera asked for. The tensors are the released arrays as stored, without a
-copy, but for the depth, stored as uint32 steps of 0.1 mm and handed out in float32 metres
-(``samples/{cam}.json`` lists every member's stored dtype and shape; ``H, W`` is the camera's
-resolution, ``B`` its voxel bins):
+tensor}}`` for each camera asked for. The tensors are the released arrays in their stored
+dtypes, dense: the depth, stored as uint32 steps of 0.1 mm, comes in float32 metres, and the
+sparse representations, stored at their support, come as whole frames (``samples/{cam}.json``
+lists every member's stored dtype and shape; ``H, W`` is the camera's resolution, ``B`` its
+voxel bins):
 
 ========  =========  ===========  ============================================================
 modality  dtype      shape        values

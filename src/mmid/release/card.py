@@ -191,7 +191,7 @@ fractions; the sequence sheet's `split` column pins a recording):
 | `frames/{{stream}}.parquet` | `index` int64 (row in the .npy), `t` int64 µs (header stamp, ref clock) |
 | `frames/{{stream}}.json` | the stream's intrinsics (`camera_info`: `width`, `height`, `K`, `D`, `distortion_model`, `frame_id`) |
 | `samples/{{cam}}.parquet` | `sample` int64, `t_ref` int64 µs (window end), `depth_frame`, `rgb_frame` int64 (rows of the native streams), `valid_fraction` float64, `file` (path of the .npz, relative to the recording) |
-| `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` uint32 `(H, W)` steps of 0.1 mm (0 invalid; metres = value / 10000), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; each a `.npy` zip member, deflated (by default every member) or stored, both read by `numpy.load`; member dtypes and shapes, and which are deflated (`deflated`), in `samples/{{cam}}.json` |
+| `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` uint32 `(H, W)` steps of 0.1 mm (0 invalid; metres = value / 10000), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; the mostly-empty ones (`sparse`, by default `acc`, `sae`, `behi`, `tencode`, `voxel`) stored at their support: `support` uint32 `(n,)` the flat pixel indices `y * W + x` (ascending) where any of them is not zero, `frame_shape` int64 `[H, W]`, and each one's values there, `(n,)` (`tencode` `(n, 3)`, `voxel` `(B, n)`), zero elsewhere; each a `.npy` zip member, deflated (by default every member) or stored, both read by `numpy.load`; member dtypes and shapes (a sparse one's `n` null), which are deflated (`deflated`) and which sparse (`sparse`), in `samples/{{cam}}.json` |
 | `samples/{{cam}}.json` | member dtypes/shapes, the camera model (`K`, `D`, size), `T_cam_ref`, render parameters |
 | `sync.json` | clock mappings with their evidence (method, correlation peak figures, residuals, override; `session_drift`: the drift pooled over the rig session, the recording's own beside it) |
 | `calibration.json` | per camera intrinsics, `T_cam_ref` and its physical prior, the fit used (`estimate`: pose or rotation), before/after error figures, flags |
@@ -222,8 +222,17 @@ from mmid.dataset import ReleaseDataset, collate
 ds = ReleaseDataset("path/to/release", "train", ["davis"], ["depth", "voxel", "events"])
 batch = next(iter(DataLoader(ds, batch_size=8, num_workers=2, collate_fn=collate)))
 ```
-Without mmid: `numpy.load(".../samples/davis/000000.npz")["depth"] / 10000` (metres) and
-`pyarrow.parquet.read_table(".../events/davis.parquet")`.
+`mmid.dataset` hands out the depth in float32 metres and every representation dense. Without
+mmid, with numpy alone:
+```python
+z = numpy.load(".../samples/davis/000000.npz")
+depth_m = z["depth"] / 10000                      # 0 = invalid
+h, w = z["frame_shape"]
+voxel = numpy.zeros((z["voxel"].shape[0], h * w), z["voxel"].dtype)
+voxel[:, z["support"]] = z["voxel"]               # (B, H * W); acc, sae, behi: out[support] = z[...]
+voxel = voxel.reshape(-1, h, w)
+```
+and `pyarrow.parquet.read_table(".../events/davis.parquet")`.
 
 ## License
 
