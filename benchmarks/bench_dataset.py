@@ -30,6 +30,7 @@ import torch
 from torch.utils.data import DataLoader
 
 from mmid.dataset import Release, ReleaseDataset, collate, open_release
+from mmid.dataset.torch_dataset import MODALITIES
 
 
 def interleaved(n: int, plain, ours, rounds: int) -> tuple[float, float]:
@@ -63,7 +64,8 @@ def bench_camera(rel: Release, args: argparse.Namespace, cam: str) -> None:
     rec0 = rel.splits[args.split][0]
     desc = {r: json.loads((rel.recording_dir(r) / f"samples/{cam}.json").read_text())
             for r in rel.splits[args.split]}
-    members = list(desc[rec0]["members"])
+    # the modalities the files hold (their support, a storage member, is not one)
+    members = [m for m in desc[rec0]["members"] if m in MODALITIES]
     t0 = time.perf_counter()
     ds = ReleaseDataset(args.release, args.split, [cam], members)
     made = time.perf_counter() - t0

@@ -49,7 +49,8 @@ def test_depth_metres_is_the_nearest_float32():
 
 
 def test_depth_out_of_range_or_of_another_dtype_is_refused():
-    for bad in (-0.001, np.nan, np.inf, 2.0**32 * DEPTH_STEP_M):
+    # the last one would round to 2**32 steps and wrap to 0, "invalid"
+    for bad in (-0.001, np.nan, np.inf, -np.inf, (2.0**32 - 0.25) * DEPTH_STEP_M):
         with pytest.raises(RenderInputError, match="not metres"):
             depth_steps(np.array([1.0, bad], np.float64))
     with pytest.raises(ReleaseCorrupt, match="not int16"):
@@ -108,10 +109,20 @@ def test_sparse_members_come_back_bit_for_bit():
 def test_a_damaged_support_is_named():
     rng = np.random.default_rng(6)
     stored = compact_members(_frames(rng), list(SPARSE))
-    bad = {**stored, SUPPORT: stored[SUPPORT] + 1000}
-    with pytest.raises(ReleaseCorrupt, match="support reaches pixel"):
-        loaded_members(bad)
+    sup = stored[SUPPORT]
+    for bad in (sup + 1000, sup[::-1].copy(), sup.astype(np.float64), sup.astype(np.int64)):
+        with pytest.raises(ReleaseCorrupt, match="support"):
+            loaded_members({**stored, SUPPORT: bad})
     with pytest.raises(ReleaseCorrupt, match="values for"):
         loaded_members({**stored, "acc": stored["acc"][:-1]})
-    with pytest.raises(ReleaseCorrupt, match="frame_shape"):
-        loaded_members({k: v for k, v in stored.items() if k != FRAME_SHAPE})
+    with pytest.raises(ReleaseCorrupt, match="values for"):
+        loaded_members({**stored, "voxel": stored["voxel"][0]})  # a voxel grid without bins
+    with pytest.raises(ReleaseCorrupt, match="not a frame's"):
+        loaded_members({**stored, FRAME_SHAPE: np.array([-6, 7])})
+    for gone in (FRAME_SHAPE, SUPPORT):
+        with pytest.raises(ReleaseCorrupt, match="come together"):
+            loaded_members({k: v for k, v in stored.items() if k != gone})
+    # asking for the support alone brings the frame's shape with it
+    assert stored_members(list(stored), [SUPPORT]) == [SUPPORT, FRAME_SHAPE]
+    got = loaded_members({m: stored[m] for m in (SUPPORT, FRAME_SHAPE)}, [SUPPORT])
+    assert np.array_equal(got[SUPPORT], sup)

@@ -158,7 +158,7 @@ def depth_steps(depth_m: np.ndarray, out: np.ndarray | None = None) -> np.ndarra
     "invalid" exactly.
     """
     d = np.asarray(depth_m, dtype=np.float64)
-    limit = 2**32 * DEPTH_STEP_M
+    limit = (2**32 - 0.5) * DEPTH_STEP_M  # the largest that rounds to a uint32
     # min and max carry a NaN through, so two reductions check every value
     if d.size and not (d.min() >= 0 and d.max() < limit):
         bad = d[~(np.isfinite(d) & (d >= 0) & (d < limit))]
@@ -175,7 +175,8 @@ def depth_metres(stored: np.ndarray) -> np.ndarray:
     """A sample's ``depth`` member as float32 metres (0 = invalid).
 
     The stored uint32 steps become the float32 nearest to ``steps / 10000`` (one correctly
-    rounded float32 division: the same bits on every machine); a float member (releases made
+    rounded float32 division: the same bits on every machine; exact below 2**24 steps,
+    1677.7216 m, where a step's float32 is still the step itself); a float member (releases made
     before the depth was quantised) is returned as it is.
     """
     a = np.asarray(stored)
@@ -226,12 +227,20 @@ def from_support(name: str, values: np.ndarray, support: np.ndarray,
                  frame_shape: np.ndarray) -> np.ndarray:
     """The dense frame of sparse member ``name``: ``values`` at ``support``, zeros elsewhere."""
     h, w = (int(v) for v in frame_shape)
-    if support.size and int(support[-1]) >= h * w:
-        raise ReleaseCorrupt(f"member {name!r}: its support reaches pixel {int(support[-1])} "
-                             f"of a {w}x{h} frame")
-    lead = values.shape[:-1] if name != "tencode" else ()
-    tail = (3,) if name == "tencode" else ()
-    want = (*lead, support.size, *tail) if name == "voxel" else (support.size, *tail)
+    if h < 0 or w < 0:
+        raise ReleaseCorrupt(f"frame_shape {[h, w]} is not a frame's")
+    if support.ndim != 1 or support.dtype.kind != "u":
+        raise ReleaseCorrupt(f"the support is {support.dtype}{list(support.shape)}, not flat "
+                             "unsigned pixel indices")
+    if support.size and (int(support[-1]) >= h * w or np.any(support[1:] <= support[:-1])):
+        raise ReleaseCorrupt(f"member {name!r}: its support is not ascending pixels of a "
+                             f"{w}x{h} frame (last {int(support[-1])})")
+    if name == "voxel":
+        want: tuple = (values.shape[0] if values.ndim == 2 else -1, support.size)
+    elif name == "tencode":
+        want = (support.size, 3)
+    else:
+        want = (support.size,)
     if values.shape != want:
         raise ReleaseCorrupt(f"member {name!r}: {list(values.shape)} values for "
                              f"{support.size} support pixels")
@@ -277,7 +286,7 @@ def stored_members(files: list[str], names: list[str] | None) -> list[str]:
     """The members to read from a sample file holding ``files`` for the arrays ``names``
     (None: every array): the sparse ones bring their support with them."""
     want = [m for m in files if m not in STORAGE_MEMBERS] if names is None else list(names)
-    if SUPPORT in files and any(m in SPARSE for m in want):
+    if SUPPORT in files and any(m in SPARSE or m in STORAGE_MEMBERS for m in want):
         want += [m for m in STORAGE_MEMBERS if m not in want]
     return want
 
@@ -290,16 +299,29 @@ def loaded_members(arrays: dict[str, np.ndarray],
     out = dict(arrays)
     if "depth" in out:
         out["depth"] = depth_metres(out["depth"])
+    if (SUPPORT in out) != (FRAME_SHAPE in out):
+        raise ReleaseCorrupt(f"a sample's {SUPPORT!r} and {FRAME_SHAPE!r} come together; it "
+                             f"has only {SUPPORT if SUPPORT in out else FRAME_SHAPE!r}")
     if SUPPORT in out:
-        support, shape = out[SUPPORT], out.get(FRAME_SHAPE)
-        if shape is None or shape.shape != (2,):
-            raise ReleaseCorrupt(f"a sample with a {SUPPORT!r} needs its {FRAME_SHAPE!r} "
-                                 "(height, width)")
+        support, shape = out[SUPPORT], out[FRAME_SHAPE]
+        if shape.shape != (2,) or shape.dtype.kind not in "iu":
+            raise ReleaseCorrupt(f"a sample's {FRAME_SHAPE!r} is {shape.dtype}"
+                                 f"{list(shape.shape)}, not (height, width)")
         for m in SPARSE:
             if m in out:
                 out[m] = from_support(m, out[m], support, shape)
     keep = [m for m in out if m not in STORAGE_MEMBERS] if names is None else names
     return {m: out[m] for m in keep}
+
+
+def load_sample(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray]:
+    """``loaded_members`` of the sample file ``path``, read by ``numpy.load``; a damaged one
+    raises ReleaseCorrupt naming it (``mmid.dataset.read_sample`` reads faster, CRC-checked)."""
+    with np.load(path) as z:
+        try:
+            return loaded_members({m: z[m] for m in stored_members(z.files, names)}, names)
+        except ReleaseCorrupt as exc:
+            raise ReleaseCorrupt(f"{path}: {exc}") from None
 
 
 def frame_shape(name: str, width: int, height: int, bins: int) -> tuple[int, ...]:

@@ -42,7 +42,7 @@ import numpy as np
 
 from mmid.calibrate.images import depth_edges
 from mmid.formats import release_layout as layout
-from mmid.formats.sample_layout import loaded_members, stored_members
+from mmid.formats.sample_layout import load_sample
 
 # Shifts searched, each way (px): a residual beyond it reads as at least this much.
 SEARCH_PX = 8
@@ -180,8 +180,7 @@ def measure_alignment(rec_dir: Path, cam: str) -> Alignment | None:
         with np.load(files[k]) as z:
             if "depth" not in z.files or "sae" not in z.files:
                 continue
-            s = loaded_members({m: z[m] for m in stored_members(z.files, ["depth", "sae"])},
-                               ["depth", "sae"])
+        s = load_sample(files[k], ["depth", "sae"])
         grid, n = distance_grid(s["depth"], s["sae"] >= RECENT)
         grids.append(grid)
         counts.append(n)

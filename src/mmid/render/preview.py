@@ -7,12 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from mmid import drawing
-from mmid.formats.sample_layout import (
-    REPRESENTATIONS,
-    loaded_members,
-    sample_file_name,
-    stored_members,
-)
+from mmid.formats.sample_layout import REPRESENTATIONS, load_sample, sample_file_name
 
 _PREVIEW_WIDTH = 320  # pixels per panel
 _PREVIEW_LABELS = {"acc": "Acc. polarity", "sae": "SAE", "behi": "BEHI", "tencode": "Tencode",
@@ -64,5 +59,4 @@ def write_preview(path: Path, frames: dict[str, np.ndarray], title: str) -> None
 
 def preview_frames(cam_dir: Path, reprs: list[str], i: int) -> dict[str, np.ndarray]:
     """The representations ``reprs`` of sample ``i``, read back from its file."""
-    with np.load(cam_dir / sample_file_name(i)) as z:
-        return loaded_members({m: z[m] for m in stored_members(z.files, reprs)}, reprs)
+    return load_sample(cam_dir / sample_file_name(i), reprs)
