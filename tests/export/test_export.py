@@ -8,6 +8,7 @@ import os
 import zipfile
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 from helpers.export_intermediates import CLOCKS, make_intermediates
@@ -23,6 +24,7 @@ from mmid.export import (
 )
 from mmid.formats import release_layout as layout
 from mmid.formats.files import read_json
+from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.formats.sample_layout import depth_metres, depth_steps
 
 
@@ -160,6 +162,47 @@ def test_export_options_select_and_cast(tmp_path):
             "frame_shape.npy": zipfile.ZIP_STORED}
     assert not (out / "frames").exists() or not any((out / "frames").iterdir())
     assert read_json(out / "samples" / "davis.json")["members"]["sae"]["dtype"] == "float16"
+
+
+def test_a_stream_recorded_compressed_goes_out_as_recorded(tmp_path):
+    import cv2
+
+    kw = make_intermediates(tmp_path, "rec_j", seed=5, cameras=("davis",))
+    ingest = kw["ingest_dir"]
+    color = np.load(ingest / "frames" / "d435i_color.npy")
+    jpegs = [cv2.imencode(".jpg", f[:, :, ::-1])[1].tobytes() for f in color]
+    recorded = ingest / "frames" / "recorded" / "d435i_color.parquet"
+    recorded.parent.mkdir()
+    pq.write_table(pa.table({"index": np.arange(len(jpegs)), "format": ["rgb8; jpeg compressed "
+                             "bgr8"] * len(jpegs), "data": jpegs}, RECORDED_FRAME_SCHEMA),
+                   recorded)
+    export_recording(**kw)
+    out = kw["out_dir"]
+    got = pq.read_table(out / layout.recorded_frames("d435i_color"))
+    assert got.column("data").to_pylist() == jpegs  # the bytes as recorded
+    assert not (out / layout.frame_stack("d435i_color")).exists()
+    assert (out / layout.frame_stack("d435i_depth")).exists()  # raw streams: decoded
+    desc = read_json(out / layout.frame_meta("d435i_color"))
+    assert desc["count"] == len(jpegs) and desc["stored"].startswith("as recorded")
+    files = read_json(out / "files.json")
+    assert files[layout.recorded_frames("d435i_color")]["rows"] == len(jpegs)
+    # export.frames_as_recorded: false releases the decoded stack instead
+    kw2 = make_intermediates(tmp_path / "b", "rec_j", seed=5, cameras=("davis",))
+    (kw2["ingest_dir"] / "frames" / "recorded").mkdir()
+    (kw2["ingest_dir"] / "frames" / "recorded" / "d435i_color.parquet").write_bytes(
+        recorded.read_bytes())
+    kw2["options"] = {**kw2["options"], "frames_as_recorded": False}
+    export_recording(**kw2)
+    assert (kw2["out_dir"] / layout.frame_stack("d435i_color")).exists()
+    assert not (kw2["out_dir"] / layout.recorded_frames("d435i_color")).exists()
+    # a recorded table that does not match the decoded stack is refused, naming it
+    kw3 = make_intermediates(tmp_path / "c", "rec_j", seed=5, cameras=("davis",))
+    bad = kw3["ingest_dir"] / "frames" / "recorded" / "d435i_color.parquet"
+    bad.parent.mkdir()
+    pq.write_table(got.slice(1), bad)
+    with pytest.raises(ExportInputError, match="recorded frames"):
+        export_recording(**kw3)
+    assert not kw3["out_dir"].exists()
 
 
 def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):

@@ -60,7 +60,8 @@ def _same_except(out, twin_out, streams):
     for p in sorted(twin_out.rglob("*")):
         rel = p.relative_to(twin_out).as_posix()
         if p.is_file() and p.name != "report.json" and not any(
-                rel.startswith((f"frames/{s}.", f"imu/{s}.")) for s in streams):
+                rel.startswith((f"frames/{s}.", f"frames/recorded/{s}.", f"imu/{s}."))
+                for s in streams):
             assert (out / rel).read_bytes() == p.read_bytes(), rel
 
 

@@ -10,6 +10,7 @@ import pytest
 from helpers.ingest_bags import T0, event_array, image, packet, rig_bag, store, write_bag
 
 from mmid.errors import BagError, ConfigError
+from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.ingest import run_ingest
 
 REQUIRED = ["davis", "evk4", "d435i_color", "d435i_depth", "d435i_imu", "davis_imu"]
@@ -165,9 +166,17 @@ def test_compressed_images(tmp_path):
              CI(header=header(ts, 5), format="rgb8; png compressed bgr8", data=png)),
             ("/camera/depth/image_rect_raw/compressedDepth", "sensor_msgs/msg/CompressedImage", 2,
              CI(header=header(ts, 5), format="16UC1; compressedDepth png", data=dpng))]
-    run_ingest(write_bag(tmp_path / "c.bag", "ros1", msgs), tmp_path / "out", {})
+    report = run_ingest(write_bag(tmp_path / "c.bag", "ros1", msgs), tmp_path / "out", {})
     assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_color.npy")[0], rgb)
     assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_depth.npy")[0], depth)
+    # and each message as recorded, its bytes untouched, beside the decoded stack
+    for stream, fmt, data in (("d435i_color", "rgb8; png compressed bgr8", png),
+                              ("d435i_depth", "16UC1; compressedDepth png", dpng)):
+        t = pq.read_table(tmp_path / "out" / "frames" / "recorded" / f"{stream}.parquet")
+        assert t.schema == RECORDED_FRAME_SCHEMA
+        assert t.to_pydict() == {"index": [0], "format": [fmt], "data": [data.tobytes()]}
+        assert report["streams"]["frames"][stream]["recorded"] == {"count": 1, "formats": [fmt]}
+    assert not (tmp_path / "out" / "frames" / "recorded" / "davis.parquet").exists()
 
 
 def test_libcaer_cmp_packets_through_a_bag(tmp_path):

@@ -25,6 +25,7 @@ FRAME_STREAMS = ("d435i_color", "d435i_depth", "davis")
 DEFAULT_OPTIONS: dict = {
     **SAMPLE_DEFAULTS,  # what a sample file holds: the render stage writes them
     "frames": list(FRAME_STREAMS),
+    "frames_as_recorded": True,
     "imu": True,
     "events": True,
     "events_row_group": 1 << 20,

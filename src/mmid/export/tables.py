@@ -23,6 +23,7 @@ from mmid.formats.release_layout import (
     FRAME_SCHEMA,
     IMU_COLUMNS,
     IMU_SCHEMA,
+    RECORDED_FRAME_SCHEMA,
     TRIGGER_SCHEMA,
 )
 from mmid.progress import Progress
@@ -151,8 +152,10 @@ def export_imu(src: Path, dst: Path, clock: ClockMap, options: dict) -> int:
 
 def export_frames(ingest: IngestLayout, stream: str, rec_dir: Path, clock: ClockMap,
                   options: dict) -> dict:
-    """Frames as recorded (linked), their timestamps in the reference clock, intrinsics.
+    """Frames (linked), their timestamps in the reference clock, intrinsics.
 
+    A stream recorded compressed goes out as its messages' bytes (``frames/recorded/``) where
+    ``options["frames_as_recorded"]``, else as the decoded stack (``frames/{stream}.npy``).
     Writes the stream's files of the recording folder ``rec_dir``; returns its description.
     """
     npy, index = ingest.frames(stream), ingest.frame_index(stream)
@@ -168,11 +171,34 @@ def export_frames(ingest: IngestLayout, stream: str, rec_dir: Path, clock: Clock
     idx = arrow.to_numpy(table.column("index"))
     write_table(rec_dir / layout.frame_table(stream),
                 arrow.table({"index": idx, "t": t}, FRAME_SCHEMA), options)
-    link_or_copy(npy, rec_dir / layout.frame_stack(stream))
+    recorded = ingest.recorded_frames(stream)
+    as_recorded = bool(options["frames_as_recorded"]) and recorded.exists()
+    if as_recorded:
+        check_recorded(recorded, frames.shape[0])
+        (rec_dir / layout.recorded_frames(stream)).parent.mkdir(parents=True, exist_ok=True)
+        link_or_copy(recorded, rec_dir / layout.recorded_frames(stream))
+    else:
+        link_or_copy(npy, rec_dir / layout.frame_stack(stream))
     info_path = ingest.camera_info(stream)
     info = read_json(info_path) if info_path.exists() else {}
     desc = {"stream": stream, "count": int(frames.shape[0]), "shape": list(frames.shape[1:]),
-            "dtype": str(frames.dtype), "camera_info": info,
+            "dtype": str(frames.dtype),
+            "stored": (f"as recorded: {layout.recorded_frames(stream)} (each message's format "
+                       "and data; decoded, the frames are shape x dtype)") if as_recorded
+            else f"decoded: {layout.frame_stack(stream)}",
+            "camera_info": info,
             "time_base": "reference clock (d435i), microseconds (header stamp)"}
     (rec_dir / layout.frame_meta(stream)).write_text(dumps_json(desc))
     return desc
+
+
+def check_recorded(path: Path, count: int) -> None:
+    """A recorded-frames table holds ``count`` frames, indexed 0..count-1 in order."""
+    pf = pq.ParquetFile(path)
+    if pf.schema_arrow != RECORDED_FRAME_SCHEMA:
+        raise ExportInputError(f"{path}: schema {pf.schema_arrow} is not the recorded frames' "
+                               f"{RECORDED_FRAME_SCHEMA}")
+    idx = arrow.to_numpy(pq.read_table(path, columns=["index"]).column(0))
+    if idx.size != count or not np.array_equal(idx, np.arange(count)):
+        raise ExportInputError(f"{path}: {idx.size} recorded frames, indexed otherwise than the "
+                               f"{count} decoded ones")

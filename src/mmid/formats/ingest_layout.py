@@ -9,8 +9,10 @@ One place for its file names, so writer and readers cannot drift apart:
   last event, µs in the camera's clock) and ``t_record`` (its record time, µs, host clock),
   where the decoder tells a message's events apart (not for libcaer_cmp).
 - ``imu/{device}_imu.parquet``: IMU samples (``t`` in the device's clock, ``t_record``).
-- ``frames/{stream}.npy``: the stack of frames ``(N, ...)``; ``frames/{stream}.parquet`` their
-  ``index``, ``t`` (sensor clock) and ``t_record``.
+- ``frames/{stream}.npy``: the stack of frames ``(N, ...)``, decoded; ``frames/{stream}.parquet``
+  their ``index``, ``t`` (sensor clock) and ``t_record``; for a stream recorded compressed,
+  ``frames/recorded/{stream}.parquet`` the stored frames' messages as recorded (``index``,
+  ``format``, ``data``; ``release_layout.RECORDED_FRAME_SCHEMA``).
 - ``camera_info/{stream}.json``: the driver's camera_info, where the bag had one.
 - ``report.json``: the ingest report (counts, repairs, layouts found).
 
@@ -71,6 +73,11 @@ class IngestLayout:
     def frames(self, stream: str) -> Path:
         """The frame stack ``(N, ...)`` of ``stream``."""
         return self.root / FRAMES / f"{stream}.npy"
+
+    def recorded_frames(self, stream: str) -> Path:
+        """A compressed stream's stored frames as their messages' bytes, in stack order
+        (``release_layout.RECORDED_FRAME_SCHEMA``)."""
+        return self.root / FRAMES / "recorded" / f"{stream}.parquet"
 
     def frame_index(self, stream: str) -> Path:
         """The frames' ``index``, ``t`` and ``t_record`` of ``stream``."""

@@ -8,8 +8,11 @@ apart. Names inside a recording folder are relative to it (they are its ``files.
   index, ``events/{cam}.json`` its description, ``events/{cam}_trigger.parquet``
   (:data:`TRIGGER_SCHEMA`) the camera's trigger pulses;
 - ``imu/{imu}.parquet`` (:data:`IMU_SCHEMA`);
-- ``frames/{stream}.npy`` the frames as recorded, ``frames/{stream}.parquet``
-  (:data:`FRAME_SCHEMA`) their timestamps, ``frames/{stream}.json`` their intrinsics;
+- ``frames/{stream}.npy`` the frames decoded, or, for a stream recorded compressed (JPEG or PNG
+  colour, compressedDepth), ``frames/recorded/{stream}.parquet`` (:data:`RECORDED_FRAME_SCHEMA`)
+  its messages' bytes as recorded instead (``export.frames_as_recorded``);
+  ``frames/{stream}.parquet`` (:data:`FRAME_SCHEMA`) their timestamps,
+  ``frames/{stream}.json`` their intrinsics;
 - ``samples/{cam}.parquet`` (:data:`SAMPLE_SCHEMA`) the sample index, ``samples/{cam}.json``
   the members and render parameters, ``samples/{cam}/{i:06d}.npz`` one file per sample;
 - ``sync.json``, ``calibration.json``, ``ingest_report.json``, ``meta.json``, ``files.json``.
@@ -99,6 +102,15 @@ def frame_table(stream: str) -> str:
     return f"{FRAMES}/{stream}.parquet"
 
 
+RECORDED = "recorded"
+
+
+def recorded_frames(stream: str) -> str:
+    """A compressed stream's messages as recorded: ``index`` (the frame's row, as in
+    :func:`frame_table`), ``format`` and ``data`` (the message's own fields)."""
+    return f"{FRAMES}/{RECORDED}/{stream}.parquet"
+
+
 def frame_meta(stream: str) -> str:
     return f"{FRAMES}/{stream}.json"
 
@@ -143,6 +155,8 @@ EVENT_SCHEMA = pa.schema([pa.field(k, ty, nullable=False) for k, ty in
 TRIGGER_SCHEMA = pa.schema([("t", pa.int64()), ("p", pa.uint8()), ("id", pa.uint8())])
 IMU_SCHEMA = pa.schema([("t", pa.int64())] + [(c, pa.float64()) for c in IMU_COLUMNS])
 FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("t", pa.int64())])
+RECORDED_FRAME_SCHEMA = pa.schema([("index", pa.int64()), ("format", pa.string()),
+                                   ("data", pa.binary())])
 SAMPLE_SCHEMA = pa.schema([("sample", pa.int64()), ("t_ref", pa.int64()),
                            ("depth_frame", pa.int64()), ("rgb_frame", pa.int64()),
                            ("valid_fraction", pa.float64()), ("file", pa.string())])
@@ -152,6 +166,7 @@ SAMPLE_SCHEMA = pa.schema([("sample", pa.int64()), ("t_ref", pa.int64()),
 TABLE_SCHEMAS = ((f"{EVENTS}/*{TRIGGER_SUFFIX}", TRIGGER_SCHEMA),
                  (f"{EVENTS}/*.parquet", EVENT_SCHEMA),
                  (f"{IMU}/*.parquet", IMU_SCHEMA), (f"{FRAMES}/*.parquet", FRAME_SCHEMA),
+                 (f"{FRAMES}/{RECORDED}/*.parquet", RECORDED_FRAME_SCHEMA),
                  (f"{SAMPLES}/*.parquet", SAMPLE_SCHEMA))
 
 

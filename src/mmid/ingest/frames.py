@@ -8,6 +8,11 @@ reaches the stack: skipped and counted by policy (``undecodable``, ``duplicate_s
 the ingest refused. The stamp faults of what arrived (``mmid.ingest.faults``) are counted per
 stream.
 
+A compressed stream's frames are also kept as recorded: each stored frame's message ``format``
+and ``data``, bytes untouched, in ``frames/recorded/{stream}.parquet`` (row groups written as
+they fill, so memory stays flat in the recording's length), which export can release instead
+of the decoded stack: a JPEG is a tenth of its pixels, and it is the recording itself.
+
 Compressed frames (JPEG, PNG, RVL) are decoded on a thread pool, up to DECODE_AHEAD of them
 ahead of the one being stored (OpenCV lets go of the GIL while it decodes), so decoding
 overlaps reading the bag; they are stored one by one in arrival order, as they arrived, so
@@ -21,12 +26,14 @@ import concurrent.futures as cf
 from pathlib import Path
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 
 from mmid.errors import BagCorrupt
 from mmid.formats import arrow
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut
+from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.ingest.bagio import Bag
 from mmid.ingest.faults import apply_policies, stamp_faults
 from mmid.ingest.images import ImageDecodeError, decode_image, layout_of
@@ -35,6 +42,49 @@ from mmid.ingest.store import FRAME_SCHEMA, parquet_options, shrink_npy
 
 DEPTH_STREAMS = ("d435i_depth", "d435i_aligned_depth")
 DECODE_AHEAD = 8
+RECORDED_ROW_GROUP = 32  # frames a row group of the recorded table (~10 MB of native JPEGs)
+
+
+class RecordedFrames:
+    """A compressed stream's stored frames as their messages' bytes, streamed to ``path``."""
+
+    def __init__(self, path: Path) -> None:
+        self.path, self.writer = path, None
+        self.rows: dict[str, list] = {"index": [], "format": [], "data": []}
+        self.count = 0
+        self.formats: set[str] = set()
+
+    def append(self, index: int, fmt: str, data: bytes) -> None:
+        self.rows["index"].append(index)
+        self.rows["format"].append(fmt)
+        self.rows["data"].append(data)
+        self.formats.add(fmt)
+        if len(self.rows["index"]) >= RECORDED_ROW_GROUP:
+            self._flush()
+
+    def _flush(self) -> None:
+        if not self.rows["index"]:
+            return
+        table = pa.table({"index": pa.array(self.rows["index"], pa.int64()),
+                          "format": pa.array(self.rows["format"], pa.string()),
+                          "data": pa.array(self.rows["data"], pa.binary())},
+                         schema=RECORDED_FRAME_SCHEMA)
+        if self.writer is None:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            # JPEG and PNG bytes do not compress again: stored, which reads fastest
+            self.writer = pq.ParquetWriter(self.path, RECORDED_FRAME_SCHEMA, compression="none",
+                                           use_dictionary=["format"])
+        self.writer.write_table(table)
+        self.count += table.num_rows
+        self.rows = {"index": [], "format": [], "data": []}
+
+    def close(self) -> dict | None:
+        """Finish the table; its description, or None where no frame was stored."""
+        self._flush()
+        if self.writer is None:
+            return None
+        self.writer.close()
+        return {"count": self.count, "formats": sorted(self.formats)}
 
 
 def stamp_us(header: object) -> int:
@@ -60,7 +110,10 @@ class FrameHandler:
         self.layout: str | None = None
         self.depth_scale_m = float(opts["depth_scale_m"])
         # raw layouts are a copy: decoded where they arrive
-        self.decoder = decoder if msgtype.endswith("CompressedImage") else None
+        compressed = msgtype.endswith("CompressedImage")
+        self.decoder = decoder if compressed else None
+        self.recorded = (RecordedFrames(IngestLayout(out).recorded_frames(name)) if compressed
+                         else None)
         self.pending: collections.deque = collections.deque()
 
     def where(self, i: int, t_rec: int) -> str:
@@ -85,10 +138,13 @@ class FrameHandler:
         self.seen_i.append(i)
         if self.layout is None:
             self.layout = layout_of(self.msgtype, msg)
+        as_recorded = ((str(msg.format), bytes(msg.data))  # type: ignore[attr-defined]
+                       if self.recorded is not None else None)
         if self.decoder is None:
-            self._store(self._decode(msg), stamp, t_rec, where)
+            self._store(self._decode(msg), stamp, t_rec, where, as_recorded)
             return
-        self.pending.append((self.decoder.submit(self._decode, msg), stamp, t_rec, where))
+        self.pending.append((self.decoder.submit(self._decode, msg), stamp, t_rec, where,
+                             as_recorded))
         while len(self.pending) > DECODE_AHEAD:
             self._store_next()
 
@@ -99,11 +155,11 @@ class FrameHandler:
             return exc
 
     def _store_next(self) -> None:
-        future, stamp, t_rec, where = self.pending.popleft()
-        self._store(future.result(), stamp, t_rec, where)
+        future, stamp, t_rec, where, as_recorded = self.pending.popleft()
+        self._store(future.result(), stamp, t_rec, where, as_recorded)
 
     def _store(self, img: np.ndarray | ImageDecodeError, stamp: int, t_rec: int,
-               where: str) -> None:
+               where: str, as_recorded: tuple[str, bytes] | None = None) -> None:
         """A decoded frame into the stack (in arrival order), or skipped by its policy."""
         if isinstance(img, ImageDecodeError):
             self._skip("undecodable_messages", "undecodable", where,
@@ -124,6 +180,8 @@ class FrameHandler:
             raise BagCorrupt(f"{where}: more frames than the {self.capacity} the index lists")
         self.stamps.add(stamp)
         self.out_npy.write(n, img)
+        if self.recorded is not None and as_recorded is not None:
+            self.recorded.append(n, *as_recorded)
         self.t.append(stamp)
         self.t_rec.append(t_rec // 1000)
 
@@ -165,6 +223,9 @@ class FrameHandler:
                 "t0_us": int(t.min()) if n else None, "t1_us": int(t.max()) if n else None,
                 "rate_hz": rate_hz(n, int(t.min()) if n else None, int(t.max()) if n else None),
                 "faults": faults}
+        recorded = self.recorded.close() if self.recorded is not None else None
+        if recorded is not None:
+            info["recorded"] = recorded
         if self.layout and "32FC1" in self.layout:
             info["depth_scale_m"] = self.depth_scale_m  # metres converted to counts of it
         return info

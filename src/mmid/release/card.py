@@ -170,7 +170,8 @@ fractions; the sequence sheet's `split` column pins a recording):
 - **Depth**: aligned samples store `uint32` steps of 0.1 mm, `0` = invalid (metres: the float32
   nearest to `value / 10000`, which `mmid.dataset` hands out; the steps keep every reprojected
   value to within 0.05 mm of the D435i's 1-mm depth). Native D435i depth frames
-  (`frames/d435i_depth.npy`) are `uint16` millimetres as recorded, `0` = invalid.
+  (`frames/d435i_depth.npy`, or as recorded in `frames/recorded/`) are `uint16` millimetres,
+  `0` = invalid.
 - **Images**: RGB `(H, W, 3)` uint8 in RGB order; grey `(H, W)` uint8.
 - **Sample windows**: half-open `[t_end - L, t_end)` ending at the depth frame's timestamp
   `t_ref`, taken in the event camera's own clock (`t_end` = `t_ref` mapped with the
@@ -187,8 +188,9 @@ fractions; the sequence sheet's `split` column pins a recording):
 | `events/{{cam}}.json` | `width`, `height`, `count`, `t0_us`, `t1_us`, `index_t0_us`, `index_step_us` |
 | `events/{{cam}}_trigger.parquet` | external triggers (when recorded): `t` int64 µs (ref clock), `p` uint8, `id` uint8 |
 | `imu/{{imu}}.parquet` | `t` int64 µs (ref clock), `gx gy gz` rad/s, `ax ay az` m/s², float64; `imu` is `d435i_imu` or `davis_imu` |
-| `frames/{{stream}}.npy` | `(N, H, W[, 3])` as recorded: `d435i_color` RGB uint8, `d435i_depth` uint16 mm, `davis` grey uint8 |
-| `frames/{{stream}}.parquet` | `index` int64 (row in the .npy), `t` int64 µs (header stamp, ref clock) |
+| `frames/{{stream}}.npy` | `(N, H, W[, 3])` decoded: `d435i_color` RGB uint8, `d435i_depth` uint16 mm, `davis` grey uint8 |
+| `frames/recorded/{{stream}}.parquet` | instead of the `.npy`, for a stream recorded compressed: `index` int64 (the frame's row), `format` string and `data` binary, each message's own fields untouched (JPEG or PNG colour; `compressedDepth` with its 12-byte header); decoded (e.g. `cv2.imdecode`, colour from BGR to RGB) they are the `.npy` frames described in `frames/{{stream}}.json` (`shape`, `dtype`, `stored`) |
+| `frames/{{stream}}.parquet` | `index` int64 (row in the .npy or the recorded table), `t` int64 µs (header stamp, ref clock) |
 | `frames/{{stream}}.json` | the stream's intrinsics (`camera_info`: `width`, `height`, `K`, `D`, `distortion_model`, `frame_id`) |
 | `samples/{{cam}}.parquet` | `sample` int64, `t_ref` int64 µs (window end), `depth_frame`, `rgb_frame` int64 (rows of the native streams), `valid_fraction` float64, `file` (path of the .npz, relative to the recording) |
 | `samples/{{cam}}/{{i:06d}}.npz` | one sample: `depth` uint32 `(H, W)` steps of 0.1 mm (0 invalid; metres = value / 10000), `rgb` uint8 `(H, W, 3)` (0 where no source pixel), and the representations `acc` int8 {{-1,0,1}}, `sae` float32, `behi` uint8, `tencode` uint8 `(H, W, 3)`, `eros` uint8, `voxel` float32 `(B, H, W)`, as configured; the mostly-empty ones (`sparse`, by default `acc`, `sae`, `behi`, `tencode`, `voxel`) stored at their support: `support` uint32 `(n,)` the flat pixel indices `y * W + x` (ascending) where any of them is not zero, `frame_shape` int64 `[H, W]`, and each one's values there, `(n,)` (`tencode` `(n, 3)`, `voxel` `(B, n)`), zero elsewhere; each a `.npy` zip member, deflated (by default every member) or stored, both read by `numpy.load`; member dtypes and shapes (a sparse one's `n` null), which are deflated (`deflated`) and which sparse (`sparse`), in `samples/{{cam}}.json` |

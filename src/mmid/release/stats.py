@@ -48,13 +48,19 @@ def span_us(rec_dir: Path, files: dict) -> int:
     return max(ends) - min(starts) if starts else 0
 
 
+def _frames(files: dict, stream: str) -> int:
+    """A stream's frame count: its decoded stack's, or its recorded table's rows."""
+    return _rows(files, layout.frame_stack(stream)) or _rows(files,
+                                                              layout.recorded_frames(stream))
+
+
 def recording_stats(files: dict, rec_dir: Path) -> dict:
     """One recording's counts, from its files.json (``files``), and its length."""
     return {
         "duration_us": span_us(rec_dir, files),
-        "rgb_images": _rows(files, layout.frame_stack("d435i_color")),
-        "depth_images": _rows(files, layout.frame_stack("d435i_depth")),
-        "davis_frames": _rows(files, layout.frame_stack("davis")),
+        "rgb_images": _frames(files, "d435i_color"),
+        "depth_images": _frames(files, "d435i_depth"),
+        "davis_frames": _frames(files, "davis"),
         "davis_events": _rows(files, layout.event_table("davis")),
         "evk4_events": _rows(files, layout.event_table("evk4")),
         "davis_imu_samples": _rows(files, layout.imu_table("davis_imu")),

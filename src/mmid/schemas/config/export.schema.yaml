@@ -25,7 +25,16 @@ properties:
     items: {enum: [d435i_color, d435i_depth, davis]}
     uniqueItems: true
     default: [d435i_color, d435i_depth, davis]
-    description: Native frame streams exported (as recorded, with reference-clock timestamps and intrinsics).
+    description: Native frame streams exported (with reference-clock timestamps and intrinsics).
+  frames_as_recorded:
+    type: boolean
+    default: true
+    description: >
+      A frame stream recorded compressed (JPEG or PNG colour, compressedDepth) goes into the
+      release as its messages' bytes, untouched (frames/recorded/{stream}.parquet: index,
+      format, data), instead of the decoded stack (frames/{stream}.npy): no lossier than the
+      recording, and a JPEG stream is about a tenth of its decoded pixels. Raw streams are
+      released decoded either way. false: every stream as its decoded .npy.
   imu:
     type: boolean
     default: true
@@ -40,8 +49,8 @@ properties:
     default: {}
     description: >
       Per sample member (sae, voxel) a floating-point dtype to store it as, e.g.
-      {voxel: float16} to halve its size. Only floating-point members may change dtype (the
-      depth is stored as uint32 steps of 0.1 mm, whatever this says).
+      {voxel: float16} to halve its size. Only floating-point representations may change
+      dtype; the depth, stored as uint32 steps of 0.1 mm, may not be listed.
   sparse:
     type: array
     items: {enum: [acc, sae, behi, tencode, voxel]}
