@@ -10,11 +10,11 @@
 # rig sessions (day1-day5, ten rows each) as five days of recording; the D435i through
 # image_transport (JPEG colour, compressedDepth PNG), as a robot records it; the EVK4 through
 # both drivers, the bags in all three containers. 50 x 10.7 s = 535 s at 30 Hz is Table II's
-# 15.98K frames. The event thresholds: bench_scale.py's (EVK4 0.5, DAVIS 0.27), which give the
-# rig's real rates on its corridor, gave this sheet 0.82x / 0.73x Table II's events
-# (`benchmarks/bench_seed_rates.py`, 2-s excerpts of every fifth row); lowered by those ratios
-# to the power 1/2.6 (the synth's rate went as the threshold to the -2.6 in bench_scale's runs).
-# What they give is measured the same way (BENCHMARKS.md, "Release build").
+# 15.98K frames. The event thresholds were set by measuring (`benchmarks/bench_seed_rates.py`,
+# 2-s excerpts of every fifth row, projected to the sheet): bench_scale.py's EVK4 0.5 / DAVIS
+# 0.27, which give the rig's real rates on its corridor, gave 0.82x / 0.73x Table II's events;
+# 0.46 / 0.24 gave 0.98x / 0.90x; the DAVIS then lowered to 0.227 (BENCHMARKS.md, "Release
+# build", has what that gives).
 version: "0.1.0-seed"
 sequences: sequences.tsv  # benchmarks/sheets/seed_scale.tsv
 calibration: calibration/rig.yaml
@@ -26,6 +26,6 @@ synth:
   trajectory: {mode: teleop}
   scale: {d435i_color: 1.0, d435i_depth: 1.0, evk4: 1.0}
   events:
-    camera_thresholds: {evk4: 0.46, davis: 0.24}
+    camera_thresholds: {evk4: 0.46, davis: 0.227}
   lighting_presets:
     bright: {background_rate_hz: 0.2}
