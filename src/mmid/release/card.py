@@ -51,7 +51,8 @@ PARQUET_KINDS = (
 IMU_KINDS = (("imu_{imu}", layout.imu_table, IMU_SCHEMA,
               "{imu}: t (µs, reference clock), gyro gx gy gz (rad/s), accel ax ay az (m/s²)"),)
 FRAME_KINDS = (("frames_{stream}", layout.frame_table, FRAME_SCHEMA,
-                "{stream} frame timestamps: index into {stream}.npy, t (µs, reference clock)"),)
+                "{stream} frame timestamps: index into {stream}.npy (or recorded/{stream}.parquet), "
+                "t (µs, reference clock)"),)
 
 
 def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str]) -> list[tuple]:
