@@ -18,7 +18,7 @@ import math
 import struct
 import tokenize
 import zipfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import BinaryIO
@@ -155,12 +155,7 @@ def read_sample(path: Path, names: list[str] | None = None) -> dict[str, np.ndar
     """Arrays of a sample file as the release means them (None: all of them): its ``depth`` in
     float32 metres (stored as uint32 steps of 0.1 mm, ``sample_layout.depth_metres``), the
     sparse representations dense again (stored at their ``support``), the others as stored."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            files = [n.removesuffix(".npy") for n in zf.namelist()]
-    except zipfile.BadZipFile as exc:
-        raise ReleaseCorrupt(f"{path}: not a readable sample file ({exc})") from exc
-    arrays = read_npz(path, stored_members(files, names))
+    arrays = _read_members(path, lambda files: stored_members(files, names))
     try:
         return loaded_members(arrays, names)
     except ReleaseCorrupt as exc:
@@ -175,10 +170,15 @@ def read_npz(path: Path, names: list[str] | None = None) -> dict[str, np.ndarray
     ~34 MB of arrays); a deflated member is inflated (by ISA-L where it is installed) straight
     into its array and its CRC-32 checked, as zipfile does.
     """
+    return _read_members(path, lambda members: members if names is None else list(names))
+
+
+def _read_members(path: Path, pick: Callable[[list[str]], list[str]]) -> dict[str, np.ndarray]:
+    """The members ``pick`` chooses from the file's member names, the zip opened once."""
     out: dict[str, np.ndarray] = {}
     with zipfile.ZipFile(path) as zf, open(path, "rb") as f:
         members = [n.removesuffix(".npy") for n in zf.namelist()]
-        names = members if names is None else list(names)
+        names = pick(members)
         missing = [m for m in names if m not in members]
         if missing:
             raise ReleaseIncomplete(f"{path}: no member(s) {missing}; it has {members}")

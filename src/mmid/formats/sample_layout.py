@@ -223,6 +223,15 @@ def at_support(name: str, frame: np.ndarray, support: np.ndarray) -> np.ndarray:
     return frame.reshape(-1)[support]
 
 
+def support_shape(name: str, n: int | None, bins: int) -> tuple:
+    """The shape sparse member ``name`` is stored in at a support of ``n`` pixels."""
+    if name == "tencode":
+        return (n, 3)
+    if name == "voxel":
+        return (bins, n)
+    return (n,)
+
+
 def from_support(name: str, values: np.ndarray, support: np.ndarray,
                  frame_shape: np.ndarray) -> np.ndarray:
     """The dense frame of sparse member ``name``: ``values`` at ``support``, zeros elsewhere."""
@@ -235,12 +244,7 @@ def from_support(name: str, values: np.ndarray, support: np.ndarray,
     if support.size and (int(support[-1]) >= h * w or np.any(support[1:] <= support[:-1])):
         raise ReleaseCorrupt(f"member {name!r}: its support is not ascending pixels of a "
                              f"{w}x{h} frame (last {int(support[-1])})")
-    if name == "voxel":
-        want: tuple = (values.shape[0] if values.ndim == 2 else -1, support.size)
-    elif name == "tencode":
-        want = (support.size, 3)
-    else:
-        want = (support.size,)
+    want = support_shape(name, support.size, values.shape[0] if values.ndim == 2 else -1)
     if values.shape != want:
         raise ReleaseCorrupt(f"member {name!r}: {list(values.shape)} values for "
                              f"{support.size} support pixels")

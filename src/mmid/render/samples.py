@@ -21,6 +21,7 @@ from mmid.formats.sample_layout import (
     depth_steps,
     frame_shape,
     sample_file_name,
+    support_shape,
 )
 
 
@@ -35,8 +36,8 @@ class SampleWriter:
         self.cam_dir, self.aligned, self.opts = cam_dir, aligned, opts
         self.buffers = {name: np.empty(rows.shape[1:], rows.dtype)
                         for name, rows in aligned.items()}
-        self.stored = {name: np.empty(rows.shape[1:], STORED_DTYPES[name])
-                       for name, rows in aligned.items() if name == "depth"}
+        self.depth_steps = (np.empty(aligned["depth"].shape[1:], STORED_DTYPES["depth"])
+                            if "depth" in aligned else None)
         self.entries: dict[str, dict] = {}
         self.deflate = deflated_members(opts)
 
@@ -44,7 +45,7 @@ class SampleWriter:
         members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
         if "depth" in members:
             try:
-                members["depth"] = depth_steps(members["depth"], out=self.stored["depth"])
+                members["depth"] = depth_steps(members["depth"], out=self.depth_steps)
             except RenderInputError as exc:
                 raise RenderInputError(f"{self.aligned['depth'].path}: sample {i}: {exc}") \
                     from None
@@ -66,9 +67,8 @@ def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: i
         kinds[SUPPORT] = (np.uint32, [None])
         kinds[FRAME_SHAPE] = (np.int64, [2])
     for r in opts["representations"]:
-        shape = list(frame_shape(r, width, height, bins))
-        if r in sparse:
-            shape = {"tencode": [None, 3], "voxel": [bins, None]}.get(r, [None])
+        shape = support_shape(r, None, bins) if r in sparse else frame_shape(r, width, height,
+                                                                            bins)
         kinds[r] = (DTYPES[r], shape)
     return {name: {"dtype": np.dtype(opts["dtypes"].get(name, dt)).name,
                    "shape": [None if v is None else int(v) for v in shape]}
