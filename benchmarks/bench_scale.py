@@ -115,12 +115,14 @@ def run_stage(name: str, d: Path, spec: dict, config: dict) -> tuple[float, floa
 
 
 def counts(d: Path, rec: str) -> dict:
-    import numpy as np
+    from mmid.formats.frame_rows import open_frames
+    from mmid.formats.ingest_layout import IngestLayout
 
     ing = d / "work" / rec / "ingest"
     ev = {c: json.loads((ing / "events" / f"{c}.json").read_text())["count"]
           for c in ("davis", "evk4") if (ing / "events" / f"{c}.json").exists()}
-    depth = np.load(ing / "frames" / "d435i_depth.npy", mmap_mode="r").shape[0]
+    with open_frames(IngestLayout(ing), "d435i_depth") as rows:
+        depth = rows.shape[0]
     return {"events": ev, "depth_frames": int(depth)}
 
 

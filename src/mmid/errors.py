@@ -50,6 +50,11 @@ class DiskFull(MmidError):
 
 # --- stages -------------------------------------------------------------------------------
 
+class IntermediateError(MmidError):
+    """A stage's own output under work/ does not read back as its layout says (damaged or
+    removed by hand): rebuild it (names the file)."""
+
+
 class ConfigError(BadInput):
     """config.yaml or sequences.tsv is invalid (names the key or the row)."""
 
@@ -167,3 +172,11 @@ class ClusterSetupError(MmidError):
     """The single-node test cluster (mmid.cluster.testbed) could not be started, used or
     stopped: not root, a package missing, a daemon that did not come up (names it and its
     log)."""
+
+
+class IntermediateCorrupt(IntermediateError, BadInput):
+    """An intermediate file that does not decode (a recorded frame, a table's schema)."""
+
+
+class IntermediateMissing(IntermediateError, Incomplete):
+    """An intermediate file a stage needs is not there."""

@@ -195,6 +195,24 @@ def test_a_stream_recorded_compressed_goes_out_as_recorded(tmp_path):
     export_recording(**kw2)
     assert (kw2["out_dir"] / layout.frame_stack("d435i_color")).exists()
     assert not (kw2["out_dir"] / layout.recorded_frames("d435i_color")).exists()
+    # kept as recorded only (ingest's default): released as recorded, or decoded here, the
+    # frames a decoding of the recorded bytes gives
+    for sub, as_recorded in (("d", True), ("e", False)):
+        kw4 = make_intermediates(tmp_path / sub, "rec_j", seed=5, cameras=("davis",))
+        (kw4["ingest_dir"] / "frames" / "d435i_color.npy").unlink()
+        (kw4["ingest_dir"] / "frames" / "recorded").mkdir()
+        (kw4["ingest_dir"] / "frames" / "recorded" / "d435i_color.parquet").write_bytes(
+            recorded.read_bytes())
+        kw4["options"] = {**kw4["options"], "frames_as_recorded": as_recorded}
+        export_recording(**kw4)
+        out4 = kw4["out_dir"]
+        assert (out4 / layout.recorded_frames("d435i_color")).exists() == as_recorded
+        assert (out4 / layout.frame_stack("d435i_color")).exists() == (not as_recorded)
+        if not as_recorded:
+            decoded = np.stack([cv2.imdecode(np.frombuffer(j, np.uint8), cv2.IMREAD_COLOR_RGB)
+                                for j in jpegs])
+            assert np.array_equal(np.load(out4 / layout.frame_stack("d435i_color")), decoded)
+        assert read_json(out4 / layout.frame_meta("d435i_color"))["shape"] == list(color.shape[1:])
     # a recorded table that does not match the decoded stack is refused, naming it
     kw3 = make_intermediates(tmp_path / "c", "rec_j", seed=5, cameras=("davis",))
     bad = kw3["ingest_dir"] / "frames" / "recorded" / "d435i_color.parquet"

@@ -10,6 +10,8 @@ import pytest
 from helpers.ingest_bags import event_array, evt3_encode, image, packet, store, write_bag
 
 from mmid.errors import BagError
+from mmid.formats.frame_rows import read_frames
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.ingest import run_ingest
 
 DVS = ("/dvs/events", "dvs_msgs/msg/EventArray")
@@ -158,7 +160,7 @@ def test_duplicated_frames_shrink_the_frame_array(tmp_path):
     bag = write_bag(tmp_path / "f.bag", "ros1", [(*topic, 1, raws[0]), (*topic, 2, raws[1]),
                                                  (*topic, 3, raws[1]), (*topic, 4, raws[2])])
     run_ingest(bag, tmp_path / "out", {})
-    arr = np.load(tmp_path / "out" / "frames" / "davis.npy")
+    arr = read_frames(IngestLayout(tmp_path / "out"), "davis")
     assert arr.shape == (3, 4, 5) and arr[:, 0, 0].tolist() == [0, 1, 2]
 
 

@@ -12,6 +12,8 @@ import pytest
 import yaml
 
 from mmid.errors import BagError
+from mmid.formats.frame_rows import read_frames
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.ingest import run_ingest
 from mmid.ingest.faults import clock_jumps, stamp_faults
 from mmid.rig import load_rig
@@ -44,7 +46,7 @@ def _repair(report, kind):
 
 
 def _frames(out):
-    return np.load(out / "frames" / "d435i_color.npy")
+    return read_frames(IngestLayout(out), "d435i_color")
 
 
 @pytest.fixture(scope="module")

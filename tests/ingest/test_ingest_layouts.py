@@ -13,8 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from mmid.formats.frame_rows import read_frames
+from mmid.formats.images import ImageDecodeError, decode_rvl
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.ingest import inspect_bag, run_ingest
-from mmid.ingest.images import ImageDecodeError, decode_rvl
 from mmid.rig import invert_transform, load_rig
 from mmid.synth import make_arrays
 from mmid.synth.messages import rvl_encode
@@ -51,7 +53,7 @@ def twin(rec, tmp_path_factory):
 
 
 def _frames(out, stream="d435i_color"):
-    return np.load(out / "frames" / f"{stream}.npy")
+    return read_frames(IngestLayout(out), stream)
 
 
 def _same_except(out, twin_out, streams):

@@ -11,6 +11,8 @@ from helpers.ingest_bags import REAL, evt3_reference
 from rosbags.highlevel import AnyReader
 
 from mmid.cli import main
+from mmid.formats.frame_rows import read_frames
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.rosmsgs import typestore
 from mmid.ingest import inspect_bag, run_ingest
 from mmid.ingest.decoders import parse_packet
@@ -88,8 +90,8 @@ def test_realsense_sdk_bag_reads_its_device_topics(tmp_path):
     out = tmp_path / "ingest"
     report = run_ingest(RS_BAG, out, {"required_streams": ["d435i_depth", "d435i_color"]})
     assert report["realsense_sdk_bag"] is True
-    depth = np.load(out / "frames" / "d435i_depth.npy")
-    rgb = np.load(out / "frames" / "d435i_color.npy")
+    depth = read_frames(IngestLayout(out), "d435i_depth")
+    rgb = read_frames(IngestLayout(out), "d435i_color")
     assert depth.shape == (2, 480, 640) and depth.dtype == np.uint16 and depth.max() > 0
     assert rgb.shape == (1, 480, 640, 3) and rgb.dtype == np.uint8
     table = pq.read_table(out / "frames" / "d435i_depth.parquet").to_pydict()

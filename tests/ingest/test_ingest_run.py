@@ -10,6 +10,8 @@ import pytest
 from helpers.ingest_bags import T0, event_array, image, packet, rig_bag, store, write_bag
 
 from mmid.errors import BagError, ConfigError
+from mmid.formats.frame_rows import read_frames
+from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.ingest import run_ingest
 
@@ -46,10 +48,10 @@ def test_ingest_writes_the_contract_layout(tmp_path, fmt):
         assert md.row_group(0).num_rows == min(2048, len(tt))
     assert report["streams"]["events"]["davis"]["reordered"] > 0  # overlapping messages sorted
     assert report["repairs"] == []
-    rgb = np.load(out / "frames" / "d435i_color.npy")
+    rgb = read_frames(IngestLayout(out), "d435i_color")
     assert np.array_equal(rgb, np.stack(truth["rgb"]))  # bgr8 came back as RGB
-    assert np.array_equal(np.load(out / "frames" / "d435i_depth.npy"), np.stack(truth["depth"]))
-    assert np.load(out / "frames" / "davis.npy").shape == (6, 26, 34)
+    assert np.array_equal(read_frames(IngestLayout(out), "d435i_depth"), np.stack(truth["depth"]))
+    assert read_frames(IngestLayout(out), "davis").shape == (6, 26, 34)
     ft = _table(out, "frames/d435i_depth.parquet")
     assert ft["index"] == list(range(6)) and ft["t"] == [T0 + 33_333 * k for k in range(6)]
     assert ft["t_record"] == [T0 + 33_333 * k + 5000 for k in range(6)]
@@ -167,8 +169,8 @@ def test_compressed_images(tmp_path):
             ("/camera/depth/image_rect_raw/compressedDepth", "sensor_msgs/msg/CompressedImage", 2,
              CI(header=header(ts, 5), format="16UC1; compressedDepth png", data=dpng))]
     report = run_ingest(write_bag(tmp_path / "c.bag", "ros1", msgs), tmp_path / "out", {})
-    assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_color.npy")[0], rgb)
-    assert np.array_equal(np.load(tmp_path / "out" / "frames" / "d435i_depth.npy")[0], depth)
+    assert np.array_equal(read_frames(IngestLayout(tmp_path / "out"), "d435i_color")[0], rgb)
+    assert np.array_equal(read_frames(IngestLayout(tmp_path / "out"), "d435i_depth")[0], depth)
     # and each message as recorded, its bytes untouched, beside the decoded stack
     for stream, fmt, data in (("d435i_color", "rgb8; png compressed bgr8", png),
                               ("d435i_depth", "16UC1; compressedDepth png", dpng)):

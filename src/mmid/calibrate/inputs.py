@@ -12,6 +12,7 @@ import pyarrow.parquet as pq
 from mmid.errors import CalibrationInputError
 from mmid.formats import arrow
 from mmid.formats.files import read_json
+from mmid.formats.frame_rows import has_frames, open_frames
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.rig import CameraModel
 
@@ -87,11 +88,10 @@ def event_counts(layout: IngestLayout, cam: str, t0: np.ndarray, t1: np.ndarray)
 
 def frames_size(layout: IngestLayout, stream: str) -> tuple[int, int] | None:
     """(width, height) of ``stream``'s frames; None without them."""
-    path = layout.frames(stream)
-    if not path.exists():
+    if not has_frames(layout, stream):
         return None
-    a = np.load(path, mmap_mode="r")
-    return int(a.shape[2]), int(a.shape[1])
+    with open_frames(layout, stream) as rows:
+        return int(rows.shape[2]), int(rows.shape[1])
 
 
 def camera_size(layout: IngestLayout, cam: str) -> tuple[int, int] | None:

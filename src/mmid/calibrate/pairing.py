@@ -3,6 +3,7 @@ frame (with its depth) beside a DAVIS APS frame or an EVK4 event image, spread o
 
 from __future__ import annotations
 
+from contextlib import ExitStack
 from pathlib import Path
 
 import numpy as np
@@ -18,6 +19,7 @@ from mmid.calibrate.inputs import (
 )
 from mmid.calibrate.pairs import Pair
 from mmid.formats.clock_mapping import REFERENCE, ClockMap, load_sync
+from mmid.formats.frame_rows import open_frames
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.sample_times import DEPTH_FRAME, RGB_FRAME, nearest_frames, sample_times
 
@@ -81,30 +83,30 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         cost = -rate
     chosen = pick_per_span(cost, ok, n_pairs)
     size = camera_size(layout, cam)
-    depth = np.load(layout.frames("d435i_depth"), mmap_mode="r")
-    rgb = np.load(layout.frames("d435i_color"), mmap_mode="r")
     scale = depth_scale(layout)
     out = []
-    if cam == "davis":
-        aps = np.load(layout.frames("davis"), mmap_mode="r")
-    for c in chosen:
-        s = int(have_rgb[c])
-        where = f"{ingest_dir}: sample {s}"
-        d = np.asarray(depth[int(samples[DEPTH_FRAME][s])], dtype=np.float32) * scale
-        col = np.asarray(rgb[int(rgb_rows[c])])
-        if cam == "davis":
-            obs = np.asarray(aps[int(extra[c])], dtype=np.float32)
-            kind = "grey"
-        else:
-            x, y = read_event_window(layout.events(cam), int(extra[c]) - half,
-                                     int(extra[c]) + half)
-            obs = event_image(x, y, *size)
-            kind = "events"
-        omega = None
-        if gyro is not None:
-            # the mean rate over the gap, for the motion compensation
-            g = gyro_at(layout, np.array([t_rgb[c] + dt[c] / 2.0]))[0]
-            omega = r_ref_imu @ g
-        out.append(Pair(d, col, obs, kind, where, omega, float(dt[c])))
+    with ExitStack() as opened:
+        depth = opened.enter_context(open_frames(layout, "d435i_depth"))
+        rgb = opened.enter_context(open_frames(layout, "d435i_color"))
+        aps = opened.enter_context(open_frames(layout, "davis")) if cam == "davis" else None
+        for c in chosen:
+            s = int(have_rgb[c])
+            where = f"{ingest_dir}: sample {s}"
+            d = depth.row(int(samples[DEPTH_FRAME][s])).astype(np.float32) * scale
+            col = rgb.row(int(rgb_rows[c]))
+            if cam == "davis":
+                obs = aps.row(int(extra[c])).astype(np.float32)
+                kind = "grey"
+            else:
+                x, y = read_event_window(layout.events(cam), int(extra[c]) - half,
+                                         int(extra[c]) + half)
+                obs = event_image(x, y, *size)
+                kind = "events"
+            omega = None
+            if gyro is not None:
+                # the mean rate over the gap, for the motion compensation
+                g = gyro_at(layout, np.array([t_rgb[c] + dt[c] / 2.0]))[0]
+                omega = r_ref_imu @ g
+            out.append(Pair(d, col, obs, kind, where, omega, float(dt[c])))
     return out
 

@@ -17,6 +17,7 @@ from mmid.formats import arrow
 from mmid.formats import release_layout as layout
 from mmid.formats.clock_mapping import ClockMap
 from mmid.formats.files import dumps_json, read_json
+from mmid.formats.frame_rows import has_frames, open_frames, write_stack
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.release_layout import (
     EVENT_SCHEMA,
@@ -158,31 +159,36 @@ def export_frames(ingest: IngestLayout, stream: str, rec_dir: Path, clock: Clock
     ``options["frames_as_recorded"]``, else as the decoded stack (``frames/{stream}.npy``).
     Writes the stream's files of the recording folder ``rec_dir``; returns its description.
     """
-    npy, index = ingest.frames(stream), ingest.frame_index(stream)
-    for p in (npy, index):
-        if not p.exists():
-            raise ReleaseIncomplete(f"{p}: frame stream {stream!r} is configured but missing")
-    frames = np.load(npy, mmap_mode="r", allow_pickle=False)
+    index = ingest.frame_index(stream)
+    if not index.exists() or not has_frames(ingest, stream):
+        raise ReleaseIncomplete(f"{ingest.root}: frame stream {stream!r} is configured but "
+                                f"missing ({index.name} or its frames)")
     table = arrow.read_parquet(index)
-    if table.num_rows != frames.shape[0]:
-        raise ExportInputError(f"{index}: {table.num_rows} rows but {npy.name} holds "
-                               f"{frames.shape[0]} frames")
+    recorded = ingest.recorded_frames(stream)
+    with open_frames(ingest, stream) as frames:
+        shape, dtype = frames.shape, frames.dtype
+        if table.num_rows != shape[0]:
+            raise ExportInputError(f"{index}: {table.num_rows} rows but {frames.path.name} "
+                                   f"holds {shape[0]} frames")
+        as_recorded = bool(options["frames_as_recorded"]) and recorded.exists()
+        if not as_recorded and not ingest.frames(stream).exists():
+            # kept as recorded only (ingest's keep_decoded_frames: false): decoded here
+            (rec_dir / layout.frame_stack(stream)).parent.mkdir(parents=True, exist_ok=True)
+            write_stack(frames, rec_dir / layout.frame_stack(stream))
     t = clock.to_ref(arrow.to_numpy(table.column("t")))
     idx = arrow.to_numpy(table.column("index"))
     write_table(rec_dir / layout.frame_table(stream),
                 arrow.table({"index": idx, "t": t}, FRAME_SCHEMA), options)
-    recorded = ingest.recorded_frames(stream)
-    as_recorded = bool(options["frames_as_recorded"]) and recorded.exists()
     if as_recorded:
-        check_recorded(recorded, frames.shape[0])
+        check_recorded(recorded, shape[0])
         (rec_dir / layout.recorded_frames(stream)).parent.mkdir(parents=True, exist_ok=True)
         link_or_copy(recorded, rec_dir / layout.recorded_frames(stream))
-    else:
-        link_or_copy(npy, rec_dir / layout.frame_stack(stream))
+    elif ingest.frames(stream).exists():
+        link_or_copy(ingest.frames(stream), rec_dir / layout.frame_stack(stream))
     info_path = ingest.camera_info(stream)
     info = read_json(info_path) if info_path.exists() else {}
-    desc = {"stream": stream, "count": int(frames.shape[0]), "shape": list(frames.shape[1:]),
-            "dtype": str(frames.dtype),
+    desc = {"stream": stream, "count": int(shape[0]), "shape": list(shape[1:]),
+            "dtype": str(dtype),
             "stored": (f"as recorded: {layout.recorded_frames(stream)} (each message's format "
                        "and data; decoded, the frames are shape x dtype)") if as_recorded
             else f"decoded: {layout.frame_stack(stream)}",

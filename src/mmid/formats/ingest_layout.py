@@ -9,10 +9,12 @@ One place for its file names, so writer and readers cannot drift apart:
   last event, µs in the camera's clock) and ``t_record`` (its record time, µs, host clock),
   where the decoder tells a message's events apart (not for libcaer_cmp).
 - ``imu/{device}_imu.parquet``: IMU samples (``t`` in the device's clock, ``t_record``).
-- ``frames/{stream}.npy``: the stack of frames ``(N, ...)``, decoded; ``frames/{stream}.parquet``
-  their ``index``, ``t`` (sensor clock) and ``t_record``; for a stream recorded compressed,
-  ``frames/recorded/{stream}.parquet`` the stored frames' messages as recorded (``index``,
-  ``format``, ``data``; ``release_layout.RECORDED_FRAME_SCHEMA``).
+- ``frames/{stream}.parquet``: the frames' ``index``, ``t`` (sensor clock) and ``t_record``;
+  the frames in ``frames/{stream}.npy``, the stack ``(N, ...)`` decoded (raw streams, and
+  compressed ones with ``keep_decoded_frames``), or for a stream recorded compressed in
+  ``frames/recorded/{stream}.parquet``, the stored frames' messages as recorded (``index``,
+  ``format``, ``data``; ``release_layout.RECORDED_FRAME_SCHEMA``). Readers go through
+  ``mmid.formats.frame_rows.open_frames``, which reads either.
 - ``camera_info/{stream}.json``: the driver's camera_info, where the bag had one.
 - ``report.json``: the ingest report (counts, repairs, layouts found).
 
@@ -71,7 +73,8 @@ class IngestLayout:
         return self.root / FRAMES
 
     def frames(self, stream: str) -> Path:
-        """The frame stack ``(N, ...)`` of ``stream``."""
+        """The decoded frame stack ``(N, ...)`` of ``stream`` (where ingest wrote one; read
+        frames through ``mmid.formats.frame_rows.open_frames``)."""
         return self.root / FRAMES / f"{stream}.npy"
 
     def recorded_frames(self, stream: str) -> Path:

@@ -88,3 +88,9 @@ class NpyRows:
 
     def close(self) -> None:
         self.f.close()
+
+    def __enter__(self) -> NpyRows:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

@@ -1,17 +1,21 @@
-"""Frame streams: image messages to ``frames/{stream}.npy`` and their stamp table, and the
-camera_info kept beside them.
+"""Frame streams: image messages to ``frames/{stream}.npy`` (or, recorded compressed, to
+``frames/recorded/{stream}.parquet``) and their stamp table, and the camera_info kept beside
+them.
 
-A frame is decoded (``mmid.ingest.images``) as it arrives and written in arrival order into a
-``.npy`` sized from the topic's message count. A frame that does not decode (a corrupt JPEG,
-a truncated PNG, a short raw image) or that repeats an earlier frame's header stamp never
-reaches the stack: skipped and counted by policy (``undecodable``, ``duplicate_stamps``), or
-the ingest refused. The stamp faults of what arrived (``mmid.ingest.faults``) are counted per
+A frame is decoded (``mmid.formats.images``) as it arrives; a raw stream's frames are written
+in arrival order into a ``.npy`` sized from the topic's message count. A frame that does not
+decode (a corrupt JPEG, a truncated PNG, a short raw image) or that repeats an earlier frame's
+header stamp is never stored: skipped and counted by policy (``undecodable``,
+``duplicate_stamps``), or the ingest refused. The stamp faults of what arrived (``mmid.ingest.faults``) are counted per
 stream.
 
-A compressed stream's frames are also kept as recorded: each stored frame's message ``format``
-and ``data``, bytes untouched, in ``frames/recorded/{stream}.parquet`` (row groups written as
-they fill, so memory stays flat in the recording's length), which export can release instead
-of the decoded stack: a JPEG is a tenth of its pixels, and it is the recording itself.
+A compressed stream's frames are kept as recorded: each stored frame's message ``format`` and
+``data``, bytes untouched, in ``frames/recorded/{stream}.parquet`` (row groups written as they
+fill, so memory stays flat in the recording's length). Later stages read them decoded through
+``mmid.formats.frame_rows`` and export releases the table itself: a JPEG is a tenth of its
+pixels, and it is the recording itself. Decoding here still checks every frame (and the
+undecodable policy applies); the decoded stack is written too only with
+``keep_decoded_frames``.
 
 Compressed frames (JPEG, PNG, RVL) are decoded on a thread pool, up to DECODE_AHEAD of them
 ahead of the one being stored (OpenCV lets go of the GIL while it decodes), so decoding
@@ -31,12 +35,12 @@ import pyarrow.parquet as pq
 
 from mmid.errors import BagCorrupt
 from mmid.formats import arrow
+from mmid.formats.images import ImageDecodeError, decode_image, layout_of
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut
 from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.ingest.bagio import Bag
 from mmid.ingest.faults import apply_policies, stamp_faults
-from mmid.ingest.images import ImageDecodeError, decode_image, layout_of
 from mmid.ingest.report import Repairs, rate_hz
 from mmid.ingest.store import FRAME_SCHEMA, parquet_options, shrink_npy
 
@@ -100,6 +104,7 @@ class FrameHandler:
         self.policies = opts["policies"]
         self.path = IngestLayout(out).frames(name)
         self.out_npy: NpyOut | None = None
+        self.frame: tuple[tuple[int, ...], np.dtype] | None = None  # the first frame's
         self.t: list[int] = []
         self.t_rec: list[int] = []
         # every message that arrived with a readable stamp: for the fault checks
@@ -114,6 +119,9 @@ class FrameHandler:
         self.decoder = decoder if compressed else None
         self.recorded = (RecordedFrames(IngestLayout(out).recorded_frames(name)) if compressed
                          else None)
+        # a compressed stream's frames are read back decoded from the recorded table
+        # (mmid.formats.frame_rows): the decoded stack only where asked for
+        self.stack = not compressed or bool(opts["keep_decoded_frames"])
         self.pending: collections.deque = collections.deque()
 
     def where(self, i: int, t_rec: int) -> str:
@@ -166,12 +174,14 @@ class FrameHandler:
                        f"cannot read the image: {img}")
             return
         n = len(self.t)
-        if self.out_npy is None:
-            self.path.parent.mkdir(parents=True, exist_ok=True)
-            self.out_npy = NpyOut(self.path, img.dtype, (self.capacity, *img.shape))
-        elif img.shape != self.out_npy.shape[1:] or img.dtype != self.out_npy.dtype:
+        if self.frame is None:
+            self.frame = (img.shape, img.dtype)
+            if self.stack:
+                self.path.parent.mkdir(parents=True, exist_ok=True)
+                self.out_npy = NpyOut(self.path, img.dtype, (self.capacity, *img.shape))
+        elif img.shape != self.frame[0] or img.dtype != self.frame[1]:
             raise BagCorrupt(f"{where}: frame {img.shape} {img.dtype} differs from the first "
-                             f"frame's {self.out_npy.shape[1:]} {self.out_npy.dtype}")
+                             f"frame's {self.frame[0]} {self.frame[1]}")
         if stamp in self.stamps:
             self._skip("duplicate_stamps", "duplicate_stamps", where,
                        f"header stamp {stamp} µs repeats an earlier frame's")
@@ -179,7 +189,8 @@ class FrameHandler:
         if n >= self.capacity:
             raise BagCorrupt(f"{where}: more frames than the {self.capacity} the index lists")
         self.stamps.add(stamp)
-        self.out_npy.write(n, img)
+        if self.out_npy is not None:
+            self.out_npy.write(n, img)
         if self.recorded is not None and as_recorded is not None:
             self.recorded.append(n, *as_recorded)
         self.t.append(stamp)
@@ -191,11 +202,9 @@ class FrameHandler:
         n = len(self.t)
         if self.out_npy is not None:
             self.out_npy.close()
-            shape = list(self.out_npy.shape[1:])
-            dtype = str(self.out_npy.dtype)
             shrink_npy(self.path, n)
-        else:
-            shape, dtype = [], None
+        shape, dtype = ([list(self.frame[0]), str(self.frame[1])] if self.frame is not None
+                        else [[], None])
         t = np.asarray(self.t, dtype=np.int64)
         back = int((np.diff(t) < 0).sum()) if n > 1 else 0
         if back:
@@ -216,6 +225,7 @@ class FrameHandler:
                              "t_record": np.asarray(self.t_rec, dtype=np.int64)[order]},
                             FRAME_SCHEMA)
         if n:
+            IngestLayout(self.out).frames_dir.mkdir(parents=True, exist_ok=True)
             pq.write_table(table, IngestLayout(self.out).frame_index(self.name),
                            **parquet_options(FRAME_SCHEMA, self.opts["zstd_level"]))
         info = {"kind": "frames", "topic": self.topic, "msgtype": self.msgtype, "count": n,

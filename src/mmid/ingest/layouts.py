@@ -1,6 +1,6 @@
 """The layout each stream of a recording comes in, as ``mmid inspect`` names it.
 
-A frame topic's layout is what its first message shows (``mmid.ingest.images.layout_of``:
+A frame topic's layout is what its first message shows (``mmid.formats.images.layout_of``:
 raw rgb8 / bgr8 / YUYV / 16UC1 / 32FC1, image_transport compressed JPEG or PNG,
 compressedDepth PNG or RVL with its format string's style); an event topic's its message
 type and, for packets, the first one's encoding; an IMU's one topic or separate gyro and
@@ -9,10 +9,10 @@ accel topics.
 
 from __future__ import annotations
 
+from mmid.formats.images import layout_of
 from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES
 from mmid.ingest import decoders as dec
 from mmid.ingest.bagio import Bag
-from mmid.ingest.images import layout_of
 from mmid.ingest.streams import Plan
 
 

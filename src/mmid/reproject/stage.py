@@ -17,6 +17,7 @@ from mmid.formats.aligned_layout import SAMPLE_COLUMNS, AlignedLayout
 from mmid.formats.calibration_result import CalibratedCamera, read_calibration
 from mmid.formats.clock_mapping import load_sync
 from mmid.formats.files import atomic_path, read_json
+from mmid.formats.frame_rows import RecordedRows, open_frames
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut, NpyRows
 from mmid.formats.sample_times import sample_times
@@ -44,12 +45,12 @@ def _depth_scale(ingest_dir: Path, calib: CalibratedCamera) -> float:
     return 0.001 if calib.depth_scale_m is None else calib.depth_scale_m
 
 
-def _load_frames(ingest_dir: Path, stream: str) -> NpyRows:
-    path = IngestLayout(ingest_dir).frames(stream)
+def _load_frames(ingest_dir: Path, stream: str) -> NpyRows | RecordedRows:
     try:
-        return NpyRows(path)
+        return open_frames(IngestLayout(ingest_dir), stream)
     except (OSError, ValueError) as exc:
-        raise ReprojectInputError(f"{path}: cannot read the {stream} frames: {exc}") from exc
+        raise ReprojectInputError(f"{ingest_dir}: cannot read the {stream} frames: "
+                                  f"{exc}") from exc
 
 
 def _samples(ingest_dir: Path, sync_json: Path, cameras: list[str]) -> dict[str, np.ndarray]:

@@ -227,6 +227,15 @@ properties:
       focal_rel: {type: number, minimum: 0, default: 0.03, description: "Focal length, relative."}
       principal_rel: {type: number, minimum: 0, default: 0.02, description: "Principal point, as a fraction of the image width / height."}
       distortion_abs: {type: number, minimum: 0, default: 0.05, description: "Each plumb_bob coefficient, absolute."}
+  keep_decoded_frames:
+    type: boolean
+    default: false
+    description: >
+      A frame stream recorded compressed (JPEG or PNG colour, compressedDepth) is kept as
+      recorded (frames/recorded/{stream}.parquet) and decoded where a later stage reads it
+      (mmid.formats.frame_rows), the same pixels; true also writes its decoded stack
+      (frames/{stream}.npy), which reads faster and takes about ten times the disk (2.6 GB a
+      10.7-s recording of the native D435i). Raw streams are always stacked decoded.
   sort_window_us:
     type: integer
     minimum: 0

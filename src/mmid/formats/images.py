@@ -97,11 +97,8 @@ def decode_image(msg: object, msgtype: str, depth_scale_m: float = 0.001) -> np.
     """An Image / CompressedImage message as an array: RGB (H,W,3), grey (H,W) uint8, or depth
     (H,W) uint16 counts (``32FC1`` metres converted with ``depth_scale_m``)."""
     if msgtype.endswith("CompressedImage"):
-        data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
-        fmt = str(msg.format)  # type: ignore[attr-defined]
-        if "compressedDepth" in fmt:
-            return decode_compressed_depth(data, fmt, depth_scale_m)
-        return _decode_compressed(data, fmt)
+        return decode_compressed_image(str(msg.format),  # type: ignore[attr-defined]
+                                       msg.data, depth_scale_m)  # type: ignore[attr-defined]
     enc = str(msg.encoding)  # type: ignore[attr-defined]
     h, w, step = int(msg.height), int(msg.width), int(msg.step)  # type: ignore[attr-defined]
     data = np.asarray(msg.data, dtype=np.uint8)  # type: ignore[attr-defined]
@@ -133,6 +130,17 @@ def decode_image(msg: object, msgtype: str, depth_scale_m: float = 0.001) -> np.
     elif enc == "bgra8":
         img = img[:, :, 2::-1]
     return np.ascontiguousarray(img[:, :, 0] if ch == 1 else img)
+
+
+def decode_compressed_image(fmt: str, data: bytes | np.ndarray,
+                            depth_scale_m: float = 0.001) -> np.ndarray:
+    """A CompressedImage's ``format`` and ``data`` as an array, as ``decode_image`` gives it:
+    what a frame kept as recorded (``frames/recorded/``) decodes to."""
+    arr = np.frombuffer(data, dtype=np.uint8) if isinstance(data, bytes) else \
+        np.asarray(data, dtype=np.uint8)
+    if "compressedDepth" in fmt:
+        return decode_compressed_depth(arr, fmt, depth_scale_m)
+    return _decode_compressed(arr, fmt)
 
 
 def _imdecode(data: np.ndarray, what: str, flags: int | None = None) -> np.ndarray:
