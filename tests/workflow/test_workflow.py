@@ -51,7 +51,8 @@ def test_every_stage_produced_its_outputs(built: Path):
         assert (built / "work" / rec / "ingest/report.json").exists()
         assert (built / "work" / rec / "sync.json").exists()
         for cam in ("davis", "evk4"):
-            assert (built / "work" / rec / "aligned" / cam / "depth.npy").exists()
+            # the reprojected arrays are temp(): gone once render and export read them
+            assert not (built / "work" / rec / "aligned").exists()
             rendered = built / "work" / rec / "render" / cam
             assert (rendered / "files.json").exists()
             with np.load(rendered / "000000.npz") as z:

@@ -8,7 +8,9 @@ rule reproject:
         sync=W.sync("{rec}"),
         calib=lambda w: W.calibration(session_of(w.rec)),
     output:
-        aligned=directory(W.aligned("{rec}")),
+        # 2.3 GB a native 10.7-s recording, read once by render and export: removed when both
+        # have (snakemake --notemp keeps it); rerunning either rebuilds it first
+        aligned=temp(directory(W.aligned("{rec}"))),
         # gathered into the workflow's report by the release rules (qa_figures)
         figure=W.qa("{rec}", "valid_density"),
     params:
