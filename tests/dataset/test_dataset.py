@@ -173,3 +173,47 @@ def test_read_npz_equals_numpy_load(tmp_path):
     p.write_bytes(npz_bytes({"a": np.zeros(3)}).replace(b"\x93NUMPY", b"\x93NUMPZ"))
     with pytest.raises(ReleaseCorrupt, match="member 'a' is not a .npy"):
         read_npz(p)
+
+
+def test_frames_read_decoded_whichever_form_the_release_holds(tmp_path):
+    import cv2
+    import pyarrow as pa
+    from helpers.export_intermediates import make_intermediates
+
+    from mmid.export import export_recording
+    from mmid.formats import release_layout as layout
+    from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
+    from mmid.release import build_release
+
+    kw = make_intermediates(tmp_path, "rj", seed=5, cameras=("davis",))
+    frames = kw["ingest_dir"] / "frames"
+    color = np.load(frames / "d435i_color.npy")
+    jpegs = [cv2.imencode(".jpg", f[:, :, ::-1])[1].tobytes() for f in color]
+    (frames / "d435i_color.npy").unlink()  # kept as recorded only, as ingest does
+    (frames / "recorded").mkdir()
+    pq.write_table(pa.table({"index": np.arange(len(jpegs)),
+                             "format": ["rgb8; jpeg compressed bgr8"] * len(jpegs),
+                             "data": jpegs}, RECORDED_FRAME_SCHEMA),
+                   frames / "recorded" / "d435i_color.parquet", row_group_size=2)
+    kw["out_dir"] = tmp_path / "release" / "recordings" / "rj"
+    export_recording(**kw)
+    build_release("1", {"rj": dict(kw["row"], split="train")}, tmp_path / "release" /
+                  "recordings", tmp_path / "release", {}, {})
+    rel = open_release(tmp_path / "release")
+    with rel.frames("rj", "d435i_color") as rows:
+        assert rows.shape == color.shape and rows.dtype == np.uint8
+        for i in reversed(range(rows.shape[0])):
+            want = cv2.imdecode(np.frombuffer(jpegs[i], np.uint8), cv2.IMREAD_COLOR_RGB)
+            assert np.array_equal(rows.row(i), want)
+    depth = np.load(kw["out_dir"] / layout.frame_stack("d435i_depth"))
+    with rel.frames("rj", "d435i_depth") as rows:  # a raw stream, released decoded
+        assert np.array_equal(rows.row(1), depth[1])
+    with pytest.raises(ReleaseIncomplete, match="no evk4_frames frames"):
+        rel.frames("rj", "evk4_frames")
+    recorded = kw["out_dir"] / layout.recorded_frames("d435i_color")
+    recorded.unlink()  # the release's link; the work copy stays
+    pq.write_table(pa.table({"index": [0, 1], "format": ["jpeg", "jpeg"],
+                             "data": [jpegs[0], b"\xff\xd8 not a jpeg \xff\xd9"]},
+                            RECORDED_FRAME_SCHEMA), recorded)
+    with pytest.raises(ReleaseCorrupt, match="frame 1"):
+        rel.frames("rj", "d435i_color").row(1)

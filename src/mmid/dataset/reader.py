@@ -21,7 +21,7 @@ import zipfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import BinaryIO
+from typing import TYPE_CHECKING, BinaryIO
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -30,6 +30,10 @@ from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomple
 from mmid.formats import release_layout as layout
 from mmid.formats.release_layout import EVENT_SCHEMA, SPLITS, ReleaseLayout
 from mmid.formats.sample_layout import loaded_members, stored_members
+
+if TYPE_CHECKING:
+    from mmid.formats.frame_rows import RecordedRows
+    from mmid.formats.npy import NpyRows
 
 try:  # ISA-L inflates the deflated sample members ~1.5-2x faster; the standard library also can
     from isal import isal_zlib as _inflate
@@ -91,6 +95,27 @@ class Release:
     def events(self, rec: str, camera: str, t0_us: int, t1_us: int) -> dict[str, np.ndarray]:
         """Events with ``t0_us <= t < t1_us`` (reference clock), read through the ms index."""
         return EventStore(self.recording_dir(rec), camera).window(t0_us, t1_us)
+
+    def frames(self, rec: str, stream: str) -> NpyRows | RecordedRows:
+        """A frame stream's frames, opened: ``shape`` ``(N, ...)``, ``dtype``, ``row(i)``.
+
+        A stream released as recorded (``frames/recorded/``) is decoded frame by frame as it
+        is read, with the decoder the pipeline used (this needs OpenCV, as ``mmid`` does);
+        row ``i`` is the frame the stream's timestamp table indexes as ``i``.
+        """
+        from mmid.formats.frame_rows import RecordedRows
+        from mmid.formats.npy import NpyRows
+
+        d = self.recording_dir(rec)
+        stack, recorded = d / layout.frame_stack(stream), d / layout.recorded_frames(stream)
+        if stack.exists():
+            return NpyRows(stack)
+        if not recorded.exists():
+            raise ReleaseIncomplete(f"{d}: no {stream} frames ({layout.frame_stack(stream)} or "
+                                    f"{layout.recorded_frames(stream)})")
+        meta = d / layout.frame_meta(stream)
+        info = json.loads(meta.read_text()).get("camera_info", {}) if meta.exists() else {}
+        return RecordedRows(recorded, float(info.get("depth_scale_m") or 0.001), ReleaseCorrupt)
 
 
 EVENT_COLUMNS = tuple(EVENT_SCHEMA.names)

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid.errors import IntermediateCorrupt, IntermediateMissing
+from mmid.errors import IntermediateCorrupt, IntermediateMissing, MmidError
 from mmid.formats.files import read_json
 from mmid.formats.images import ImageDecodeError, decode_compressed_image
 from mmid.formats.ingest_layout import IngestLayout
@@ -35,18 +35,20 @@ class RecordedRows:
 
     Reads a row group (32 frames' bytes) at a time and keeps the last one, so a sequential
     reader reads the table once and a random one (calibration's pairs) a row group a frame.
-    ``depth_scale_m`` is the scale ingest converted 32FC1 compressedDepth with.
+    ``depth_scale_m`` is the scale ingest converted 32FC1 compressedDepth with; ``corrupt`` the
+    error a damaged table raises (a release's reader raises its own).
     """
 
-    def __init__(self, path: Path, depth_scale_m: float = DEFAULT_DEPTH_SCALE_M) -> None:
-        self.path, self.depth_scale_m = Path(path), float(depth_scale_m)
+    def __init__(self, path: Path, depth_scale_m: float = DEFAULT_DEPTH_SCALE_M,
+                 corrupt: type[MmidError] = IntermediateCorrupt) -> None:
+        self.path, self.depth_scale_m, self.corrupt = Path(path), float(depth_scale_m), corrupt
         try:
             self.file = pq.ParquetFile(self.path)
         except (OSError, ValueError) as exc:
-            raise IntermediateCorrupt(f"{self.path}: not a recorded-frames table: {exc}") from exc
+            raise self.corrupt(f"{self.path}: not a recorded-frames table: {exc}") from exc
         if self.file.schema_arrow != RECORDED_FRAME_SCHEMA:
-            raise IntermediateCorrupt(f"{self.path}: schema {self.file.schema_arrow} is not the "
-                                      f"recorded frames' {RECORDED_FRAME_SCHEMA}")
+            raise self.corrupt(f"{self.path}: schema {self.file.schema_arrow} is not the "
+                               f"recorded frames' {RECORDED_FRAME_SCHEMA}")
         md = self.file.metadata
         sizes = [md.row_group(g).num_rows for g in range(md.num_row_groups)]
         self.starts = np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)])
@@ -55,7 +57,7 @@ class RecordedRows:
         self.data: list[bytes] = []
         n = int(self.starts[-1])
         if n == 0:
-            raise IntermediateCorrupt(f"{self.path}: no frames")
+            raise self.corrupt(f"{self.path}: no frames")
         first = self._decode(0)
         self.shape: tuple[int, ...] = (n, *first.shape)
         self.dtype = first.dtype
@@ -67,8 +69,8 @@ class RecordedRows:
             index = t.column("index").to_numpy()
             first = int(self.starts[g])
             if not np.array_equal(index, np.arange(first, first + index.size)):
-                raise IntermediateCorrupt(f"{self.path}: row group {g} is indexed "
-                                          f"{index[:3].tolist()}..., not from frame {first}")
+                raise self.corrupt(f"{self.path}: row group {g} is indexed "
+                                   f"{index[:3].tolist()}..., not from frame {first}")
             self.formats = t.column("format").to_pylist()
             self.data = t.column("data").to_pylist()
             self.group = g
@@ -76,7 +78,7 @@ class RecordedRows:
         try:
             return decode_compressed_image(self.formats[k], self.data[k], self.depth_scale_m)
         except ImageDecodeError as exc:
-            raise IntermediateCorrupt(f"{self.path}: frame {i}: {exc}") from exc
+            raise self.corrupt(f"{self.path}: frame {i}: {exc}") from exc
 
     def row(self, i: int, out: np.ndarray | None = None) -> np.ndarray:
         """Frame ``i`` decoded; copied into ``out`` (its shape and dtype) if given."""
@@ -84,9 +86,9 @@ class RecordedRows:
             raise IndexError(f"{self.path}: frame {i} of {self.shape[0]}")
         img = self._decode(i)
         if img.shape != self.shape[1:] or img.dtype != self.dtype:
-            raise IntermediateCorrupt(f"{self.path}: frame {i} decodes to {img.dtype}"
-                                      f"{list(img.shape)}, frame 0 to {self.dtype}"
-                                      f"{list(self.shape[1:])}")
+            raise self.corrupt(f"{self.path}: frame {i} decodes to {img.dtype}"
+                               f"{list(img.shape)}, frame 0 to {self.dtype}"
+                               f"{list(self.shape[1:])}")
         if out is None:
             return img
         np.copyto(out, img)
