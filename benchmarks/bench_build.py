@@ -11,7 +11,11 @@ for the whole sheet, by the rows' share: a projection, labelled so.
 
 Disk is sampled with ``du`` (hard links counted once) over the build's own outputs (work/,
 release/, logs/, .snakemake/, benchmarks/out/), the inputs (``data/``) apart; a peak between
-two samples can be missed, so the period is short (``--every``).
+two samples can be missed, so the period is short (``--every``), and each ``du`` costs a little
+CPU beside the build. A job's peak RSS is Snakemake's benchmark figure, itself sampled (after
+the job's first seconds, then periodically), so a short spike can be missed too. The
+projection scales what stays on disk by the rows and adds the build's transient peak (the
+temp() aligned arrays of the jobs running at once) once.
 """
 
 from __future__ import annotations
@@ -62,6 +66,15 @@ class DiskSampler(threading.Thread):
         self.peak = max(self.peak, b)
 
 
+def _number(cell: str | None) -> float:
+    """A benchmark file's figure; Snakemake writes NA (or -) for a job that ended before its
+    first sample."""
+    try:
+        return float(cell)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        return 0.0
+
+
 def jobs_since(root: Path, start: float) -> list[dict]:
     """Every Snakemake benchmark file under benchmarks/out written after ``start``."""
     rows = []
@@ -72,8 +85,8 @@ def jobs_since(root: Path, start: float) -> list[dict]:
             for r in csv.DictReader(f, delimiter="\t"):
                 rule = p.relative_to(root / "benchmarks" / "out").parts[0]
                 rows.append({"rule": rule, "job": p.stem, "s": float(r["s"]),
-                             "cpu_s": float(r.get("cpu_time") or 0.0),
-                             "max_rss_mb": float(r["max_rss"]) if r["max_rss"] != "-" else 0.0})
+                             "cpu_s": _number(r.get("cpu_time")),
+                             "max_rss_mb": _number(r.get("max_rss"))})
     return rows
 
 
@@ -127,11 +140,15 @@ def main() -> None:
           f"(data/) {inputs / gb:.1f} GB")
     if args.scale:
         s = args.scale
+        end = sampler.samples[-1][1]
+        # what stays scales with the rows; the transient part (temp() files) does not
+        peak = end * s + max(sampler.peak - end, 0)
         print(f"projection to the whole sheet (x{s:g}, by the rows' share): wall "
               f"{wall * s / 60:.1f} min, release {release * s / gb:.0f} GB, the build's disk "
-              f"(peak, all rows kept) {sampler.peak * s / gb:.0f} GB")
+              f"at its peak {peak / gb:.0f} GB (what stays x{s:g}, plus this build's transient "
+              f"{max(sampler.peak - end, 0) / gb:.1f} GB)")
         figures["projection"] = {"scale": s, "wall_s": wall * s, "release_bytes": release * s,
-                                 "peak_disk_bytes": sampler.peak * s}
+                                 "peak_disk_bytes": peak}
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
 

@@ -224,10 +224,14 @@ def test_sample_files_hold_the_aligned_rows_then_the_representations(tmp_path):
     rgb = rng.integers(0, 255, (3, H, W, 3), dtype=np.uint8)
     np.save(aligned / "depth.npy", depth)
     np.save(aligned / "rgb.npy", rgb)
+    pq.write_table(pa.table({"sample": np.arange(3)}), aligned / "samples.parquet")
     out = tmp_path / "render"
     run_render(ingest, sync, tmp_path / "aligned", out, tmp_path / "qa", {}, ["evk4"],
                {"dtypes": {"sae": "float16"}, "deflate": ["rgb", "acc", "sae", "behi",
                                                          "tencode", "voxel"]})
+    # the samples' table kept beside the files, for export (the aligned arrays are temp)
+    assert (out / "evk4" / "samples.parquet").read_bytes() == \
+        (aligned / "samples.parquet").read_bytes()
     for i in range(3):
         with zipfile.ZipFile(out / "evk4" / f"{i:06d}.npz") as zf:
             deflated = [i.filename for i in zf.infolist()

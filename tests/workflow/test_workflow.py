@@ -122,6 +122,24 @@ def test_raw_recordings_untouched_and_rerun_is_a_no_op(built: Path):
     assert before == after
 
 
+def test_an_export_option_changed_reruns_export_not_the_temp_reprojection(built: Path,
+                                                                          tmp_path: Path):
+    # the aligned arrays are temp(): export reads render's copy of their table, so an
+    # export-only change must not bring back reproject (2.3 GB a native recording) and render
+    extra = tmp_path / "export.yaml"
+    extra.write_text("export: {zstd_level: 5}\n")
+    r = snakemake(built, "data", "--dry-run", "--configfile", str(built / "config.yaml"),
+                  str(extra))
+    out = r.stdout + r.stderr
+    assert "rule export:" in out, out[-3000:]
+    assert "rule reproject:" not in out and "rule render:" not in out, out[-3000:]
+    # a render option does bring it back: render needs the arrays
+    extra.write_text("render: {eros_k: 5}\n")
+    r = snakemake(built, "data", "--dry-run", "--configfile", str(built / "config.yaml"),
+                  str(extra))
+    assert "rule reproject:" in r.stdout + r.stderr
+
+
 # Run in a fresh process: re-deflates every sample file named on stdin from its own arrays,
 # with the members the file deflated and the release's level, and prints the bytes' SHA-256.
 _REDEFLATE = """

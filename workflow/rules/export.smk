@@ -7,7 +7,7 @@ rule export:
         ingest=W.ingest("{rec}"),
         sync=W.sync("{rec}"),
         calib=lambda w: W.calibration(session_of(w.rec)),
-        aligned=W.aligned("{rec}"),
+        # not the aligned arrays (temp): render keeps the samples' table export reads
         render=W.render("{rec}"),
         bag=raw_input,
     output:

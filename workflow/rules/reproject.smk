@@ -8,8 +8,9 @@ rule reproject:
         sync=W.sync("{rec}"),
         calib=lambda w: W.calibration(session_of(w.rec)),
     output:
-        # 2.3 GB a native 10.7-s recording, read once by render and export: removed when both
-        # have (snakemake --notemp keeps it); rerunning either rebuilds it first
+        # 2.3 GB a native 10.7-s recording, read by render alone (which keeps the samples'
+        # table for export): removed once it has (snakemake --notemp keeps it); rendering
+        # again (a render option changed) reprojects again first
         aligned=temp(directory(W.aligned("{rec}"))),
         # gathered into the workflow's report by the release rules (qa_figures)
         figure=W.qa("{rec}", "valid_density"),

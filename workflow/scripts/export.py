@@ -16,7 +16,7 @@ else:
     bags = [Path(bag)] if isinstance(bag, str) else [Path(b) for b in bag]
     export_recording(
         sm.wildcards.rec, dict(sm.params.row), Path(sm.input.ingest), Path(sm.input.sync),
-        Path(sm.input.calib), Path(sm.input.aligned), Path(sm.input.render),
+        Path(sm.input.calib), None, Path(sm.input.render),
         bags[0] if len(bags) == 1 else bags, Path(sm.output[0]),
         {**sm.params.options, "digest_cache": sm.params.digest_cache}, list(sm.params.cameras),
     )

@@ -26,7 +26,12 @@ from typing import TYPE_CHECKING, BinaryIO
 import numpy as np
 import pyarrow.parquet as pq
 
-from mmid.errors import ReleaseChecksumMismatch, ReleaseCorrupt, ReleaseIncomplete
+from mmid.errors import (
+    MissingDependency,
+    ReleaseChecksumMismatch,
+    ReleaseCorrupt,
+    ReleaseIncomplete,
+)
 from mmid.formats import release_layout as layout
 from mmid.formats.release_layout import EVENT_SCHEMA, SPLITS, ReleaseLayout
 from mmid.formats.sample_layout import loaded_members, stored_members
@@ -100,10 +105,10 @@ class Release:
         """A frame stream's frames, opened: ``shape`` ``(N, ...)``, ``dtype``, ``row(i)``.
 
         A stream released as recorded (``frames/recorded/``) is decoded frame by frame as it
-        is read, with the decoder the pipeline used (this needs OpenCV, as ``mmid`` does);
-        row ``i`` is the frame the stream's timestamp table indexes as ``i``.
+        is read, with the decoder the pipeline used, which needs OpenCV (``pip install
+        opencv-python-headless``; a stack needs nothing more than numpy); row ``i`` is the
+        frame the stream's timestamp table indexes as ``i``.
         """
-        from mmid.formats.frame_rows import RecordedRows
         from mmid.formats.npy import NpyRows
 
         d = self.recording_dir(rec)
@@ -113,6 +118,13 @@ class Release:
         if not recorded.exists():
             raise ReleaseIncomplete(f"{d}: no {stream} frames ({layout.frame_stack(stream)} or "
                                     f"{layout.recorded_frames(stream)})")
+        try:
+            import cv2  # noqa: F401 - the recorded JPEG and PNG frames' decoder
+        except ModuleNotFoundError as exc:
+            raise MissingDependency(f"{recorded}: decoding recorded frames needs OpenCV: pip "
+                                    "install opencv-python-headless") from exc
+        from mmid.formats.frame_rows import RecordedRows
+
         meta = d / layout.frame_meta(stream)
         info = json.loads(meta.read_text()).get("camera_info", {}) if meta.exists() else {}
         return RecordedRows(recorded, float(info.get("depth_scale_m") or 0.001), ReleaseCorrupt)

@@ -43,17 +43,20 @@ def export_options(options: dict | None) -> dict:
 
 
 def export_recording(rec_id: str, row: dict, ingest_dir: Path, sync_json: Path,
-                     calib_json: Path, aligned_dir: Path, render_dir: Path,
+                     calib_json: Path, aligned_dir: Path | None, render_dir: Path,
                      bag: Path | list[Path], out_dir: Path, options: dict,
                      cameras: list[str]) -> dict:
     """Write ``out_dir`` (the recording's release folder) from its intermediates.
 
-    ``aligned_dir``/``render_dir`` hold one sub-folder per camera. Returns the recording's
-    metadata (also written as ``meta.json``). The folder appears in one rename on success.
+    ``aligned_dir``/``render_dir`` hold one sub-folder per camera; the aligned directory is
+    read only where render kept no copy of its samples' table (None: none needed, as in the
+    workflow, where it is gone once render has read it). Returns the recording's metadata (also
+    written as ``meta.json``). The folder appears in one rename on success.
     """
     ingest = IngestLayout(Path(ingest_dir))
     sync_json, calib_json = Path(sync_json), Path(calib_json)
-    aligned_dir, render_dir, out_dir = Path(aligned_dir), Path(render_dir), Path(out_dir)
+    aligned_dir = None if aligned_dir is None else Path(aligned_dir)
+    render_dir, out_dir = Path(render_dir), Path(out_dir)
     bag = [Path(b) for b in bag] if isinstance(bag, list | tuple) else Path(bag)
     opts = export_options(options)
     clocks = load_clocks(sync_json)

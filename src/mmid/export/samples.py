@@ -24,17 +24,21 @@ from mmid.formats.sample_layout import (
 ALIGNED_COLUMNS = tuple(n for n in SAMPLE_SCHEMA.names if n != "file")
 
 
-def export_samples(cam: str, aligned_dir: Path, render_dir: Path, rec_dir: Path,
+def export_samples(cam: str, aligned_dir: Path | None, render_dir: Path, rec_dir: Path,
                    calib: dict, options: dict) -> tuple[dict, dict[str, dict]]:
     """The render stage's sample files, hard-linked in; their index as Parquet.
 
-    ``aligned_dir`` and ``render_dir``: the recording's aligned (reproject's) and render
-    directories. Writes the camera's samples into the recording folder ``rec_dir``.
-    Returns the camera's description and the sample files' files.json entries (by path
-    relative to the recording folder), as render computed them while writing.
+    ``render_dir``: the recording's render directory, with the aligned samples' table render
+    read (``RenderLayout.samples``); ``aligned_dir`` (reproject's) is read only where render
+    kept no copy (a render without the aligned arrays). Writes the camera's samples into the
+    recording folder ``rec_dir``. Returns the camera's description and the sample files'
+    files.json entries (by path relative to the recording folder), as render computed them
+    while writing.
     """
     render = RenderLayout(render_dir)
-    samples_pq = AlignedLayout(aligned_dir).samples(cam)
+    samples_pq = render.samples(cam)
+    if not samples_pq.exists() and aligned_dir is not None:
+        samples_pq = AlignedLayout(aligned_dir).samples(cam)
     if not samples_pq.exists():
         raise ReleaseIncomplete(f"{samples_pq}: aligned samples missing for camera {cam!r}")
     table = arrow.read_parquet(samples_pq)

@@ -46,19 +46,23 @@ class RecordedRows:
             self.file = pq.ParquetFile(self.path)
         except (OSError, ValueError) as exc:
             raise self.corrupt(f"{self.path}: not a recorded-frames table: {exc}") from exc
-        if self.file.schema_arrow != RECORDED_FRAME_SCHEMA:
-            raise self.corrupt(f"{self.path}: schema {self.file.schema_arrow} is not the "
-                               f"recorded frames' {RECORDED_FRAME_SCHEMA}")
-        md = self.file.metadata
-        sizes = [md.row_group(g).num_rows for g in range(md.num_row_groups)]
-        self.starts = np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)])
         self.group: int | None = None
         self.formats: list[str] = []
         self.data: list[bytes] = []
-        n = int(self.starts[-1])
-        if n == 0:
-            raise self.corrupt(f"{self.path}: no frames")
-        first = self._decode(0)
+        try:
+            if self.file.schema_arrow != RECORDED_FRAME_SCHEMA:
+                raise self.corrupt(f"{self.path}: schema {self.file.schema_arrow} is not the "
+                                   f"recorded frames' {RECORDED_FRAME_SCHEMA}")
+            md = self.file.metadata
+            sizes = [md.row_group(g).num_rows for g in range(md.num_row_groups)]
+            self.starts = np.concatenate([[0], np.cumsum(sizes, dtype=np.int64)])
+            n = int(self.starts[-1])
+            if n == 0:
+                raise self.corrupt(f"{self.path}: no frames")
+            first = self._decode(0)
+        except BaseException:
+            self.file.close()
+            raise
         self.shape: tuple[int, ...] = (n, *first.shape)
         self.dtype = first.dtype
 
@@ -85,6 +89,9 @@ class RecordedRows:
         if not 0 <= i < self.shape[0]:
             raise IndexError(f"{self.path}: frame {i} of {self.shape[0]}")
         img = self._decode(i)
+        if out is not None and (out.shape != self.shape[1:] or out.dtype != self.dtype):
+            raise ValueError(f"{self.path}: buffer {out.dtype}{list(out.shape)} does not hold "
+                             f"a frame of {self.dtype}{list(self.shape[1:])}")
         if img.shape != self.shape[1:] or img.dtype != self.dtype:
             raise self.corrupt(f"{self.path}: frame {i} decodes to {img.dtype}"
                                f"{list(img.shape)}, frame 0 to {self.dtype}"
@@ -96,6 +103,7 @@ class RecordedRows:
 
     def close(self) -> None:
         self.data, self.formats, self.group = [], [], None
+        self.file.close()
 
     def __enter__(self) -> RecordedRows:
         return self

@@ -18,14 +18,14 @@ The ``compressedDepth`` plugin: format ``"16UC1; compressedDepth"`` (ROS 1) or
 depth ``q``, ``depth = depthParam[0] / (q - depthParam[1])``, ``q = 0`` invalid.
 
 Every decoder checks sizes and names what is wrong by ``ImageDecodeError``. OpenCV is imported
-where a layout needs it (YUV, JPEG, PNG): raw layouts and event-only recordings start without it.
+where a layout needs it (YUV, JPEG, PNG), numba where RVL depth does (``mmid.formats.rvl``):
+raw layouts and event-only recordings start without them.
 """
 
 from __future__ import annotations
 
 import struct
 
-import numba
 import numpy as np
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
@@ -223,64 +223,12 @@ def decode_rvl(body: bytes) -> np.ndarray:
     if n == 0 or cols > 1 << 14 or rows > 1 << 14:
         raise ImageDecodeError(f"RVL image of {cols}x{rows} pixels")
     words = np.frombuffer(payload[:len(payload) // 4 * 4], dtype="<u4")
+    from mmid.formats.rvl import rvl_kernel  # numba: only where a recording has RVL depth
+
     out = np.zeros(n, dtype=np.uint16)
-    status = _rvl_kernel(words, out)
+    status = rvl_kernel(words, out)
     if status != 0:
         raise ImageDecodeError(f"RVL data of a {cols}x{rows} image is "
                                + ("cut short" if status == 1 else "damaged (a run past the "
                                                                   "image's end)"))
     return out.reshape(rows, cols)
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _rvl_varint(words, wi, word, left):  # pragma: no cover
-    """One RVL number: 3-bit nibbles, high bit set while more follow, from 32-bit words read
-    high nibble first. Returns (value, wi, word, left, ok); ok False: out of words."""
-    value = np.int64(0)
-    shift = 0
-    while True:
-        if left == 0:
-            if wi >= words.shape[0]:
-                return value, wi, word, left, False
-            word = words[wi]
-            wi += 1
-            left = 8
-        nib = (word >> np.uint32(28)) & np.uint32(0xF)
-        value |= np.int64(nib & np.uint32(7)) << shift
-        shift += 3
-        word = np.uint32((np.uint64(word) << np.uint64(4)) & np.uint64(0xFFFFFFFF))
-        left -= 1
-        if (nib & np.uint32(8)) == 0:
-            return value, wi, word, left, True
-
-
-@numba.njit(cache=True, nogil=True)
-def _rvl_kernel(words, out):  # pragma: no cover
-    """RvlCodec::DecompressRVL: 0 done, 1 out of words, 2 a run past the end."""
-    n = out.shape[0]
-    wi = 0
-    word = np.uint32(0)
-    left = 0
-    pos = 0
-    prev = np.int64(0)
-    while pos < n:
-        for kind in range(2):  # a run of zeros, then a run of non-zero pixels
-            value, wi, word, left, ok = _rvl_varint(words, wi, word, left)
-            if not ok:
-                return 1
-            if pos + value > n:
-                return 2
-            if kind == 0:
-                pos += value  # out is zero already
-            else:
-                for _ in range(value):
-                    p, wi, word, left, ok = _rvl_varint(words, wi, word, left)
-                    if not ok:
-                        return 1
-                    delta = (p >> 1) ^ -(p & 1)
-                    prev = (prev + delta) & 0xFFFF
-                    out[pos] = prev
-                    pos += 1
-            if pos >= n:
-                break
-    return 0

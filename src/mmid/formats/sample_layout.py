@@ -118,7 +118,7 @@ SAMPLE_META_FIELDS = ("camera", "count", "members", "deflated", "sparse", "camer
                       "T_cam_ref",
                       "render", "time_base")
 
-FILES_JSON, META_JSON = "files.json", "meta.json"
+FILES_JSON, META_JSON, SAMPLES_TABLE = "files.json", "meta.json", "samples.parquet"
 
 
 def sample_file_name(i: int) -> str:
@@ -148,6 +148,12 @@ class RenderLayout:
     def meta(self, cam: str) -> Path:
         """Window, conventions, parameters and members of the camera's sample files."""
         return self.root / cam / META_JSON
+
+    def samples(self, cam: str) -> Path:
+        """The aligned samples' table the files were rendered from, copied from reproject's
+        (``aligned_layout``): export reads it here, so the aligned arrays can go once render
+        has read them."""
+        return self.root / cam / SAMPLES_TABLE
 
 
 def depth_steps(depth_m: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:

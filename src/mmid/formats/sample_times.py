@@ -72,7 +72,7 @@ def sample_times(ingest_dir: Path, clocks: dict[str, ClockMap],
                  cameras: list[str]) -> dict[str, np.ndarray]:
     """The samples of a recording: one per D435i depth frame, the definition later stages share.
 
-    Keys: ``sample`` (0..N-1), ``depth_frame`` (row of frames/d435i_depth.npy), ``t_ref`` (the
+    Keys: ``sample`` (0..N-1), ``depth_frame`` (row of the d435i_depth frames), ``t_ref`` (the
     depth header stamp mapped to the reference clock), ``t_{cam}`` for each camera in
     ``cameras`` (``t_ref`` in that camera's clock) and ``rgb_frame`` (row of the d435i_color
     frame nearest in time, -1 if none lies within half a colour frame period). Samples whose

@@ -2,7 +2,8 @@
 
 ``run_ingest(bag, out_dir, options)`` writes ``work/{rec}/ingest/`` (docs/ARCHITECTURE.md):
 time-sorted events per camera (zstd Parquet + time index), external triggers apart, IMU
-tables, frames (.npy + index table), camera_info and report.json.
+tables, frames (a decoded .npy stack, or a compressed stream as recorded; an index table),
+camera_info and report.json.
 ``inspect_bag(bag, options)`` summarises a bag and the stream mapping ingest would use.
 CLI: ``mmid inspect BAG`` and ``mmid ingest BAG OUT [--config config.yaml]``.
 """

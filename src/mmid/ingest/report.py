@@ -24,7 +24,7 @@ POLICY_DOC = {
                           "(policies.evt3_unknown_words)",
     "libcaer_unknown_words": "libcaer_cmp words with undefined codes: skipped",
     "frame_stamps_backwards": "frames whose stamp is older than the previous one: the frame "
-                              "table is sorted by stamp, frames.npy stays in arrival order "
+                              "table is sorted by stamp, the frames stay in arrival order "
                               "(policies.frame_stamps_backwards)",
     "imu_merge_outside_accel": "gyro samples outside the accel time span when merging split "
                                "IMU topics: dropped (policies.imu_merge_outside)",

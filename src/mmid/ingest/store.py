@@ -17,9 +17,9 @@ others (IMU) by pyarrow.
 
 from __future__ import annotations
 
-import ast
 import collections
 import concurrent.futures as cf
+import io
 from collections.abc import Callable
 from pathlib import Path
 
@@ -275,6 +275,20 @@ def save_npy(path: Path, array: np.ndarray) -> None:
         np.lib.format.write_array(f, np.ascontiguousarray(array), allow_pickle=False)
 
 
+def _move_body(f: io.BufferedRandom, src: int, dst: int, nbytes: int,
+               chunk: int = 1 << 24) -> None:
+    """Move ``nbytes`` at ``src`` to ``dst < src`` within ``f``, a chunk at a time."""
+    if dst > src:
+        raise BagError(f"{f.name}: cannot move a .npy body forward ({src} to {dst})")
+    done = 0
+    while done < nbytes:
+        f.seek(src + done)
+        buf = f.read(min(chunk, nbytes - done))
+        f.seek(dst + done)
+        f.write(buf)
+        done += len(buf)
+
+
 def shrink_npy(path: Path, n: int) -> None:
     """Cut a C-ordered ``.npy`` on disk to its first ``n`` rows (header rewritten in place).
 
@@ -291,17 +305,19 @@ def shrink_npy(path: Path, n: int) -> None:
         if shape[0] == n:
             return
         new_shape = (n, *shape[1:])
-        f.seek(0)
-        head = f.read(data_start)
-        hlen_size = 2 if version == (1, 0) else 4
-        prefix = head[:8 + hlen_size]
-        old = ast.literal_eval(head[8 + hlen_size:].decode("latin1").strip())
-        old["shape"] = new_shape
-        text = repr(old).encode("latin1")
-        room = data_start - len(prefix) - 1  # the header ends with a newline
-        if len(text) > room:
-            raise BagError(f"{path}: cannot rewrite the .npy header for {n} rows")
-        f.seek(len(prefix))
-        f.write(text + b" " * (room - len(text)) + b"\n")
+        # numpy's own header for the new shape, so the file is byte for byte what np.save (or a
+        # stack written whole, frame_rows.write_stack) gives for the same array
+        header = io.BytesIO()
+        write = (np.lib.format.write_array_header_1_0 if version == (1, 0)
+                 else np.lib.format.write_array_header_2_0)
+        write(header, {"descr": np.lib.format.dtype_to_descr(dtype), "fortran_order": False,
+                       "shape": new_shape})
+        head = header.getvalue()
         row = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        if len(head) != data_start:
+            # a shape written shorter crossed numpy's 64-byte header alignment: the body moves
+            _move_body(f, data_start, len(head), n * row)
+        f.seek(0)
+        f.write(head)
+        data_start = len(head)
         f.truncate(data_start + n * row)

@@ -16,6 +16,7 @@ written once. Everything is written aside and moved into place.
 from __future__ import annotations
 
 import logging
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -158,6 +159,8 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
                 "events_read": int(res["events_read"]),
             }
             write_json(layout.meta(cam), meta)
+            if index is not None and index.exists():
+                shutil.copyfile(index, layout.samples(cam))
             write_json(layout.files(cam), writer.entries)
             if t_end.size:
                 pick = opts["preview_sample"]
