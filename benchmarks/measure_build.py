@@ -7,7 +7,7 @@ wall seconds and their largest resident memory, the release's size and the disk 
 ``--scale`` (the sheet's rows over the rows built) it also prints what the same build comes to
 for the whole sheet, by the rows' share: a projection, labelled so.
 
-    .venv/bin/python benchmarks/bench_build.py --dir ../seed5 --target release --scale 5
+    .venv/bin/python benchmarks/measure_build.py --dir ../seed5 --target release --scale 5
 
 Disk is sampled with ``du`` (hard links counted once) over the build's own outputs (work/,
 release/, logs/, .snakemake/, benchmarks/out/), the inputs (``data/``) apart; a peak between
