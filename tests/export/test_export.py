@@ -239,12 +239,22 @@ def test_export_bad_input_names_the_file_and_leaves_nothing(tmp_path):
     with pytest.raises(ExportInputError, match=r"davis/files\.json: lists 2 sample files"):
         export_recording(**kw)
 
-    # reprojected again after rendering: the files hold the old depth and RGB
+    # the samples' table render kept is not the one it rendered from (damaged, or replaced
+    # by hand after a new reprojection): the files hold the old depth and RGB
     kw = make_intermediates(tmp_path / "g", "rec_g", seed=7)
+    samples = kw["render_dir"] / "evk4" / "samples.parquet"
+    pq.write_table(pq.read_table(samples).slice(0, 2), samples)
+    with pytest.raises(ExportInputError, match=r"evk4: rendered from other aligned samples"):
+        export_recording(**kw)
+    # without render's copy (a render made without one), the aligned directory's is read
+    kw = make_intermediates(tmp_path / "h", "rec_h", seed=7)
+    (kw["render_dir"] / "evk4" / "samples.parquet").unlink()
     samples = kw["aligned_dir"] / "evk4" / "samples.parquet"
     pq.write_table(pq.read_table(samples).slice(0, 2), samples)
     with pytest.raises(ExportInputError, match=r"evk4: rendered from other aligned samples"):
         export_recording(**kw)
+    with pytest.raises(ReleaseIncomplete, match="aligned samples missing"):
+        export_recording(**{**kw, "aligned_dir": None})
 
     # sample files rendered under other export options are refused, not relabelled
     kw = make_intermediates(tmp_path / "c", "rec_f", seed=6)

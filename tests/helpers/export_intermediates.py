@@ -4,6 +4,7 @@ export/release/dataset tests (kept here so those tests do not depend on the othe
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import numpy as np
@@ -145,6 +146,7 @@ def make_intermediates(root: Path, rec: str, seed: int = 0, n_samples: int = 3,
              "members": members, "sample_options": opts,
              "aligned_index_sha256": sha256_file(a / "samples.parquet"),
              "representations": {n: {"convention": f"{n} convention"} for n in REPRS}}))
+        shutil.copyfile(a / "samples.parquet", r / "samples.parquet")  # as render keeps it
     bag = root / "raw" / f"{rec}.bag"
     if write_bag:
         bag.parent.mkdir(parents=True, exist_ok=True)
