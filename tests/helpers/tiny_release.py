@@ -27,7 +27,8 @@ baseline:
 """
 
 
-HEADER = "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\trig_session\n"
+HEADER = ("id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\trig_session"
+          "\trecorder\n")
 # All bright: in dim light a 3-s recording at these scales is below what the EVK4 sync is
 # built for (a 160x90 EVK4, a quarter of the demo's): of the classroom's seeds 14-20 its gate
 # refuses 2 and 3 of the 5 it accepts are off by 0.8-1.9 ms (14 passed until the background
@@ -35,10 +36,13 @@ HEADER = "id\tsource\tenvironment\tlighting\tseed\tsplit\tevk4_driver\trig_sessi
 # 0.66 ms. The demo's dim rows (320x180, 5 s) and the 10.7-s ones are measured against the
 # truth in BENCHMARKS.md.
 # The office and the classroom are one rig session: one calibration, one drift per clock.
+# The classroom's D435i goes through image_transport (JPEG colour, compressedDepth PNG), so its
+# frames are kept as recorded and decoded where calibration and reprojection read them.
 ROWS = (
-    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\t\n",
-    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\ttiny_rig\n",
-    "t_classroom\tsynth:db3\tclassroom\tbright\t14\tval\tmetavision_evt3\ttiny_rig\n",
+    "t_corridor\tsynth:ros1\tcorridor\tbright\t11\ttrain\tprophesee\t\t\n",
+    "t_office\tsynth:mcap\toffice\tbright\t13\ttest\tmetavision_evt3\ttiny_rig\t\n",
+    "t_classroom\tsynth:db3\tclassroom\tbright\t14\tval\tmetavision_evt3\ttiny_rig"
+    "\tcolor=jpeg;depth=png\n",
 )
 
 

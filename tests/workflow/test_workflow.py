@@ -50,14 +50,20 @@ def test_every_stage_produced_its_outputs(built: Path):
         assert (built / "data/synthetic" / rec / "truth.npz").exists()
         assert (built / "work" / rec / "ingest/report.json").exists()
         assert (built / "work" / rec / "sync.json").exists()
+        # the reprojected arrays are temp(): gone once render has read them
+        assert not (built / "work" / rec / "aligned").exists()
         for cam in ("davis", "evk4"):
-            # the reprojected arrays are temp(): gone once render and export read them
-            assert not (built / "work" / rec / "aligned").exists()
             rendered = built / "work" / rec / "render" / cam
             assert (rendered / "files.json").exists()
             with np.load(rendered / "000000.npz") as z:
                 assert z.files == ["depth", "rgb", "support", "frame_shape", "acc", "sae",
                                    "behi", "tencode", "eros", "voxel"]
+    # the recording through image_transport: its frames kept as recorded, not stacked
+    frames = built / "work" / "t_classroom" / "ingest" / "frames"
+    for stream in ("d435i_color", "d435i_depth"):
+        assert (frames / "recorded" / f"{stream}.parquet").exists()
+        assert not (frames / f"{stream}.npy").exists()
+    assert (built / "work" / "t_office" / "ingest" / "frames" / "d435i_color.npy").exists()
 
 
 def test_sync_matches_the_truth(built: Path):
