@@ -88,10 +88,10 @@ class RecordedRows:
         """Frame ``i`` decoded; copied into ``out`` (its shape and dtype) if given."""
         if not 0 <= i < self.shape[0]:
             raise IndexError(f"{self.path}: frame {i} of {self.shape[0]}")
-        img = self._decode(i)
         if out is not None and (out.shape != self.shape[1:] or out.dtype != self.dtype):
             raise ValueError(f"{self.path}: buffer {out.dtype}{list(out.shape)} does not hold "
                              f"a frame of {self.dtype}{list(self.shape[1:])}")
+        img = self._decode(i)
         if img.shape != self.shape[1:] or img.dtype != self.dtype:
             raise self.corrupt(f"{self.path}: frame {i} decodes to {img.dtype}"
                                f"{list(img.shape)}, frame 0 to {self.dtype}"

@@ -6,8 +6,8 @@ A frame is decoded (``mmid.formats.images``) as it arrives; a raw stream's frame
 in arrival order into a ``.npy`` sized from the topic's message count. A frame that does not
 decode (a corrupt JPEG, a truncated PNG, a short raw image) or that repeats an earlier frame's
 header stamp is never stored: skipped and counted by policy (``undecodable``,
-``duplicate_stamps``), or the ingest refused. The stamp faults of what arrived (``mmid.ingest.faults``) are counted per
-stream.
+``duplicate_stamps``), or the ingest refused. The stamp faults of what arrived
+(``mmid.ingest.faults``) are counted per stream.
 
 A compressed stream's frames are kept as recorded: each stored frame's message ``format`` and
 ``data``, bytes untouched, in ``frames/recorded/{stream}.parquet`` (row groups written as they

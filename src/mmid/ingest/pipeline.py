@@ -3,10 +3,10 @@
 Handlers stream: events are decoded in batches of consecutive messages and handed to the
 sorting Parquet writer (``mmid.ingest.events``), frames are written one at a time into a
 ``.npy`` sized from the topic's message count or, recorded compressed, kept as recorded
-(``mmid.ingest.frames``), IMU samples are sorted
-and written in chunks (``mmid.ingest.imu``). Every repair and every stream fault is counted
-by a ``Repairs`` record that ends up in report.json; camera_info is checked against the rig
-(``mmid.ingest.rigcheck``) where one is given.
+(``mmid.ingest.frames``), IMU samples are sorted and written in chunks (``mmid.ingest.imu``).
+Every repair and every stream fault is counted by a ``Repairs`` record that ends up in
+report.json; camera_info is checked against the rig (``mmid.ingest.rigcheck``) where one is
+given.
 
 ROS 1 bags are read as runs (``bagio.MessageRun``: a chunk's consecutive messages of one
 topic): an event-array run whose messages repeat no recent one goes to its handler whole,

@@ -319,5 +319,4 @@ def shrink_npy(path: Path, n: int) -> None:
             _move_body(f, data_start, len(head), n * row)
         f.seek(0)
         f.write(head)
-        data_start = len(head)
-        f.truncate(data_start + n * row)
+        f.truncate(len(head) + n * row)
