@@ -13,7 +13,9 @@ Disk is sampled with ``du`` (hard links counted once) over the build's own outpu
 release/, logs/, .snakemake/, benchmarks/out/), the inputs (``data/``) apart; a peak between
 two samples can be missed, so the period is short (``--every``), and each ``du`` costs a little
 CPU beside the build. A job's peak RSS is Snakemake's benchmark figure, itself sampled (after
-the job's first seconds, then periodically), so a short spike can be missed too. The
+the job's first seconds, then periodically), so a short spike can be missed too; where the
+job's log ends with the kernel's figures (``mmid.runtime``'s resources line: exact CPU and peak
+RSS of the job's process), those are used instead, and the table says which. The
 projection scales what stays on disk by the rows and adds the build's transient peak (the
 temp() aligned arrays of the jobs running at once) once.
 """
@@ -28,6 +30,8 @@ import sys
 import threading
 import time
 from pathlib import Path
+
+from mmid.runtime import parse_resources
 
 OUTPUTS = ("work", "release", "logs", ".snakemake", "benchmarks/out")
 
@@ -76,17 +80,24 @@ def _number(cell: str | None) -> float:
 
 
 def jobs_since(root: Path, start: float) -> list[dict]:
-    """Every Snakemake benchmark file under benchmarks/out written after ``start``."""
+    """Every Snakemake benchmark file under benchmarks/out written after ``start``, with the
+    kernel's CPU and peak RSS from the job's log where it has them (``source`` says which)."""
     rows = []
     for p in sorted((root / "benchmarks" / "out").rglob("*.tsv")):
         if p.stat().st_mtime < start:
             continue
+        rel = p.relative_to(root / "benchmarks" / "out")
+        # every rule's log mirrors its benchmark file: logs/<rule>/.../<job>.log
+        log = (root / "logs" / rel).with_suffix(".log")
+        kernel = parse_resources(log.read_text(errors="replace")) if log.is_file() else None
         with p.open() as f:
             for r in csv.DictReader(f, delimiter="\t"):
-                rule = p.relative_to(root / "benchmarks" / "out").parts[0]
-                rows.append({"rule": rule, "job": p.stem, "s": float(r["s"]),
-                             "cpu_s": _number(r.get("cpu_time")),
-                             "max_rss_mb": _number(r.get("max_rss"))})
+                row = {"rule": rel.parts[0], "job": p.stem, "s": float(r["s"]),
+                       "cpu_s": _number(r.get("cpu_time")),
+                       "max_rss_mb": _number(r.get("max_rss")), "source": "sampled"}
+                if kernel is not None:
+                    row.update(kernel, source="kernel")
+                rows.append(row)
     return rows
 
 
@@ -120,17 +131,20 @@ def main() -> None:
                "release_bytes": release, "input_bytes": inputs, "rules": {}}
     print(f"\n{' '.join(cmd)} in {root}")
     print(f"wall {wall / 60:.1f} min, {len(jobs)} jobs with a benchmark file")
-    print("| rule | jobs | wall s (sum) | CPU s (sum) | longest job s | peak RSS of a job MB |")
-    print("|---|---:|---:|---:|---:|---:|")
+    print("| rule | jobs | wall s (sum) | CPU s (sum) | longest job s | peak RSS of a job MB "
+          "| figures |")
+    print("|---|---:|---:|---:|---:|---:|---|")
     for rule in sorted({j["rule"] for j in jobs}):
         js = [j for j in jobs if j["rule"] == rule]
         r = {"jobs": len(js), "wall_s": sum(j["s"] for j in js),
              "cpu_s": sum(j["cpu_s"] for j in js), "longest_s": max(j["s"] for j in js),
              "max_rss_mb": max(j["max_rss_mb"] for j in js),
-             "max_rss_job": max(js, key=lambda j: j["max_rss_mb"])["job"]}
+             "max_rss_job": max(js, key=lambda j: j["max_rss_mb"])["job"],
+             "source": "/".join(sorted({j["source"] for j in js}))}
         figures["rules"][rule] = r
         print(f"| {rule} | {r['jobs']} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | "
-              f"{r['longest_s']:.1f} | {r['max_rss_mb']:.0f} ({r['max_rss_job']}) |")
+              f"{r['longest_s']:.1f} | {r['max_rss_mb']:.0f} ({r['max_rss_job']}) "
+              f"| {r['source']} |")
     top = max(jobs, key=lambda j: j["max_rss_mb"]) if jobs else None
     if top:
         print(f"largest job: {top['rule']} {top['job']}, {top['max_rss_mb']:.0f} MB resident")

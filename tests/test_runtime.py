@@ -38,3 +38,34 @@ def test_a_rules_threads_hold_opencv_the_blas_and_numba(numba_first: bool):
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     # a process that had not imported numba still has not: its threads wait for its import
     assert r.stdout.split() == [str(numba_first), "1", "1", "[1]"]
+
+
+def test_a_stage_log_ends_with_the_kernels_cpu_and_peak_memory(tmp_path: Path):
+    from mmid.runtime import parse_resources
+
+    log = tmp_path / "stage.log"
+    # 200 MB held at once: the kernel's peak sees it however short the process
+    code = ("from mmid.runtime import setup_logging\n"
+            f"setup_logging({str(log)!r})\n"
+            "b = bytearray(200_000_000)\n"
+            "for i in range(0, len(b), 4096): b[i] = 1\n")
+    subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    figures = parse_resources(log.read_text())
+    assert figures is not None
+    assert 200 < figures["max_rss_mb"] < 400
+    assert figures["cpu_s"] > 0
+    assert parse_resources("no such line") is None
+
+
+def test_a_failed_stage_still_logs_its_resources(tmp_path: Path):
+    from mmid.runtime import parse_resources
+
+    log = tmp_path / "stage.log"
+    code = ("from mmid.runtime import setup_logging\n"
+            f"setup_logging({str(log)!r})\n"
+            "raise RuntimeError('boom')\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert r.returncode == 1
+    text = log.read_text()
+    assert text.index("RuntimeError: boom") < text.index("resources (kernel)")
+    assert parse_resources(text) is not None

@@ -1,11 +1,20 @@
-"""How a stage's process is set up: its log, and its threads held to what the rule declares."""
+"""How a stage's process is set up: its log, its threads held to what the rule declares, and
+the line it ends its log with: the CPU time and peak memory the kernel counted for it."""
 
 from __future__ import annotations
 
+import atexit
 import logging
 import os
+import re
+import resource
 import sys
 from pathlib import Path
+
+# The last line of every stage's log. Snakemake's benchmark figures are sampled (a job's
+# first seconds are not, and a short job may get no sample at all); the kernel's are exact.
+RESOURCES_LINE = "resources (kernel): cpu {cpu_s:.2f} s, peak rss {max_rss_mb:.1f} MB"
+_RESOURCES_RE = re.compile(r"resources \(kernel\): cpu ([0-9.]+) s, peak rss ([0-9.]+) MB")
 
 
 def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
@@ -18,6 +27,31 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
                         format="%(asctime)s %(levelname)s %(name)s: %(message)s")
     # A stage that fails says why in its own log too, not only on the terminal that ran it.
     sys.excepthook = _log_uncaught
+    atexit.unregister(_log_resources)
+    atexit.register(_log_resources)
+
+
+def process_resources() -> dict[str, float]:
+    """CPU seconds (user + system) and peak resident MB (10^6 bytes) of this process, its
+    waited-for children included (their peak is the largest child's, not a sum)."""
+    me = resource.getrusage(resource.RUSAGE_SELF)
+    kids = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    # Linux counts ru_maxrss in KiB
+    return {"cpu_s": cpu, "max_rss_mb": max(me.ru_maxrss, kids.ru_maxrss) * 1024 / 1e6}
+
+
+def parse_resources(log_text: str) -> dict[str, float] | None:
+    """The figures of a stage log's resources line (the last one), or None if it has none."""
+    found = _RESOURCES_RE.findall(log_text)
+    if not found:
+        return None
+    cpu, rss = found[-1]
+    return {"cpu_s": float(cpu), "max_rss_mb": float(rss)}
+
+
+def _log_resources() -> None:
+    logging.getLogger("mmid").info(RESOURCES_LINE.format(**process_resources()))
 
 
 def _log_uncaught(kind: type[BaseException], value: BaseException, tb: object) -> None:
