@@ -15,7 +15,8 @@ two samples can be missed, so the period is short (``--every``), and each ``du``
 CPU beside the build. A job's peak RSS is Snakemake's benchmark figure, itself sampled (after
 the job's first seconds, then periodically), so a short spike can be missed too; where the
 job's log ends with the kernel's figures (``mmid.runtime``'s resources line: exact CPU and peak
-RSS of the job's process), those are used instead, and the table says which. The
+RSS of the job's process, and the bytes it read and wrote through system calls), those are
+used instead, and the table says which. The
 projection scales what stays on disk by the rows and adds the build's transient peak (the
 temp() aligned arrays of the jobs running at once) once.
 """
@@ -132,18 +133,24 @@ def main() -> None:
     print(f"\n{' '.join(cmd)} in {root}")
     print(f"wall {wall / 60:.1f} min, {len(jobs)} jobs with a benchmark file")
     print("| rule | jobs | wall s (sum) | CPU s (sum) | longest job s | peak RSS of a job MB "
-          "| figures |")
-    print("|---|---:|---:|---:|---:|---:|---|")
+          "| read MB (MB/s of wall) | written MB (MB/s of wall) | figures |")
+    print("|---|---:|---:|---:|---:|---:|---:|---:|---|")
     for rule in sorted({j["rule"] for j in jobs}):
         js = [j for j in jobs if j["rule"] == rule]
         r = {"jobs": len(js), "wall_s": sum(j["s"] for j in js),
              "cpu_s": sum(j["cpu_s"] for j in js), "longest_s": max(j["s"] for j in js),
              "max_rss_mb": max(j["max_rss_mb"] for j in js),
              "max_rss_job": max(js, key=lambda j: j["max_rss_mb"])["job"],
-             "source": "/".join(sorted({j["source"] for j in js}))}
+             "source": "/".join(sorted({j["source"] for j in js})),
+             "read_mb": sum(j.get("read_mb", 0.0) for j in js),
+             "written_mb": sum(j.get("written_mb", 0.0) for j in js)}
         figures["rules"][rule] = r
+        wall_s = max(r["wall_s"], 1e-9)
+        io = (f"{r['read_mb']:.0f} ({r['read_mb'] / wall_s:.0f}) | "
+              f"{r['written_mb']:.0f} ({r['written_mb'] / wall_s:.0f})"
+              if "kernel" in r["source"] else "- | -")
         print(f"| {rule} | {r['jobs']} | {r['wall_s']:.1f} | {r['cpu_s']:.1f} | "
-              f"{r['longest_s']:.1f} | {r['max_rss_mb']:.0f} ({r['max_rss_job']}) "
+              f"{r['longest_s']:.1f} | {r['max_rss_mb']:.0f} ({r['max_rss_job']}) | {io} "
               f"| {r['source']} |")
     top = max(jobs, key=lambda j: j["max_rss_mb"]) if jobs else None
     if top:

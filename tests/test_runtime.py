@@ -44,16 +44,19 @@ def test_a_stage_log_ends_with_the_kernels_cpu_and_peak_memory(tmp_path: Path):
     from mmid.runtime import parse_resources
 
     log = tmp_path / "stage.log"
-    # 200 MB held at once: the kernel's peak sees it however short the process
+    # 200 MB held at once, written and read back: the kernel sees them however short the process
     code = ("from mmid.runtime import setup_logging\n"
             f"setup_logging({str(log)!r})\n"
             "b = bytearray(200_000_000)\n"
-            "for i in range(0, len(b), 4096): b[i] = 1\n")
+            "for i in range(0, len(b), 4096): b[i] = 1\n"
+            f"open({str(tmp_path / 'out.bin')!r}, 'wb').write(b)\n"
+            f"open({str(tmp_path / 'out.bin')!r}, 'rb').read()\n")
     subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     figures = parse_resources(log.read_text())
     assert figures is not None
-    assert 200 < figures["max_rss_mb"] < 400
+    assert 200 < figures["max_rss_mb"] < 650  # the buffer, and the read-back copy beside it
     assert figures["cpu_s"] > 0
+    assert 200 <= figures["written_mb"] < 201 and 200 <= figures["read_mb"] < 230
     assert parse_resources("no such line") is None
 
 

@@ -13,8 +13,11 @@ from pathlib import Path
 
 # The last line of every stage's log. Snakemake's benchmark figures are sampled (a job's
 # first seconds are not, and a short job may get no sample at all); the kernel's are exact.
-RESOURCES_LINE = "resources (kernel): cpu {cpu_s:.2f} s, peak rss {max_rss_mb:.1f} MB"
-_RESOURCES_RE = re.compile(r"resources \(kernel\): cpu ([0-9.]+) s, peak rss ([0-9.]+) MB")
+RESOURCES_LINE = ("resources (kernel): cpu {cpu_s:.2f} s, peak rss {max_rss_mb:.1f} MB, "
+                  "read {read_mb:.1f} MB, written {written_mb:.1f} MB")
+_RESOURCES_RE = re.compile(r"resources \(kernel\): cpu ([0-9.]+) s, peak rss ([0-9.]+) MB, "
+                           r"read ([0-9.]+) MB, written ([0-9.]+) MB")
+_RESOURCES_KEYS = ("cpu_s", "max_rss_mb", "read_mb", "written_mb")
 
 
 def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
@@ -32,13 +35,28 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
 
 
 def process_resources() -> dict[str, float]:
-    """CPU seconds (user + system) and peak resident MB (10^6 bytes) of this process, its
-    waited-for children included (their peak is the largest child's, not a sum)."""
+    """CPU seconds (user + system), peak resident MB (10^6 bytes), and MB read and written by
+    this process, its waited-for children included (their peak is the largest child's, not a
+    sum).
+
+    Read and written are the bytes through read/write system calls (``rchar``/``wchar`` of
+    /proc/self/io), from the page cache or the disk alike: what the stage moved, which is what
+    its throughput is set against. Pages of a memory-mapped file are not counted; on a system
+    without /proc both are 0.
+    """
     me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+    io = {"rchar": 0, "wchar": 0}
+    try:
+        for line in Path("/proc/self/io").read_text().splitlines():
+            key, _, value = line.partition(":")
+            io[key] = int(value)
+    except OSError:
+        pass
     # Linux counts ru_maxrss in KiB
-    return {"cpu_s": cpu, "max_rss_mb": max(me.ru_maxrss, kids.ru_maxrss) * 1024 / 1e6}
+    return {"cpu_s": cpu, "max_rss_mb": max(me.ru_maxrss, kids.ru_maxrss) * 1024 / 1e6,
+            "read_mb": io["rchar"] / 1e6, "written_mb": io["wchar"] / 1e6}
 
 
 def parse_resources(log_text: str) -> dict[str, float] | None:
@@ -46,8 +64,7 @@ def parse_resources(log_text: str) -> dict[str, float] | None:
     found = _RESOURCES_RE.findall(log_text)
     if not found:
         return None
-    cpu, rss = found[-1]
-    return {"cpu_s": float(cpu), "max_rss_mb": float(rss)}
+    return dict(zip(_RESOURCES_KEYS, map(float, found[-1]), strict=True))
 
 
 def _log_resources() -> None:
