@@ -37,3 +37,38 @@ class Progress:
         of = f"/{self.total}" if self.total else ""
         state = "done" if final else "..."
         self.log.info("%s: %d%s in %.1f s (%.0f/s) %s", self.what, self.done, of, el, rate, state)
+
+
+class Phases:
+    """Where a loop's time goes: wall seconds summed per named phase, logged per item at the
+    end ("read depth 12.1 ms, splat 7.0 ms, ... per frame").
+
+    ``mark(name)`` charges the time since the previous mark (or since ``start``) to ``name``.
+    A phase's wall time is its CPU time where the loop is single-threaded, as every stage's
+    loop is here; what waits on the disk shows as the phase that waited.
+    """
+
+    def __init__(self) -> None:
+        self.seconds: dict[str, float] = {}
+        self.t = time.perf_counter()
+
+    def start(self) -> None:
+        """Begin a new stretch: the time since the last mark is charged to nothing."""
+        self.t = time.perf_counter()
+
+    def mark(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = self.seconds.get(name, 0.0) + now - self.t
+        self.t = now
+
+    def summary(self, items: int) -> dict[str, float]:
+        """Milliseconds per item of every phase, in the order the phases first appeared."""
+        return {k: 1e3 * v / max(items, 1) for k, v in self.seconds.items()}
+
+    def log(self, what: str, items: int, unit: str, logger: logging.Logger | None = None
+            ) -> None:
+        ms = self.summary(items)
+        total = sum(ms.values())
+        parts = ", ".join(f"{k} {v:.2f} ms" for k, v in ms.items())
+        (logger or log).info("%s: %d %ss, per %s: %s (%.2f ms in all)", what, items, unit,
+                             unit, parts, total)

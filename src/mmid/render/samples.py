@@ -23,6 +23,7 @@ from mmid.formats.sample_layout import (
     sample_file_name,
     support_shape,
 )
+from mmid.progress import Phases
 
 
 class SampleWriter:
@@ -40,9 +41,13 @@ class SampleWriter:
                             if "depth" in aligned else None)
         self.entries: dict[str, dict] = {}
         self.deflate = deflated_members(opts)
+        # where a sample file's time goes, for the stage's log (Phases.log)
+        self.phases = Phases()
 
     def __call__(self, i: int, frames: dict[str, np.ndarray]) -> None:
+        self.phases.start()
         members = {name: rows.row(i, self.buffers[name]) for name, rows in self.aligned.items()}
+        self.phases.mark("read aligned rows")
         if "depth" in members:
             try:
                 members["depth"] = depth_steps(members["depth"], out=self.depth_steps)
@@ -53,9 +58,11 @@ class SampleWriter:
         members = {name: cast_member(name, a, self.opts["dtypes"])
                    for name, a in members.items()}
         members = compact_members(members, self.opts["sparse"])
+        self.phases.mark("depth steps, casts, support")
         name = sample_file_name(i)
         self.entries[name] = write_sample(self.cam_dir / name, members, self.deflate,
                                           self.opts["deflate_level"] or 1)
+        self.phases.mark("deflate, checksums, write")
 
 
 def sample_members(aligned: dict[str, NpyRows], width: int, height: int, bins: int,

@@ -120,6 +120,8 @@ def run_render(ingest_dir: Path, sync_json: Path, aligned_dir: Path | None, out_
                 layout.camera_dir(cam).mkdir()
                 writer = SampleWriter(layout.camera_dir(cam), aligned, sample_opts)
                 res = render_camera(store, t_end, window_us, writer, opts, cam)
+                writer.phases.log(f"render {cam}, of which the sample files", int(t_end.size),
+                                  "sample", log)
             finally:
                 for rows in aligned.values():
                     rows.close()

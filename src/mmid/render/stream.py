@@ -15,7 +15,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mmid.progress import Progress
+from mmid.progress import Phases, Progress
 from mmid.render.eros import ErosSurface
 from mmid.render.events import check_events
 from mmid.render.scratch import WindowScratch
@@ -68,6 +68,7 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
     wi = 0
     rows_read = 0
     prog = Progress(f"render {cam or store.path.name}", total=n)
+    phases = Phases()
     where = f"{store.path} row"
     for gi in range(len(groups) + 1):
         eof = gi == len(groups)
@@ -83,6 +84,7 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
             if bt.size > old:
                 t_prev = int(bt[-1])
             rows_read += bt.size - old
+        phases.mark("events")
         t_hi = int(bt[-1]) if bt.size else None
         # A window is complete once an event at or after its end has been read (or at EOF).
         while wi < n and (eof or (t_hi is not None and t_end[wi] <= t_hi)):
@@ -95,11 +97,14 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
                 surface.update_checked(bx[eros_pos:e], by[eros_pos:e])
                 eros_pos = e
                 frames["eros"] = surface.frame(out=eros_frame)
+                phases.mark("eros")
             if windowed:
                 scratch.render(bx[a:b], by[a:b], bt[a:b], bp[a:b], int(t_start[wi]),
                                int(t_end[wi]))
                 frames.update(windowed)
+                phases.mark("windowed representations")
             emit(wi, frames)
+            phases.mark("sample file")
             counts[wi] = b - a
             wi += 1
             prog.update()
@@ -109,10 +114,13 @@ def _stream(store: EventStore, t_start: np.ndarray, t_end: np.ndarray,
         if surface is not None and eros_pos < bt.size:
             surface.update_checked(bx[eros_pos:], by[eros_pos:])
             eros_pos = bt.size
+            phases.mark("eros")
         # Keep only what the next windows can still need.
         keep = int(np.searchsorted(bt, t_start[wi], side="left"))
         if keep:
             bt, bx, by, bp = bt[keep:], bx[keep:], by[keep:], bp[keep:]
             eros_pos = max(eros_pos - keep, 0)
+        phases.mark("events")
     prog.close()
+    phases.log(f"render {cam or store.path.name}", n, "sample")
     return rows_read

@@ -21,7 +21,7 @@ from mmid.formats.frame_rows import RecordedRows, open_frames
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut, NpyRows
 from mmid.formats.sample_times import sample_times
-from mmid.progress import Progress
+from mmid.progress import Phases, Progress
 from mmid.reproject.figures import plot_density
 from mmid.reproject.reprojectors import DepthReprojector, RgbReprojector
 from mmid.rig import invert_transform
@@ -136,25 +136,35 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
             e["dd"] = np.empty((e["model"].height, e["model"].width), np.float32)
             e["rgb_buf"] = np.empty((*e["dd"].shape, 3), np.uint8)
         prog = Progress(f"reproject {ingest_dir.parent.name}", total=n, logger=log)
+        phases = Phases()
         for k in range(n):
+            phases.start()
             depth.row(int(samples["depth_frame"][k]), d)
+            phases.mark("read depth")
             occ = None
             rgb_i = int(samples["rgb_frame"][k]) if "rgb_frame" in samples else -1
             if do_rgb and rgb_i >= 0:
                 occ = to_color(d, scale, out=occ_buf)
+                phases.mark("depth into the colour camera")
                 rgb.row(rgb_i, rgb_in)
-            for e in cam_setup.values():
+                phases.mark("read colour")
+            for cam, e in cam_setup.items():
                 dd = e["depth"](d, scale, out=e["dd"])
-                e["depth_out"].write(k, dd)
                 e["valid"][k] = float(np.count_nonzero(dd)) / dd.size
+                phases.mark(f"{cam} depth")
+                e["depth_out"].write(k, dd)
+                phases.mark(f"{cam} write")
                 if do_rgb:
                     if rgb_i >= 0:
-                        e["rgb_out"].write(k, e["rgb"](rgb_in, dd, occ, out=e["rgb_buf"]))
+                        e["rgb"](rgb_in, dd, occ, out=e["rgb_buf"])
                     else:
                         e["rgb_buf"].fill(0)
-                        e["rgb_out"].write(k, e["rgb_buf"])
+                    phases.mark(f"{cam} rgb")
+                    e["rgb_out"].write(k, e["rgb_buf"])
+                    phases.mark(f"{cam} write")
             prog.update()
         prog.close()
+        phases.log(f"reproject {ingest_dir.parent.name}", n, "frame", log)
         depth.close()
         if rgb is not None:
             rgb.close()
