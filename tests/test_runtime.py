@@ -72,3 +72,20 @@ def test_a_failed_stage_still_logs_its_resources(tmp_path: Path):
     text = log.read_text()
     assert text.index("RuntimeError: boom") < text.index("resources (kernel)")
     assert parse_resources(text) is not None
+
+
+def test_a_jobs_peak_is_its_own_not_the_size_of_the_process_that_started_it(tmp_path: Path):
+    """Linux carries ru_maxrss across execve; a job Snakemake forks and execs must not report
+    Snakemake's size."""
+    from mmid.runtime import parse_resources
+
+    log = tmp_path / "stage.log"
+    child = ("from mmid.runtime import setup_logging\n"
+             f"setup_logging({str(log)!r})\n")
+    parent = ("import os, subprocess, sys\n"
+              "big = bytearray(600_000_000)\n"
+              "for i in range(0, len(big), 4096): big[i] = 1\n"
+              f"subprocess.run([sys.executable, '-c', {child!r}], check=True)\n")
+    subprocess.run([sys.executable, "-c", parent], check=True)
+    figures = parse_resources(log.read_text())
+    assert figures is not None and figures["max_rss_mb"] < 300

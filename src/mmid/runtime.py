@@ -47,16 +47,26 @@ def process_resources() -> dict[str, float]:
     me = resource.getrusage(resource.RUSAGE_SELF)
     kids = resource.getrusage(resource.RUSAGE_CHILDREN)
     cpu = me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
-    io = {"rchar": 0, "wchar": 0}
-    try:
-        for line in Path("/proc/self/io").read_text().splitlines():
-            key, _, value = line.partition(":")
-            io[key] = int(value)
-    except OSError:
-        pass
-    # Linux counts ru_maxrss in KiB
-    return {"cpu_s": cpu, "max_rss_mb": max(me.ru_maxrss, kids.ru_maxrss) * 1024 / 1e6,
+    io = _proc_fields("/proc/self/io", {"rchar": 0, "wchar": 0})
+    # Linux keeps RUSAGE_SELF's ru_maxrss across execve: a job exec'd from a fork of Snakemake
+    # would report Snakemake's own size as its floor. VmHWM is this program's peak alone.
+    hwm_kib = _proc_fields("/proc/self/status", {"VmHWM": me.ru_maxrss})["VmHWM"]
+    # counts in KiB; a child's figure is at least our size when it forked, never above our peak
+    return {"cpu_s": cpu, "max_rss_mb": max(hwm_kib, kids.ru_maxrss) * 1024 / 1e6,
             "read_mb": io["rchar"] / 1e6, "written_mb": io["wchar"] / 1e6}
+
+
+def _proc_fields(path: str, fields: dict[str, int]) -> dict[str, int]:
+    """The integer fields of a /proc file of ``key: value [unit]`` lines; the defaults given
+    where the file or a field is missing."""
+    try:
+        for line in Path(path).read_text().splitlines():
+            key, _, value = line.partition(":")
+            if key in fields:
+                fields[key] = int(value.split()[0])
+    except (OSError, ValueError, IndexError):
+        pass
+    return fields
 
 
 def parse_resources(log_text: str) -> dict[str, float] | None:
