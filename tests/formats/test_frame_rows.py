@@ -100,3 +100,17 @@ def test_a_damaged_or_missing_recorded_table_is_refused_naming_it(tmp_path):
     path.write_bytes(b"not parquet")
     with pytest.raises(IntermediateCorrupt, match=str(path)):
         open_frames(layout, "d435i_color")
+
+
+def test_frame_indices_past_the_frames_raise_the_callers_error_and_minus_one_is_none(tmp_path):
+    from mmid.errors import CalibrationInputError
+    from mmid.formats.frame_rows import check_frame_indices
+    from mmid.formats.npy import NpyRows
+
+    path = tmp_path / "davis.npy"
+    np.save(path, np.zeros((3, 2, 2), np.uint8))
+    with NpyRows(path) as rows:
+        check_frame_indices(rows, np.array([-1, 0, 2]), "davis", CalibrationInputError)
+        with pytest.raises(CalibrationInputError, match="davis holds 3 frames, the ingest's "
+                           r"stamps name frame 5 \(2 past the end\)"):
+            check_frame_indices(rows, np.array([0, 3, 5]), "davis", CalibrationInputError)

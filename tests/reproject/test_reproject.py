@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
@@ -221,9 +223,7 @@ def test_rgb_refuses_what_remap_would_not_sample_into_its_buffer():
     assert rp(good, depth).shape == (dst.height, dst.width, 3)
 
 
-def test_run_reproject_writes_the_aligned_layout(tmp_path):
-    ing, sync_json, poses = write_ingest(tmp_path / "rec", n=2)
-    calib = tmp_path / "calibration.json"
+def _write_calibration(calib: Path) -> None:
     from helpers.scene import RIG, SIZES
 
     from mmid.formats.files import write_json
@@ -233,6 +233,14 @@ def test_run_reproject_writes_the_aligned_layout(tmp_path):
         m = camera(name, SIZES[name])
         cams[name] = {**m.to_dict(), "T_cam_ref": invert_transform(RIG.T_rig_sensor(name))}
     write_json(calib, {"cameras": cams})
+
+
+def test_run_reproject_writes_the_aligned_layout(tmp_path):
+    from helpers.scene import SIZES
+
+    ing, sync_json, poses = write_ingest(tmp_path / "rec", n=2)
+    calib = tmp_path / "calibration.json"
+    _write_calibration(calib)
     out, fig = tmp_path / "aligned", tmp_path / "qa" / "valid_density.png"
     summary = run_reproject(ing, sync_json, calib, out, fig, {}, ["davis", "evk4"])
     assert summary["frames"] == 2 and fig.stat().st_size > 1000
@@ -256,6 +264,23 @@ def test_run_reproject_writes_the_aligned_layout(tmp_path):
     run_reproject(ing, sync_json, calib, out, fig, {}, ["davis", "evk4"])
     assert before == {p.name: p.read_bytes() for p in (out / "evk4").iterdir()}
     assert not list(tmp_path.glob(".aligned.tmp*"))
+
+
+@pytest.mark.parametrize("stream", ["d435i_depth", "d435i_color"])
+def test_stamps_past_the_frames_are_refused_naming_the_file(tmp_path, stream):
+    from mmid.errors import ReprojectInputError
+    from mmid.formats.ingest_layout import IngestLayout
+
+    ing, sync_json, _ = write_ingest(tmp_path / "rec", n=2)
+    calib = tmp_path / "calibration.json"
+    _write_calibration(calib)
+    stack = IngestLayout(ing).frames(stream)
+    np.save(stack, np.load(stack)[:1])  # a half-replaced ingest: two stamps, one frame
+    out = tmp_path / "aligned"
+    with pytest.raises(ReprojectInputError, match=f"{stream}.npy: {stream} holds 1 frames, "
+                       "the ingest's stamps name frame 1"):
+        run_reproject(ing, sync_json, calib, out, tmp_path / "f.png", {}, ["davis", "evk4"])
+    assert not out.exists() and not list(tmp_path.glob(".aligned.tmp*"))
 
 
 def test_cli_registers_reproject():

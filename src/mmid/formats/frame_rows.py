@@ -156,3 +156,16 @@ def write_stack(rows: NpyRows | RecordedRows, path: Path) -> None:
             out.write(i, rows.row(i, buf))
     finally:
         out.close()
+
+
+def check_frame_indices(rows: NpyRows | RecordedRows, indices: np.ndarray, stream: str,
+                        error: type[MmidError]) -> None:
+    """Raise ``error`` (the reading stage's) when a frame index (-1: none) is past ``rows``:
+    the ingest's stamps name more frames than its frames hold, which a damaged or
+    half-replaced ingest directory gives. Checked once before a stage's loop, not per row."""
+    idx = np.asarray(indices, dtype=np.int64)
+    past = idx[idx >= rows.shape[0]]
+    if past.size:
+        raise error(f"{rows.path}: {stream} holds {rows.shape[0]} frames, the ingest's stamps "
+                    f"name frame {int(past.max())} ({past.size} past the end): rebuild the "
+                    "recording's ingest")

@@ -17,7 +17,7 @@ from mmid.formats.aligned_layout import SAMPLE_COLUMNS, AlignedLayout
 from mmid.formats.calibration_result import CalibratedCamera, read_calibration
 from mmid.formats.clock_mapping import load_sync
 from mmid.formats.files import atomic_path, read_json
-from mmid.formats.frame_rows import RecordedRows, open_frames
+from mmid.formats.frame_rows import RecordedRows, check_frame_indices, open_frames
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut, NpyRows
 from mmid.formats.sample_times import sample_times
@@ -79,6 +79,7 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
     if n == 0:
         raise ReprojectInputError(f"{ingest_dir}: no depth frames to reproject")
     depth = _load_frames(ingest_dir, "d435i_depth")
+    check_frame_indices(depth, samples["depth_frame"], "d435i_depth", ReprojectInputError)
     scale = _depth_scale(ingest_dir, calib["d435i_depth"])
     depth_cam = calib["d435i_depth"].model
     if depth.shape[1:] != (depth_cam.height, depth_cam.width):
@@ -90,6 +91,8 @@ def run_reproject(ingest_dir: Path, sync_json: Path, calib_json: Path, out_dir: 
     rgb = None
     if do_rgb:
         rgb = _load_frames(ingest_dir, "d435i_color")
+        if "rgb_frame" in samples:
+            check_frame_indices(rgb, samples["rgb_frame"], "d435i_color", ReprojectInputError)
         color = calib.get("d435i_color")
         color_cam = color.model if color else None
         if color_cam is None:
