@@ -217,3 +217,9 @@ def test_frames_read_decoded_whichever_form_the_release_holds(tmp_path):
                             RECORDED_FRAME_SCHEMA), recorded)
     with pytest.raises(ReleaseCorrupt, match="frame 1"):
         rel.frames("rj", "d435i_color").row(1)
+    stack = kw["out_dir"] / layout.frame_stack("d435i_depth")
+    cut = stack.read_bytes()[:-1]
+    stack.unlink()  # the release's link; the work copy stays
+    stack.write_bytes(cut)
+    with pytest.raises(ReleaseCorrupt, match="d435i_depth.npy: not a readable .npy stack"):
+        rel.frames("rj", "d435i_depth")

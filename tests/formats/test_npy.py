@@ -29,13 +29,33 @@ def test_npy_out_and_rows_round_trip_into_a_reused_buffer(tmp_path):
     rows.close()
 
 
-def test_npy_rows_names_a_truncated_file(tmp_path):
+def test_npy_rows_refuse_a_truncated_or_foreign_file_with_the_readers_error(tmp_path):
+    from mmid.errors import IntermediateCorrupt, ReleaseCorrupt
+
     path = tmp_path / "cut.npy"
     np.save(path, np.arange(24, dtype=np.int16).reshape(4, 6))
     with open(path, "r+b") as f:
         f.truncate(path.stat().st_size - 3)
+    with pytest.raises(IntermediateCorrupt, match=r"cut\.npy: not a readable \.npy stack: "
+                       r"173 bytes, its header \(int16\[4, 6\]\) needs 176"):
+        NpyRows(path)
+    with pytest.raises(ReleaseCorrupt, match=r"cut\.npy"):
+        NpyRows(path, ReleaseCorrupt)
+    junk = tmp_path / "junk.npy"
+    junk.write_bytes(b"PK\x03\x04 not an array")
+    with pytest.raises(IntermediateCorrupt, match=r"junk\.npy: not a readable \.npy stack"):
+        NpyRows(junk)
+
+
+def test_npy_rows_name_a_file_cut_while_open(tmp_path):
+    path = tmp_path / "cut.npy"
+    # rows larger than the reader's buffer, so the cut is not read ahead at open
+    frames = np.arange(4 * 65536, dtype=np.int16).reshape(4, 65536)
+    np.save(path, frames)
     rows = NpyRows(path)
-    np.testing.assert_array_equal(rows.row(2), np.arange(12, 18))
+    with open(path, "r+b") as f:
+        f.truncate(path.stat().st_size - 3)
+    np.testing.assert_array_equal(rows.row(2), frames[2])
     with pytest.raises(MmidError, match=r"cut\.npy: truncated at sample 3"):
         rows.row(3)
     rows.close()

@@ -114,7 +114,7 @@ class Release:
         d = self.recording_dir(rec)
         stack, recorded = d / layout.frame_stack(stream), d / layout.recorded_frames(stream)
         if stack.exists():
-            return NpyRows(stack)
+            return NpyRows(stack, ReleaseCorrupt)
         if not recorded.exists():
             raise ReleaseIncomplete(f"{d}: no {stream} frames ({layout.frame_stack(stream)} or "
                                     f"{layout.recorded_frames(stream)})")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmid.errors import MmidError
+from mmid.errors import IntermediateCorrupt, MmidError
 
 # .npy files of many frames, streamed: memmaps would do, but their pages count as the
 # process's memory until unmapped, so a long recording would look (and under a cluster's
@@ -50,19 +50,33 @@ class NpyOut:
 
 
 class NpyRows:
-    """Rows of a C-ordered .npy (``(N, *row)``) read one at a time with plain reads."""
+    """Rows of a C-ordered .npy (``(N, *row)``) read one at a time with plain reads.
 
-    def __init__(self, path: Path) -> None:
-        self.path = path
+    A file that is not such an array, or is shorter than its header says, raises ``corrupt``
+    naming it: the reading side's error (``IntermediateCorrupt`` for work/, the dataset
+    reader's ``ReleaseCorrupt``).
+    """
+
+    def __init__(self, path: Path, corrupt: type[MmidError] = IntermediateCorrupt) -> None:
+        self.path, self.corrupt = path, corrupt
         self.f = open(path, "rb")  # noqa: SIM115 - closed by close()
-        version = np.lib.format.read_magic(self.f)
-        read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                else np.lib.format.read_array_header_2_0)
-        self.shape, fortran, self.dtype = read(self.f)
-        if fortran or not self.shape:
-            raise MmidError(f"{path}: expected a C-ordered array with a sample axis")
-        self.offset = self.f.tell()
-        self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
+        try:
+            version = np.lib.format.read_magic(self.f)
+            read = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                    else np.lib.format.read_array_header_2_0)
+            self.shape, fortran, self.dtype = read(self.f)
+            if fortran or not self.shape or self.dtype.hasobject:
+                raise ValueError("expected a C-ordered array of numbers with a sample axis")
+            self.offset = self.f.tell()
+            self.row_items = int(np.prod(self.shape[1:], dtype=np.int64))
+            need = self.offset + self.shape[0] * self.row_items * self.dtype.itemsize
+            size = os.fstat(self.f.fileno()).st_size
+            if size < need:
+                raise ValueError(f"{size} bytes, its header ({self.dtype}{list(self.shape)}) "
+                                 f"needs {need}")
+        except ValueError as exc:
+            self.f.close()
+            raise corrupt(f"{path}: not a readable .npy stack: {exc}") from None
 
     def row(self, i: int, out: np.ndarray | None = None) -> np.ndarray:
         """Row ``i``; read into ``out`` (C-contiguous, the row's shape and dtype) if given.
@@ -82,7 +96,7 @@ class NpyRows:
         while got < len(view):
             n = self.f.readinto(view[got:])
             if not n:
-                raise MmidError(f"{self.path}: truncated at sample {i}")
+                raise self.corrupt(f"{self.path}: truncated at sample {i}")
             got += n
         return out
 
