@@ -35,3 +35,14 @@ def test_time_before_start_is_charged_to_no_phase():
     ph.start()
     ph.mark("work")
     assert ph.summary(1)["work"] < 10.0
+
+
+def test_phase_totals_say_what_of_the_wall_no_phase_took(caplog):
+    ph = Phases()
+    ph.start()
+    time.sleep(0.01)
+    ph.mark("evk4")
+    with caplog.at_level(logging.INFO, logger="mmid.progress"):
+        ph.log_totals("ingest r.bag", 0.05)
+    line = caplog.records[-1].getMessage()
+    assert line.startswith("ingest r.bag: 0.05 s, of which evk4 0.01 s; the rest 0.04 s")

@@ -65,6 +65,13 @@ class Phases:
         """Milliseconds per item of every phase, in the order the phases first appeared."""
         return {k: 1e3 * v / max(items, 1) for k, v in self.seconds.items()}
 
+    def log_totals(self, what: str, wall_s: float, logger: logging.Logger | None = None) -> None:
+        """Seconds of every phase, and what of ``wall_s`` (the loop's) none was charged."""
+        parts = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
+        rest = max(wall_s - sum(self.seconds.values()), 0.0)
+        (logger or log).info("%s: %.2f s, of which %s; the rest %.2f s", what, wall_s, parts,
+                             rest)
+
     def log(self, what: str, items: int, unit: str, logger: logging.Logger | None = None
             ) -> None:
         ms = self.summary(items)

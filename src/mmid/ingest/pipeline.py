@@ -20,6 +20,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import functools
 import logging
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -46,7 +47,7 @@ from mmid.ingest.streams import (
     plan_streams,
     resolve_ambiguous,
 )
-from mmid.progress import Progress
+from mmid.progress import Phases, Progress
 
 if TYPE_CHECKING:  # mmid.rig (and OpenCV) only where a rig is given
     from mmid.rig import Rig
@@ -153,11 +154,18 @@ def _ingest(b: Bag, out: Path, opts: dict, rig: Rig | None = None,
         per_topic = _read(b, wanted, handlers, split, info_topics, unit_topics, infos,
                           depth_units, opts, repairs)
         streams: dict[str, dict] = {"events": {}, "frames": {}, "imu": {}, "camera_info": {}}
+        # closing a stream waits for its worker threads and writes its last tables
+        closing = Phases()
+        t_close = time.perf_counter()
         for h in handlers.values():
             info = h.close()  # type: ignore[attr-defined]
             streams[info["kind"]][h.name] = info  # type: ignore[attr-defined]
+            closing.mark(h.name)  # type: ignore[attr-defined]
         for h in dict.fromkeys(split.values()):
             streams["imu"][h.name] = h.close()
+            closing.mark(h.name)
+        closing.log_totals(f"ingest {b.path.name}, closing the streams",
+                           time.perf_counter() - t_close, log)
     finally:
         decoder.shutdown(wait=True, cancel_futures=True)
         executor.shutdown(wait=True)
@@ -209,6 +217,13 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
     recent = {t: RecentMessages() for t in wanted}
     total = sum(b.topics[t].count for t in wanted)
     progress = Progress(f"ingest {b.path.name}", total=total, logger=log)
+    # the main thread's time in each stream's handler; the rest is reading the bag and the
+    # duplicate checks (decoding compressed frames and writing Parquet run on worker threads).
+    # Event messages one at a time (not in ROS 1 runs) are not timed: two clock reads would
+    # add 4 % to a packet's few microseconds, so they count in the rest.
+    phases = Phases()
+    untimed = {t for t, h in handlers.items() if getattr(h, "takes_runs", False)}
+    t_loop = time.perf_counter()
     dup_policy = opts["policies"]["duplicates"]
     since = [0]
 
@@ -233,9 +248,16 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
             return
         h = handlers.get(topic)
         if h is not None:
+            if topic in untimed:
+                h.feed(raw, t_rec, i)
+                return
+            phases.start()
             h.feed(raw, t_rec, i)
+            phases.mark(h.name)
         elif topic in split:
+            phases.start()
             split[topic].feed(topic, raw, t_rec, i)
+            phases.mark(split[topic].name)
         elif topic in info_topics:
             name = info_topics[topic]
             if name not in infos:
@@ -265,7 +287,9 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
                     pt[2] = int(run.times[0])
                 pt[3] = int(run.times[-1])
                 progress.update(n)
+                phases.start()
                 h.feed_run(run, i0)  # type: ignore[union-attr]
+                phases.mark(h.name)  # type: ignore[union-attr]
             else:
                 for j in range(n):
                     one(topic, int(run.times[j]), run.raw(j))
@@ -276,6 +300,9 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
     per_topic = {t: {"messages": c[0], "duplicates": c[1], "t_record_first_ns": c[2],
                      "t_record_last_ns": c[3]} for t, c in counts.items()}
     progress.close()
+    phases.log_totals(f"ingest {b.path.name}, the message loop on the main thread (the rest: "
+                      "reading, duplicate checks, event messages outside runs)",
+                      time.perf_counter() - t_loop, log)
     return per_topic
 
 
