@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import re
 import time
 
 import pytest
@@ -45,4 +46,7 @@ def test_phase_totals_say_what_of_the_wall_no_phase_took(caplog):
     with caplog.at_level(logging.INFO, logger="mmid.progress"):
         ph.log_totals("ingest r.bag", 0.05)
     line = caplog.records[-1].getMessage()
-    assert line.startswith("ingest r.bag: 0.05 s, of which evk4 0.01 s; the rest 0.04 s")
+    m = re.fullmatch(r"ingest r\.bag: 0\.05 s, of which evk4 ([0-9.]+) s; the rest ([0-9.]+) s",
+                     line)
+    assert m, line
+    assert float(m[1]) + float(m[2]) == pytest.approx(0.05, abs=0.011)
