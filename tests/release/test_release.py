@@ -234,3 +234,56 @@ def test_assign_splits_pins_strata_and_stability():
     with pytest.raises(ConfigError, match="'corridor' sum to 0"):
         assign_splits(rows, {"fractions_by_environment": {
             "corridor": {"train": 0.0, "val": 0.0, "test": 0.0}}})
+
+
+def test_frames_released_as_recorded_are_described_where_they_exist(tmp_path):
+    """Croissant gets a RecordSet for frames/recorded/, its bytes typed as images; the card's
+    configs list that table for the recordings that hold it, not for every recording."""
+    import cv2
+    import numpy as np
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+    import yaml
+    from helpers.export_intermediates import make_intermediates
+
+    from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
+
+    rel = tmp_path / "release"
+    rows = {}
+    for rec, seed in (("r_jpeg", 5), ("r_raw", 6)):
+        kw = make_intermediates(tmp_path / "work", rec, seed=seed, cameras=("davis",))
+        if rec == "r_jpeg":
+            frames = kw["ingest_dir"] / "frames"
+            color = np.load(frames / "d435i_color.npy")
+            jpegs = [cv2.imencode(".jpg", f[:, :, ::-1])[1].tobytes() for f in color]
+            (frames / "d435i_color.npy").unlink()
+            (frames / "recorded").mkdir()
+            pq.write_table(pa.table({"index": np.arange(len(jpegs)),
+                                     "format": ["rgb8; jpeg compressed bgr8"] * len(jpegs),
+                                     "data": jpegs}, RECORDED_FRAME_SCHEMA),
+                           frames / "recorded" / "d435i_color.parquet")
+        kw["out_dir"] = rel / "recordings" / rec
+        export_recording(**kw)
+        rows[rec] = dict(kw["row"], split="train")
+    build_release("9.9.9", rows, rel / "recordings", rel, {}, CONFIG)
+    doc = json.loads((rel / "croissant.json").read_text())
+    rs = {r["@id"]: r for r in doc["recordSet"]}
+    fields = {f["name"]: f["dataType"] for f in rs["recorded_d435i_color"]["field"]}
+    assert fields == {"index": "sc:Integer", "format": "sc:Text", "data": "sc:ImageObject"}
+    fileset = next(d for d in doc["distribution"] if d["@id"] == "recorded_d435i_color_files")
+    assert fileset["includes"] == "recordings/*/frames/recorded/d435i_color.parquet"
+    front = yaml.safe_load((rel / "README.md").read_text().split("---")[1])
+    configs = {c["config_name"]: c["data_files"] for c in front["configs"]}
+    assert configs["recorded_d435i_color"] == [
+        {"split": "train", "path": ["recordings/r_jpeg/frames/recorded/d435i_color.parquet"]}]
+    assert len(configs["frames_d435i_color"][0]["path"]) == 2
+    mlc = pytest.importorskip("mlcroissant")
+    ds = mlc.Dataset(jsonld=rel / "croissant.json")
+    assert not ds.metadata.issues.errors
+    images = [r["recorded_d435i_color/data"] for r in ds.records("recorded_d435i_color")]
+    assert len(images) == len(jpegs)
+    # mlcroissant decodes with PIL, the pipeline with OpenCV: two JPEG decoders
+    want = cv2.imdecode(np.frombuffer(jpegs[0], np.uint8), cv2.IMREAD_COLOR_RGB)
+    got = np.asarray(images[0])
+    assert got.shape == want.shape
+    assert np.abs(got.astype(int) - want).max() <= 2

@@ -96,6 +96,7 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
     cameras: set[str] = set()
     imus: set[str] = set()
     streams: set[str] = set()
+    recorded: set[str] = set()
     for rec in sorted(rows):
         rec_dir = recordings_dir / rec
         rfiles, meta = load_recording(rec_dir)
@@ -110,9 +111,12 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
         imus.update(Path(r).stem for r in rfiles if r.startswith(f"{layout.IMU}/"))
         streams.update(Path(r).stem for r in rfiles
                        if r.startswith(f"{layout.FRAMES}/") and r.endswith(".parquet"))
+        recorded.update(Path(r).stem for r in rfiles
+                        if r.startswith(f"{layout.FRAMES}/{layout.RECORDED}/")
+                        and r.endswith(".parquet"))
     splits = assign_splits(rows, opts)
     stats = compute_stats(per_rec, splits, rows)
-    kinds = parquet_kinds(sorted(cameras), sorted(imus), sorted(streams))
+    kinds = parquet_kinds(sorted(cameras), sorted(imus), sorted(streams), sorted(recorded))
 
     texts: dict[str, str] = split_texts(splits)
     texts[layout.STATS_JSON] = dumps_json(stats)
@@ -120,7 +124,8 @@ def build_release(version: str, rows: dict[str, dict], recordings_dir: Path, out
     texts[layout.QA_MD] = qa_markdown(qa, opts["qa"], version, excluded)
     sums = {rel: text_entry(t)["sha256"] for rel, t in texts.items()}
     texts[layout.CROISSANT] = dumps_json(croissant(opts, version, kinds, sorted(cameras), sums))
-    texts[layout.CARD] = dataset_card(opts, version, splits, kinds, stats, sorted(cameras))
+    texts[layout.CARD] = dataset_card(opts, version, splits, kinds, stats, sorted(cameras),
+                                      set(files))
     manifest_files = dict(files)
     for rel, t in texts.items():
         manifest_files[rel] = text_entry(t)

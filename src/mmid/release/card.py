@@ -6,11 +6,14 @@ Croissant FileSet/RecordSet per kind.
 
 from __future__ import annotations
 
+import pyarrow as pa
+
 from mmid.formats import release_layout as layout
 from mmid.formats.release_layout import (
     EVENT_SCHEMA,
     FRAME_SCHEMA,
     IMU_SCHEMA,
+    RECORDED_FRAME_SCHEMA,
     RECORDINGS,
     SAMPLE_SCHEMA,
     SPLITS,
@@ -39,6 +42,8 @@ CROISSANT_CONTEXT = {
 
 _PA_TO_SC = {"int64": "sc:Integer", "uint16": "sc:Integer", "uint8": "sc:Integer",
              "double": "sc:Float", "string": "sc:Text"}
+# a recorded frame's bytes are the camera's own JPEG or PNG image
+_FIELD_TYPES = {("recorded_", "data"): "sc:ImageObject"}
 
 # (file-set id, the table's name in a recording folder, schema, description)
 PARQUET_KINDS = (
@@ -53,10 +58,16 @@ IMU_KINDS = (("imu_{imu}", layout.imu_table, IMU_SCHEMA,
 FRAME_KINDS = (("frames_{stream}", layout.frame_table, FRAME_SCHEMA,
                 "{stream} frame timestamps: index into {stream}.npy (or recorded/{stream}.parquet), "
                 "t (µs, reference clock)"),)
+RECORDED_KINDS = (("recorded_{stream}", layout.recorded_frames, RECORDED_FRAME_SCHEMA,
+                   "{stream} frames as recorded (a compressed stream): index (the frame's row "
+                   "in frames_{stream}), format (the message's format field), data (its JPEG "
+                   "or PNG bytes; compressedDepth keeps its 12-byte header before the PNG)"),)
 
 
-def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str]) -> list[tuple]:
-    """(id, name in a recording folder, schema, description) of every Parquet table kind."""
+def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str],
+                  recorded: list[str] = ()) -> list[tuple]:
+    """(id, name in a recording folder, schema, description) of every Parquet table kind;
+    ``recorded``: the streams some recording releases as recorded (``frames/recorded/``)."""
     out = []
     for cam in cameras:
         out += [(i.format(cam=cam), name(cam), s, d.format(cam=cam))
@@ -67,7 +78,17 @@ def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str]) -> li
     for st in streams:
         out += [(i.format(stream=st), name(st), s, d.format(stream=st))
                 for i, name, s, d in FRAME_KINDS]
+    for st in recorded:
+        out += [(i.format(stream=st), name(st), s, d.format(stream=st))
+                for i, name, s, d in RECORDED_KINDS]
     return out
+
+
+def _field_type(kind_id: str, f: pa.Field) -> str:
+    for (prefix, name), t in _FIELD_TYPES.items():
+        if kind_id.startswith(prefix) and f.name == name:
+            return t
+    return _PA_TO_SC[str(f.type)]
 
 
 def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
@@ -86,7 +107,7 @@ def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
                      "description": desc, "encodingFormat": "application/x-parquet",
                      "includes": f"{RECORDINGS}/*/{table}"})
         fields = [{"@type": "cr:Field", "@id": f"{fid}/{f.name}", "name": f.name,
-                   "dataType": _PA_TO_SC[str(f.type)],
+                   "dataType": _field_type(fid, f),
                    "source": {"fileSet": {"@id": f"{fid}_files"},
                               "extract": {"column": f.name}}}
                   for f in schema]
@@ -109,18 +130,23 @@ def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
 
 
 def dataset_card(opts: dict, version: str, splits: dict[str, str], kinds: list[tuple],
-                 stats: dict, cameras: list[str]) -> str:
-    """README.md: Hugging Face YAML front matter, then every file's schema and conventions."""
+                 stats: dict, cameras: list[str], released: set[str] | None = None) -> str:
+    """README.md: Hugging Face YAML front matter, then every file's schema and conventions.
+
+    ``released``: the release's file paths; a config lists only the tables that exist (a
+    stream recorded compressed in some recordings only, an IMU a recording lacks).
+    """
     import yaml
 
     configs = []
     for fid, name, _, _ in kinds:
         data_files = []
         for s in SPLITS:
-            recs = sorted(r for r, v in splits.items() if v == s)
-            if recs:
-                data_files.append({"split": s, "path": [f"{recording_dir(r)}/{name}"
-                                                        for r in recs]})
+            paths = [f"{recording_dir(r)}/{name}" for r in sorted(splits) if splits[r] == s]
+            if released is not None:
+                paths = [q for q in paths if q in released]
+            if paths:
+                data_files.append({"split": s, "path": paths})
         if data_files:
             configs.append({"config_name": fid, "data_files": data_files})
     front = {"license": opts["license"], "pretty_name": opts["pretty_name"],
