@@ -146,6 +146,25 @@ def test_an_export_option_changed_reruns_export_not_the_temp_reprojection(built:
     assert "rule reproject:" in r.stdout + r.stderr
 
 
+def test_an_excluded_recording_leaves_its_rig_session(built: Path, tmp_path: Path):
+    # t_office excluded (say sync refused it): t_classroom's drift and the session's
+    # calibration are pooled without it, and nothing of t_office is asked for any more
+    extra = tmp_path / "exclude.yaml"
+    extra.write_text("release: {exclude: [t_office]}\n")
+    r = snakemake(built, "data", "--dry-run", "--configfile", str(built / "config.yaml"),
+                  str(extra))
+    out = r.stdout + r.stderr
+    assert "rule sync_session:" in out and "rule calibrate:" in out, out[-3000:]
+    assert "rec=t_office" not in out, out[-3000:]
+    calibrate = out[out.index("rule calibrate:"):].split("\n\n")[0]
+    assert "work/t_classroom/ingest" in calibrate and "t_office" not in calibrate, calibrate
+    # asked for by name, the excluded recording still builds, pooled with its old mates
+    r = snakemake(built, "work/t_office/sync.json", "--dry-run", "--forcerun", "sync_session",
+                  "--configfile", str(built / "config.yaml"), str(extra))
+    job = r.stdout[r.stdout.index("rule sync_session:"):].split("\n\n")[0]
+    assert "work/t_classroom/sync_measured.json" in job and "t_office/sync_measured" in job
+
+
 # Run in a fresh process: re-deflates every sample file named on stdin from its own arrays,
 # with the members the file deflated and the release's level, and prints the bytes' SHA-256.
 _REDEFLATE = """

@@ -106,8 +106,19 @@ def session_of(rec):
     return SEQ[rec].get("rig_session", rec)
 
 
-def recs_of_session(session):
-    return [r for r in RECS if session_of(r) == session]
+def recs_of_session(session, rec=None):
+    """The session's recordings its drift and calibration are pooled over: the released ones.
+
+    An excluded recording (release.exclude) leaves its session, so one that sync or
+    calibration refused stops blocking its session mates once it is excluded. Built on its
+    own (``rec``, asked for by name), it still pools with them; a session whose every
+    recording is excluded keeps them all.
+    """
+    members = [r for r in RELEASED if session_of(r) == session] \
+        or [r for r in RECS if session_of(r) == session]
+    if rec is not None and rec not in members:
+        members = sorted([*members, rec], key=RECS.index)
+    return members
 
 
 SESSIONS = sorted({session_of(r) for r in RECS})

@@ -35,13 +35,14 @@ rule sync_session:
     """work/{rec}/sync.json: the recording's clocks with the drift of its rig session (every
     recording sharing its rig_session; alone, as measured)."""
     input:
-        measured=lambda w: [W.sync_measured(r) for r in recs_of_session(session_of(w.rec))],
+        measured=lambda w: [W.sync_measured(r)
+                            for r in recs_of_session(session_of(w.rec), w.rec)],
     output:
         sync=W.sync("{rec}"),
     params:
         options=CONFIG["sync"],
         # the recordings of input.measured, in its order
-        recs=lambda w: recs_of_session(session_of(w.rec)),
+        recs=lambda w: recs_of_session(session_of(w.rec), w.rec),
     log:
         "logs/sync_session/{rec}.log",
     benchmark:

@@ -72,6 +72,9 @@ properties:
     description: >
       Recording ids left out of the release (e.g. one that failed under --keep-going); their
       folders are removed from the release and the exclusion is recorded in manifest.json and qa.md.
+      An excluded recording also leaves its rig session: the session's drift and calibration
+      are pooled over the others, which a recording refused by sync or calibration no longer
+      blocks.
   qa:
     type: object
     additionalProperties: false
