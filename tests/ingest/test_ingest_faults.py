@@ -195,3 +195,22 @@ def test_a_refused_recording_leaves_nothing_half_written(rec, tmp_path, recorder
     with pytest.raises(BagError):
         run_ingest(bag, tmp_path / "fresh", strict)
     assert not (tmp_path / "fresh").exists()
+
+
+def test_stamp_log_keeps_eight_bytes_a_column_and_gives_the_columns_back():
+    import sys
+
+    from mmid.ingest.faults import StampLog
+
+    log = StampLog()
+    assert log.columns().shape == (3, 0)
+    n = 100_000
+    for i in range(n):
+        log.add(1_000 * i, 1_000 * i + 7, i)
+    cols = log.columns()
+    assert cols.dtype == np.int64 and cols.shape == (3, n)
+    assert cols[0, -1] == 1_000 * (n - 1) and cols[1, 5] == 5_007 and cols[2, 9] == 9
+    assert len(log) == n and log.index[42] == 42 and log.rec[42] == 42_007
+    # what a list of tuples took: some 90 bytes a message; the log about 24
+    held = sum(sys.getsizeof(c) for c in (log.t, log.rec, log.index))
+    assert held < 32 * n

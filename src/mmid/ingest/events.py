@@ -22,7 +22,7 @@ from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.rosmsgs import EVENT_ARRAY_TYPES
 from mmid.ingest import decoders as dec
 from mmid.ingest.bagio import Bag, MessageRun
-from mmid.ingest.faults import apply_policies, stamp_faults
+from mmid.ingest.faults import StampLog, apply_policies, stamp_faults
 from mmid.ingest.report import Repairs, rate_hz
 from mmid.ingest.store import (
     EVENT_SCHEMA,
@@ -72,7 +72,7 @@ class EventHandler:
         self.first_stamp_us: int | None = None
         # header stamps, record times (µs) and indices of the messages, for the fault checks
         self.stamp_parts: list[np.ndarray] = []
-        self.packet_stamps: list[tuple[int, int, int]] = []
+        self.packet_stamps = StampLog()
         # per message with events: its last event's time (camera clock) and its record time,
         # both µs (sync's record-time route: mmid.sync.record_times)
         self.pkt_last: list[np.ndarray] = []
@@ -115,7 +115,7 @@ class EventHandler:
         except dec.DecodeError as exc:
             raise BagCorrupt(self._invalid(i, t_rec, exc)) from None
         self._geometry(h.width, h.height, i)
-        self.packet_stamps.append((h.stamp_us, t_rec // 1000, i))
+        self.packet_stamps.add(h.stamp_us, t_rec // 1000, i)
         if self.first_stamp_us is None:
             self.first_stamp_us = h.stamp_us
         if count == 0:
@@ -408,8 +408,8 @@ class EventHandler:
         """Clock jumps and stamps far from their record time among the messages' header
         stamps (no gap check: an event stream's messages come as the scene moves)."""
         parts = list(self.stamp_parts)
-        if self.packet_stamps:
-            parts.append(np.asarray(self.packet_stamps, dtype=np.int64).T)
+        if len(self.packet_stamps):
+            parts.append(self.packet_stamps.columns())
         arr = np.concatenate(parts, axis=1) if parts else np.zeros((3, 0), dtype=np.int64)
         checks = self.opts["stream_checks"]
         faults = stamp_faults(arr[0], arr[1], None, checks["record_bound_us"],

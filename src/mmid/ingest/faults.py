@@ -18,6 +18,7 @@ Per stream, in arrival order, with ``t`` the header stamps and ``r`` the record 
 
 from __future__ import annotations
 
+from array import array
 from collections.abc import Callable
 
 import numpy as np
@@ -26,6 +27,34 @@ from mmid.errors import BagCorrupt
 from mmid.ingest.report import Repairs
 
 JUMP_WINDOW = 16
+
+
+class StampLog:
+    """Every message's header stamp and record time (µs) and its index on the topic, for the
+    fault checks at the stream's end: three int64 columns of 8 bytes a message.
+
+    Python lists of ints cost 40-90 bytes a message (an int object each, a tuple for three):
+    a 300-s recording's million messages held 90 MB that way, and ingest's memory grew with
+    the recording's length.
+    """
+
+    def __init__(self) -> None:
+        self.t, self.rec, self.index = array("q"), array("q"), array("q")
+
+    def add(self, stamp_us: int, record_us: int, index: int) -> None:
+        self.t.append(stamp_us)
+        self.rec.append(record_us)
+        self.index.append(index)
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+    def columns(self) -> np.ndarray:
+        """(3, n) int64: stamps, record times, indices (a copy)."""
+        if not self.t:
+            return np.zeros((3, 0), dtype=np.int64)
+        return np.stack([np.frombuffer(c, dtype=np.int64) for c in (self.t, self.rec,
+                                                                    self.index)])
 
 
 def nominal_period(t: np.ndarray) -> float | None:

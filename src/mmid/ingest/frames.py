@@ -40,7 +40,7 @@ from mmid.formats.ingest_layout import IngestLayout
 from mmid.formats.npy import NpyOut
 from mmid.formats.release_layout import RECORDED_FRAME_SCHEMA
 from mmid.ingest.bagio import Bag
-from mmid.ingest.faults import apply_policies, stamp_faults
+from mmid.ingest.faults import StampLog, apply_policies, stamp_faults
 from mmid.ingest.report import Repairs, rate_hz
 from mmid.ingest.store import FRAME_SCHEMA, parquet_options, shrink_npy
 
@@ -108,9 +108,7 @@ class FrameHandler:
         self.t: list[int] = []
         self.t_rec: list[int] = []
         # every message that arrived with a readable stamp: for the fault checks
-        self.seen_t: list[int] = []
-        self.seen_rec: list[int] = []
-        self.seen_i: list[int] = []
+        self.seen = StampLog()
         self.stamps: set[int] = set()
         self.layout: str | None = None
         self.depth_scale_m = float(opts["depth_scale_m"])
@@ -141,9 +139,7 @@ class FrameHandler:
             self._skip("undecodable_messages", "undecodable", where,
                        f"not a valid {self.msgtype}: {type(exc).__name__}: {exc}")
             return
-        self.seen_t.append(stamp)
-        self.seen_rec.append(t_rec // 1000)
-        self.seen_i.append(i)
+        self.seen.add(stamp, t_rec // 1000, i)
         if self.layout is None:
             self.layout = layout_of(self.msgtype, msg)
         as_recorded = ((str(msg.format), bytes(msg.data))  # type: ignore[attr-defined]
@@ -215,7 +211,7 @@ class FrameHandler:
                 raise BagCorrupt(f"{where}: header stamp goes back in time ({back} frames)")
             self.repairs.add(self.name, self.topic, "frame_stamps_backwards", pol, back, where)
         checks = self.opts["stream_checks"]
-        faults = stamp_faults(np.asarray(self.seen_t), np.asarray(self.seen_rec),
+        faults = stamp_faults(*self.seen.columns()[:2],
                               checks["gap_periods"], checks["record_bound_us"],
                               checks["clock_jump_us"])
         apply_policies(self.name, self.topic, faults, self._fault_where, self.opts,
@@ -241,7 +237,7 @@ class FrameHandler:
         return info
 
     def _fault_where(self, k: int) -> str:
-        return self.where(self.seen_i[k], self.seen_rec[k] * 1000)
+        return self.where(self.seen.index[k], self.seen.rec[k] * 1000)
 
 
 def camera_info_json(msg: object) -> dict:

@@ -19,7 +19,7 @@ from mmid.errors import BagCorrupt
 from mmid.formats import arrow
 from mmid.formats.ingest_layout import IngestLayout
 from mmid.ingest.bagio import Bag
-from mmid.ingest.faults import apply_policies, stamp_faults
+from mmid.ingest.faults import StampLog, apply_policies, stamp_faults
 from mmid.ingest.frames import stamp_us
 from mmid.ingest.report import Repairs, rate_hz
 from mmid.ingest.store import IMU_SCHEMA, SortedWriter, parquet_options
@@ -51,9 +51,7 @@ class _ImuTopic:
         self.stream, self.topic, self.bag, self.opts, self.repairs = (stream, topic, bag, opts,
                                                                       repairs)
         self.policies = opts["policies"]
-        self.seen_t: list[int] = []
-        self.seen_rec: list[int] = []
-        self.seen_i: list[int] = []
+        self.seen = StampLog()
         self.recent: collections.deque[int] = collections.deque()
         self.recent_set: set[int] = set()
 
@@ -74,9 +72,7 @@ class _ImuTopic:
                        f"not a valid sensor_msgs/msg/Imu: {type(exc).__name__}: {exc}")
             return None
         stamp = row[0]
-        self.seen_t.append(stamp)
-        self.seen_rec.append(t_rec // 1000)
-        self.seen_i.append(i)
+        self.seen.add(stamp, t_rec // 1000, i)
         if stamp in self.recent_set:
             self._skip("duplicate_stamps", "duplicate_stamps", self.where(i, t_rec),
                        f"header stamp {stamp} µs repeats an earlier sample's")
@@ -89,11 +85,11 @@ class _ImuTopic:
 
     def faults(self) -> dict:
         checks = self.opts["stream_checks"]
-        faults = stamp_faults(np.asarray(self.seen_t), np.asarray(self.seen_rec),
+        faults = stamp_faults(*self.seen.columns()[:2],
                               checks["gap_periods"], checks["record_bound_us"],
                               checks["clock_jump_us"])
         apply_policies(self.stream, self.topic, faults,
-                       lambda k: self.where(self.seen_i[k], self.seen_rec[k] * 1000),
+                       lambda k: self.where(self.seen.index[k], self.seen.rec[k] * 1000),
                        self.opts, self.repairs, handled=("duplicate_stamps",))
         return faults
 
