@@ -76,7 +76,10 @@ def export_events(ingest: IngestLayout, cam: str, rec_dir: Path, clock: ClockMap
     src, meta_src = ingest.events(cam), ingest.event_meta(cam)
     dst = rec_dir / layout.event_table(cam)
     info = read_json(meta_src) if meta_src.exists() else {}
-    pf = pq.ParquetFile(src)
+    # pre_buffer off: with it, iter_batches keeps every row group's bytes it read ahead until
+    # the file is closed (278 MB of a 300-s recording's DAVIS events), so the memory of a
+    # stream meant to be flat grew with the recording's length
+    pf = pq.ParquetFile(src, pre_buffer=False)
     missing = {"t", "x", "y", "p"} - set(pf.schema_arrow.names)
     if missing:
         raise ExportInputError(f"{src}: event columns missing: {sorted(missing)}")
