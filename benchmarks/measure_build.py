@@ -122,15 +122,18 @@ def main() -> None:
     proc = subprocess.run(cmd, cwd=root, check=False)
     wall = time.time() - start
     sampler.stop()
-    if proc.returncode:
-        sys.exit(f"the build failed (rc {proc.returncode}): {' '.join(cmd)}")
     jobs = jobs_since(root, start)
     release = du_bytes(root, ("release",))
     inputs = du_bytes(root, ("data",))
-    figures = {"command": " ".join(cmd), "wall_s": wall, "jobs": len(jobs),
+    figures = {"command": " ".join(cmd), "returncode": proc.returncode, "wall_s": wall,
+               "jobs": len(jobs),
                "peak_disk_bytes": sampler.peak, "end_disk_bytes": sampler.samples[-1][1],
                "release_bytes": release, "input_bytes": inputs, "rules": {}}
     print(f"\n{' '.join(cmd)} in {root}")
+    if proc.returncode:
+        # what finished is still measured; the exit status says the build did not
+        print(f"THE BUILD FAILED (rc {proc.returncode}): the figures are of the jobs that "
+              "finished")
     print(f"wall {wall / 60:.1f} min, {len(jobs)} jobs with a benchmark file")
     print("| rule | jobs | wall s (sum) | CPU s (sum) | longest job s | peak RSS of a job MB "
           "| read MB (MB/s of wall) | written MB (MB/s of wall) | figures |")
@@ -172,6 +175,8 @@ def main() -> None:
                                  "peak_disk_bytes": peak}
     if args.json:
         args.json.write_text(json.dumps(figures, indent=1))
+    if proc.returncode:
+        sys.exit(f"the build failed (rc {proc.returncode}): {' '.join(cmd)}")
 
 
 if __name__ == "__main__":

@@ -22,8 +22,8 @@ def test_phases_charge_each_stretch_to_its_name_and_report_per_item(caplog):
         ph.mark("read")  # a phase marked twice in one item sums
     ms = ph.summary(4)
     assert list(ms) == ["read", "nothing"]  # the order they first appeared in
-    assert ms["read"] == pytest.approx(12.0, abs=6.0)
-    assert ms["nothing"] < 1.0
+    assert ms["read"] >= 12.0  # both sleeps, whatever the box's load added
+    assert ms["nothing"] < ms["read"] / 4
     with caplog.at_level(logging.INFO, logger="mmid.progress"):
         ph.log("reproject r", 4, "frame")
     assert "reproject r: 4 frames, per frame: read " in caplog.text

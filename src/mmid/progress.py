@@ -44,8 +44,9 @@ class Phases:
     end ("read depth 12.1 ms, splat 7.0 ms, ... per frame").
 
     ``mark(name)`` charges the time since the previous mark (or since ``start``) to ``name``.
-    A phase's wall time is its CPU time where the loop is single-threaded, as every stage's
-    loop is here; what waits on the disk shows as the phase that waited.
+    The times are wall time: a phase's CPU time where the loop is single-threaded, as
+    reproject's and render's are; where a phase waits (on the disk, or on worker threads, as
+    ingest's frame streams wait on their decoders) the wait counts as that phase's.
     """
 
     def __init__(self) -> None:

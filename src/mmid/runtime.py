@@ -51,7 +51,8 @@ def process_resources() -> dict[str, float]:
     # Linux keeps RUSAGE_SELF's ru_maxrss across execve: a job exec'd from a fork of Snakemake
     # would report Snakemake's own size as its floor. VmHWM is this program's peak alone.
     hwm_kib = _proc_fields("/proc/self/status", {"VmHWM": me.ru_maxrss})["VmHWM"]
-    # counts in KiB; a child's figure is at least our size when it forked, never above our peak
+    # counts in KiB (Linux); a child's figure starts from our size when it forked, a floor
+    # that is never above our own peak
     return {"cpu_s": cpu, "max_rss_mb": max(hwm_kib, kids.ru_maxrss) * 1024 / 1e6,
             "read_mb": io["rchar"] / 1e6, "written_mb": io["wchar"] / 1e6}
 

@@ -262,6 +262,15 @@ def test_frames_released_as_recorded_are_described_where_they_exist(tmp_path):
                                      "format": ["rgb8; jpeg compressed bgr8"] * len(jpegs),
                                      "data": jpegs}, RECORDED_FRAME_SCHEMA),
                            frames / "recorded" / "d435i_color.parquet")
+            # compressedDepth: ROS 1's 12-byte header (format, two floats), then the PNG
+            depth = np.load(frames / "d435i_depth.npy")
+            head = np.array([0], "<i4").tobytes() + np.array([0, 0], "<f4").tobytes()
+            pngs = [head + cv2.imencode(".png", d)[1].tobytes() for d in depth]
+            (frames / "d435i_depth.npy").unlink()
+            pq.write_table(pa.table({"index": np.arange(len(pngs)),
+                                     "format": ["16UC1; compressedDepth png"] * len(pngs),
+                                     "data": pngs}, RECORDED_FRAME_SCHEMA),
+                           frames / "recorded" / "d435i_depth.parquet")
         kw["out_dir"] = rel / "recordings" / rec
         export_recording(**kw)
         rows[rec] = dict(kw["row"], split="train")
@@ -270,6 +279,9 @@ def test_frames_released_as_recorded_are_described_where_they_exist(tmp_path):
     rs = {r["@id"]: r for r in doc["recordSet"]}
     fields = {f["name"]: f["dataType"] for f in rs["recorded_d435i_color"]["field"]}
     assert fields == {"index": "sc:Integer", "format": "sc:Text", "data": "sc:ImageObject"}
+    # compressedDepth's bytes are no image Croissant can decode: the column stays out
+    fields = {f["name"]: f["dataType"] for f in rs["recorded_d435i_depth"]["field"]}
+    assert fields == {"index": "sc:Integer", "format": "sc:Text"}
     fileset = next(d for d in doc["distribution"] if d["@id"] == "recorded_d435i_color_files")
     assert fileset["includes"] == "recordings/*/frames/recorded/d435i_color.parquet"
     front = yaml.safe_load((rel / "README.md").read_text().split("---")[1])
@@ -280,6 +292,7 @@ def test_frames_released_as_recorded_are_described_where_they_exist(tmp_path):
     mlc = pytest.importorskip("mlcroissant")
     ds = mlc.Dataset(jsonld=rel / "croissant.json")
     assert not ds.metadata.issues.errors
+    assert len(list(ds.records("recorded_d435i_depth"))) == len(pngs)
     images = [r["recorded_d435i_color/data"] for r in ds.records("recorded_d435i_color")]
     assert len(images) == len(jpegs)
     # mlcroissant decodes with PIL, the pipeline with OpenCV: two JPEG decoders

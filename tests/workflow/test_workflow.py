@@ -7,6 +7,7 @@ verifies with `mmid verify` and `sha256sum -c`, and the baseline's tables are th
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import subprocess
 import sys
@@ -156,13 +157,18 @@ def test_an_excluded_recording_leaves_its_rig_session(built: Path, tmp_path: Pat
     out = r.stdout + r.stderr
     assert "rule sync_session:" in out and "rule calibrate:" in out, out[-3000:]
     assert "rec=t_office" not in out, out[-3000:]
-    calibrate = out[out.index("rule calibrate:"):].split("\n\n")[0]
-    assert "work/t_classroom/ingest" in calibrate and "t_office" not in calibrate, calibrate
-    # asked for by name, the excluded recording still builds, pooled with its old mates
+    # the job's own input line (the dry run prints the jobs back to back)
+    calibrate = re.search(r"rule calibrate:\n\s+input: ([^\n]*)", out)
+    assert calibrate, out[-3000:]
+    assert "work/t_classroom/ingest" in calibrate[1] and "t_office" not in calibrate[1]
+    # asked for by name, the excluded recording still builds: its drift pooled with its old
+    # mates' measurements (its calibration is the session's, made without it)
     r = snakemake(built, "work/t_office/sync.json", "--dry-run", "--forcerun", "sync_session",
                   "--configfile", str(built / "config.yaml"), str(extra))
-    job = r.stdout[r.stdout.index("rule sync_session:"):].split("\n\n")[0]
-    assert "work/t_classroom/sync_measured.json" in job and "t_office/sync_measured" in job
+    job = re.search(r"rule sync_session:\n\s+input: ([^\n]*)", r.stdout)
+    assert job, r.stdout[-3000:]
+    assert "work/t_classroom/sync_measured.json" in job[1]
+    assert "work/t_office/sync_measured.json" in job[1]
 
 
 # Run in a fresh process: re-deflates every sample file named on stdin from its own arrays,

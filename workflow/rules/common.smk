@@ -110,9 +110,10 @@ def recs_of_session(session, rec=None):
     """The session's recordings its drift and calibration are pooled over: the released ones.
 
     An excluded recording (release.exclude) leaves its session, so one that sync or
-    calibration refused stops blocking its session mates once it is excluded. Built on its
-    own (``rec``, asked for by name), it still pools with them; a session whose every
-    recording is excluded keeps them all.
+    calibration refused stops blocking its session mates once it is excluded. Asked for by
+    name, an excluded recording still builds: ``rec`` adds it to the drift's pool for its own
+    sync.json alone, and its calibration is the session's, made without it. A session whose
+    every recording is excluded keeps them all.
     """
     members = [r for r in RELEASED if session_of(r) == session] \
         or [r for r in RECS if session_of(r) == session]

@@ -32,8 +32,8 @@ rule sync:
 
 
 rule sync_session:
-    """work/{rec}/sync.json: the recording's clocks with the drift of its rig session (every
-    recording sharing its rig_session; alone, as measured)."""
+    """work/{rec}/sync.json: the recording's clocks with the drift of its rig session (the
+    released recordings sharing its rig_session, and itself; alone, as measured)."""
     input:
         measured=lambda w: [W.sync_measured(r)
                             for r in recs_of_session(session_of(w.rec), w.rec)],

@@ -21,6 +21,7 @@ from mmid.formats.release_layout import (
     sample_files_glob,
     split_list,
 )
+from mmid.formats.sample_times import COLOR_STREAM
 from mmid.release.stats import TABLE_II, UNSTATED, breakdown_tables
 
 CROISSANT_CONTEXT = {
@@ -42,8 +43,10 @@ CROISSANT_CONTEXT = {
 
 _PA_TO_SC = {"int64": "sc:Integer", "uint16": "sc:Integer", "uint8": "sc:Integer",
              "double": "sc:Float", "string": "sc:Text"}
-# a recorded frame's bytes are the camera's own JPEG or PNG image
-_FIELD_TYPES = {("recorded_", "data"): "sc:ImageObject"}
+# A recorded colour frame's bytes are the camera's own JPEG or PNG: an image to Croissant. A
+# recorded depth frame's are compressedDepth (a 12-byte header, then PNG or RVL), which no
+# Croissant type decodes: that column stays out of its RecordSet (the card describes it).
+_IMAGE_BYTES = {f"recorded_{COLOR_STREAM}"}
 
 # (file-set id, the table's name in a recording folder, schema, description)
 PARQUET_KINDS = (
@@ -84,10 +87,10 @@ def parquet_kinds(cameras: list[str], imus: list[str], streams: list[str],
     return out
 
 
-def _field_type(kind_id: str, f: pa.Field) -> str:
-    for (prefix, name), t in _FIELD_TYPES.items():
-        if kind_id.startswith(prefix) and f.name == name:
-            return t
+def _field_type(kind_id: str, f: pa.Field) -> str | None:
+    """The field's Croissant dataType; None for a column Croissant cannot read."""
+    if pa.types.is_binary(f.type):
+        return "sc:ImageObject" if kind_id in _IMAGE_BYTES else None
     return _PA_TO_SC[str(f.type)]
 
 
@@ -107,10 +110,10 @@ def croissant(opts: dict, version: str, kinds: list[tuple], cameras: list[str],
                      "description": desc, "encodingFormat": "application/x-parquet",
                      "includes": f"{RECORDINGS}/*/{table}"})
         fields = [{"@type": "cr:Field", "@id": f"{fid}/{f.name}", "name": f.name,
-                   "dataType": _field_type(fid, f),
+                   "dataType": dtype,
                    "source": {"fileSet": {"@id": f"{fid}_files"},
                               "extract": {"column": f.name}}}
-                  for f in schema]
+                  for f in schema for dtype in [_field_type(fid, f)] if dtype is not None]
         records.append({"@type": "cr:RecordSet", "@id": fid, "name": fid, "description": desc,
                         "field": fields})
     for cam in cameras:
