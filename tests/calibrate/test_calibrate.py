@@ -253,3 +253,19 @@ def test_a_pair_whose_homography_has_no_rotation_is_set_aside_not_fatal(monkeypa
                         lambda a, b, *args, **kw: (flat, np.ones((len(a), 1), np.uint8)))
     r, why = coarse._rotation_from_features(p, k)
     assert r is None and "degenerate homography" in why
+
+
+@pytest.mark.parametrize("stream", ["d435i_depth", "d435i_color", "davis"])
+def test_pairs_from_stamps_past_the_frames_are_refused_naming_the_file(tmp_path, stream):
+    from helpers.scene import write_ingest
+
+    from mmid.calibrate import DEFAULTS
+    from mmid.calibrate.pairing import select_pairs
+    from mmid.errors import CalibrationInputError
+    from mmid.formats.ingest_layout import IngestLayout
+
+    ing, sync_json, _ = write_ingest(tmp_path / "rec", n=3)
+    stack = IngestLayout(ing).frames(stream)
+    np.save(stack, np.load(stack)[:1])  # a half-replaced ingest: three stamps, one frame
+    with pytest.raises(CalibrationInputError, match=f"{stream}.npy: {stream} holds 1 frames"):
+        select_pairs(ing, sync_json, "davis", 3, DEFAULTS)
