@@ -3,7 +3,8 @@
     python tools/resources_from_benchmarks.py [BENCH_DIR] [--out workflow/resources.yaml]
         [--only RULE ... --source TEXT]
 
-BENCH_DIR (default benchmarks/out) is what `snakemake --cores 2 release` leaves; the margins
+BENCH_DIR (default benchmarks/out) is what `snakemake --cores 2 release` leaves (with logs/,
+whose last lines give each job's exact peak memory and CPU time); the margins
 are mmid.cluster.resources's, stated in the file's header. With ``--only``, just those rules
 are measured from BENCH_DIR (a new rule, measured without re-measuring the rest); every other
 rule keeps the figures the table at ``--out`` holds, and ``--source`` must say where both come
@@ -28,6 +29,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("bench_dir", nargs="?", type=Path, default=ROOT / "benchmarks" / "out")
     ap.add_argument("--out", type=Path, default=ROOT / "workflow" / "resources.yaml")
+    ap.add_argument("--logs", type=Path, default=None,
+                    help="the build's logs/, for the kernel's figures of each job (default: "
+                         "logs/ beside BENCH_DIR's benchmarks/, where there is one)")
     ap.add_argument("--source", help="which build was measured (default: the commit, today)")
     ap.add_argument("--only", nargs="+", metavar="RULE",
                     help="measure only these rules; the others keep the table's figures")
@@ -43,7 +47,8 @@ def main(argv: list[str] | None = None) -> int:
     source = args.source or (f"a local `snakemake --cores 2 release` at {commit or '?'}, "
                              f"{time.strftime('%Y-%m-%d')}")
     try:
-        measured = measure(args.bench_dir)
+        logs = args.logs or args.bench_dir.resolve().parent.parent / "logs"
+        measured = measure(args.bench_dir, logs if logs.is_dir() else None)
         if args.only:
             missing = sorted(set(args.only) - set(measured))
             if missing:

@@ -116,3 +116,19 @@ def test_a_bad_benchmark_file_is_named(tmp_path):
     p.write_text("s\tmax_rss\n1.0\n")
     with pytest.raises(ClusterUnfit, match="a.tsv"):
         measure(tmp_path)
+
+
+def test_a_jobs_log_gives_its_exact_peak_and_cpu_over_the_sampled_ones(tmp_path):
+    from mmid.runtime import RESOURCES_LINE
+
+    bench_dir, logs = tmp_path / "benchmarks" / "out", tmp_path / "logs"
+    # a short job Snakemake sampled too late: its benchmark says 12 MB, its log 412
+    bench(bench_dir / "render" / "a.tsv", s=4.0, rss=12.0, cpu=0.5)
+    bench(bench_dir / "render" / "b.tsv", s=3.0, rss=300.0, cpu=2.0)  # no log: as sampled
+    (logs / "render").mkdir(parents=True)
+    (logs / "render" / "a.log").write_text(
+        "... INFO mmid.render.stage: done\n... INFO mmid: " + RESOURCES_LINE.format(
+            cpu_s=3.5, max_rss_mb=412.0, read_mb=1.0, written_mb=2.0) + "\n")
+    m = measure(bench_dir, logs)["render"]
+    assert m["max_rss_mb"] == 412.0 and m["max_cpu_s"] == 3.5 and m["sum_cpu_s"] == 5.5
+    assert measure(bench_dir)["render"]["max_rss_mb"] == 300.0  # without the logs

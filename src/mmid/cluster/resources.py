@@ -3,9 +3,12 @@
 - ``load_resources(path)`` reads the table: per rule its ``threads`` (where not a config
   setting), ``mem_mb`` and ``runtime`` (minutes). ``retry_mem_mb(mem_mb, attempt)`` is what a
   retried job gets: a job SLURM killed for memory runs once more with twice as much.
-- ``measure(bench_dir)`` reads a local build's ``benchmarks/out/<rule>/*.tsv`` (Snakemake's
-  benchmark files) and ``derive(measured)`` turns each rule's largest figures into its request
-  with the margins below; ``render_table`` writes the file, margins stated in its header.
+- ``measure(bench_dir, logs_dir)`` reads a local build's ``benchmarks/out/<rule>/*.tsv``
+  (Snakemake's benchmark files) and, where the job's log under ``logs_dir`` ends with the
+  kernel's figures (``mmid.runtime``), takes its peak memory and CPU time from there: Snakemake
+  samples every few seconds and can miss a short job's peak. ``derive(measured)`` turns each
+  rule's largest figures into its request with the margins below; ``render_table`` writes the
+  file, margins stated in its header.
 
 The margins:
 
@@ -32,6 +35,7 @@ from pathlib import Path
 import yaml
 
 from mmid.errors import ClusterUnfit
+from mmid.runtime import parse_resources
 
 RESOURCE_KEYS = ("threads", "mem_mb", "runtime")
 MEM_FACTOR = 1.5
@@ -111,12 +115,27 @@ def read_benchmark(path: Path) -> dict[str, float]:
         raise ClusterUnfit(f"{path}: not a Snakemake benchmark file ({e})") from None
 
 
-def measure(bench_dir: Path) -> dict[str, dict[str, float]]:
+def read_job(path: Path, bench_dir: Path, logs_dir: Path | None) -> dict[str, float]:
+    """``read_benchmark``, with ``max_rss`` and ``cpu_time`` the kernel's where the job's log
+    (``logs_dir``, mirroring ``bench_dir``: ``<rule>/.../<job>.log``) gives them."""
+    row = read_benchmark(path)
+    if logs_dir is None:
+        return row
+    log = (Path(logs_dir) / path.relative_to(bench_dir)).with_suffix(".log")
+    kernel = parse_resources(log.read_text(errors="replace")) if log.is_file() else None
+    if kernel is not None:
+        row = {**row, "max_rss": kernel["max_rss_mb"], "cpu_time": kernel["cpu_s"]}
+    return row
+
+
+def measure(bench_dir: Path, logs_dir: Path | None = None) -> dict[str, dict[str, float]]:
     """Per rule: jobs, the largest max_rss and wall time, the busiest CPU time per wall second,
-    and the CPU time of all its jobs."""
+    and the CPU time of all its jobs (the kernel's figures from the jobs' logs in
+    ``logs_dir`` where they have them)."""
     out: dict[str, dict[str, float]] = {}
-    for d in sorted(p for p in Path(bench_dir).iterdir() if p.is_dir()):
-        rows = [read_benchmark(p) for p in sorted(d.rglob("*.tsv"))]
+    bench_dir = Path(bench_dir)
+    for d in sorted(p for p in bench_dir.iterdir() if p.is_dir()):
+        rows = [read_job(p, bench_dir, logs_dir) for p in sorted(d.rglob("*.tsv"))]
         if not rows:
             continue
         out[RULE_OF_DIR.get(d.name, d.name)] = {
