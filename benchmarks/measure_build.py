@@ -32,7 +32,7 @@ import threading
 import time
 from pathlib import Path
 
-from mmid.runtime import parse_resources
+from mmid.cluster.resources import job_log_resources
 
 OUTPUTS = ("work", "release", "logs", ".snakemake", "benchmarks/out")
 
@@ -88,9 +88,7 @@ def jobs_since(root: Path, start: float) -> list[dict]:
         if p.stat().st_mtime < start:
             continue
         rel = p.relative_to(root / "benchmarks" / "out")
-        # every rule's log mirrors its benchmark file: logs/<rule>/.../<job>.log
-        log = (root / "logs" / rel).with_suffix(".log")
-        kernel = parse_resources(log.read_text(errors="replace")) if log.is_file() else None
+        kernel = job_log_resources(p, root / "benchmarks" / "out", root / "logs")
         with p.open() as f:
             for r in csv.DictReader(f, delimiter="\t"):
                 row = {"rule": rel.parts[0], "job": p.stem, "s": float(r["s"]),

@@ -51,7 +51,7 @@ class Phases:
 
     def __init__(self) -> None:
         self.seconds: dict[str, float] = {}
-        self.t = time.perf_counter()
+        self.t0 = self.t = time.perf_counter()
 
     def start(self) -> None:
         """Begin a new stretch: the time since the last mark is charged to nothing."""
@@ -66,8 +66,12 @@ class Phases:
         """Milliseconds per item of every phase, in the order the phases first appeared."""
         return {k: 1e3 * v / max(items, 1) for k, v in self.seconds.items()}
 
-    def log_totals(self, what: str, wall_s: float, logger: logging.Logger | None = None) -> None:
-        """Seconds of every phase, and what of ``wall_s`` (the loop's) none was charged."""
+    def log_totals(self, what: str, wall_s: float | None = None,
+                   logger: logging.Logger | None = None) -> None:
+        """Seconds of every phase, and what of ``wall_s`` (the loop's; by default the time
+        since this was made) none was charged."""
+        if wall_s is None:
+            wall_s = time.perf_counter() - self.t0
         parts = ", ".join(f"{k} {v:.2f} s" for k, v in self.seconds.items())
         rest = max(wall_s - sum(self.seconds.values()), 0.0)
         (logger or log).info("%s: %.2f s, of which %s; the rest %.2f s", what, wall_s, parts,

@@ -90,14 +90,12 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         depth = opened.enter_context(open_frames(layout, "d435i_depth"))
         rgb = opened.enter_context(open_frames(layout, "d435i_color"))
         aps = opened.enter_context(open_frames(layout, "davis")) if cam == "davis" else None
-        rows_of = np.asarray([int(have_rgb[c]) for c in chosen], dtype=np.int64)
-        check_frame_indices(depth, np.asarray(samples[DEPTH_FRAME])[rows_of], "d435i_depth",
-                            CalibrationInputError)
-        check_frame_indices(rgb, np.asarray(rgb_rows)[list(chosen)], "d435i_color",
+        check_frame_indices(depth, np.asarray(samples[DEPTH_FRAME])[have_rgb[chosen]],
+                            "d435i_depth", CalibrationInputError)
+        check_frame_indices(rgb, np.asarray(rgb_rows)[chosen], "d435i_color",
                             CalibrationInputError)
         if aps is not None:
-            check_frame_indices(aps, np.asarray(extra)[list(chosen)], "davis",
-                                CalibrationInputError)
+            check_frame_indices(aps, np.asarray(extra)[chosen], "davis", CalibrationInputError)
         for c in chosen:
             s = int(have_rgb[c])
             where = f"{ingest_dir}: sample {s}"

@@ -115,14 +115,20 @@ def read_benchmark(path: Path) -> dict[str, float]:
         raise ClusterUnfit(f"{path}: not a Snakemake benchmark file ({e})") from None
 
 
+def job_log_resources(bench_file: Path, bench_dir: Path, logs_dir: Path) -> dict | None:
+    """The kernel's figures (``mmid.runtime.parse_resources``) in the log of the job whose
+    benchmark file is ``bench_file``: every rule's log mirrors its benchmark file, ``<rule>/
+    .../<job>.tsv`` under ``bench_dir`` and ``<rule>/.../<job>.log`` under ``logs_dir``. None
+    where the log is missing or has no such line."""
+    log = (Path(logs_dir) / Path(bench_file).relative_to(bench_dir)).with_suffix(".log")
+    return parse_resources(log.read_text(errors="replace")) if log.is_file() else None
+
+
 def read_job(path: Path, bench_dir: Path, logs_dir: Path | None) -> dict[str, float]:
     """``read_benchmark``, with ``max_rss`` and ``cpu_time`` the kernel's where the job's log
-    (``logs_dir``, mirroring ``bench_dir``: ``<rule>/.../<job>.log``) gives them."""
+    under ``logs_dir`` gives them (``job_log_resources``)."""
     row = read_benchmark(path)
-    if logs_dir is None:
-        return row
-    log = (Path(logs_dir) / path.relative_to(bench_dir)).with_suffix(".log")
-    kernel = parse_resources(log.read_text(errors="replace")) if log.is_file() else None
+    kernel = None if logs_dir is None else job_log_resources(path, bench_dir, logs_dir)
     if kernel is not None:
         row = {**row, "max_rss": kernel["max_rss_mb"], "cpu_time": kernel["cpu_s"]}
     return row

@@ -407,10 +407,7 @@ class EventHandler:
     def _faults(self) -> dict:
         """Clock jumps and stamps far from their record time among the messages' header
         stamps (no gap check: an event stream's messages come as the scene moves)."""
-        parts = list(self.stamp_parts)
-        if len(self.packet_stamps):
-            parts.append(self.packet_stamps.columns())
-        arr = np.concatenate(parts, axis=1) if parts else np.zeros((3, 0), dtype=np.int64)
+        arr = np.concatenate([*self.stamp_parts, self.packet_stamps.columns()], axis=1)
         checks = self.opts["stream_checks"]
         faults = stamp_faults(arr[0], arr[1], None, checks["record_bound_us"],
                               checks["clock_jump_us"])

@@ -20,7 +20,6 @@ from __future__ import annotations
 import concurrent.futures as cf
 import functools
 import logging
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -156,7 +155,6 @@ def _ingest(b: Bag, out: Path, opts: dict, rig: Rig | None = None,
         streams: dict[str, dict] = {"events": {}, "frames": {}, "imu": {}, "camera_info": {}}
         # closing a stream waits for its worker threads and writes its last tables
         closing = Phases()
-        t_close = time.perf_counter()
         for h in handlers.values():
             info = h.close()  # type: ignore[attr-defined]
             streams[info["kind"]][h.name] = info  # type: ignore[attr-defined]
@@ -164,8 +162,7 @@ def _ingest(b: Bag, out: Path, opts: dict, rig: Rig | None = None,
         for h in dict.fromkeys(split.values()):
             streams["imu"][h.name] = h.close()
             closing.mark(h.name)
-        closing.log_totals(f"ingest {b.path.name}, closing the streams",
-                           time.perf_counter() - t_close, log)
+        closing.log_totals(f"ingest {b.path.name}, closing the streams", logger=log)
     finally:
         decoder.shutdown(wait=True, cancel_futures=True)
         executor.shutdown(wait=True)
@@ -223,7 +220,6 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
     # add 4 % to a packet's few microseconds, so they count in the rest.
     phases = Phases()
     untimed = {t for t, h in handlers.items() if getattr(h, "takes_runs", False)}
-    t_loop = time.perf_counter()
     dup_policy = opts["policies"]["duplicates"]
     since = [0]
 
@@ -301,8 +297,7 @@ def _read(b: Bag, wanted: set[str], handlers: dict, split: dict, info_topics: di
                      "t_record_last_ns": c[3]} for t, c in counts.items()}
     progress.close()
     phases.log_totals(f"ingest {b.path.name}, the message loop on the main thread (the rest: "
-                      "reading, duplicate checks, event messages outside runs)",
-                      time.perf_counter() - t_loop, log)
+                      "reading, duplicate checks, event messages outside runs)", logger=log)
     return per_topic
 
 
