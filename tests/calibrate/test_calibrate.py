@@ -9,8 +9,11 @@ import pytest
 from helpers.scene import RIG, SIZES, camera, pose, render
 
 from mmid.calibrate import Geometry, Pair, Refusal, calibrate_camera, choose_estimate
-from mmid.calibrate.geometry import homography_to_rotation, rotation_from_vector
+from mmid.calibrate.choice import choose, folds, held_out_scores
+from mmid.calibrate.fit import HELD_OUT
+from mmid.calibrate.geometry import homography_to_rotation, pinhole, rotation_from_vector
 from mmid.calibrate.images import depth_edges, grey
+from mmid.calibrate.pairs import prepare_pair
 from mmid.calibrate.samples import top_indices
 from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
 
@@ -106,6 +109,7 @@ def test_auto_estimates_the_pose_from_a_focal_length_up():
     assert choose_estimate("auto", 1000.0, 500.0) == "pose"  # the EVK4 at 1280x720
     assert choose_estimate("auto", 500.0, 500.0) == "pose"
     assert choose_estimate("auto", 250.0, 500.0) == "rotation"  # the demo's 320x180
+    assert choose_estimate("held_out", 1000.0, 500.0) == HELD_OUT
     assert choose_estimate("rotation", 1000.0, 500.0) == "rotation"
     assert choose_estimate("pose", 250.0, 500.0) == "pose"
     pairs, _ = _pairs("evk4", 2, seed=3)
@@ -115,6 +119,62 @@ def test_auto_estimates_the_pose_from_a_focal_length_up():
         entry = calibrate_camera(pairs, _geometry("evk4"), prior,
                                  {**CHEAP, "pose_min_focal_px": bound}, "evk4").entry
         assert entry["estimate"] == want and f"({want})" in entry["method"]
+        assert "estimate_held_out" not in entry
+    # two pairs are too few to hold any out: rotation-only, and no scores
+    entry = calibrate_camera(pairs, _geometry("evk4"), prior,
+                             {**CHEAP, "estimate_by_camera": {"evk4": "held_out"}}, "evk4").entry
+    assert entry["estimate"] == "rotation" and entry["estimate_held_out"] is None
+
+
+def test_folds_interleave_the_pairs_so_each_spans_the_recording():
+    assert folds(7, 2) == [[0, 2, 4, 6], [1, 3, 5]]
+    assert folds(6, 3) == [[0, 3], [1, 4], [2, 5]]
+
+
+def test_held_out_fits_never_see_the_pairs_they_are_scored_on():
+    pairs, _ = _pairs("evk4", 5, seed=5)
+    geo, prior = _geometry("evk4"), invert_transform(RIG.T_rig_sensor("evk4"))
+    prepared = [prepare_pair(p, geo, prior) for p in pairs]
+    pin = pinhole(geo.cam)
+    seen = []
+
+    def fit(train, pin_, rot0, opts):
+        seen.append((opts["estimate"], sorted(next(i for i, q in enumerate(prepared) if q is p)
+                                              for p in train)))
+        return np.eye(3), np.zeros(3), 0.0, []
+
+    scores = held_out_scores(prepared, [None] * 5, pin, CHEAP, 1.0, fit=fit)
+    # each estimate fitted once per fold, on the other folds' pairs alone
+    assert seen == [(est, train) for est in ("rotation", "pose")
+                    for train in ([1, 3], [0, 2, 4])]
+    # the identity scored on every pair either way: the two estimates tie, and a tie is
+    # rotation-only
+    assert scores["rotation"] == scores["pose"] and choose(scores) == "rotation"
+    assert held_out_scores(prepared[:3], [None] * 3, pin, CHEAP, 1.0, fit=fit) is None
+
+
+def test_choose_takes_pose_only_where_it_scores_higher_on_held_out_pairs():
+    assert choose({"rotation": 0.60, "pose": 0.61}) == "pose"
+    assert choose({"rotation": 0.61, "pose": 0.60}) == "rotation"
+    assert choose({"rotation": float("nan"), "pose": 0.6}) == "rotation"
+    assert choose({"rotation": 0.6, "pose": float("nan")}) == "rotation"
+    assert choose(None) == "rotation"
+
+
+def test_held_out_finds_the_translation_where_the_pairs_held_out_ask_for_it():
+    """The analytic scene's depths make the EVK4's translation error visible: on held-out
+    pairs pose explains them better, so `held_out` takes it and reaches 0.03 deg (0.013),
+    where rotation-only stays at its floor (0.077)."""
+    pairs, _ = _pairs("evk4", 6, seed=11)
+    geo = _geometry("evk4")
+    prior = invert_transform(RIG.T_rig_sensor("evk4"))
+    truth = invert_transform(RIG.T_rig_sensor("evk4") @ PERTURB["evk4"])
+    entry = calibrate_camera(pairs, geo, prior, {"estimate_by_camera": {"evk4": "held_out"}},
+                             "evk4").entry
+    held = entry["estimate_held_out"]
+    assert held["pose"] > held["rotation"] and entry["estimate"] == "pose"
+    est = np.asarray(entry["T_cam_ref"])
+    assert entry["refined"] and rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.03
 
 
 def test_a_correction_beyond_the_bound_is_refused_and_flagged(caplog):
@@ -269,3 +329,28 @@ def test_pairs_from_stamps_past_the_frames_are_refused_naming_the_file(tmp_path,
     np.save(stack, np.load(stack)[:1])  # a half-replaced ingest: three stamps, one frame
     with pytest.raises(CalibrationInputError, match=f"{stream}.npy: {stream} holds 1 frames"):
         select_pairs(ing, sync_json, "davis", 3, DEFAULTS)
+
+
+def test_pairs_fill_spans_without_a_usable_window_from_the_usable_ones_elsewhere():
+    """A dim recording's usable EVK4 windows bunch in its few quick turns: one per span
+    would give two pairs of eight; the fill takes the best others, a quarter span apart."""
+    from mmid.calibrate.pairing import pick_per_span, pick_spread
+
+    n = 320  # candidates (RGB frames); eight spans of 40
+    ok = np.zeros(n, bool)
+    ok[45:80] = ok[200:240] = True  # two turns, in spans 1 and 5
+    cost = -np.abs(np.sin(np.arange(n) * 0.37))  # the turn rate, negated
+    assert len(pick_per_span(cost, ok, 8)) == 2
+    got = pick_spread(cost, ok, 8)
+    gap = n // 32  # a quarter span
+    assert len(got) == 6 and got == sorted(got) and all(ok[got])
+    assert min(np.diff(got)) >= gap
+    # as many as the spacing allows: no usable window is left a quarter span from them all
+    assert not any(ok[c] and min(abs(c - g) for g in got) >= gap for c in range(n))
+    assert set(pick_per_span(cost, ok, 8)) <= set(got)
+    # where every span has a usable window, the spans' choice stands alone
+    assert pick_spread(cost, np.ones(n, bool), 8) == pick_per_span(cost, np.ones(n, bool), 8)
+    # fewer usable windows than pairs asked: all there are, none twice
+    few = np.zeros(n, bool)
+    few[[3, 100, 101]] = True
+    assert pick_spread(cost, few, 8) == [3, 100]

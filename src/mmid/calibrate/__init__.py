@@ -31,7 +31,8 @@ CLI: ``mmid calibrate --ingest DIR... --sync JSON... --out calibration.json``.
 
 Modules: ``inputs`` (reading an ingest directory), ``pairing`` (frame pairs in time),
 ``images``, ``geometry`` (rotations, pinhole view), ``pairs`` (a pair rendered at a pose),
-``coarse`` (homography / ECC), ``samples`` and ``fine`` (the joint alignment), ``scores``,
+``coarse`` (homography / ECC), ``samples`` and ``fine`` (the joint alignment), ``choice``
+(rotation-only or pose from held-out pairs, ``estimate: held_out``), ``scores``,
 ``acceptance`` (the quality gates), ``fit`` (one camera), ``figures``, ``options``, ``stage``.
 """
 

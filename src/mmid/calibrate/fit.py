@@ -9,6 +9,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mmid.calibrate.acceptance import Verdict, judge_refinement, too_few_pairs
+from mmid.calibrate.choice import choose, held_out_scores
 from mmid.calibrate.coarse import coarse_rotation
 from mmid.calibrate.fine import refine_fine
 from mmid.calibrate.geometry import pinhole, robust_rotation_mean
@@ -19,6 +20,8 @@ from mmid.calibrate.scores import alignment_score, edge_distance_px, measured
 from mmid.rig import make_transform, rotation_angle_deg
 
 log = logging.getLogger(__name__)
+
+HELD_OUT = "held_out"  # rotation or pose, as the pairs held out of each fit say
 
 
 @dataclass
@@ -32,8 +35,9 @@ class CameraFit:
 
 
 def choose_estimate(estimate: str, focal_px: float, pose_min_focal_px: float) -> str:
-    """``pose`` or ``rotation``; ``auto`` is pose where the camera's focal length (pixels)
-    reaches ``pose_min_focal_px``, rotation below it.
+    """``pose``, ``rotation`` or ``HELD_OUT`` (chosen by the pairs, ``mmid.calibrate.choice``);
+    ``auto`` is pose where the camera's focal length (pixels) reaches ``pose_min_focal_px``,
+    rotation below it.
 
     Why: a translation error of the mounting shows as parallax of about f * dt / z between
     near and far structure, and only where that is well above what the event image locates
@@ -54,21 +58,21 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     """
     opts = {**DEFAULTS, **options}
     pin = pinhole(geo.cam)
-    opts["estimate"] = choose_estimate(opts["estimate_by_camera"].get(name, opts["estimate"]),
-                                       float(pin.K[0, 0]), float(opts["pose_min_focal_px"]))
+    mode = choose_estimate(opts["estimate_by_camera"].get(name, opts["estimate"]),
+                           float(pin.K[0, 0]), float(opts["pose_min_focal_px"]))
+    # rotation-only until held-out pairs ask for pose (and where too few to hold any out)
+    opts["estimate"] = "rotation" if mode == HELD_OUT else mode
     prepared = [prepare_pair(p, geo, T_prior) for p in pairs]
     entry: dict = {"T_cam_ref_prior": T_prior.tolist(), "refined": False, "flag": None,
-                   "estimate": opts["estimate"], "pairs": [],
-                   "method": "homography (coarse) + depth-aware photometric "
-                   f"alignment ({opts['estimate']})"}
-    coarse = []
+                   "estimate": opts["estimate"], "pairs": []}
+    per_pair = []
     for p in prepared:
         r, why = coarse_rotation(p, pin.K)
         entry["pairs"].append({"where": p.where, "coarse": why,
                                "coarse_rotation_deg": None if r is None
                                else rotation_angle_deg(r)})
-        if r is not None:
-            coarse.append(r)
+        per_pair.append(r)
+    coarse = [r for r in per_pair if r is not None]
     sigma_fine = level_blur_px(opts["blur_px"][-1], pin)
     level_samples = LevelSamples(prepared, pin, int(opts["max_points"]))
 
@@ -85,6 +89,10 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         before = prior_scores()
         entry["before"] = measured(before)
     else:
+        if mode == HELD_OUT:
+            held = held_out_scores(prepared, per_pair, pin, opts, sigma_fine)
+            opts["estimate"] = entry["estimate"] = choose(held)
+            entry["estimate_held_out"] = None if held is None else measured(held)
         if coarse:
             rot0, keep = robust_rotation_mean(coarse)
             entry["coarse_pairs_agreeing"] = int(sum(keep))
@@ -114,6 +122,8 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
         if verdict.refined:
             result_T = cand  # noqa: N806
             entry["refined"] = True
+    entry["method"] = ("homography (coarse) + depth-aware photometric alignment "
+                       f"({opts['estimate']})")
     entry["flag"] = verdict.flag
     if not verdict.refined:
         log.warning("%s: %s", name, verdict.flag)

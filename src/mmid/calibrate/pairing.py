@@ -36,6 +36,25 @@ def pick_per_span(cost: np.ndarray, ok: np.ndarray, n_spans: int) -> list[int]:
     return chosen
 
 
+def pick_spread(cost: np.ndarray, ok: np.ndarray, n: int) -> list[int]:
+    """Up to ``n`` usable candidates, spread over time: one per span (``pick_per_span``),
+    then, where spans had none, the usable ones of least cost at least a quarter span from
+    every one already taken, in time order.
+
+    Why the fill: a dim recording's usable EVK4 windows bunch in its few quick turns, so most
+    spans give none, and a fit on two pairs missed by 1.2 deg where the same recording's
+    eight usable pairs are within 0.2 (benchmarks/history/calibrate.md).
+    """
+    chosen = pick_per_span(cost, ok, n)
+    gap = max(1, cost.size // max(1, 4 * n))
+    for c in np.argsort(np.where(ok, cost, np.inf), kind="stable"):
+        if len(chosen) >= n or not ok[c]:
+            break
+        if all(abs(int(c) - k) >= gap for k in chosen):
+            chosen.append(int(c))
+    return sorted(chosen)
+
+
 def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
                  options: dict, r_ref_imu: np.ndarray | None = None) -> list[Pair]:
     """Up to ``n_pairs`` frame pairs of one recording for camera ``cam``, spread over time.
@@ -82,7 +101,7 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
         # edge directions show) helped estimate: pose but left the dim corridor's EVK4 edge
         # error at 1.0 px instead of 0.76 (benchmarks/history/calibrate.md)
         cost = -rate
-    chosen = pick_per_span(cost, ok, n_pairs)
+    chosen = pick_spread(cost, ok, n_pairs)
     size = camera_size(layout, cam)
     scale = depth_scale(layout)
     out = []

@@ -21,16 +21,24 @@ properties:
     default: 8
     description: Frame pairs per camera and rig session, spread over its recordings and time.
   estimate:
-    enum: [pose, rotation, auto]
+    enum: [pose, rotation, auto, held_out]
     default: rotation
     description: >
       Refine the rotation only, about the camera centre (translation kept from the rig), or
       rotation and translation (translation under a Gaussian prior), or `auto`: pose where the
-      camera's focal length reaches `pose_min_focal_px`, rotation below it. The choice made is
-      recorded per camera in calibration.json (`estimate`).
+      camera's focal length reaches `pose_min_focal_px`, rotation below it, or `held_out`:
+      whichever of the two aligns better the pairs left out of its fit (two interleaved
+      folds; rotation-only with fewer than four pairs). `held_out` is for recordings with
+      turns and stops whose mounting translation is known to about a centimetre: on 27
+      teleoperated 10.7-s rows with the EVK4 at 320x180 and `pairs: 12` it halved the median
+      rotation error (0.072 against 0.124 deg), but where the translation is right it can
+      take pose wrongly (a 0.6-3 s walk: 0.11-0.24 deg against 0.02-0.04), since the events
+      of the walk's own translation, which the prediction leaves out, trail edges by depth as
+      a mounting translation would (benchmarks/history/calibrate.md). The choice made is
+      recorded per camera in calibration.json (`estimate`, and `estimate_held_out`).
   estimate_by_camera:
     type: object
-    additionalProperties: {enum: [pose, rotation, auto]}
+    additionalProperties: {enum: [pose, rotation, auto, held_out]}
     default: {davis: pose, evk4: auto}
     description: >
       Per-camera override of `estimate`. The DAVIS's grey frames show edges in every
