@@ -51,12 +51,15 @@ def run_one(root: Path, rec: str, cam: str, options: str, src: str | None, out: 
            "--ingest", str(root / "work" / rec / "ingest"),
            "--sync", str(root / "work" / rec / "sync.json"),
            "--rig", str(root / "calibration" / "rig.yaml"), "--out", str(out),
-           "--figures", str(out.parent / "figures"), "--cameras", cam, "--options", str(opts)]
+           "--figures", str(out.with_suffix(".figures")), "--cameras", cam,
+           "--options", str(opts)]
     done = subprocess.run(cmd, capture_output=True, text=True, env=env)
     return None if done.returncode == 0 else done.stderr[-600:]
 
 
 def errors(doc: dict, truth: dict, cam: str) -> dict:
+    """One camera's calibration against the truth: rotation (deg, px), centre (mm), the
+    pairs and the estimate that ran."""
     c = doc["cameras"][cam]
     est, true = np.asarray(c["T_cam_ref"]), np.asarray(truth["T_cam_ref"][cam])
     deg = rotation_angle_deg(est[:3, :3] @ true[:3, :3].T)
@@ -77,13 +80,26 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--out", type=Path, required=True)
     args = ap.parse_args(argv)
-    variants = {name: (json.dumps(json.loads(text)), None) for name, text in args.variant}
-    variants.update({name: ("{}", str(Path(d).resolve())) for name, d in args.src})
+    # the other checkouts first: they are the reference the variants are read against
+    variants: dict[str, tuple[str, str | None]] = {}
+    for name, d in args.src:
+        src = Path(d).resolve()
+        if not (src / "mmid" / "__init__.py").is_file():
+            # else the import falls through to this checkout's installed mmid, unnoticed
+            raise SystemExit(f"--src {name}={d}: no mmid package there (give a checkout's src)")
+        variants[name] = ("{}", str(src))
+    for name, text in args.variant:
+        if name in variants:
+            raise SystemExit(f"--variant {name}: the name is taken")
+        variants[name] = (json.dumps(json.loads(text)), None)
     if not variants:
         variants = {"defaults": ("{}", None)}
     recs = sorted(p.parent.name for p in (args.root / "data" / "synthetic").glob("*/truth.json")
                   if (args.root / "work" / p.parent.name / "sync.json").is_file())
     if args.rows:
+        missing = sorted(set(args.rows) - set(recs))
+        if missing:
+            raise SystemExit(f"{args.root}: no built synthetic row {', '.join(missing)}")
         recs = [r for r in recs if r in args.rows]
     if not recs:
         raise SystemExit(f"{args.root}: no synthetic row with a work/{{rec}}/sync.json")
@@ -97,13 +113,13 @@ def main(argv: list[str] | None = None) -> int:
 
     with ThreadPoolExecutor(max(1, args.jobs)) as pool:
         failures = list(pool.map(run, jobs))
-    table: dict[str, dict[str, dict]] = {}
+    table: dict[str, dict[str, dict]] = {rec: {} for rec in recs}
     for (rec, name, out), failed in zip(jobs, failures, strict=True):
         if failed:
             print(f"{rec} {name}: calibrate failed: {failed}", file=sys.stderr)
             continue
         truth = json.loads((args.root / "data" / "synthetic" / rec / "truth.json").read_text())
-        table.setdefault(rec, {})[name] = errors(json.loads(out.read_text()), truth, args.camera)
+        table[rec][name] = errors(json.loads(out.read_text()), truth, args.camera)
     names = list(variants)
     print(f"{args.camera}, each row its own session: rotation error deg (px), centre error, "
           "pairs, estimate")

@@ -11,9 +11,8 @@ from helpers.scene import RIG, SIZES, camera, pose, render
 from mmid.calibrate import Geometry, Pair, Refusal, calibrate_camera, choose_estimate
 from mmid.calibrate.choice import choose, folds, held_out_scores
 from mmid.calibrate.fit import HELD_OUT
-from mmid.calibrate.geometry import homography_to_rotation, pinhole, rotation_from_vector
+from mmid.calibrate.geometry import homography_to_rotation, rotation_from_vector
 from mmid.calibrate.images import depth_edges, grey
-from mmid.calibrate.pairs import prepare_pair
 from mmid.calibrate.samples import top_indices
 from mmid.rig import invert_transform, make_transform, rotation_angle_deg, rotation_from_rpy_deg
 
@@ -131,26 +130,53 @@ def test_folds_interleave_the_pairs_so_each_spans_the_recording():
     assert folds(6, 3) == [[0, 3], [1, 4], [2, 5]]
 
 
-def test_held_out_fits_never_see_the_pairs_they_are_scored_on():
-    pairs, _ = _pairs("evk4", 5, seed=5)
-    geo, prior = _geometry("evk4"), invert_transform(RIG.T_rig_sensor("evk4"))
-    prepared = [prepare_pair(p, geo, prior) for p in pairs]
-    pin = pinhole(geo.cam)
-    seen = []
+def test_held_out_fits_never_see_the_pairs_they_are_scored_on(monkeypatch):
+    """Each fold's fit starts from its own training pairs' coarse rotations, is scored on the
+    other fold alone, and the estimates are compared on the folds both could score."""
+    import mmid.calibrate.choice as choice
+    from mmid.calibrate.geometry import robust_rotation_mean
+
+    prepared = [f"pair {i}" for i in range(5)]  # the fit and the scores below are stand-ins
+    coarse = [rotation_from_vector([0.01 * i, 0.0, 0.0]) for i in range(5)]
+    coarse[2] = None  # a pair without a coarse rotation
+    fitted = []
 
     def fit(train, pin_, rot0, opts):
-        seen.append((opts["estimate"], sorted(next(i for i, q in enumerate(prepared) if q is p)
-                                              for p in train)))
-        return np.eye(3), np.zeros(3), 0.0, []
+        idx = [prepared.index(p) for p in train]
+        starts = [coarse[i] for i in idx if coarse[i] is not None]
+        np.testing.assert_allclose(rot0, robust_rotation_mean(starts)[0])
+        fitted.append((opts["estimate"], idx))
+        # what was fitted, carried to the score through the translation
+        return rot0, np.array([len(fitted) - 1.0, 0.0, 0.0]), 0.0, []
 
-    scores = held_out_scores(prepared, [None] * 5, pin, CHEAP, 1.0, fit=fit)
-    # each estimate fitted once per fold, on the other folds' pairs alone
-    assert seen == [(est, train) for est in ("rotation", "pose")
-                    for train in ([1, 3], [0, 2, 4])]
-    # the identity scored on every pair either way: the two estimates tie, and a tie is
-    # rotation-only
-    assert scores["rotation"] == scores["pose"] and choose(scores) == "rotation"
-    assert held_out_scores(prepared[:3], [None] * 3, pin, CHEAP, 1.0, fit=fit) is None
+    class Unseen:  # LevelSamples of the held-out fold: hands its pairs to the score
+        def __init__(self, pairs, pin_, max_points):
+            self.pairs = pairs
+
+        def __call__(self, sigma):
+            return self.pairs
+
+    # pose cannot score fold 0; on fold 1 rotation-only is the better one
+    table = {("rotation", 0): 0.30, ("rotation", 1): 0.50, ("pose", 0): float("nan"),
+             ("pose", 1): 0.45}
+    scored = []
+
+    def score(pairs, pin_, rot, trans, lag_rad=0.0):
+        est, train = fitted[int(trans[0])]
+        fold = sorted(prepared.index(p) for p in pairs)
+        scored.append((est, train, fold))
+        return table[(est, 0 if fold == [0, 2, 4] else 1)]
+
+    monkeypatch.setattr(choice, "LevelSamples", Unseen)
+    monkeypatch.setattr(choice, "alignment_score", score)
+    got = held_out_scores(prepared, coarse, None, {"max_points": 10}, 1.0, fit=fit)
+    assert scored == [(est, train, fold) for est in ("rotation", "pose")
+                      for train, fold in (([1, 3], [0, 2, 4]), ([0, 2, 4], [1, 3]))]
+    # fold 0 left out of both: the mean over every fold would have taken pose (0.45 > 0.40)
+    assert got == {"rotation": 0.50, "pose": 0.45} and choose(got) == "rotation"
+    # a fold of one pair holds nothing out worth scoring
+    assert held_out_scores(prepared[:3], coarse[:3], None, {"max_points": 10}, 1.0,
+                           fit=fit) is None
 
 
 def test_choose_takes_pose_only_where_it_scores_higher_on_held_out_pairs():
@@ -171,8 +197,8 @@ def test_held_out_finds_the_translation_where_the_pairs_held_out_ask_for_it():
     truth = invert_transform(RIG.T_rig_sensor("evk4") @ PERTURB["evk4"])
     entry = calibrate_camera(pairs, geo, prior, {"estimate_by_camera": {"evk4": "held_out"}},
                              "evk4").entry
-    held = entry["estimate_held_out"]
-    assert held["pose"] > held["rotation"] and entry["estimate"] == "pose"
+    # the two held-out scores are close (0.5406 / 0.5403): the figure that matters is the truth
+    assert entry["estimate"] == "pose" and set(entry["estimate_held_out"]) == {"rotation", "pose"}
     est = np.asarray(entry["T_cam_ref"])
     assert entry["refined"] and rotation_angle_deg(est[:3, :3] @ truth[:3, :3].T) <= 0.03
 
@@ -345,12 +371,12 @@ def test_pairs_fill_spans_without_a_usable_window_from_the_usable_ones_elsewhere
     gap = n // 32  # a quarter span
     assert len(got) == 6 and got == sorted(got) and all(ok[got])
     assert min(np.diff(got)) >= gap
-    # as many as the spacing allows: no usable window is left a quarter span from them all
+    # the fill stops only when no usable window is left a quarter span from every one taken
     assert not any(ok[c] and min(abs(c - g) for g in got) >= gap for c in range(n))
     assert set(pick_per_span(cost, ok, 8)) <= set(got)
     # where every span has a usable window, the spans' choice stands alone
     assert pick_spread(cost, np.ones(n, bool), 8) == pick_per_span(cost, np.ones(n, bool), 8)
-    # fewer usable windows than pairs asked: all there are, none twice
+    # fewer usable windows than pairs asked: those a quarter span apart (101 is too near 100)
     few = np.zeros(n, bool)
     few[[3, 100, 101]] = True
     assert pick_spread(cost, few, 8) == [3, 100]

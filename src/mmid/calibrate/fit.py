@@ -65,14 +65,14 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     prepared = [prepare_pair(p, geo, T_prior) for p in pairs]
     entry: dict = {"T_cam_ref_prior": T_prior.tolist(), "refined": False, "flag": None,
                    "estimate": opts["estimate"], "pairs": []}
-    per_pair = []
+    coarse_by_pair = []
     for p in prepared:
         r, why = coarse_rotation(p, pin.K)
         entry["pairs"].append({"where": p.where, "coarse": why,
                                "coarse_rotation_deg": None if r is None
                                else rotation_angle_deg(r)})
-        per_pair.append(r)
-    coarse = [r for r in per_pair if r is not None]
+        coarse_by_pair.append(r)
+    coarse = [r for r in coarse_by_pair if r is not None]
     sigma_fine = level_blur_px(opts["blur_px"][-1], pin)
     level_samples = LevelSamples(prepared, pin, int(opts["max_points"]))
 
@@ -84,15 +84,17 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
                 "edge_distance_px": edge_distance_px(prepared, geo, pairs, T_prior)}
 
     result_T = T_prior  # noqa: N806
+    if mode == HELD_OUT:
+        entry["estimate_held_out"] = None  # until there are pairs enough to hold some out
     verdict = too_few_pairs(len(pairs), opts)
     if verdict is not None:
         before = prior_scores()
         entry["before"] = measured(before)
     else:
         if mode == HELD_OUT:
-            held = held_out_scores(prepared, per_pair, pin, opts, sigma_fine)
-            opts["estimate"] = entry["estimate"] = choose(held)
-            entry["estimate_held_out"] = None if held is None else measured(held)
+            scores = held_out_scores(prepared, coarse_by_pair, pin, opts, sigma_fine)
+            opts["estimate"] = entry["estimate"] = choose(scores)
+            entry["estimate_held_out"] = None if scores is None else measured(scores)
         if coarse:
             rot0, keep = robust_rotation_mean(coarse)
             entry["coarse_pairs_agreeing"] = int(sum(keep))

@@ -42,8 +42,9 @@ def pick_spread(cost: np.ndarray, ok: np.ndarray, n: int) -> list[int]:
     every one already taken, in time order.
 
     Why the fill: a dim recording's usable EVK4 windows bunch in its few quick turns, so most
-    spans give none, and a fit on two pairs missed by 1.2 deg where the same recording's
-    eight usable pairs are within 0.2 (benchmarks/history/calibrate.md).
+    spans give none, and a fit on two pairs missed by 1.2 deg where the same recording's six
+    filled pairs are within 0.15 (benchmarks/history/calibrate.md). The DAVIS's spans fill
+    the same way where a span has no APS frame within ``max_frame_dt_us``.
     """
     chosen = pick_per_span(cost, ok, n)
     gap = max(1, cost.size // max(1, 4 * n))
@@ -59,7 +60,8 @@ def select_pairs(ingest_dir: Path, sync_json: Path, cam: str, n_pairs: int,
                  options: dict, r_ref_imu: np.ndarray | None = None) -> list[Pair]:
     """Up to ``n_pairs`` frame pairs of one recording for camera ``cam``, spread over time.
 
-    The recording is cut into ``n_pairs`` spans and each gives one sample: for the DAVIS the
+    The recording is cut into ``n_pairs`` spans and each gives one sample (a span with none
+    usable gives its place to a usable one elsewhere: ``pick_spread``): for the DAVIS the
     one with the shortest gap between the RGB and the APS frame (weighted by the gyro rate;
     the gyro compensates rotation over the gap, not translation), for the EVK4 the fastest
     rotation among windows with enough events (rotational flow then dominates, which the

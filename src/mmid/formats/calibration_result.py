@@ -16,8 +16,8 @@ distortion_model) followed by
   ``depth_scale_m``;
 - for the event cameras also ``estimate`` (pose or rotation), ``pairs``, ``method``, the fit's
   levels and coarse figures, ``candidate``, the correction, ``figure`` (the overlay's name);
-  where ``auto`` chose on held-out pairs, ``estimate_held_out`` (each estimate's alignment on
-  the pairs it was not fitted on; null where there were too few to hold out).
+  where ``held_out`` chose, ``estimate_held_out`` (each estimate's alignment on the pairs it
+  was not fitted on; null where there were too few to hold out).
 """
 
 from __future__ import annotations

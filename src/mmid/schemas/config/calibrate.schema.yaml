@@ -28,13 +28,15 @@ properties:
       rotation and translation (translation under a Gaussian prior), or `auto`: pose where the
       camera's focal length reaches `pose_min_focal_px`, rotation below it, or `held_out`:
       whichever of the two aligns better the pairs left out of its fit (two interleaved
-      folds; rotation-only with fewer than four pairs). `held_out` is for recordings with
-      turns and stops whose mounting translation is known to about a centimetre: on 27
-      teleoperated 10.7-s rows with the EVK4 at 320x180 and `pairs: 12` it halved the median
-      rotation error (0.072 against 0.124 deg), but where the translation is right it can
-      take pose wrongly (a 0.6-3 s walk: 0.11-0.24 deg against 0.02-0.04), since the events
-      of the walk's own translation, which the prediction leaves out, trail edges by depth as
-      a mounting translation would (benchmarks/history/calibrate.md). The choice made is
+      folds; rotation-only with fewer than four pairs; five fits for one). `held_out` is for
+      recordings with turns and stops whose mounting translation is known to about a
+      centimetre; set it per camera (`estimate_by_camera: {davis: pose, evk4: held_out}`,
+      which replaces the default mapping) with `pairs: 12`. On 27 teleoperated 10.7-s rows
+      with the EVK4 at 320x180 it cut the median rotation error by 40 % (0.072 against 0.124
+      deg; with 8 pairs it did worse), but where the translation is right it can take pose
+      wrongly (a 0.6-3 s walk: 0.11-0.24 deg against 0.02-0.04), since the events of the
+      walk's own translation, which the prediction leaves out, trail edges by depth as a
+      mounting translation would (benchmarks/history/calibrate.md). The choice made is
       recorded per camera in calibration.json (`estimate`, and `estimate_held_out`).
   estimate_by_camera:
     type: object
