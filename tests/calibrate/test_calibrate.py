@@ -170,8 +170,9 @@ def test_held_out_fits_never_see_the_pairs_they_are_scored_on(monkeypatch):
     monkeypatch.setattr(choice, "LevelSamples", Unseen)
     monkeypatch.setattr(choice, "alignment_score", score)
     got = held_out_scores(prepared, coarse, None, {"max_points": 10}, 1.0, fit=fit)
-    assert scored == [(est, train, fold) for est in ("rotation", "pose")
-                      for train, fold in (([1, 3], [0, 2, 4]), ([0, 2, 4], [1, 3]))]
+    assert scored == [(est, train, fold)
+                      for train, fold in (([1, 3], [0, 2, 4]), ([0, 2, 4], [1, 3]))
+                      for est in ("rotation", "pose")]
     # fold 0 left out of both: the mean over every fold would have taken pose (0.45 > 0.40)
     assert got == {"rotation": 0.50, "pose": 0.45} and choose(got) == "rotation"
     # a fold of one pair holds nothing out worth scoring

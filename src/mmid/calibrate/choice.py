@@ -56,16 +56,16 @@ def held_out_scores(prepared: list[Prepared], coarse: list[np.ndarray | None],
     parts = folds(len(prepared), FOLDS)
     if min(len(p) for p in parts) < MIN_PAIRS_A_FOLD:
         return None
-    fold_scores: dict[str, list[float]] = {}
-    for est in ESTIMATES:
-        opts = {**options, "estimate": est}
-        fold_scores[est] = []
-        for k, fold in enumerate(parts):
-            train = [i for j, f in enumerate(parts) if j != k for i in f]
-            starts = [coarse[i] for i in train if coarse[i] is not None]
-            rot0 = robust_rotation_mean(starts)[0] if starts else np.eye(3)
-            rot, trans, lag, _ = fit([prepared[i] for i in train], pin, rot0, opts)
-            unseen = LevelSamples([prepared[i] for i in fold], pin, int(options["max_points"]))
+    fold_scores: dict[str, list[float]] = {e: [] for e in ESTIMATES}
+    for k, fold in enumerate(parts):
+        # the fold's start and its held-out samples are the same for both estimates
+        train = [i for j, f in enumerate(parts) if j != k for i in f]
+        starts = [coarse[i] for i in train if coarse[i] is not None]
+        rot0 = robust_rotation_mean(starts)[0] if starts else np.eye(3)
+        unseen = LevelSamples([prepared[i] for i in fold], pin, int(options["max_points"]))
+        for est in ESTIMATES:
+            rot, trans, lag, _ = fit([prepared[i] for i in train], pin, rot0,
+                                     {**options, "estimate": est})
             fold_scores[est].append(alignment_score(unseen(sigma_px), pin, rot, trans,
                                                     lag_rad=lag))
     # a fold one estimate could not score (too few points inside) says nothing of the other:
