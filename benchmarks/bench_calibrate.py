@@ -82,7 +82,7 @@ def main() -> None:
             for est in estimates:
                 t0 = time.perf_counter()
                 doc = run_calibrate([ing], [sync_json], RIG, Path(tmp) / est / "c.json",
-                                    Path(tmp) / est, {"estimate": est, "estimate_by_camera": {}}, ["davis", "evk4"])
+                                    Path(tmp) / est, {"estimate": est}, ["davis", "evk4"])
                 wall = time.perf_counter() - t0
                 for cam in ("davis", "evk4"):
                     c = doc["cameras"][cam]

@@ -92,7 +92,7 @@ def test_refinement_recovers_a_two_degree_perturbation(name, max_edge_px):
     assert rotation_angle_deg(prior[:3, :3] @ truth[:3, :3].T) > 1.5
     # translation matters at this scene's depths: the pose estimate, not rotation only
     fit = calibrate_camera(pairs, _geometry(name), prior,
-                           {"estimate": "pose", "estimate_by_camera": {}}, name)
+                           {"estimate": "pose"}, name)
     entry = fit.entry
     assert fit.verdict.refined and fit.verdict.refusal is None
     assert entry["refined"] and entry["flag"] is None and entry["estimate"] == "pose"
@@ -123,6 +123,27 @@ def test_auto_estimates_the_pose_from_a_focal_length_up():
     entry = calibrate_camera(pairs, _geometry("evk4"), prior,
                              {**CHEAP, "estimate_by_camera": {"evk4": "held_out"}}, "evk4").entry
     assert entry["estimate"] == "rotation" and entry["estimate_held_out"] is None
+
+
+def test_estimate_applies_to_every_camera_its_per_camera_entry_does_not_name():
+    from mmid.calibrate.options import estimate_of, resolve_options
+
+    defaults = resolve_options({})
+    assert [estimate_of(defaults, c) for c in ("davis", "evk4")] == ["pose", "auto"]
+    pose = resolve_options({"estimate": "pose"})
+    assert [estimate_of(pose, c) for c in ("davis", "evk4")] == ["pose", "pose"]
+    rot = resolve_options({"estimate": "rotation"})
+    assert [estimate_of(rot, c) for c in ("davis", "evk4")] == ["rotation", "rotation"]
+    # a per-camera entry leaves the other camera as it was: its own default, or `estimate`
+    evk4 = resolve_options({"estimate_by_camera": {"evk4": "held_out"}})
+    assert [estimate_of(evk4, c) for c in ("davis", "evk4")] == ["pose", "held_out"]
+    both = resolve_options({"estimate": "rotation", "estimate_by_camera": {"evk4": "pose"}})
+    assert [estimate_of(both, c) for c in ("davis", "evk4")] == ["rotation", "pose"]
+    # and the config as loaded (the schema's defaults filled in) says the same
+    from mmid.config import config_schema, validate
+
+    loaded = validate({"calibrate": {"estimate": "rotation"}}, config_schema(), "config")
+    assert estimate_of(loaded["calibrate"], "davis") == "rotation"
 
 
 def test_folds_interleave_the_pairs_so_each_spans_the_recording():
@@ -272,7 +293,7 @@ def test_each_level_stops_once_its_steps_are_below_the_tolerance():
     pairs, _ = _pairs("davis", 2, seed=5)
     prior = invert_transform(RIG.T_rig_sensor("davis"))
     opts = {"blur_px": [3.0, 1.5], "iterations": 15, "max_points": 3000,
-            "estimate": "pose", "estimate_by_camera": {}}
+            "estimate": "pose"}
     tight = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 1e-9},
                              "davis").entry
     loose = calibrate_camera(pairs, _geometry("davis"), prior, {**opts, "step_tol_px": 0.005},

@@ -13,7 +13,7 @@ from mmid.calibrate.choice import choose, held_out_scores
 from mmid.calibrate.coarse import coarse_rotation
 from mmid.calibrate.fine import refine_fine
 from mmid.calibrate.geometry import pinhole, robust_rotation_mean
-from mmid.calibrate.options import DEFAULTS
+from mmid.calibrate.options import DEFAULTS, estimate_of
 from mmid.calibrate.pairs import Geometry, Pair, Prepared, prepare_pair
 from mmid.calibrate.samples import LevelSamples, level_blur_px
 from mmid.calibrate.scores import alignment_score, edge_distance_px, measured
@@ -58,8 +58,8 @@ def calibrate_camera(pairs: list[Pair], geo: Geometry, T_prior: np.ndarray,  # n
     """
     opts = {**DEFAULTS, **options}
     pin = pinhole(geo.cam)
-    mode = choose_estimate(opts["estimate_by_camera"].get(name, opts["estimate"]),
-                           float(pin.K[0, 0]), float(opts["pose_min_focal_px"]))
+    mode = choose_estimate(estimate_of(opts, name), float(pin.K[0, 0]),
+                           float(opts["pose_min_focal_px"]))
     # rotation-only until held-out pairs ask for pose (and where too few to hold any out)
     opts["estimate"] = "rotation" if mode == HELD_OUT else mode
     prepared = [prepare_pair(p, geo, T_prior) for p in pairs]

@@ -10,8 +10,8 @@ from mmid.errors import ConfigError
 DEFAULTS: dict = {
     "intrinsics": "rig",
     "pairs": 8,
-    "estimate": "rotation",
-    "estimate_by_camera": {"davis": "pose", "evk4": "auto"},
+    "estimate": None,  # every camera its own default (CAMERA_ESTIMATE)
+    "estimate_by_camera": {},
     "pose_min_focal_px": 500.0,
     "max_rotation_deg": 3.0,
     "max_translation_m": 0.03,
@@ -30,6 +30,21 @@ DEFAULTS: dict = {
 }
 
 EVENT_CAMERAS = ("davis", "evk4")
+
+# Each camera's estimate where the config names none. The DAVIS's grey frames show edges in
+# every direction, so its pose is observable; the EVK4's event images show only the edges across
+# the motion, so its pose is, above a focal length (``auto``; the schema's descriptions have
+# the figures).
+CAMERA_ESTIMATE = {"davis": "pose", "evk4": "auto"}
+FALLBACK_ESTIMATE = "rotation"
+
+
+def estimate_of(options: Mapping, camera: str) -> str:
+    """The camera's estimate: its ``estimate_by_camera`` entry, else ``estimate`` where the
+    config sets one (for every camera), else the camera's own default."""
+    by_camera = options.get("estimate_by_camera") or {}
+    return (by_camera.get(camera) or options.get("estimate")
+            or CAMERA_ESTIMATE.get(camera, FALLBACK_ESTIMATE))
 
 
 def resolve_options(options: Mapping | None) -> dict:

@@ -21,35 +21,38 @@ properties:
     default: 8
     description: Frame pairs per camera and rig session, spread over its recordings and time.
   estimate:
-    enum: [pose, rotation, auto, held_out]
-    default: rotation
+    enum: [pose, rotation, auto, held_out, null]
+    default: null
     description: >
-      Refine the rotation only, about the camera centre (translation kept from the rig), or
-      rotation and translation (translation under a Gaussian prior), or `auto`: pose where the
-      camera's focal length reaches `pose_min_focal_px`, rotation below it, or `held_out`:
+      How every camera is refined, where `estimate_by_camera` names none for it; null (the
+      default) leaves each camera its own (`estimate_by_camera`'s description). `rotation`
+      refines the rotation only, about the camera centre (translation kept from the rig);
+      `pose` rotation and translation (translation under a Gaussian prior); `auto` pose where
+      the camera's focal length reaches `pose_min_focal_px`, rotation below it; `held_out`
       whichever of the two aligns better the pairs left out of its fit (two interleaved
       folds; rotation-only with fewer than four pairs; five fits for one). `held_out` is for
       recordings with turns and stops whose mounting translation is known to about a
-      centimetre; set it per camera (`estimate_by_camera: {davis: pose, evk4: held_out}`,
-      which replaces the default mapping) with `pairs: 12`. On 27 teleoperated 10.7-s rows
-      with the EVK4 at 320x180 it cut the median rotation error by 40 % (0.072 against 0.124
-      deg; with 8 pairs it did worse), but where the translation is right it can take pose
-      wrongly (a 0.6-3 s walk: 0.11-0.24 deg against 0.02-0.04), since the events of the
-      walk's own translation, which the prediction leaves out, trail edges by depth as a
-      mounting translation would (benchmarks/history/calibrate.md). The choice made is
-      recorded per camera in calibration.json (`estimate`, and `estimate_held_out`).
+      centimetre; set it per camera (`estimate_by_camera: {evk4: held_out}`) with `pairs:
+      12`. On 27 teleoperated 10.7-s rows with the EVK4 at 320x180 it cut the median rotation
+      error by 40 % (0.072 against 0.124 deg; with 8 pairs it did worse), but where the
+      translation is right it can take pose wrongly (a 0.6-3 s walk: 0.11-0.24 deg against
+      0.02-0.04), since the events of the walk's own translation, which the prediction leaves
+      out, trail edges by depth as a mounting translation would
+      (benchmarks/history/calibrate.md). The choice made is recorded per camera in
+      calibration.json (`estimate`, and `estimate_held_out`).
   estimate_by_camera:
     type: object
     additionalProperties: {enum: [pose, rotation, auto, held_out]}
-    default: {davis: pose, evk4: auto}
+    default: {}
     description: >
-      Per-camera override of `estimate`. The DAVIS's grey frames show edges in every
-      direction, so its pose is observable: on the demo rows (translation perturbed by up to
-      1 cm) pose brings it within 0.016-0.061 deg where rotation-only reaches up to 0.101
-      (benchmarks/history/calibrate.md). The EVK4's event images show only the edges across
-      the motion: at the demo's 320x180 pose makes it worse (0.07-0.27 against 0.09-0.18
-      deg), at its native 1280x720 pose is what reaches 0.1 deg (0.017-0.077 against
-      0.054-0.149), hence `auto`.
+      Per-camera estimate, over `estimate`; a camera named in neither gets its own default:
+      the DAVIS `pose`, the EVK4 `auto` (mmid.calibrate.options.CAMERA_ESTIMATE). The DAVIS's
+      grey frames show edges in every direction, so its pose is observable: on the demo rows
+      (translation perturbed by up to 1 cm) pose brings it within 0.016-0.061 deg where
+      rotation-only reaches up to 0.101 (benchmarks/history/calibrate.md). The EVK4's event
+      images show only the edges across the motion: at the demo's 320x180 pose makes it worse
+      (0.07-0.27 against 0.09-0.18 deg), at its native 1280x720 pose is what reaches 0.1 deg
+      (0.017-0.077 against 0.054-0.149), hence `auto`.
   pose_min_focal_px:
     type: number
     exclusiveMinimum: 0
