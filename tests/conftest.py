@@ -2,10 +2,16 @@
 
 from __future__ import annotations
 
-from pathlib import Path
+# The tests run at the CPU level every stage runs at (mmid.cpu_level), so what they see is
+# what the stages make: held before anything imports numpy.
+from mmid.cpu_level import pin_environment
 
-import pytest
-from helpers.export_intermediates import make_intermediates
+pin_environment()
+
+from pathlib import Path  # noqa: E402
+
+import pytest  # noqa: E402
+from helpers.export_intermediates import make_intermediates  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -4,7 +4,8 @@ Two axes, so a caller can catch either:
 - the **stage** that failed (``ConfigError``, ``BagError``, ``SyncError``, ``CalibrationError``,
   ``ReprojectError``, ``RenderError``, ``ReleaseError``), as before;
 - the **kind** of failure (``BadInput``, ``Unsupported``, ``QualityGateFailed``,
-  ``Incomplete``, ``ChecksumMismatch``, ``MissingDependency``, ``DiskFull``).
+  ``Incomplete``, ``ChecksumMismatch``, ``MissingDependency``, ``CpuLevelUnmet``,
+  ``DiskFull``).
 
 The concrete classes are both, e.g. ``BagCorrupt(BagError, BadInput)``. Code decides on
 the class, never on the message text; the message is for the person reading the log.
@@ -41,6 +42,12 @@ class ChecksumMismatch(MmidError):
 
 class MissingDependency(MmidError):
     """A command needs an optional extra that is not installed (names the extra)."""
+
+
+class CpuLevelUnmet(MmidError):
+    """This process would not make the bytes every other machine makes: the CPU lacks the
+    level mmid holds its libraries to, or a library was loaded before it was held
+    (``mmid.cpu_level``; names the flag or the library)."""
 
 
 class DiskFull(MmidError):

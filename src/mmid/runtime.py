@@ -1,5 +1,6 @@
-"""How a stage's process is set up: its log, its threads held to what the rule declares, and
-the line it ends its log with: the CPU time and peak memory the kernel counted for it."""
+"""How a stage's process is set up: its log, its libraries held to one CPU level
+(``mmid.cpu_level``), its threads held to what the rule declares, and the line it ends its log
+with: the CPU time and peak memory the kernel counted for it."""
 
 from __future__ import annotations
 
@@ -11,6 +12,8 @@ import resource
 import sys
 from pathlib import Path
 
+from mmid.cpu_level import pin_environment, require_pinned
+
 # The last line of every stage's log. Snakemake's benchmark figures are sampled (a job's
 # first seconds are not, and a short job may get no sample at all); the kernel's are exact.
 RESOURCES_LINE = ("resources (kernel): cpu {cpu_s:.2f} s, peak rss {max_rss_mb:.1f} MB, "
@@ -21,7 +24,10 @@ _RESOURCES_KEYS = ("cpu_s", "max_rss_mb", "read_mb", "written_mb")
 
 
 def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
-    """Log to ``log_file`` (a rule's log) and to stderr, the way every workflow script does."""
+    """Log to ``log_file`` (a rule's log) and to stderr, the way every workflow script does,
+    and hold the libraries to mmid's CPU level (the script's first call, so before any of them
+    is imported; ``CpuLevelUnmet`` where the machine or an earlier import prevents it)."""
+    pin_environment()
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     if log_file:
         Path(log_file).parent.mkdir(parents=True, exist_ok=True)
@@ -32,6 +38,7 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
     sys.excepthook = _log_uncaught
     atexit.unregister(_log_resources)
     atexit.register(_log_resources)
+    require_pinned()
 
 
 def process_resources() -> dict[str, float]:

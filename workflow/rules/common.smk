@@ -3,6 +3,12 @@ import os
 import tempfile
 from pathlib import Path
 
+from mmid.cpu_level import pin_environment
+
+# Every job's libraries held to one CPU level, so that every machine makes the same bytes
+# (mmid.cpu_level): set in this process before anything imports numpy; each job inherits it.
+pin_environment()
+
 from mmid.buildlock import claim_workdir, note_build
 from mmid.cluster import check_slurm, job_requests, load_resources, retry_mem_mb
 from mmid.config import is_synthetic, load_sequences, resolve_config, source_files

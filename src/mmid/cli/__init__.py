@@ -15,6 +15,7 @@ import logging
 import sys
 
 from mmid import __version__
+from mmid.cpu_level import pin_environment, require_pinned
 from mmid.errors import MissingDependency, MmidError
 
 # Modules that contribute subcommands, in the order `mmid --help` lists them.
@@ -70,6 +71,8 @@ def missing_dependency(exc: ModuleNotFoundError, command: str) -> MissingDepende
 
 
 def main(argv: list[str] | None = None) -> int:
+    # before any command imports numpy: the libraries held to mmid's CPU level
+    pin_environment()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
@@ -78,6 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        require_pinned()
         try:
             return int(args.func(args) or 0)
         except ModuleNotFoundError as exc:
