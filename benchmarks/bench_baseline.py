@@ -18,6 +18,11 @@ Wall-clock and CPU seconds are both printed: on a shared machine wall time inclu
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import os
 import platform

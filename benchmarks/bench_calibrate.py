@@ -18,6 +18,11 @@ Synthesis dominates the time (about 1-4 min per 5 s row on one core).
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import os
 import sys

@@ -18,6 +18,11 @@ Wall-clock figures on a shared machine: compare the columns of one run, not runs
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import json
 import os

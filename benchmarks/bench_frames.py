@@ -14,6 +14,11 @@ BAG defaults to the demo's compressed recording (syn_classroom_compressed, after
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import statistics
 import tempfile

@@ -39,6 +39,11 @@ and the fixed per-process cost: the same command on a one-message recording of t
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import json
 import os

@@ -12,6 +12,11 @@ misalignment added on top), each marked FLAG where it passes the default QA boun
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import json
 import sys

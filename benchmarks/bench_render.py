@@ -27,6 +27,11 @@ tonic is imported here only (never by mmid or its tests).
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import json
 import os

@@ -16,6 +16,11 @@ the CPU time of writing each.
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import statistics
 import tempfile

@@ -11,6 +11,11 @@ Prints, in one run, side by side:
 
 from __future__ import annotations
 
+# Measured at the CPU level the stages run at (mmid.cpu_level), set before numpy is imported.
+from mmid.cpu_level import pin_environment
+
+pin_environment()
+
 import argparse
 import resource
 import tempfile
