@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from helpers.tiny_release import tiny_config, tiny_sheet
 
+from mmid.cpu_level import is_x86_64
 from mmid.release import verify_release
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -201,3 +202,15 @@ def test_every_sample_deflates_to_its_own_bytes_in_other_processes(built: Path):
     first, second = (dict(line.split() for line in r.stdout.splitlines()) for r in runs)
     assert first == second
     assert first == {p: sha256_file(p) for p in samples}  # and the release's own bytes
+
+
+@pytest.mark.skipif(not is_x86_64(), reason="the level is defined for x86-64")
+def test_every_job_ran_at_the_cpu_level(built: Path):
+    """Each stage's log says its libraries were held to mmid.cpu_level's level, so another
+    machine of the architecture builds the same bytes."""
+    logs = sorted((built / "logs").rglob("*.log"))
+    stages = {p.relative_to(built / "logs").parts[0] for p in logs}
+    assert {"synth", "ingest", "sync", "calibrate", "reproject", "render", "export",
+            "baseline"} <= stages
+    for p in logs:
+        assert "CPU level x86-64-v3" in p.read_text(errors="replace"), p
