@@ -142,8 +142,18 @@ def _tau(t_ref: np.ndarray | float, t0: float) -> np.ndarray:
 
 
 def _to_uint8(x: np.ndarray, rng: np.random.Generator, noise: float) -> np.ndarray:
-    v = 255.0 * np.clip(x, 0, 1) ** (1 / 2.2) + rng.normal(0, noise, x.shape)
-    return np.clip(np.rint(v), 0, 255).astype(np.uint8)
+    """Radiance to 8-bit grey levels: gamma 2.2, read noise of ``noise`` levels, rounded.
+
+    In float32, in place: a native colour frame is 6.2M values, and float64 here cost 40 % more
+    for precision far below the grey level (BENCHMARKS.md, "Synthesis")."""
+    v = x.astype(np.float32)
+    np.clip(v, 0, 1, out=v)
+    np.power(v, np.float32(1 / 2.2), out=v)
+    v *= np.float32(255)
+    v += rng.standard_normal(v.shape, dtype=np.float32) * np.float32(noise)
+    np.rint(v, out=v)
+    np.clip(v, 0, 255, out=v)
+    return v.astype(np.uint8)
 
 
 def _exposure_gain(illumination: float) -> float:
@@ -225,7 +235,9 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: C
         tau = float(_tau(t, t0))
         _, grey, _ = render(scene, traj.sensor_pose(tau, t_rig_cam), rays, focal,
                             parts=parts_at(people, tau))
-        return grey, (rng.normal(0, sigma, grey.shape) if sigma > 0 else 0.0)
+        # float32: the noise (sigma of a few hundredths) is far above its rounding
+        return grey, (rng.standard_normal(grey.shape, dtype=np.float32) * np.float32(sigma)
+                      if sigma > 0 else 0.0)
 
     def log_i(grey: np.ndarray, noise: np.ndarray | float, t: float) -> np.ndarray:
         li = ev.log_intensity(grey if steady else grey * lights.level(float(_tau(t, t0))))

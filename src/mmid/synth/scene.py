@@ -547,5 +547,5 @@ def render(scene: Scene, t_w_cam: np.ndarray, rays: np.ndarray, focal: float,
 
 def shade_rgb(scene: Scene, grey: np.ndarray, sid: np.ndarray) -> np.ndarray:
     """RGB radiance: the grey radiance tinted by each surface's colour."""
-    tint = scene.surf_tint[np.maximum(sid, 0)]
-    return grey[..., None] * tint
+    tint = scene.surf_tint.astype(np.float32)[np.maximum(sid, 0)]
+    return grey.astype(np.float32)[..., None] * tint
