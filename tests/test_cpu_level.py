@@ -50,10 +50,19 @@ def test_the_opt_out_sets_nothing_and_says_so(monkeypatch, caplog):
 
 
 @pytest.mark.skipif(not is_x86_64(), reason="the level is defined for x86-64")
-def test_a_machine_below_the_level_is_refused_with_the_flags_it_lacks(monkeypatch):
+def test_a_machine_below_the_level_is_refused_with_the_flags_it_lacks(monkeypatch, tmp_path):
     monkeypatch.delenv("MMID_CPU_LEVEL", raising=False)
     with pytest.raises(CpuLevelUnmet, match="avx2, fma"):
         require_pinned(V3_FLAGS - {"avx2", "fma"})
+    # and before anything is set, so that numba never compiles AVX2 for it
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("processor\t: 0\nflags\t\t: " + " ".join(sorted(V3_FLAGS - {"avx2"}))
+                       + "\n")
+    monkeypatch.setattr("mmid.cpu_level.cpu_flags", lambda: cpu_flags(cpuinfo))
+    env: dict[str, str] = {}
+    with pytest.raises(CpuLevelUnmet, match="avx2"):
+        pin_environment(env)
+    assert env == {}
 
 
 @x86_v3
@@ -96,6 +105,7 @@ def test_numpy_imported_before_the_level_is_held_is_refused():
     """)
     assert out.returncode != 0
     assert "CpuLevelUnmet" in out.stderr and "numpy dispatches to X86_V4" in out.stderr
+    assert "OpenBLAS runs its" in out.stderr
 
 
 @x86_v3

@@ -71,6 +71,7 @@ _OPENCV_GROUPS = {
 # OpenCV's identifiers of those groups (cv::checkHardwareSupport)
 _OPENCV_GROUP_IDS = {"AVX512-COMMON": 257, "AVX512-SKX": 256, "AVX512-CLX": 261,
                      "AVX512-ICL": 262}
+_OPENCV_AVX2 = 11
 _NUMPY_ABOVE = ("X86_V4", "AVX512_ICL", "AVX512_SPR")
 
 
@@ -108,16 +109,28 @@ def pin_environment(environ: MutableMapping[str, str] | None = None) -> dict[str
     """Set the level's variables in ``environ`` (the process's by default); returns what it set.
 
     Nothing is set where the machine is not x86-64 or ``MMID_CPU_LEVEL=host`` opts out. A value
-    already there is replaced: a library held to another level makes other bytes.
+    already there is replaced: a library held to another level makes other bytes. A machine
+    below the level raises ``CpuLevelUnmet`` here, before numba would compile instructions it
+    does not have.
     """
     environ = os.environ if environ is None else environ
     if opted_out(environ) or not is_x86_64():
         return {}
-    env = pinned_environment(cpu_flags())
+    flags = cpu_flags()
+    _require_flags(flags)
+    env = pinned_environment(flags)
     if not env[OPENCV_VAR]:
         del env[OPENCV_VAR]
     environ.update(env)
     return env
+
+
+def _require_flags(flags: frozenset[str] | None) -> None:
+    if flags is not None and not V3_FLAGS <= flags:
+        missing = ", ".join(sorted(V3_FLAGS - flags))
+        raise CpuLevelUnmet(f"this machine's CPU lacks {missing} of {LEVEL}, the level mmid's "
+                            f"bytes are defined at; set {OPT_OUT_VAR}={OPT_OUT} to run anyway "
+                            "(its bytes will differ from other machines')")
 
 
 def _loaded_problems(flags: frozenset[str] | None) -> list[str]:
@@ -134,6 +147,16 @@ def _loaded_problems(flags: frozenset[str] | None) -> list[str]:
         if on:
             problems.append(f"numpy dispatches to {', '.join(on)} (it was imported before "
                             "NPY_DISABLE_CPU_FEATURES was set)")
+        if not features.get("X86_V3"):
+            problems.append("numpy runs below X86_V3 (NPY_DISABLE_CPU_FEATURES named it when "
+                            "numpy was imported)")
+        from threadpoolctl import threadpool_info
+
+        blas = sorted({str(i.get("architecture")) for i in threadpool_info()
+                       if i.get("internal_api") == "openblas"} - {"Haswell"})
+        if blas:
+            problems.append(f"OpenBLAS runs its {', '.join(blas)} kernels (it was loaded "
+                            "before OPENBLAS_CORETYPE was set)")
     if "numba" in sys.modules:
         from numba.core import config
 
@@ -148,6 +171,9 @@ def _loaded_problems(flags: frozenset[str] | None) -> list[str]:
         if on:
             problems.append(f"OpenCV dispatches to {', '.join(on)} (it was imported before "
                             f"{OPENCV_VAR} was set)")
+        if not cv2.checkHardwareSupport(_OPENCV_AVX2):
+            problems.append(f"OpenCV runs below AVX2 ({OPENCV_VAR} named it when OpenCV was "
+                            "imported)")
     if "torch" in sys.modules:
         import torch
 
@@ -177,11 +203,7 @@ def require_pinned(flags: frozenset[str] | None = None) -> str:
         log.warning(line)
         return line
     flags = cpu_flags() if flags is None else flags
-    if flags is not None and not V3_FLAGS <= flags:
-        missing = ", ".join(sorted(V3_FLAGS - flags))
-        raise CpuLevelUnmet(f"this machine's CPU lacks {missing} of {LEVEL}, the level mmid's "
-                            f"bytes are defined at; set {OPT_OUT_VAR}={OPT_OUT} to run anyway "
-                            "(its bytes will differ from other machines')")
+    _require_flags(flags)
     problems = _loaded_problems(flags)
     if problems:
         raise CpuLevelUnmet(f"this process does not run at {LEVEL}: " + "; ".join(problems)
