@@ -126,3 +126,16 @@ def test_the_command_and_the_stage_scripts_log_the_level():
     """)
     assert out.returncode == 0 and out.stdout.strip() == "False", out.stderr
     assert "CPU level x86-64-v3" in out.stderr
+
+
+@pytest.mark.skipif(not is_x86_64(), reason="the level is defined for x86-64")
+def test_the_command_tells_a_machine_below_the_level_and_still_helps(monkeypatch, capsys):
+    from mmid.cli import main
+
+    monkeypatch.delenv("MMID_CPU_LEVEL", raising=False)
+    monkeypatch.setattr("mmid.cpu_level.cpu_flags", lambda: frozenset(V3_FLAGS - {"fma"}))
+    with pytest.raises(SystemExit) as help_exit:
+        main(["--help"])
+    assert help_exit.value.code == 0
+    assert main(["config", "--config", "config.yaml"]) == 1
+    assert "lacks fma of x86-64-v3" in capsys.readouterr().err

@@ -27,7 +27,6 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
     """Log to ``log_file`` (a rule's log) and to stderr, the way every workflow script does,
     and hold the libraries to mmid's CPU level (the script's first call, so before any of them
     is imported; ``CpuLevelUnmet`` where the machine or an earlier import prevents it)."""
-    pin_environment()
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     if log_file:
         Path(log_file).parent.mkdir(parents=True, exist_ok=True)
@@ -38,6 +37,8 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
     sys.excepthook = _log_uncaught
     atexit.unregister(_log_resources)
     atexit.register(_log_resources)
+    # after the handlers, so that a machine below the level is told so in the log too
+    pin_environment()
     require_pinned()
 
 

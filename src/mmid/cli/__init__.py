@@ -10,13 +10,14 @@ extra is missing says which one to install.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import logging
 import sys
 
 from mmid import __version__
 from mmid.cpu_level import pin_environment, require_pinned
-from mmid.errors import MissingDependency, MmidError
+from mmid.errors import CpuLevelUnmet, MissingDependency, MmidError
 
 # Modules that contribute subcommands, in the order `mmid --help` lists them.
 STAGE_MODULES = tuple(f"mmid.cli.{stage}" for stage in (
@@ -71,8 +72,10 @@ def missing_dependency(exc: ModuleNotFoundError, command: str) -> MissingDepende
 
 
 def main(argv: list[str] | None = None) -> int:
-    # before any command imports numpy: the libraries held to mmid's CPU level
-    pin_environment()
+    # before any command imports numpy: the libraries held to mmid's CPU level; a machine
+    # below it is told so by require_pinned when a command runs (--help still works)
+    with contextlib.suppress(CpuLevelUnmet):
+        pin_environment()
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
