@@ -111,11 +111,10 @@ def step_events(l0, l1, ref, t_last, c_on, c_off, t0, t1, refractory):
 def log_intensity(grey: np.ndarray) -> np.ndarray:
     """The log photocurrent: radiance plus a small dark current, so dim scenes lose contrast.
 
-    float32 (its rounding, about 5e-7 of a log unit, is far below the log noise every render
-    adds): a float64 log is several times slower at the CPU level the stages hold
-    (mmid.cpu_level), once per pixel of every render."""
-    out = np.add(grey, 0.01, dtype=np.float32)
-    return np.log(out, out=out)
+    In float64: in float32, with the render noise drawn in float32 too, 3 of 6 short
+    recordings' EVK4 clocks failed sync's gates where float64 passed all 6, for no cause found
+    (benchmarks/history/synth.md)."""
+    return np.log(grey + 0.01)
 
 
 def background_events(rng: np.random.Generator, n_pixels: int, rate_hz: float, t0_us: float,

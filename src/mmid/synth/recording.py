@@ -235,9 +235,7 @@ def simulate_events(rng: np.random.Generator, scene: Scene, traj: Motion, cam: C
         tau = float(_tau(t, t0))
         _, grey, _ = render(scene, traj.sensor_pose(tau, t_rig_cam), rays, focal,
                             parts=parts_at(people, tau))
-        # float32: the noise (sigma of a few hundredths) is far above its rounding
-        return grey, (rng.standard_normal(grey.shape, dtype=np.float32) * np.float32(sigma)
-                      if sigma > 0 else 0.0)
+        return grey, (rng.normal(0, sigma, grey.shape) if sigma > 0 else 0.0)
 
     def log_i(grey: np.ndarray, noise: np.ndarray | float, t: float) -> np.ndarray:
         li = ev.log_intensity(grey if steady else grey * lights.level(float(_tau(t, t0))))
