@@ -10,6 +10,7 @@ import os
 import re
 import resource
 import sys
+from collections.abc import Iterable
 from pathlib import Path
 
 from mmid.cpu_level import pin_environment, require_pinned
@@ -21,12 +22,19 @@ RESOURCES_LINE = ("resources (kernel): cpu {cpu_s:.2f} s, peak rss {max_rss_mb:.
 _RESOURCES_RE = re.compile(r"resources \(kernel\): cpu ([0-9.]+) s, peak rss ([0-9.]+) MB, "
                            r"read ([0-9.]+) MB, written ([0-9.]+) MB")
 _RESOURCES_KEYS = ("cpu_s", "max_rss_mb", "read_mb", "written_mb")
+# A job's size, logged at its start: what its rule's cluster runtime scales by.
+JOB_SIZE_LINE = "job size: {size:.3f}"
+_JOB_SIZE_RE = re.compile(r"job size: ([0-9.]+)")
 
 
-def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO) -> None:
+def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO,
+                  inputs: Iterable[str | Path] | None = None) -> None:
     """Log to ``log_file`` (a rule's log) and to stderr, the way every workflow script does,
     and hold the libraries to mmid's CPU level (the script's first call, so before any of them
-    is imported; ``CpuLevelUnmet`` where the machine or an earlier import prevents it)."""
+    is imported; ``CpuLevelUnmet`` where the machine or an earlier import prevents it).
+
+    With ``inputs`` (the job's input files and directories), the log records their size as the
+    job's size: what a cluster's runtime request scales by (``mmid.cluster.resources``)."""
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
     if log_file:
         Path(log_file).parent.mkdir(parents=True, exist_ok=True)
@@ -40,6 +48,32 @@ def setup_logging(log_file: str | Path | None = None, level: int = logging.INFO)
     # after the handlers, so that a machine below the level is told so in the log too
     pin_environment()
     require_pinned()
+    if inputs is not None:
+        log_job_size(input_size_mb(inputs))
+
+
+def input_size_mb(paths: Iterable[str | Path]) -> float:
+    """The bytes (in MB, 10^6) of ``paths``, directories counted by their files; a path that
+    does not exist (yet) counts 0."""
+    total = 0
+    for p in paths:
+        p = Path(p)
+        if p.is_dir():
+            total += sum(f.stat().st_size for f in p.rglob("*") if f.is_file())
+        elif p.is_file():
+            total += p.stat().st_size
+    return total / 1e6
+
+
+def log_job_size(size: float) -> None:
+    """Record the job's size (its inputs' MB, or a rule's own measure of its work) in its log."""
+    logging.getLogger("mmid").info(JOB_SIZE_LINE.format(size=size))
+
+
+def parse_job_size(log_text: str) -> float | None:
+    """The size a stage log records (the last one), or None if it records none."""
+    found = _JOB_SIZE_RE.findall(log_text)
+    return float(found[-1]) if found else None
 
 
 def process_resources() -> dict[str, float]:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 
 import pytest
@@ -132,3 +133,66 @@ def test_a_jobs_log_gives_its_exact_peak_and_cpu_over_the_sampled_ones(tmp_path)
     m = measure(bench_dir, logs)["render"]
     assert m["max_rss_mb"] == 412.0 and m["max_cpu_s"] == 3.5 and m["sum_cpu_s"] == 5.5
     assert measure(bench_dir)["render"]["max_rss_mb"] == 300.0  # without the logs
+
+
+def test_a_larger_job_asks_for_proportionally_more_time(tmp_path):
+    from mmid.cluster.resources import RuleResources
+    from mmid.runtime import JOB_SIZE_LINE, RESOURCES_LINE
+
+    bench_dir, logs = tmp_path / "benchmarks" / "out", tmp_path / "logs"
+    (logs / "render").mkdir(parents=True)
+    for job, wall, size in (("a", 40.0, 200.0), ("b", 10.0, 20.0)):
+        bench(bench_dir / "render" / f"{job}.tsv", s=wall, rss=300.0, cpu=wall)
+        (logs / "render" / f"{job}.log").write_text(
+            "... INFO mmid: " + JOB_SIZE_LINE.format(size=size) + "\n... INFO mmid: "
+            + RESOURCES_LINE.format(cpu_s=wall, max_rss_mb=300.0, read_mb=1.0,
+                                    written_mb=1.0) + "\n")
+    m = measure(bench_dir, logs)["render"]
+    assert m["size"] == 200.0  # the longest job's: its start-up the smallest share
+    r = derive(m, "render")
+    assert r["seconds_per_size"] == 0.2 and r["runtime"] == 5
+    table = tmp_path / "resources.yaml"
+    table.write_text(render_table({"render": m}, "test"))
+    got = load_resources(table)["render"]
+    assert got == RuleResources(mem_mb=r["mem_mb"], runtime=5, threads=1, seconds_per_size=0.2)
+    # a job like the measured ones, or of unknown size, asks the table's; 100x as large, 100x
+    assert got.runtime_for(200.0) == got.runtime_for(None) == got.runtime_for(0.0) == 5
+    assert got.runtime_for(20_000.0) == round(RUNTIME_FACTOR * 0.2 * 20_000 / 60) == 200
+    assert got.runtime_for(20_001.0) == 201
+    # a table without the rate (a rule whose jobs log no size) asks the same for every job
+    assert RuleResources(mem_mb=100, runtime=7).runtime_for(1e9) == 7
+
+
+def test_a_jobs_size_is_its_inputs_bytes_directories_included(tmp_path):
+    from mmid.runtime import input_size_mb
+
+    (tmp_path / "d" / "sub").mkdir(parents=True)
+    (tmp_path / "d" / "sub" / "x.bin").write_bytes(b"\0" * 1_500_000)
+    (tmp_path / "f.bin").write_bytes(b"\0" * 500_000)
+    assert input_size_mb([tmp_path / "d", tmp_path / "f.bin", tmp_path / "missing"]) == 2.0
+
+
+def test_synthesis_asks_for_time_by_the_rays_it_casts(tmp_path):
+    import subprocess
+
+    from helpers.tiny_release import tiny_config
+
+    def asked(duration_s: float) -> int:
+        d = tmp_path / f"d{duration_s:g}"
+        d.mkdir()
+        config = tiny_config(f"{ROOT}/calibration/rig.yaml")
+        (d / "config.yaml").write_text(config.replace("duration_s: 3.0",
+                                                      f"duration_s: {duration_s}"))
+        (d / "sequences.tsv").write_text("id\tsource\tenvironment\tlighting\tseed\n"
+                                         "r\tsynth:ros1\toffice\tbright\t1\n")
+        out = subprocess.run([str(Path(sys.executable).parent / "snakemake"), "-n", "--cores",
+                              "1", "--snakefile", str(ROOT / "Snakefile"), "--directory", str(d),
+                              "data/synthetic/r/truth.json"],
+                             capture_output=True, text=True, timeout=300)
+        assert out.returncode == 0, out.stdout[-3000:] + out.stderr[-3000:]
+        return int(re.search(r"rule synth:.*?runtime=(\d+)", out.stdout, re.S).group(1))
+
+    synth = load_resources(ROOT / "workflow" / "resources.yaml")["synth"]
+    assert synth.seconds_per_size
+    assert asked(3.0) == synth.runtime  # smaller than the measured recordings
+    assert asked(300.0) >= 5 * synth.runtime  # 100x the rays of the 3-s recording

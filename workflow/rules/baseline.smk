@@ -37,7 +37,7 @@ rule baseline:
     threads: CONFIG["baseline"]["threads"] + CONFIG["baseline"]["workers"]
     resources:
         mem_mb=mem_mb("baseline"),
-        runtime=RESOURCES["baseline"].runtime,
+        runtime=runtime("baseline"),
     conda:
         "../envs/mmid.yaml"
     script:

@@ -21,7 +21,7 @@ rule calibrate:
     threads: RESOURCES["calibrate"].threads
     resources:
         mem_mb=mem_mb("calibrate"),
-        runtime=RESOURCES["calibrate"].runtime,
+        runtime=runtime("calibrate"),
     conda:
         "../envs/mmid.yaml"
     script:

@@ -15,6 +15,7 @@ from mmid.config import is_synthetic, load_sequences, resolve_config, source_fil
 from mmid.export import raw_digest
 from mmid.formats.sample_layout import sample_options
 from mmid.formats.work_layout import SyntheticLayout, WorkLayout
+from mmid.runtime import input_size_mb
 
 # A build killed outright (SIGKILL, a power loss) leaves Snakemake's lock files, and the same
 # command would be refused although nothing runs. The main process holds the directory for its
@@ -53,6 +54,17 @@ def mem_mb(rule):
     """The rule's measured memory; a retried job (a second attempt) gets twice as much."""
     first = RESOURCES[rule].mem_mb
     return lambda wildcards, attempt: retry_mem_mb(first, attempt)
+
+
+def runtime(rule, sized_by=None):
+    """The rule's wall time for each job: the measured rate scaled to the size of the job's
+    inputs, never less than the table's (mmid.cluster.resources). Snakemake evaluates it again
+    once the inputs exist, before the job is submitted; until then it is the table's.
+    ``sized_by(wildcards, input)`` names what sizes the job where its inputs are not what it
+    reads (the job's script logs the size of the same paths)."""
+    entry = RESOURCES[rule]
+    paths = sized_by or (lambda wildcards, input: input)
+    return lambda wildcards, input: entry.runtime_for(input_size_mb(paths(wildcards, input)))
 
 
 # Inside a cluster job the stage's tool caches (matplotlib's font list) go to the job's own

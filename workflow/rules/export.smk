@@ -25,7 +25,7 @@ rule export:
     threads: RESOURCES["export"].threads
     resources:
         mem_mb=mem_mb("export"),
-        runtime=RESOURCES["export"].runtime,
+        runtime=runtime("export"),
     conda:
         "../envs/mmid.yaml"
     script:
@@ -51,7 +51,7 @@ rule publish:
     threads: RESOURCES["publish"].threads
     resources:
         mem_mb=mem_mb("publish"),
-        runtime=RESOURCES["publish"].runtime,
+        runtime=runtime("publish"),
     conda:
         "../envs/mmid.yaml"
     script:

@@ -24,7 +24,7 @@ rule ingest:
     threads: RESOURCES["ingest"].threads
     resources:
         mem_mb=mem_mb("ingest"),
-        runtime=RESOURCES["ingest"].runtime,
+        runtime=runtime("ingest"),
     conda:
         "../envs/mmid.yaml"
     script:

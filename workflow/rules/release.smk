@@ -1,5 +1,6 @@
 # release: the release-wide aggregates and the report figures.
 # Release-wide settings (version, splits, card, license) reach only these rules.
+from mmid.formats.release_layout import RECORDINGS
 
 
 rule qa_figures:
@@ -48,7 +49,7 @@ rule qa_figures:
     threads: RESOURCES["qa_figures"].threads
     resources:
         mem_mb=mem_mb("qa_figures"),
-        runtime=RESOURCES["qa_figures"].runtime,
+        runtime=runtime("qa_figures"),
     conda:
         "../envs/mmid.yaml"
     script:
@@ -87,7 +88,8 @@ rule release_data:
     threads: RESOURCES["release_data"].threads
     resources:
         mem_mb=mem_mb("release_data"),
-        runtime=RESOURCES["release_data"].runtime,
+        # its inputs are the publish receipts; it reads the release's recordings
+        runtime=runtime("release_data", sized_by=lambda w, i: [f"{RELEASE}/{RECORDINGS}"]),
     conda:
         "../envs/mmid.yaml"
     script:

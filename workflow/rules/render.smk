@@ -25,7 +25,7 @@ rule render:
     threads: RESOURCES["render"].threads
     resources:
         mem_mb=mem_mb("render"),
-        runtime=RESOURCES["render"].runtime,
+        runtime=runtime("render"),
     conda:
         "../envs/mmid.yaml"
     script:

@@ -24,7 +24,7 @@ rule reproject:
     threads: RESOURCES["reproject"].threads
     resources:
         mem_mb=mem_mb("reproject"),
-        runtime=RESOURCES["reproject"].runtime,
+        runtime=runtime("reproject"),
     conda:
         "../envs/mmid.yaml"
     script:

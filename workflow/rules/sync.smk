@@ -24,7 +24,7 @@ rule sync:
     threads: RESOURCES["sync"].threads
     resources:
         mem_mb=mem_mb("sync"),
-        runtime=RESOURCES["sync"].runtime,
+        runtime=runtime("sync"),
     conda:
         "../envs/mmid.yaml"
     script:
@@ -50,7 +50,7 @@ rule sync_session:
     threads: RESOURCES["sync_session"].threads
     resources:
         mem_mb=mem_mb("sync_session"),
-        runtime=RESOURCES["sync_session"].runtime,
+        runtime=runtime("sync_session"),
     conda:
         "../envs/mmid.yaml"
     script:

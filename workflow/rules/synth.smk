@@ -1,4 +1,6 @@
 # synth: the synthetic recordings of the sequence sheet (rows whose source is synth:<format>).
+from mmid.rig import load_rig
+from mmid.synth import rays_cast_millions
 from mmid.synth.spec import row_spec
 
 
@@ -20,7 +22,9 @@ rule synth:
     threads: RESOURCES["synth"].threads
     resources:
         mem_mb=mem_mb("synth"),
-        runtime=RESOURCES["synth"].runtime,
+        # scaled to the rays the recording casts (mmid.synth.rays_cast_millions)
+        runtime=lambda w: RESOURCES["synth"].runtime_for(
+            rays_cast_millions(row_spec(CONFIG["synth"], SEQ[w.rec], w.rec), load_rig(RIG))),
     conda:
         "../envs/mmid.yaml"
     script:

@@ -1,4 +1,4 @@
-from mmid.runtime import setup_logging; setup_logging(snakemake.log[0])  # noqa: E702, F821, I001
+from mmid.runtime import setup_logging; setup_logging(snakemake.log[0], inputs=snakemake.input)  # noqa: E702, F821, I001
 
 from pathlib import Path  # noqa: E402
 

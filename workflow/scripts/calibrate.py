@@ -1,7 +1,7 @@
 """Thin wrapper of the calibrate rule: the snakemake object to mmid.calibrate.run_calibrate."""
 from mmid.runtime import limit_threads, setup_logging
 
-setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+setup_logging(snakemake.log[0], inputs=snakemake.input)  # noqa: F821 - injected by Snakemake
 limit_threads(snakemake.threads)  # noqa: F821
 
 from pathlib import Path  # noqa: E402

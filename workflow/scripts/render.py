@@ -1,7 +1,7 @@
 """Thin wrapper of the render rule: the snakemake object to mmid.render.run_render_rule."""
 from mmid.runtime import limit_threads, setup_logging
 
-setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+setup_logging(snakemake.log[0], inputs=snakemake.input)  # noqa: F821 - injected by Snakemake
 limit_threads(snakemake.threads)  # noqa: F821
 
 from pathlib import Path  # noqa: E402

@@ -2,7 +2,7 @@
 mmid.sync.run_session_sync."""
 from mmid.runtime import setup_logging
 
-setup_logging(snakemake.log[0])  # noqa: F821 - injected by Snakemake
+setup_logging(snakemake.log[0], inputs=snakemake.input)  # noqa: F821 - injected by Snakemake
 
 from pathlib import Path  # noqa: E402
 

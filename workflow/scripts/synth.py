@@ -6,8 +6,13 @@ limit_threads(snakemake.threads)  # noqa: F821
 
 from pathlib import Path  # noqa: E402
 
-from mmid.synth import run_synth  # noqa: E402
+from mmid.rig import load_rig  # noqa: E402
+from mmid.runtime import log_job_size  # noqa: E402
+from mmid.synth import rays_cast_millions, run_synth  # noqa: E402
 
 sm = snakemake  # noqa: F821
-run_synth(dict(sm.params.spec), Path(sm.input.rig), Path(sm.output.bag),
-          Path(sm.output.truth_npz), Path(sm.output.truth_json))
+spec = dict(sm.params.spec)
+# the job's size, which the rule's cluster runtime scales by (mmid.cluster.resources)
+log_job_size(rays_cast_millions(spec, load_rig(Path(sm.input.rig))))
+run_synth(spec, Path(sm.input.rig), Path(sm.output.bag), Path(sm.output.truth_npz),
+          Path(sm.output.truth_json))

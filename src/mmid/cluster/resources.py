@@ -19,7 +19,13 @@ The margins:
   cluster, docs/cluster.md), and the job's cgroup counts both.
 - ``runtime`` = RUNTIME_FACTOR x the longest wall time, whole minutes, at least
   RUNTIME_FLOOR_MIN (a 2-core shared machine's wall times move by 40% run to run, and a job over
-  its --time is killed, not retried with more).
+  its --time is killed, not retried with more). That is the request of a job the size of the
+  measured ones; a larger job asks for more: each job's log records its size (its inputs' MB,
+  ``mmid.runtime.log_job_size``; synthesis the rays it casts), the table keeps the longest
+  measured job's wall seconds per unit of size (``seconds_per_size``), and
+  ``RuleResources.runtime_for(size)`` asks RUNTIME_FACTOR x that rate x the job's size, never
+  less than ``runtime``. Snakemake evaluates a job's resources again once its inputs exist,
+  right before it is submitted, so the size is the job's own.
 - ``threads`` = the CPU time per wall second of the busiest job, rounded to a whole CPU (at
   least 1); left out for the rules in CONFIG_THREADS, whose threads are a config setting that
   decides their output bytes (the baseline's torch threads).
@@ -35,9 +41,10 @@ from pathlib import Path
 import yaml
 
 from mmid.errors import ClusterUnfit
-from mmid.runtime import parse_resources
+from mmid.runtime import parse_job_size, parse_resources
 
 RESOURCE_KEYS = ("threads", "mem_mb", "runtime")
+RATE_KEY = "seconds_per_size"
 MEM_FACTOR = 1.5
 JOB_OVERHEAD_MB = 320
 RUNTIME_FACTOR = 3.0
@@ -57,6 +64,16 @@ class RuleResources:
     mem_mb: int
     runtime: int
     threads: int | None = None
+    seconds_per_size: float | None = None
+
+    def runtime_for(self, size: float | None) -> int:
+        """Minutes for a job of ``size`` (its rule's measure, ``mmid.runtime.log_job_size``):
+        the measured rate scaled to it with the margin, never less than ``runtime``; the
+        table's ``runtime`` where the size or the rate is unknown."""
+        if not size or not self.seconds_per_size:
+            return self.runtime
+        minutes = RUNTIME_FACTOR * self.seconds_per_size * size / 60
+        return max(self.runtime, math.ceil(round(minutes, 6)))  # not 201 for 200.00000000000003
 
 
 def load_resources(path: str | Path) -> dict[str, RuleResources]:
@@ -91,6 +108,12 @@ def _checked_table(path: Path, rules: dict) -> dict[str, RuleResources]:
                 raise ClusterUnfit(f"{path}: rules.{rule}.{key} must be a positive integer, "
                                    f"got {v!r}")
             values[key] = v
+        rate = entry.get(RATE_KEY)
+        if rate is not None:
+            if isinstance(rate, bool) or not isinstance(rate, int | float) or not rate > 0:
+                raise ClusterUnfit(f"{path}: rules.{rule}.{RATE_KEY} must be a positive "
+                                   f"number, got {rate!r}")
+            values[RATE_KEY] = float(rate)
         table[rule] = RuleResources(**values)
     return table
 
@@ -120,17 +143,30 @@ def job_log_resources(bench_file: Path, bench_dir: Path, logs_dir: Path) -> dict
     benchmark file is ``bench_file``: every rule's log mirrors its benchmark file, ``<rule>/
     .../<job>.tsv`` under ``bench_dir`` and ``<rule>/.../<job>.log`` under ``logs_dir``. None
     where the log is missing or has no such line."""
+    text = job_log(bench_file, bench_dir, logs_dir)
+    return None if text is None else parse_resources(text)
+
+
+def job_log(bench_file: Path, bench_dir: Path, logs_dir: Path) -> str | None:
+    """The text of the log of the job whose benchmark file is ``bench_file``: every rule's log
+    mirrors its benchmark file, ``<rule>/.../<job>.tsv`` under ``bench_dir`` and ``<rule>/.../
+    <job>.log`` under ``logs_dir``. None where there is none."""
     log = (Path(logs_dir) / Path(bench_file).relative_to(bench_dir)).with_suffix(".log")
-    return parse_resources(log.read_text(errors="replace")) if log.is_file() else None
+    return log.read_text(errors="replace") if log.is_file() else None
 
 
 def read_job(path: Path, bench_dir: Path, logs_dir: Path | None) -> dict[str, float]:
     """``read_benchmark``, with ``max_rss`` and ``cpu_time`` the kernel's where the job's log
-    under ``logs_dir`` gives them (``job_log_resources``)."""
+    under ``logs_dir`` gives them (``job_log_resources``), and the job's ``size`` where its log
+    records one."""
     row = read_benchmark(path)
-    kernel = None if logs_dir is None else job_log_resources(path, bench_dir, logs_dir)
+    text = None if logs_dir is None else job_log(path, bench_dir, logs_dir)
+    kernel = None if text is None else parse_resources(text)
     if kernel is not None:
         row = {**row, "max_rss": kernel["max_rss_mb"], "cpu_time": kernel["cpu_s"]}
+    size = None if text is None else parse_job_size(text)
+    if size:
+        row["size"] = size
     return row
 
 
@@ -152,6 +188,10 @@ def measure(bench_dir: Path, logs_dir: Path | None = None) -> dict[str, dict[str
             "max_cpu_per_wall": max(r["cpu_time"] / max(r["s"], 1e-3) for r in rows),
             "sum_cpu_s": sum(r["cpu_time"] for r in rows),
         }
+        # the rate of the longest job, whose fixed start-up is the smallest share of its wall
+        longest = max(rows, key=lambda r: r["s"])
+        if longest.get("size"):
+            out[RULE_OF_DIR.get(d.name, d.name)]["size"] = longest["size"]
     return out
 
 
@@ -177,6 +217,8 @@ def derive(m: dict[str, float], rule: str) -> dict[str, int]:
            "runtime": max(RUNTIME_FLOOR_MIN, math.ceil(RUNTIME_FACTOR * m["max_wall_s"] / 60))}
     if rule not in CONFIG_THREADS:
         res = {"threads": max(1, round(m["max_cpu_per_wall"])), **res}
+    if m.get("size"):
+        res[RATE_KEY] = float(f"{m['max_wall_s'] / m['size']:.4g}")
     return res
 
 
@@ -190,15 +232,20 @@ def render_table(measured: dict[str, dict[str, float]], source: str) -> str:
         "two Snakemake processes), up to 64 MB",
         f"# runtime = {RUNTIME_FACTOR:g} x the longest wall time, whole minutes, at least "
         f"{RUNTIME_FLOOR_MIN}",
+        f"# {RATE_KEY} = that job's wall seconds per unit of its size (inputs' MB; synth: "
+        "millions of rays);",
+        f"#   a larger job asks {RUNTIME_FACTOR:g} x the rate x its size, never less than "
+        "runtime",
         "# threads = CPU time per wall second of the busiest job, rounded (baseline: from "
         "config.yaml)",
         "# A job killed for memory is retried once with twice its mem_mb (mmid.cluster).",
         "rules:",
     ]
     for rule, m in measured.items():
+        # derived from the figures as written, so that the table reads as its own derivation
+        written = {k: int(v) if k == "jobs" else round(v, 2) for k, v in m.items()
+                   if k != "sum_cpu_s"}
         lines.append(f"  {rule}:")
-        lines += [f"    {k}: {v}" for k, v in derive(m, rule).items()]
-        lines.append("    measured: {" + ", ".join(
-            f"{k}: {int(v) if k == 'jobs' else round(v, 2)}" for k, v in m.items()
-            if k != "sum_cpu_s") + "}")
+        lines += [f"    {k}: {v}" for k, v in derive(written, rule).items()]
+        lines.append("    measured: {" + ", ".join(f"{k}: {v}" for k, v in written.items()) + "}")
     return "\n".join(lines) + "\n"

@@ -4,7 +4,8 @@
 ``run_synth(spec, rig_path, bag_dir, truth_npz, truth_json)`` writes it as a bag recorded by
 the real drivers' topics and types, with ``truth.npz`` / ``truth.json`` beside it, its long
 arrays spilled to a scratch directory beside the bag meanwhile (``mmid.synth.spill``), so its
-memory does not grow with the duration. The pieces
+memory does not grow with the duration; ``rays_cast_millions(spec, rig)`` is what its time
+grows with (a cluster's runtime request scales by it). The pieces
 are pure and usable alone: ``trajectory.make_trajectory`` (pose, angular velocity and
 acceleration as functions of time), ``imu.simulate_imu``, ``clocks.Clock``/``draw_clocks``,
 ``events.step_events`` (the contrast-threshold model), ``scene.render`` (ray casting),
@@ -31,12 +32,12 @@ import yaml
 
 from mmid.errors import ConfigError
 from mmid.rig import load_rig
-from mmid.synth.recording import SynthRecording, make_arrays
+from mmid.synth.recording import SynthRecording, make_arrays, rays_cast_millions
 from mmid.synth.spec import BAG_FORMATS, ENVIRONMENTS, LIGHTINGS, resolve_spec, row_spec
 from mmid.synth.truth import write_truth
 from mmid.synth.writer import topics_for, write_bag
 
-__all__ = ["BAG_FORMATS", "ENVIRONMENTS", "LIGHTINGS", "SynthRecording", "config_section", "make_arrays", "resolve_spec", "row_spec", "run_synth"]
+__all__ = ["BAG_FORMATS", "ENVIRONMENTS", "LIGHTINGS", "SynthRecording", "config_section", "make_arrays", "rays_cast_millions", "resolve_spec", "row_spec", "run_synth"]
 
 log = logging.getLogger(__name__)
 

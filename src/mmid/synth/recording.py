@@ -133,6 +133,22 @@ def scaled_cameras(rig: Rig, scale: dict) -> dict[str, CameraModel]:
     return out
 
 
+def rays_cast_millions(spec: dict, rig: Rig) -> float:
+    """The rays a recording's synthesis casts, in millions: what its time grows with.
+
+    Every event camera at the render rate, and at the D435i's frame rate its colour, its depth
+    and each event camera's truth depth; the DAVIS's grey frames at theirs."""
+    spec = resolve_spec(spec)
+    cams = scaled_cameras(rig, spec["scale"])
+    rates = spec["rates"]
+    px = {c: m.width * m.height for c, m in cams.items()}
+    events = sum(px[c] for c in EVENT_CAMERAS)
+    per_s = (float(spec["render_rate_hz"]) * events
+             + float(rates["d435i_frames_hz"]) * (px["d435i_color"] + px["d435i_depth"] + events)
+             + float(rates["davis_frames_hz"]) * px["davis"])
+    return float(spec["duration_s"]) * per_s / 1e6
+
+
 def _rays(cam: CameraModel) -> np.ndarray:
     return np.ascontiguousarray(cam.rays().reshape(-1, 3))
 
