@@ -140,9 +140,8 @@ def read_benchmark(path: Path) -> dict[str, float]:
 
 def job_log_resources(bench_file: Path, bench_dir: Path, logs_dir: Path) -> dict | None:
     """The kernel's figures (``mmid.runtime.parse_resources``) in the log of the job whose
-    benchmark file is ``bench_file``: every rule's log mirrors its benchmark file, ``<rule>/
-    .../<job>.tsv`` under ``bench_dir`` and ``<rule>/.../<job>.log`` under ``logs_dir``. None
-    where the log is missing or has no such line."""
+    benchmark file is ``bench_file`` (``job_log``); None where the log is missing or has no
+    such line."""
     text = job_log(bench_file, bench_dir, logs_dir)
     return None if text is None else parse_resources(text)
 
@@ -210,7 +209,7 @@ def kept_measurements(path: str | Path) -> dict[str, dict[str, float]]:
     return out
 
 
-def derive(m: dict[str, float], rule: str) -> dict[str, int]:
+def derive(m: dict[str, float], rule: str) -> dict[str, int | float]:
     """One rule's request from its measured figures, with the margins of this module."""
     mem = MEM_FACTOR * m["max_rss_mb"] + JOB_OVERHEAD_MB
     res = {"mem_mb": int(math.ceil(mem / 64) * 64),
