@@ -1,6 +1,7 @@
 # Loads and validates the config and the sequence sheet; path helpers shared by every rule file.
 import os
 import tempfile
+from functools import cache
 from pathlib import Path
 
 from mmid.cpu_level import pin_environment
@@ -16,6 +17,9 @@ from mmid.export import raw_digest
 from mmid.formats.sample_layout import sample_options
 from mmid.formats.work_layout import SyntheticLayout, WorkLayout
 from mmid.runtime import input_size_mb
+from mmid.rig import load_rig
+from mmid.synth import rays_cast_millions
+from mmid.synth.spec import row_spec
 
 # A build killed outright (SIGKILL, a power loss) leaves Snakemake's lock files, and the same
 # command would be refused although nothing runs. The main process holds the directory for its
@@ -65,6 +69,22 @@ def runtime(rule, sized_by=None):
     entry = RESOURCES[rule]
     paths = sized_by or (lambda wildcards, input: input)
     return lambda wildcards, input: entry.runtime_for(input_size_mb(paths(wildcards, input)))
+
+
+def synth_spec(wildcards):
+    """config["synth"] merged with the row's synthesis fields (source gives the bag format)."""
+    return row_spec(CONFIG["synth"], SEQ[wildcards.rec], wildcards.rec)
+
+
+@cache
+def synth_rig():
+    """The rig, read once for every synth job's runtime (not once a job and evaluation)."""
+    return load_rig(RIG)
+
+
+def synth_runtime(wildcards):
+    """A synth job's wall time, scaled to the rays its recording casts (rays_cast_millions)."""
+    return RESOURCES["synth"].runtime_for(rays_cast_millions(synth_spec(wildcards), synth_rig()))
 
 
 # Inside a cluster job the stage's tool caches (matplotlib's font list) go to the job's own

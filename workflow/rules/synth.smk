@@ -1,7 +1,4 @@
 # synth: the synthetic recordings of the sequence sheet (rows whose source is synth:<format>).
-from mmid.rig import load_rig
-from mmid.synth import rays_cast_millions
-from mmid.synth.spec import row_spec
 
 
 rule synth:
@@ -13,8 +10,7 @@ rule synth:
         truth_npz=SYN.truth_npz("{rec}"),
         truth_json=SYN.truth_json("{rec}"),
     params:
-        # config["synth"] merged with the row's synthesis fields (source gives the bag format)
-        spec=lambda w: row_spec(CONFIG["synth"], SEQ[w.rec], w.rec),
+        spec=synth_spec,
     log:
         "logs/synth/{rec}.log",
     benchmark:
@@ -22,9 +18,7 @@ rule synth:
     threads: RESOURCES["synth"].threads
     resources:
         mem_mb=mem_mb("synth"),
-        # scaled to the rays the recording casts (mmid.synth.rays_cast_millions)
-        runtime=lambda w: RESOURCES["synth"].runtime_for(
-            rays_cast_millions(row_spec(CONFIG["synth"], SEQ[w.rec], w.rec), load_rig(RIG))),
+        runtime=synth_runtime,
     conda:
         "../envs/mmid.yaml"
     script:

@@ -156,8 +156,8 @@ def job_log(bench_file: Path, bench_dir: Path, logs_dir: Path) -> str | None:
 
 def read_job(path: Path, bench_dir: Path, logs_dir: Path | None) -> dict[str, float]:
     """``read_benchmark``, with ``max_rss`` and ``cpu_time`` the kernel's where the job's log
-    under ``logs_dir`` gives them (``job_log_resources``), and the job's ``size`` where its log
-    records one."""
+    under ``logs_dir`` gives them (``mmid.runtime.parse_resources``), and the job's ``size``
+    where its log records one (``parse_job_size``)."""
     row = read_benchmark(path)
     text = None if logs_dir is None else job_log(path, bench_dir, logs_dir)
     kernel = None if text is None else parse_resources(text)
