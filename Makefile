@@ -30,10 +30,9 @@ data: $(VENV)/.installed
 
 ## test: the test suite (ruff and snakemake --lint run inside it; a short build through a
 ## single-node SLURM cluster where root can start one), the cluster's fault test aside; in
-## TEST_WORKERS processes, a test file to one process (its module fixtures are built once), the
-## files with slow(minutes=N) tests first, the longest first (tests/conftest.py)
+## TEST_WORKERS processes, a test file to one process (its module fixtures are built once)
 test: $(VENV)/.installed
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile --no-loadscope-reorder -m "not cluster"
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile -m "not cluster"
 
 ## test-slurm: the reduced release-slurm with faults (two short recordings, a job cancelled,
 ## the node set DOWN, a job killed for memory) on a single-node SLURM cluster made here (root)

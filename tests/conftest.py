@@ -32,21 +32,9 @@ def small_release(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-
-def _slow_minutes(item: pytest.Item) -> float:
-    """About how long the test's file takes, from its ``slow`` marker's ``minutes`` (1 if the
-    marker names none; 0 for a file with no slow test)."""
-    return max((float(m.kwargs.get("minutes", 1.0)) for m in item.iter_markers("slow")),
-               default=0.0)
-
-
 def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The files that hold slow tests go first, the longest first. `make test` hands a whole
-    file to a worker (`--dist loadfile`, with `--no-loadscope-reorder` so that xdist keeps this
-    order rather than putting the files with the most tests first) and the next file to
-    whichever worker runs low: the long files overlap, and the run ends on short ones instead
-    of one worker building a release while the other sits idle."""
-    minutes: dict = {}
-    for item in items:
-        minutes[item.path] = max(minutes.get(item.path, 0.0), _slow_minutes(item))
-    items.sort(key=lambda item: -minutes[item.path])  # stable: each file's order kept
+    """The files that hold slow tests go first. `make test` hands a whole file to a worker
+    (`--dist loadfile`) in collection order, so a slow file collected last (tests/workflow)
+    ran on one worker while the other sat idle: the run's last two minutes."""
+    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
+    items.sort(key=lambda item: item.path not in slow_files)  # stable: order kept within each

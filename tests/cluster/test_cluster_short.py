@@ -21,7 +21,7 @@ from mmid.cluster.projection import CHAIN, GROUP, RELEASE_WIDE
 ROOT = Path(__file__).resolve().parents[2]
 UNAVAILABLE = testbed.unavailable()  # why the cluster cannot run here (None: it can)
 
-pytestmark = [pytest.mark.slow(minutes=6),
+pytestmark = [pytest.mark.slow,
               pytest.mark.skipif(UNAVAILABLE is not None,
                                  reason=f"no test cluster here: {UNAVAILABLE}")]
 

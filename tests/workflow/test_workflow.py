@@ -23,7 +23,7 @@ from mmid.release import verify_release
 ROOT = Path(__file__).resolve().parents[2]
 BIN = Path(sys.executable).parent
 
-pytestmark = pytest.mark.slow(minutes=2.5)
+pytestmark = pytest.mark.slow
 
 TINY_CONFIG = tiny_config(f"{ROOT}/calibration/rig.yaml")
 TINY_SHEET = tiny_sheet()
