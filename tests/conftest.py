@@ -30,11 +30,3 @@ def small_release(tmp_path_factory: pytest.TempPathFactory) -> Path:
         rows[rec] = dict(kw["row"], split="train" if rec == "ra" else "test")
     build_release("1", rows, root / "release" / "recordings", root / "release", {}, {})
     return root
-
-
-def pytest_collection_modifyitems(items: list[pytest.Item]) -> None:
-    """The files that hold slow tests go first. `make test` hands a whole file to a worker
-    (`--dist loadfile`) in collection order, so a slow file collected last (tests/workflow)
-    ran on one worker while the other sat idle: the run's last two minutes."""
-    slow_files = {item.path for item in items if item.get_closest_marker("slow")}
-    items.sort(key=lambda item: item.path not in slow_files)  # stable: order kept within each

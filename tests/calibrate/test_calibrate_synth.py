@@ -83,7 +83,6 @@ def test_evk4_rotation_within_a_tenth_of_a_degree_when_only_the_rotation_is_off(
     assert 0.1 < c["event_lag_px"] < 1.5
 
 
-@pytest.mark.slow
 def test_evk4_at_its_native_resolution_meets_the_targets_with_the_translation_perturbed(
         tmp_path):
     """The EVK4 at 1280x720, the mounting perturbed in rotation and translation as in the

@@ -32,8 +32,6 @@ from helpers.small_fs import fill, small_fs
 from mmid.buildlock import stale_locks
 from mmid.formats.files import sha256_file
 
-pytestmark = pytest.mark.slow
-
 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
